@@ -1,0 +1,38 @@
+# Two entry points, both safe as the very first command on a fresh clone:
+#   make reproduce [QUICK=1]   every notebook through papermill -> data/ and figures/
+#   make test                  the whole pytest suite (notebooks at reduced scale)
+PYTHON ?= python3.11
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+KERNEL := coverage-drl
+QUICK  ?= 0
+
+.PHONY: all env reproduce test lab benchmarks clean-results
+
+all: test
+
+# The venv is rebuilt only when environment.txt or pyproject.toml changes (idempotent).
+$(STAMP): environment.txt pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r environment.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	$(PY) -m ipykernel install --sys-prefix --name $(KERNEL) --display-name "Python (coverage-drl)" >/dev/null
+	@touch $(STAMP)
+
+env: $(STAMP)
+
+reproduce: $(STAMP)
+	$(PY) -m replication.reproduce $(if $(filter 1,$(QUICK)),--quick,)
+
+test: $(STAMP)
+	$(PY) -m pytest
+
+lab: $(STAMP)
+	$(VENV)/bin/jupyter lab notebooks/
+
+benchmarks: $(STAMP)
+	$(PY) benchmarks/apc.py
+
+clean-results:
+	rm -rf data/* figures/*
