@@ -33,6 +33,7 @@ __all__ = [
     "repair_spacing",
     "StartStateWrapper",
     "random_rollout_states",
+    "random_policy_episodes",
     "make_cartpole",
     "make_highway",
 ]
@@ -448,3 +449,24 @@ def random_rollout_states(
         if terminated or truncated:
             obs, _ = wrapped.reset()
     return np.asarray(out)
+
+
+def random_policy_episodes(env: gym.Env, episodes: int, seed: int) -> list[np.ndarray]:
+    """Observations of `episodes` random-policy episodes of `env` (wrapped or not), one array
+    (T_i, obs_dim) per episode; the env is reset with a seed drawn from `seed`'s streams."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be positive, got {episodes}")
+    from replication.seeding import int_seed
+
+    env.action_space.seed(int_seed(seed, "random-policy/actions"))
+    out, current = [], []
+    obs, _ = env.reset(seed=int_seed(seed, "random-policy/env"))
+    while len(out) < episodes:
+        current.append(np.asarray(obs, dtype=np.float64).ravel())
+        obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            out.append(np.asarray(current))
+            current = []
+            if len(out) < episodes:
+                obs, _ = env.reset()
+    return out

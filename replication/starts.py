@@ -24,7 +24,15 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["RRT", "perturb", "Proposal", "StartStateSelector", "UniformStartSelector"]
+DEFAULT_STEP = 0.1
+"""RRT step (box-normalized). With epsilon decaying by 0.998, about 430 of 1000 episodes explore;
+a step of 0.1 reaches the box's edge from its centre in 5 steps, and 430 nodes leave gaps of
+about 0.05 in a 2-D box."""
+
+DEFAULT_SIGMA = 0.02
+"""Perturbation scale (box-normalized): a small mutation, 2 % of each dimension's range."""
+
+__all__ = ["DEFAULT_STEP", "DEFAULT_SIGMA", "RRT", "perturb", "Proposal", "StartStateSelector", "UniformStartSelector"]
 
 
 # ----------------------------------------------------------------------------- validation
@@ -228,8 +236,8 @@ class StartStateSelector(_Selector):
         low: Any,
         high: Any,
         root: Any,
-        step: float,
-        sigma: float,
+        step: float = DEFAULT_STEP,
+        sigma: float = DEFAULT_SIGMA,
         epsilon: float = 1.0,
         epsilon_decay: float = 0.998,
         seed: Any = 0,

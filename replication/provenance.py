@@ -1,0 +1,111 @@
+"""Provenance and atomic output: config hashes, git commit, package versions, safe writes.
+
+Every result under ``data/`` and every figure under ``figures/`` is written through these
+helpers, so an interrupted run never leaves a half-written file and every artifact can be traced
+to the code and configuration that made it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import tempfile
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Callable
+
+__all__ = [
+    "PACKAGES",
+    "config_hash",
+    "git_commit",
+    "package_versions",
+    "atomic_write",
+    "write_json",
+    "save_figure",
+]
+
+PACKAGES = (
+    "numpy", "scipy", "pandas", "pyarrow", "torch", "gymnasium", "highway-env",
+    "stable-baselines3", "openTSNE", "matplotlib", "papermill",
+)
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _jsonable(value: Any) -> Any:
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"cannot serialize {type(value).__name__} {value!r} to JSON")
+
+
+def config_hash(config: Any, length: int = 12) -> str:
+    """A short stable hash of a JSON-serializable config (keys sorted)."""
+    text = json.dumps(config, sort_keys=True, default=_jsonable, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:length]
+
+
+def git_commit() -> str:
+    """The repository's HEAD commit, with ``-dirty`` when tracked files changed; ``unknown``
+    outside a git checkout."""
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True,
+                              text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=REPO, capture_output=True, text=True, check=True).stdout
+        return head + ("-dirty" if dirty.strip() else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def package_versions(names: tuple[str, ...] = PACKAGES) -> dict[str, str]:
+    out = {}
+    for name in names:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def atomic_write(path: str | os.PathLike, write: Callable[[str], None]) -> Path:
+    """Call ``write(tmp_path)`` on a temporary file beside `path`, then move it into place with
+    ``os.replace`` (atomic on POSIX): readers see the old file or the new one, never a part."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def write_json(path: str | os.PathLike, obj: Any) -> Path:
+    """Write `obj` as indented JSON, atomically."""
+    def write(tmp: str) -> None:
+        with open(tmp, "w") as f:
+            json.dump(obj, f, indent=2, sort_keys=True, default=_jsonable)
+            f.write("\n")
+    return atomic_write(path, write)
+
+
+def save_figure(fig: Any, name: str, figures_dir: str | os.PathLike, sidecar: dict) -> list[Path]:
+    """Save a matplotlib figure as ``name.png`` and ``name.pdf`` plus ``name.json`` holding
+    `sidecar` (config, seeds, config hashes...), the git commit and package versions."""
+    figures_dir = Path(figures_dir)
+    paths = []
+    for ext, kwargs in (("png", {"dpi": 150}), ("pdf", {})):
+        target = figures_dir / f"{name}.{ext}"
+        atomic_write(target, lambda tmp, e=ext, k=kwargs: fig.savefig(tmp, format=e,
+                                                                     bbox_inches="tight", **k))
+        paths.append(target)
+    meta = {"figure": name, **sidecar, "git_commit": git_commit(), "versions": package_versions()}
+    paths.append(write_json(figures_dir / f"{name}.json", meta))
+    return paths

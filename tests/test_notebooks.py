@@ -1,0 +1,72 @@
+"""Every notebook executed through papermill at reduced scale, into a temporary folder."""
+
+import json
+from pathlib import Path
+
+import papermill
+import pytest
+from papermill.exceptions import PapermillExecutionError
+
+from replication.reproduce import KERNEL, NOTEBOOKS, REPO, notebooks, quick_parameters
+
+ALL = notebooks()
+# Tiny parameters per notebook: the smoke scale of `make reproduce QUICK=1`, or smaller.
+TINY = {"00_apc": {"episodes": 20, "k": 10, "max_points": 200, "reference_states": 300}}
+
+
+def snapshot(folder: Path) -> dict[str, float]:
+    return {str(p): p.stat().st_mtime_ns for p in folder.rglob("*") if p.is_file()}
+
+
+def execute(notebook: Path, tmp_path: Path, **parameters) -> Path:
+    out = tmp_path / "executed.ipynb"
+    parameters = {
+        **quick_parameters().get(notebook.stem, {}),
+        **TINY.get(notebook.stem, {}),
+        "data_dir": str(tmp_path / "data"),
+        "figures_dir": str(tmp_path / "figures"),
+        **parameters,
+    }
+    papermill.execute_notebook(str(notebook), str(out), parameters=parameters,
+                               kernel_name=KERNEL, cwd=str(NOTEBOOKS), progress_bar=False)
+    return out
+
+
+def test_every_notebook_has_tiny_parameters():
+    assert ALL, "no notebooks found"
+    assert {p.stem for p in ALL} <= set(TINY) | set(quick_parameters())
+
+
+@pytest.mark.parametrize("notebook", ALL, ids=[p.stem for p in ALL])
+def test_notebook_runs_and_writes_only_into_its_folders(notebook, tmp_path):
+    committed = {name: snapshot(REPO / name) for name in ("figures", "data")}
+    execute(notebook, tmp_path)
+    figures = sorted((tmp_path / "figures").glob("*.png"))
+    assert figures, "the notebook wrote no figure"
+    for png in figures:
+        assert png.stat().st_size > 1000
+        assert png.with_suffix(".pdf").exists()
+        sidecar = json.loads(png.with_suffix(".json").read_text())
+        assert {"git_commit", "versions", "notebook"} <= set(sidecar)
+    results = list((tmp_path / "data").rglob("*.json"))
+    assert results, "the notebook wrote no result file"
+    for path in results:
+        text = path.read_text()
+        assert "NaN" not in text and "Infinity" not in text
+    assert {name: snapshot(REPO / name) for name in ("figures", "data")} == committed
+
+
+@pytest.mark.parametrize("notebook", ALL, ids=[p.stem for p in ALL])
+def test_unknown_parameter_is_rejected_by_name(notebook, tmp_path):
+    with pytest.raises(PapermillExecutionError, match="no_such_parameter"):
+        execute(notebook, tmp_path, no_such_parameter=3)
+
+
+def test_committed_notebooks_are_stripped():
+    for path in ALL:
+        nb = json.loads(path.read_text())
+        for cell in nb["cells"]:
+            if cell["cell_type"] == "code":
+                assert cell["outputs"] == [] and cell["execution_count"] is None, path.name
+        tagged = [c for c in nb["cells"] if "parameters" in c.get("metadata", {}).get("tags", [])]
+        assert len(tagged) == 1, f"{path.name} needs exactly one cell tagged 'parameters'"
