@@ -1,0 +1,137 @@
+"""N environments stepped side by side, one per seed, with per-sub-environment start states.
+
+A task steps the real environments (gymnasium's vectorized CartPole, highway-env instances) and
+lets the trainer reset any one sub-environment to a chosen start. Nothing of the physics is
+rewritten. Every sub-environment draws its randomness from its own seed's streams, so seed ``s``
+behaves the same whether it runs alone or beside 49 others.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import numpy as np
+
+from replication.envs import CartPoleAdapter, HighwayAdapter, make_highway
+from replication.seeding import int_seed, rng
+
+__all__ = ["Task", "CartPoleTask", "HighwayTask", "make_task", "ENVS"]
+
+ENVS = ("cartpole", "highway")
+
+
+class Task(Protocol):
+    n: int
+    obs_dim: int
+    n_actions: int
+    adapter: Any
+
+    def reset(self, i: int, start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """Reset sub-env `i` (to `start`, or to the env's own start distribution when None);
+        return its observation (obs_dim,) and the abstraction of the start applied."""
+
+    def step(self, actions: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Step every active sub-env; return next observations (n, obs_dim), rewards (n,),
+        terminated (n,), truncated (n,). Inactive rows are undefined."""
+
+
+class CartPoleTask:
+    """`len(seeds)` CartPoles in gymnasium's `CartPoleVectorEnv`.
+
+    The vector env's own auto-reset (NEXT_STEP: the step after a done returns the reset state with
+    reward 0) is bypassed: the trainer resets a finished sub-env right away by setting its column
+    of ``env.state`` (shape (4, n)), zeroing its step counter and clearing its done flag, so every
+    step the trainer sees is a real transition. A reset draws all four components uniformly in
+    +-0.05, as CartPole does, from the seed's own stream; a start then sets (x, theta).
+    """
+
+    n_actions = 2
+    obs_dim = 4
+
+    def __init__(self, seeds: list[int]) -> None:
+        from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
+
+        self.n = len(seeds)
+        self.env = CartPoleVectorEnv(num_envs=self.n)
+        self.env.reset(seed=0)  # the shared generator is never used for a start we keep
+        self.adapter = CartPoleAdapter(float(self.env.x_threshold),
+                                       float(self.env.theta_threshold_radians))
+        self._rngs = [rng(seed, "env/cartpole") for seed in seeds]
+
+    def reset(self, i: int, start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        state = self._rngs[i].uniform(-0.05, 0.05, size=4)
+        if start is not None:
+            state[0], state[2] = start
+        self.env.state[:, i] = state
+        self.env.steps[i] = 0
+        self.env.prev_done[i] = False
+        return state.astype(np.float32), state[[0, 2]].copy()
+
+    def step(self, actions: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
+        obs, reward, terminated, truncated, _ = self.env.step(np.asarray(actions, dtype=np.int64))
+        return obs, reward.astype(np.float64), terminated, truncated
+
+
+class HighwayTask:
+    """`len(seeds)` highway-env instances (the start-placing subclass of `env_id`), stepped one
+    after another; observations (V, F) are flattened to V * F."""
+
+    n_actions = 5
+
+    def __init__(self, seeds: list[int], env_id: str = "highway-fast-v0",
+                 config: dict | None = None) -> None:
+        self.n = len(seeds)
+        pairs = [make_highway(env_id, config) for _ in seeds]
+        self.envs = [env for env, _ in pairs]
+        self.adapter: HighwayAdapter = pairs[0][1]
+        self.obs_dim = int(np.prod(self.envs[0].observation_space.shape))
+        self.n_actions = int(self.envs[0].action_space.n)
+        self._seeds = [int_seed(seed, "env/highway") for seed in seeds]
+        self._seeded = [False] * self.n
+        self._obs = np.zeros((self.n, self.obs_dim), dtype=np.float32)
+
+    def _abstraction(self, i: int) -> np.ndarray:
+        """The abstraction of sub-env `i`'s current scene: ego lane, then (dx, lane) of the
+        vehicles the observation lists, nearest first."""
+        from highway_env.envs.common.abstract import AbstractEnv
+
+        u = self.envs[i].unwrapped
+        ego = u.vehicle
+        others = u.road.close_vehicles_to(
+            ego, AbstractEnv.PERCEPTION_DISTANCE, count=self.adapter.vehicles - 1,
+            see_behind=u.observation_type.see_behind, sort=True,
+        )
+        out = [float(ego.lane_index[2])]
+        for v in others:
+            out += [float(v.position[0] - ego.position[0]), float(v.lane_index[2])]
+        out += [np.nan] * (len(self.adapter.low) - len(out))
+        return np.array(out)
+
+    def reset(self, i: int, start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        seed = None if self._seeded[i] else self._seeds[i]
+        self._seeded[i] = True
+        options = None if start is None else {"start_state": start}
+        obs, info = self.envs[i].reset(seed=seed, options=options)
+        applied = info["start_state"] if start is not None else self._abstraction(i)
+        return np.asarray(obs, dtype=np.float32).ravel(), np.asarray(applied, dtype=np.float64)
+
+    def step(self, actions: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
+        reward = np.zeros(self.n)
+        terminated = np.zeros(self.n, dtype=bool)
+        truncated = np.zeros(self.n, dtype=bool)
+        for i in np.flatnonzero(active):
+            obs, r, term, trunc, _ = self.envs[i].step(int(actions[i]))
+            self._obs[i] = np.asarray(obs, dtype=np.float32).ravel()
+            reward[i], terminated[i], truncated[i] = r, term, trunc
+        return self._obs.copy(), reward, terminated, truncated
+
+
+def make_task(env: str, seeds: list[int], **kwargs: Any) -> Task:
+    """The task of `env` ("cartpole" or "highway") for `seeds`."""
+    if env == "cartpole":
+        if kwargs:
+            raise ValueError(f"cartpole takes no env options, got {sorted(kwargs)}")
+        return CartPoleTask(seeds)
+    if env == "highway":
+        return HighwayTask(seeds, **kwargs)
+    raise ValueError(f"unknown env {env!r}: choose one of {ENVS}")
