@@ -1,0 +1,215 @@
+"""Experiment configuration: what to train (`TrainConfig`) and how to measure it (`CoverageConfig`).
+
+The two are hashed separately: results of training live under the training config's hash, and
+APC under the coverage config's hash inside it, so a different cell size or embedding mode reuses
+the trained runs. Seeds are not part of either config: they are rows of the results.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from dataclasses import dataclass, field
+from typing import Any
+
+from replication.dqn import DQNConfig
+from replication.provenance import config_hash
+from replication.starts import DEFAULT_SIGMA, DEFAULT_STEP
+
+__all__ = ["METHODS", "ENVS", "TrainConfig", "CoverageConfig", "apply_overrides", "as_dict",
+           "parse_seeds"]
+
+METHODS = ("baseline", "coverage", "uniform")
+ENVS = ("cartpole", "highway")
+HIGHWAY_ENV_IDS = ("highway-fast-v0", "highway-v0")
+
+
+def _highway_dqn() -> DQNConfig:
+    """highway-env's documented SB3 DQN recipe (MLP 256x256, lr 5e-4, buffer 15000, learning
+    starts 200, batch 32, gamma 0.8, train every step, target update every 50)."""
+    return DQNConfig(hidden=(256, 256), learning_rate=5e-4, buffer_size=15_000,
+                     learning_starts=200, batch_size=32, gamma=0.8, train_freq=1,
+                     gradient_steps=1, target_update_interval=50, exploration_steps=2_000)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One method on one environment: everything that decides the trained runs."""
+
+    env: str = "cartpole"
+    """``cartpole`` or ``highway``."""
+    method: str = "baseline"
+    """``baseline`` (the env's own starts), ``coverage`` (the paper's selector) or ``uniform``."""
+    episodes: int = 1000
+    """Episodes per seed (the paper: 1000)."""
+    k: int = 100
+    """Episodes per stored batch of visited states (the paper's k)."""
+    max_points: int = 2000
+    """States kept per batch, by a seeded subsample."""
+    rrt_step: float = DEFAULT_STEP
+    """RRT step, box-normalized."""
+    sigma: float = DEFAULT_SIGMA
+    """Exploitation perturbation scale, box-normalized."""
+    start_epsilon: float = 1.0
+    """Initial exploration probability of the start selector (the paper: 1)."""
+    epsilon_decay: float = 0.998
+    """Start selector's epsilon decay per episode (the paper: 0.998)."""
+    env_id: str = "highway-fast-v0"
+    """highway-env id (``highway-fast-v0`` or ``highway-v0``); ignored for CartPole."""
+    dqn: DQNConfig = field(default_factory=DQNConfig)
+    """DQN hyperparameters (`replication.dqn.DQNConfig`)."""
+
+    def __post_init__(self) -> None:
+        if self.env not in ENVS:
+            raise ValueError(f"unknown env {self.env!r}: choose one of {ENVS}")
+        if self.method not in METHODS:
+            raise ValueError(f"unknown method {self.method!r}: choose one of {METHODS}")
+        if self.env_id not in HIGHWAY_ENV_IDS:
+            raise ValueError(f"unknown env_id {self.env_id!r}: choose one of {HIGHWAY_ENV_IDS}")
+        for name in ("episodes", "k", "max_points"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if not (self.rrt_step > 0 and self.sigma > 0):
+            raise ValueError(f"rrt_step and sigma must be positive, got {self.rrt_step}, {self.sigma}")
+        if not 0 <= self.start_epsilon <= 1:
+            raise ValueError(f"start_epsilon must lie in [0, 1], got {self.start_epsilon}")
+        if not 0 < self.epsilon_decay <= 1:
+            raise ValueError(f"epsilon_decay must lie in (0, 1], got {self.epsilon_decay}")
+
+    @classmethod
+    def default(cls, env: str, method: str, **overrides: Any) -> "TrainConfig":
+        """The defaults for `env`: highway-env gets its own DQN recipe."""
+        if env == "highway" and "dqn" not in overrides:
+            overrides["dqn"] = _highway_dqn()
+        return cls(env=env, method=method, **overrides)
+
+    @property
+    def hash(self) -> str:
+        data = as_dict(self)
+        if self.env == "cartpole":
+            data.pop("env_id")  # irrelevant, so not part of the identity
+        return config_hash(data)
+
+
+@dataclass(frozen=True)
+class CoverageConfig:
+    """How APC is computed from the stored batches (no retraining when it changes)."""
+
+    cell_size: float = 2.0
+    """Grid cell side, t-SNE units."""
+    modes: tuple[str, ...] = ("reference", "per-batch")
+    """Embedding modes to compute (see `replication.coverage`)."""
+    per_batch_max_points: int = 500
+    """States per batch embedded by a per-batch fit (each fit costs about 0.5 s at 500)."""
+    reference_states: int = 5000
+    """Random-policy states (starts uniform over the box) the reference map is fitted on."""
+    reference_seed: int = 0
+    """Seed of the reference rollouts and fit: the map belongs to the env, not to a run."""
+    placement_iters: int = 0
+    """openTSNE optimization iterations after median placement (reference mode)."""
+    embedding_seeds: tuple[int, ...] = (0,)
+    """Seeds whose 2-D embeddings are stored for the figures."""
+
+    def __post_init__(self) -> None:
+        from replication.coverage import MODES
+
+        unknown = set(self.modes) - set(MODES)
+        if unknown or not self.modes:
+            raise ValueError(f"modes must be a non-empty subset of {MODES}, got {self.modes}")
+        if not self.cell_size > 0:
+            raise ValueError(f"cell_size must be positive, got {self.cell_size}")
+        for name in ("per_batch_max_points", "reference_states"):
+            if getattr(self, name) < 10:
+                raise ValueError(f"{name} must be at least 10, got {getattr(self, name)}")
+        if self.placement_iters < 0 or self.reference_seed < 0:
+            raise ValueError("placement_iters and reference_seed must be non-negative")
+
+    @property
+    def hash(self) -> str:
+        return config_hash(as_dict(self))
+
+    def reference_key(self, train: TrainConfig) -> dict:
+        """What identifies the env's reference map."""
+        key = {"env": train.env, "states": self.reference_states, "seed": self.reference_seed}
+        if train.env == "highway":
+            key["env_id"] = train.env_id
+        return key
+
+
+def as_dict(config: Any) -> dict:
+    """A (nested) config dataclass as a JSON-ready dict (tuples as lists)."""
+    def convert(value: Any) -> Any:
+        if dataclasses.is_dataclass(value):
+            return {f.name: convert(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        if isinstance(value, tuple):
+            return [convert(v) for v in value]
+        return value
+    return convert(config)
+
+
+def _convert(text: str, annotation: Any, where: str) -> Any:
+    """`text` as a value of the field's type, or a ValueError."""
+    origin = typing.get_origin(annotation)
+    try:
+        if annotation is bool:
+            if text.lower() not in ("true", "false", "1", "0"):
+                raise ValueError
+            return text.lower() in ("true", "1")
+        if annotation in (int, float, str):
+            return annotation(text)
+        if origin is tuple:
+            (inner, *_) = typing.get_args(annotation)
+            parts = [p for p in text.replace(" ", "").split(",") if p]
+            return tuple(inner(p) for p in parts)
+    except ValueError:
+        pass
+    else:
+        raise ValueError(f"cannot set {where}: unsupported type {annotation}")
+    raise ValueError(f"bad value for {where}: {text!r} is not a {getattr(annotation, '__name__', annotation)}")
+
+
+def apply_overrides(config: Any, overrides: list[str]) -> Any:
+    """Apply ``FIELD=VALUE`` strings (``dqn.learning_rate=5e-4`` for nested fields) to a config
+    dataclass; unknown fields and bad values raise a ValueError naming them."""
+    changes: dict[str, Any] = {}
+    nested: dict[str, list[str]] = {}
+    hints = typing.get_type_hints(type(config))
+    names = {f.name for f in dataclasses.fields(config)}
+    for item in overrides:
+        if "=" not in item:
+            raise ValueError(f"override {item!r} must look like FIELD=VALUE")
+        key, value = item.split("=", 1)
+        head, _, rest = key.partition(".")
+        if head not in names:
+            raise ValueError(f"unknown field {key!r}; known: {sorted(names)}")
+        if rest:
+            if not dataclasses.is_dataclass(getattr(config, head)):
+                raise ValueError(f"field {head!r} has no sub-fields (got {key!r})")
+            nested.setdefault(head, []).append(f"{rest}={value}")
+        else:
+            if dataclasses.is_dataclass(getattr(config, head)):
+                raise ValueError(f"set the fields of {head!r} one by one, e.g. {head}.FIELD=VALUE")
+            changes[head] = _convert(value, hints[head], key)
+    for head, items in nested.items():
+        changes[head] = apply_overrides(getattr(config, head), items)
+    return dataclasses.replace(config, **changes)
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-49"``, ``"3"`` or ``"0,2,5-7"`` as a sorted list of distinct seeds."""
+    seeds: set[int] = set()
+    for part in text.split(","):
+        part = part.strip()
+        try:
+            if "-" in part:
+                lo, hi = (int(v) for v in part.split("-", 1))
+                if lo > hi:
+                    raise ValueError
+                seeds.update(range(lo, hi + 1))
+            else:
+                seeds.add(int(part))
+        except ValueError:
+            raise ValueError(f"bad seed range {text!r}: use forms like 0-49, 3 or 0,2,5-7") from None
+    if not seeds or min(seeds) < 0:
+        raise ValueError(f"bad seed range {text!r}: seeds must be non-negative integers")
+    return sorted(seeds)
