@@ -109,6 +109,8 @@ class CoverageConfig:
     """openTSNE optimization iterations after median placement (reference mode)."""
     embedding_seeds: tuple[int, ...] = (0,)
     """Seeds whose 2-D embeddings are stored for the figures."""
+    extra_cell_sizes: tuple[float, ...] = ()
+    """Reference mode: APC also at these cell sizes, from the same placements (sensitivity)."""
 
     def __post_init__(self) -> None:
         from replication.coverage import MODES
@@ -121,6 +123,8 @@ class CoverageConfig:
         for name in ("per_batch_max_points", "reference_states"):
             if getattr(self, name) < 10:
                 raise ValueError(f"{name} must be at least 10, got {getattr(self, name)}")
+        if any(not c > 0 for c in self.extra_cell_sizes):
+            raise ValueError(f"extra_cell_sizes must be positive, got {self.extra_cell_sizes}")
         if self.placement_iters < 0 or self.reference_seed < 0:
             raise ValueError("placement_iters and reference_seed must be non-negative")
 
@@ -168,7 +172,7 @@ def _convert(text: str, annotation: Any, where: str) -> Any:
     raise ValueError(f"bad value for {where}: {text!r} is not a {getattr(annotation, '__name__', annotation)}")
 
 
-def apply_overrides(config: Any, overrides: list[str]) -> Any:
+def apply_overrides(config: Any, overrides: list[str], _prefix: str = "") -> Any:
     """Apply ``FIELD=VALUE`` strings (``dqn.learning_rate=5e-4`` for nested fields) to a config
     dataclass; unknown fields and bad values raise a ValueError naming them."""
     changes: dict[str, Any] = {}
@@ -181,7 +185,7 @@ def apply_overrides(config: Any, overrides: list[str]) -> Any:
         key, value = item.split("=", 1)
         head, _, rest = key.partition(".")
         if head not in names:
-            raise ValueError(f"unknown field {key!r}; known: {sorted(names)}")
+            raise ValueError(f"unknown field {_prefix + key!r}; known: {sorted(names)}")
         if rest:
             if not dataclasses.is_dataclass(getattr(config, head)):
                 raise ValueError(f"field {head!r} has no sub-fields (got {key!r})")
@@ -189,10 +193,13 @@ def apply_overrides(config: Any, overrides: list[str]) -> Any:
         else:
             if dataclasses.is_dataclass(getattr(config, head)):
                 raise ValueError(f"set the fields of {head!r} one by one, e.g. {head}.FIELD=VALUE")
-            changes[head] = _convert(value, hints[head], key)
+            changes[head] = _convert(value, hints[head], _prefix + key)
     for head, items in nested.items():
-        changes[head] = apply_overrides(getattr(config, head), items)
-    return dataclasses.replace(config, **changes)
+        changes[head] = apply_overrides(getattr(config, head), items, f"{_prefix}{head}.")
+    try:
+        return dataclasses.replace(config, **changes)
+    except TypeError as err:  # e.g. a comparison of a wrongly typed value in validation
+        raise ValueError(f"bad override {overrides}: {err}") from None
 
 
 def parse_seeds(text: str) -> list[int]:

@@ -181,15 +181,19 @@ def train(
 ) -> TrainResult:
     """Train one DQN per seed on `task` (one sub-env per seed) until each has `episodes` episodes.
 
-    `selectors` (one per seed, or None for the env's own starts) choose every episode's start and
-    receive its return. Every `k` episodes each seed keeps a seeded subsample of at most
+    `selectors` (one per seed; None, or a None entry, for the env's own starts) choose every
+    episode's start and receive its return. A seed may appear more than once (e.g. the same seed
+    under two start methods, which then share their initial weights and streams); rows of the
+    result carry ``slot``, the position in `seeds`. Every `k` episodes each seed keeps a seeded subsample of at most
     `max_points` of the states visited in those episodes, with Q(s, first action) under its
     network at that moment. `progress(n)` is called with the number of episodes just finished.
     """
     n, d, n_actions = len(seeds), task.obs_dim, task.n_actions
     if task.n != n:
         raise ValueError(f"task has {task.n} sub-envs for {n} seeds")
-    if selectors is not None and len(selectors) != n:
+    if selectors is None:
+        selectors = [None] * n
+    if len(selectors) != n:
         raise ValueError(f"{len(selectors)} selectors for {n} seeds")
     c = config
     sizes = [d, *map(int, c.hidden), n_actions]
@@ -220,9 +224,9 @@ def train(
     obs = np.zeros((n, d), dtype=np.float32)
 
     def begin_episode(i: int) -> None:
-        proposal = selectors[i].propose() if selectors is not None else None
+        proposal = selectors[i].propose() if selectors[i] is not None else None
         meta = {"explored": None, "start_epsilon": np.nan}
-        if selectors is not None and getattr(selectors[i], "history", None):
+        if selectors[i] is not None and getattr(selectors[i], "history", None):
             last = selectors[i].history[-1]
             meta = {"explored": bool(last.explored), "start_epsilon": float(last.epsilon)}
         obs[i], applied = task.reset(i, proposal)
@@ -264,7 +268,7 @@ def train(
             proposal, applied, meta = starts[i]
             done_episodes[i] += 1
             result.episodes.append({
-                "seed": seeds[i], "episode": int(done_episodes[i]),
+                "slot": int(i), "seed": seeds[i], "episode": int(done_episodes[i]),
                 "return": float(ep_return[i]), "length": int(ep_length[i]),
                 "start": applied, **meta, "dqn_epsilon": epsilon, "steps": t,
             })
@@ -279,7 +283,8 @@ def train(
                         len(states), size=max_points, replace=False)
                     states = states[np.sort(pick)]
                 result.batches.append({
-                    "seed": seeds[i], "episode": int(done_episodes[i]), "states": states,
+                    "slot": int(i), "seed": seeds[i], "episode": int(done_episodes[i]),
+                    "states": states,
                     "q_first_action": q_values(slot_params(slot_of[i]), states)[:, 0],
                 })
             if done_episodes[i] == episodes:

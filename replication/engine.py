@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 from replication.config import CoverageConfig, TrainConfig, as_dict
-from replication.coverage import CoverageTracker, ReferenceMap
+from replication.coverage import CoverageTracker, OccupancyGrid, ReferenceMap
 from replication.provenance import config_hash, git_commit, package_versions, write_json
 from replication.seeding import stream
 from replication.starts import StartStateSelector, UniformStartSelector
@@ -57,29 +57,69 @@ def make_selectors(config: TrainConfig, adapter: Any, seeds: list[int]) -> list 
 # ----------------------------------------------------------------------------- training
 
 
-def train_chunk(config: TrainConfig, seeds: list[int], root: str | Path,
-                progress: bool = False) -> list[int]:
-    """Train `seeds` of `config` in lockstep and write their chunk files. Returns the seeds."""
+Part = tuple[TrainConfig, list[int]]
+"""A config and some of its seeds."""
+
+_START_FIELDS = ("method", "rrt_step", "sigma", "start_epsilon", "epsilon_decay")
+
+
+def lockstep_key(config: TrainConfig) -> str:
+    """Configs with equal keys differ only in how starts are chosen, so their seeds can train
+    side by side in one lockstep run."""
+    data = as_dict(config)
+    for name in _START_FIELDS:
+        data.pop(name)
+    return config_hash(data)
+
+
+def train_chunk(parts: list[Part], root: str | Path, progress: bool = False) -> list[Part]:
+    """Train every (config, seeds) part in one lockstep run and write each part's chunk files.
+
+    All parts must share a `lockstep_key` (env, episodes, k, max_points, DQN); their methods may
+    differ. Seeds are independent, so a seed's results do not depend on its company.
+    """
     import torch
 
     from replication.dqn import train
 
+    keys = {lockstep_key(config) for config, _ in parts}
+    if len(keys) != 1:
+        raise ValueError("parts of one chunk must differ only in their start method")
     torch.set_num_threads(1)  # one core per worker; parallelism comes from the pool
-    task = _task(config, seeds)
+    base = parts[0][0]
+    seeds = [s for _, part_seeds in parts for s in part_seeds]
+    task = _task(base, seeds)
+    selectors: list = []
+    for config, part_seeds in parts:
+        selectors += make_selectors(config, task.adapter, part_seeds) or [None] * len(part_seeds)
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=len(seeds) * config.episodes, unit="episode",
-                   desc=f"{config.env}/{config.method} seeds {min(seeds)}-{max(seeds)}")
-    result = train(task, seeds, config.episodes, config.dqn,
-                   selectors=make_selectors(config, task.adapter, seeds), k=config.k,
-                   max_points=config.max_points, progress=bar.update if bar else None)
+        bar = tqdm(total=len(seeds) * base.episodes, unit="episode",
+                   desc=", ".join(f"{c.method} {min(p)}-{max(p)}" for c, p in parts))
+    result = train(task, seeds, base.episodes, base.dqn, selectors=selectors, k=base.k,
+                   max_points=base.max_points, progress=bar.update if bar else None)
     if bar:
         bar.close()
 
-    names = list(task.adapter.names)
-    rows = result.episodes
+    offset = 0
+    for config, part_seeds in parts:
+        slots = range(offset, offset + len(part_seeds))
+        offset += len(part_seeds)
+        rows = [r for r in result.episodes if r["slot"] in slots]
+        batches = [b for b in result.batches if b["slot"] in slots]
+        episodes = _episodes_frame(rows, list(task.adapter.names))
+        states = _states_frame(batches)
+        networks: dict[str, Any] = {"seeds": torch.tensor(part_seeds)}
+        for j in range(len(result.final_params[0])):
+            networks[f"p{j}"] = torch.cat([result.final_params[i][j] for i in slots])
+        RunStore(root, config.env, config.method, config.hash).write_chunk(
+            part_seeds, episodes, states, networks)
+    return parts
+
+
+def _episodes_frame(rows: list[dict], names: list[str]) -> pd.DataFrame:
     episodes = pd.DataFrame({
         "seed": np.array([r["seed"] for r in rows], dtype=np.int64),
         "episode": np.array([r["episode"] for r in rows], dtype=np.int64),
@@ -93,23 +133,19 @@ def train_chunk(config: TrainConfig, seeds: list[int], root: str | Path,
     starts = np.array([r["start"] for r in rows], dtype=np.float64)
     for j, name in enumerate(names):
         episodes[f"start_{name}"] = starts[:, j]
-    episodes = episodes.sort_values(["seed", "episode"], kind="stable").reset_index(drop=True)
+    return episodes.sort_values(["seed", "episode"], kind="stable").reset_index(drop=True)
 
+
+def _states_frame(batches: list[dict]) -> pd.DataFrame:
     parts = []
-    for b in result.batches:
+    for b in batches:
         part = pd.DataFrame(b["states"], columns=[f"s{j}" for j in range(b["states"].shape[1])])
         part.insert(0, "episode", np.int64(b["episode"]))
         part.insert(0, "seed", np.int64(b["seed"]))
         part["q_first_action"] = b["q_first_action"].astype(np.float64)
         parts.append(part)
-    states = pd.concat(parts, ignore_index=True).sort_values(["seed", "episode"], kind="stable")
-
-    networks: dict[str, Any] = {"seeds": torch.tensor(result.seeds)}
-    for j in range(len(result.final_params[0])):
-        networks[f"p{j}"] = torch.cat([p[j] for p in result.final_params])
-    RunStore(root, config.env, config.method, config.hash).write_chunk(
-        seeds, episodes, states.reset_index(drop=True), networks)
-    return seeds
+    states = pd.concat(parts, ignore_index=True)
+    return states.sort_values(["seed", "episode"], kind="stable").reset_index(drop=True)
 
 
 # ----------------------------------------------------------------------------- coverage
@@ -153,11 +189,20 @@ def coverage_chunk(train: TrainConfig, coverage: CoverageConfig, seeds: list[int
                 reference=ref if mode == "reference" else None,
                 placement_iters=coverage.placement_iters,
             )
+            # same placements, other lattices: the cell-size sensitivity (reference mode)
+            extra = {size: OccupancyGrid(size).expand(ref.embedding)
+                     for size in coverage.extra_cell_sizes} if mode == "reference" else {}
             for episode, g in batches:
                 tracker.add_batch(g[columns].to_numpy(np.float64))
                 h = tracker.history[-1]
                 apc_rows.append({"seed": int(seed), "episode": episode, "mode": mode,
-                                 "apc": h.apc, "occupied": h.occupied, "total": h.total})
+                                 "cell_size": coverage.cell_size, "apc": h.apc,
+                                 "occupied": h.occupied, "total": h.total})
+                for size, grid in extra.items():
+                    grid.vote(h.embedding)
+                    apc_rows.append({"seed": int(seed), "episode": episode, "mode": mode,
+                                     "cell_size": size, "apc": grid.apc,
+                                     "occupied": grid.occupied, "total": grid.total})
                 if int(seed) in coverage.embedding_seeds:
                     embedding_parts.append(pd.DataFrame({
                         "seed": np.int64(seed), "episode": np.int64(episode), "mode": mode,
@@ -173,25 +218,36 @@ def coverage_chunk(train: TrainConfig, coverage: CoverageConfig, seeds: list[int
     return seeds
 
 
-def _train_and_measure(train: TrainConfig, coverage: CoverageConfig | None, seeds: list[int],
-                       root: str, progress: bool, need_training: bool) -> tuple[str, list[int]]:
+def _train_and_measure(parts: list[Part], coverage: CoverageConfig | None, root: str,
+                       progress: bool, need_training: bool) -> list[Part]:
     if need_training:
-        train_chunk(train, seeds, root, progress=progress)
+        train_chunk(parts, root, progress=progress)
     if coverage is not None:
-        coverage_chunk(train, coverage, seeds, root)
-    return train.hash, seeds
+        for config, seeds in parts:
+            coverage_chunk(config, coverage, seeds, root)
+    return parts
 
 
 # ----------------------------------------------------------------------------- sweeps
 
 
-def _chunks(seeds: list[int], size: int) -> list[list[int]]:
-    return [seeds[i:i + size] for i in range(0, len(seeds), size)]
+def _split(pairs: list[tuple[TrainConfig, int]], size: int) -> list[list[Part]]:
+    """Consecutive pieces of at most `size` (config, seed) pairs, as parts per config."""
+    jobs = []
+    for start in range(0, len(pairs), size):
+        parts: list[Part] = []
+        for config, seed in pairs[start:start + size]:
+            if parts and parts[-1][0] is config:
+                parts[-1][1].append(seed)
+            else:
+                parts.append((config, [seed]))
+        jobs.append(parts)
+    return jobs
 
 
 def run_sweep(
     configs: Iterable[TrainConfig],
-    seeds: list[int],
+    seeds: Iterable[int],
     *,
     coverage: CoverageConfig | None = CoverageConfig(),
     root: str | Path = DATA,
@@ -202,23 +258,27 @@ def run_sweep(
 ) -> dict[str, Path]:
     """Train and measure every config for `seeds`, reusing whatever is already stored.
 
-    Seeds are split into chunks (by default ``ceil(len(seeds) / workers)`` per config) that run
-    in parallel on `executor`, or on a local process pool of `workers` processes (default: the
-    machine's cores). ``workers=1`` without an executor runs in this process with a per-episode
-    progress bar. ``coverage=None`` skips APC. Returns ``{config hash: run directory}``.
+    The (config, seed) runs still missing are split into chunks that train in lockstep, configs
+    that differ only in their start method side by side; by default the runs of each lockstep
+    group are split evenly over `workers` processes (default: the machine's cores), or
+    `chunk_size` runs per chunk. Chunks run on `executor` (any ``concurrent.futures.Executor``)
+    or on a local process pool; ``workers=1`` without an executor runs in this process with a
+    per-episode progress bar. ``coverage=None`` skips APC. Returns ``{config hash: run dir}``.
     """
     configs = list(configs)
     seeds = sorted(set(int(s) for s in seeds))
     if not configs or not seeds:
         raise ValueError("run_sweep needs at least one config and one seed")
+    if len({c.hash for c in configs}) != len(configs):
+        raise ValueError("run_sweep got the same config twice")
     root = str(root)
     workers = workers or os.cpu_count() or 1
-    size = chunk_size or max(1, math.ceil(len(seeds) / workers))
     if coverage is not None and "reference" in coverage.modes:
         for env_config in {(c.env, c.env_id): c for c in configs}.values():
             reference_map(env_config, coverage, root)  # fit once, before the workers need it
 
-    jobs = []
+    to_train: dict[str, list[tuple[TrainConfig, int]]] = {}
+    to_measure: list[tuple[TrainConfig, int]] = []
     for config in configs:
         store = RunStore(root, config.env, config.method, config.hash)
         store.write_config({"train": as_dict(config), "hash": config.hash,
@@ -228,12 +288,15 @@ def run_sweep(
         if coverage is not None:
             write_json(store.coverage_dir(coverage.hash) / "config.json",
                        {"coverage": as_dict(coverage), "hash": coverage.hash})
-        untrained = [s for s in seeds if s not in trained]
-        for chunk in _chunks(untrained, size):
-            jobs.append((config, chunk, True))
-        unmeasured = [s for s in seeds if s in trained and s not in measured]
-        for chunk in _chunks(unmeasured, size):
-            jobs.append((config, chunk, False))
+        group = to_train.setdefault(lockstep_key(config), [])
+        group += [(config, s) for s in seeds if s not in trained]
+        to_measure += [(config, s) for s in seeds if s in trained and s not in measured]
+    jobs = []
+    for pairs in to_train.values():
+        size = chunk_size or max(1, math.ceil(len(pairs) / workers))
+        jobs += [(parts, True) for parts in _split(pairs, size)]
+    size = chunk_size or max(1, math.ceil(len(to_measure) / workers))
+    jobs += [(parts, False) for parts in _split(to_measure, size)]
 
     serial = executor is None and workers == 1
     if jobs:
@@ -241,20 +304,21 @@ def run_sweep(
         if progress and not serial:
             from tqdm.auto import tqdm
 
-            bar = tqdm(total=sum(len(c) for _, c, _ in jobs), unit="seed", desc="sweep")
+            bar = tqdm(total=sum(len(s) for parts, _ in jobs for _, s in parts), unit="run",
+                       desc="sweep")
         if serial:
-            for config, chunk, need in jobs:
-                _train_and_measure(config, coverage, chunk, root, progress, need)
+            for parts, need in jobs:
+                _train_and_measure(parts, coverage, root, progress, need)
         else:
             pool = executor or ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
                                                    mp_context=get_context("spawn"))
             try:
-                futures = [pool.submit(_train_and_measure, config, coverage, chunk, root, False,
-                                       need) for config, chunk, need in jobs]
+                futures = [pool.submit(_train_and_measure, parts, coverage, root, False, need)
+                           for parts, need in jobs]
                 for future in as_completed(futures):
-                    _, done = future.result()
+                    done = future.result()
                     if bar:
-                        bar.update(len(done))
+                        bar.update(sum(len(s) for _, s in done))
             finally:
                 if executor is None:
                     pool.shutdown()

@@ -126,7 +126,7 @@ class RunStore:
 
     def merge_coverage(self, coverage_hash: str) -> None:
         folder = self.coverage_dir(coverage_hash)
-        for kind, keys in (("coverage", ["seed", "mode", "episode"]),
+        for kind, keys in (("coverage", ["seed", "mode", "cell_size", "episode"]),
                            ("embeddings", ["seed", "mode", "episode"])):
             parts = [read_parquet(p) for p in sorted((folder / "chunks").glob(f"*.{kind}.parquet"))]
             parts = [p for p in parts if len(p)]

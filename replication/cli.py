@@ -1,0 +1,67 @@
+"""Command line: ``python -m replication run --env cartpole --method coverage --seeds 0-49``.
+
+Every input is checked before any work: unknown envs, methods or fields, bad values and bad seed
+ranges are refused with a message naming them (exit status 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from replication.config import ENVS, METHODS, CoverageConfig, TrainConfig, apply_overrides, parse_seeds
+
+__all__ = ["main"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m replication",
+                                     description="coverage-drl experiment engine")
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="train (or reuse) runs and compute their APC")
+    run.add_argument("--env", required=True, choices=ENVS)
+    run.add_argument("--method", required=True, choices=METHODS)
+    run.add_argument("--seeds", required=True, help="e.g. 0-49, 3 or 0,2,5-7")
+    run.add_argument("--episodes", type=int, default=None, help="episodes per seed (1000)")
+    run.add_argument("--k", type=int, default=None, help="episodes per stored batch (100)")
+    run.add_argument("--out", type=Path, default=None, help="results root (default: data/)")
+    run.add_argument("--workers", type=int, default=None,
+                     help="processes (default: all cores; 1 runs in-process with an episode bar)")
+    run.add_argument("--set", dest="overrides", action="append", default=[], metavar="FIELD=VALUE",
+                     help="override a TrainConfig field (dqn.FIELD for DQN fields); repeatable")
+    run.add_argument("--coverage-set", dest="coverage_overrides", action="append", default=[],
+                     metavar="FIELD=VALUE", help="override a CoverageConfig field; repeatable")
+    run.add_argument("--no-coverage", action="store_true", help="skip the APC pass")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        seeds = parse_seeds(args.seeds)
+        base = {}
+        if args.episodes is not None:
+            base["episodes"] = args.episodes
+        if args.k is not None:
+            base["k"] = args.k
+        config = apply_overrides(TrainConfig.default(args.env, args.method, **base),
+                                 args.overrides)
+        coverage = None if args.no_coverage else apply_overrides(CoverageConfig(),
+                                                                 args.coverage_overrides)
+        if args.workers is not None and args.workers < 1:
+            raise ValueError(f"--workers must be positive, got {args.workers}")
+    except (ValueError, TypeError) as err:
+        parser.error(str(err))
+    from replication.engine import DATA, run
+
+    out = run(config, seeds, coverage=coverage, root=args.out or DATA, workers=args.workers)
+    print(f"results: {out}")
+    if coverage is not None:
+        print(f"coverage: {out / 'coverage' / coverage.hash}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

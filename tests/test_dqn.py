@@ -1,0 +1,103 @@
+"""Tests of the lockstep multi-seed DQN and the vectorized tasks."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from replication.dqn import DQNConfig, q_values, train
+from replication.tasks import CartPoleTask, make_task
+
+FAST = DQNConfig(learning_starts=100, exploration_steps=1_000, buffer_size=5_000,
+                 target_update_interval=100)
+
+
+def returns(result, seed):
+    return [e["return"] for e in result.episodes if e["seed"] == seed]
+
+
+def test_seed_trained_alone_matches_seed_among_others():
+    alone = train(CartPoleTask([3]), [3], 40, FAST, k=20)
+    among = train(CartPoleTask(list(range(6))), list(range(6)), 40, FAST, k=20)
+    assert returns(alone, 3) == returns(among, 3)
+    for a, b in zip(alone.final_params[0], among.final_params[3]):
+        assert torch.allclose(a, b, atol=1e-5)
+
+
+def test_same_seeds_same_run():
+    a = train(CartPoleTask([0, 1]), [0, 1], 25, FAST, k=10)
+    b = train(CartPoleTask([0, 1]), [0, 1], 25, FAST, k=10)
+    assert len(a.episodes) == len(b.episodes)
+    for x, y in zip(a.episodes, b.episodes):
+        assert x["return"] == y["return"] and np.array_equal(x["start"], y["start"])
+    for p, q in zip(a.final_params[0], b.final_params[0]):
+        assert torch.equal(p, q)
+    assert returns(a, 0) != returns(a, 1)
+
+
+def test_runs_are_episode_count_driven():
+    result = train(CartPoleTask([0, 1, 2]), [0, 1, 2], 30, FAST, k=10, max_points=50)
+    for seed in (0, 1, 2):
+        eps = [e["episode"] for e in result.episodes if e["seed"] == seed]
+        assert eps == list(range(1, 31))
+        batches = [b for b in result.batches if b["seed"] == seed]
+        assert [b["episode"] for b in batches] == [10, 20, 30]
+        assert all(len(b["states"]) <= 50 for b in batches)
+    # the last batch's Q-values come from the network as it finished
+    last = [b for b in result.batches if b["seed"] == 1][-1]
+    q = q_values(result.final_params[1], last["states"])[:, 0]
+    assert np.allclose(q, last["q_first_action"], atol=1e-6)
+
+
+def test_batches_hold_the_visited_states():
+    result = train(CartPoleTask([0]), [0], 10, FAST, k=10, max_points=10_000)
+    lengths = sum(e["length"] for e in result.episodes)
+    states = result.batches[0]["states"]
+    assert len(states) == lengths
+    starts = np.array([e["start"] for e in result.episodes])
+    first_rows = np.cumsum([0] + [e["length"] for e in result.episodes[:-1]])
+    assert np.allclose(states[first_rows][:, [0, 2]], starts, atol=1e-6)
+
+
+def test_learning_improves_cartpole_returns():
+    result = train(CartPoleTask([0, 1]), [0, 1], 300, DQNConfig(), k=100)
+    for seed in (0, 1):
+        r = returns(result, seed)
+        assert np.mean(r[-50:]) > 2 * np.mean(r[:50]), seed
+
+
+def test_cartpole_task_steps_like_gymnasium_cartpole():
+    task = CartPoleTask([5, 6])
+    obs, start = task.reset(0, np.array([1.0, -0.1]))
+    assert obs[0] == pytest.approx(1.0) and obs[2] == pytest.approx(-0.1)
+    reference = gym.make("CartPole-v1").unwrapped
+    reference.reset(seed=0)
+    reference.state = np.array(task.env.state[:, 0])
+    actions = np.random.default_rng(0).integers(2, size=200)
+    for a in actions:
+        ref_obs, ref_r, ref_term, _, _ = reference.step(int(a))
+        nxt, r, term, trunc = task.step(np.array([a, 0]), np.array([True, True]))
+        assert np.allclose(nxt[0], ref_obs) and r[0] == ref_r == 1.0
+        assert term[0] == ref_term
+        if ref_term:
+            break
+    assert ref_term, "a random policy should topple the pole within 200 steps"
+
+
+def test_cartpole_reset_draws_from_the_seed_stream_only():
+    a, b = CartPoleTask([7]), CartPoleTask([1, 2, 7])
+    assert np.array_equal(a.reset(0, None)[0], b.reset(2, None)[0])
+
+
+def test_dqn_config_is_validated():
+    with pytest.raises(ValueError, match="gamma"):
+        DQNConfig(gamma=1.5)
+    with pytest.raises(ValueError, match="buffer_size"):
+        DQNConfig(buffer_size=10, batch_size=64)
+    c = DQNConfig(exploration_steps=100, exploration_final_eps=0.1)
+    assert c.epsilon(0) == 1.0 and c.epsilon(50) == pytest.approx(0.55) and c.epsilon(10**6) == pytest.approx(0.1)
+
+
+def test_make_task_refuses_unknown_env():
+    with pytest.raises(ValueError, match="unknown env"):
+        make_task("pong", [0])

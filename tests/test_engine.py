@@ -1,0 +1,235 @@
+"""Tests of the experiment engine: store, resume, reproducibility, executors, config and CLI."""
+
+import json
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+import replication.engine as engine
+from replication.cli import main as cli
+from replication.config import CoverageConfig, TrainConfig, apply_overrides, parse_seeds
+from replication.dqn import DQNConfig
+from replication.store import RunStore
+
+TINY_DQN = DQNConfig(learning_starts=50, exploration_steps=300, buffer_size=1_000,
+                     target_update_interval=50)
+COVERAGE = CoverageConfig(reference_states=200, per_batch_max_points=40, embedding_seeds=(0,))
+
+
+def tiny(method="coverage", **kw):
+    return TrainConfig(method=method, episodes=12, k=6, max_points=100, dqn=TINY_DQN, **kw)
+
+
+def files(run_dir):
+    return {p.relative_to(run_dir): p.read_bytes() for p in sorted(run_dir.rglob("*.parquet"))}
+
+
+def test_run_writes_the_documented_files(tmp_path):
+    config = tiny()
+    out = engine.run(config, [0, 1], coverage=COVERAGE, root=tmp_path, workers=1, progress=False)
+    assert out == tmp_path / "cartpole" / "coverage" / config.hash
+    meta = json.loads((out / "config.json").read_text())
+    assert meta["train"]["method"] == "coverage" and "git_commit" in meta and "versions" in meta
+    tables = engine.load(config, COVERAGE, root=tmp_path)
+    episodes = tables["episodes"]
+    assert set(episodes.columns) >= {"seed", "episode", "return", "length", "start_x",
+                                     "start_theta", "explored", "start_epsilon", "dqn_epsilon"}
+    assert episodes.groupby("seed").size().tolist() == [12, 12]
+    assert episodes["start_epsilon"].iloc[:3].tolist() == pytest.approx([1.0, 0.998, 0.998**2])
+    states = tables["states"]
+    assert sorted(states["episode"].unique()) == [6, 12]
+    assert {"s0", "s1", "s2", "s3", "q_first_action"} <= set(states.columns)
+    coverage = tables["coverage"]
+    assert set(coverage["mode"]) == {"reference", "per-batch"}
+    assert len(coverage) == 2 * 2 * 2 and coverage["apc"].between(0, 1).all()
+    embeddings = tables["embeddings"]
+    assert set(embeddings["seed"]) == {0} and np.isfinite(embeddings[["x", "y"]]).all().all()
+    networks = RunStore(tmp_path, "cartpole", "coverage", config.hash).networks()
+    assert set(networks) == {0, 1} and all(t.shape[0] == 1 for t in networks[0].values())
+
+
+def test_same_config_and_seeds_give_byte_identical_files(tmp_path):
+    a = engine.run(tiny(), [0, 1], coverage=COVERAGE, root=tmp_path / "a", workers=1,
+                   progress=False)
+    b = engine.run(tiny(), [0, 1], coverage=COVERAGE, root=tmp_path / "b", workers=1,
+                   progress=False)
+    fa, fb = files(a), files(b)
+    assert fa.keys() == fb.keys() and len(fa) >= 6
+    assert fa == fb
+
+
+def test_chunking_does_not_change_the_episodes(tmp_path):
+    whole = engine.run(tiny("baseline"), [0, 1, 2], coverage=None, root=tmp_path / "a",
+                       workers=1, progress=False)
+    split = engine.run(tiny("baseline"), [0, 1, 2], coverage=None, root=tmp_path / "b",
+                       workers=1, chunk_size=1, progress=False)
+    ea = pd.read_parquet(whole / "episodes.parquet")
+    eb = pd.read_parquet(split / "episodes.parquet")
+    pd.testing.assert_frame_equal(ea, eb)
+
+
+def test_rerun_reuses_and_interrupted_sweep_resumes(tmp_path, monkeypatch):
+    config = tiny("uniform")
+    calls, failed = [], []
+    real = engine.train_chunk
+
+    def flaky(parts, root, progress=False):
+        calls.append([s for _, seeds in parts for s in seeds])
+        if len(calls) == 2 and not failed:
+            failed.append(True)
+            raise RuntimeError("killed midway")
+        return real(parts, root, progress)
+
+    monkeypatch.setattr(engine, "train_chunk", flaky)
+    with pytest.raises(RuntimeError, match="killed midway"):
+        engine.run(config, [0, 1, 2], coverage=None, root=tmp_path, workers=1, chunk_size=1,
+                   progress=False)
+    store = RunStore(tmp_path, "cartpole", "uniform", config.hash)
+    assert store.finished_seeds(config.episodes) == {0}
+    assert not list(tmp_path.rglob("*.tmp")), "a killed run left a partial file"
+    first = {p: p.stat().st_mtime_ns for p in store.chunks.iterdir()}
+    calls.clear()
+    engine.run(config, [0, 1, 2], coverage=None, root=tmp_path, workers=1, chunk_size=1,
+               progress=False)
+    assert calls == [[1], [2]]  # seed 0 was not recomputed
+    assert all(p.stat().st_mtime_ns == t for p, t in first.items())
+    calls.clear()
+    engine.run(config, [0, 1, 2], coverage=None, root=tmp_path, workers=1, progress=False)
+    assert calls == []
+
+
+def test_unreadable_chunk_is_redone(tmp_path):
+    config = tiny("baseline")
+    out = engine.run(config, [0], coverage=None, root=tmp_path, workers=1, progress=False)
+    chunk = next((out / "chunks").glob("*.episodes.parquet"))
+    chunk.write_bytes(b"not parquet")
+    store = RunStore(tmp_path, "cartpole", "baseline", config.hash)
+    assert store.finished_seeds(config.episodes) == set()
+    engine.run(config, [0], coverage=None, root=tmp_path, workers=1, progress=False)
+    assert store.finished_seeds(config.episodes) == {0}
+
+
+def test_changed_config_gets_a_new_directory(tmp_path):
+    a = engine.run(tiny(), [0], coverage=None, root=tmp_path, workers=1, progress=False)
+    b = engine.run(tiny(sigma=0.05), [0], coverage=None, root=tmp_path, workers=1,
+                   progress=False)
+    assert a != b and a.exists() and b.exists()
+
+
+def test_coverage_change_needs_no_retraining(tmp_path, monkeypatch):
+    config = tiny()
+    engine.run(config, [0], coverage=COVERAGE, root=tmp_path, workers=1, progress=False)
+    monkeypatch.setattr(engine, "train_chunk", lambda *a, **k: pytest.fail("retrained"))
+    other = CoverageConfig(cell_size=5.0, modes=("reference",), reference_states=200)
+    engine.run(config, [0], coverage=other, root=tmp_path, workers=1, progress=False)
+    tables = engine.load(config, other, root=tmp_path)
+    assert set(tables["coverage"]["mode"]) == {"reference"}
+
+
+def test_reference_map_is_shared_and_cached(tmp_path):
+    first = engine.reference_map(tiny(), COVERAGE, tmp_path)
+    again = engine.reference_map(tiny("baseline"), COVERAGE, tmp_path)
+    assert np.array_equal(first.embedding, again.embedding)
+    assert len(list(tmp_path.rglob("map.parquet"))) == 1
+
+
+def test_any_executor_runs_the_sweep(tmp_path):
+    with ThreadPoolExecutor(2) as pool:
+        out = engine.run_sweep([tiny("baseline"), tiny("coverage")], [0, 1], coverage=None,
+                               root=tmp_path, executor=pool, chunk_size=1, progress=False)
+    assert len(out) == 2
+    for run_dir in out.values():
+        assert pd.read_parquet(run_dir / "episodes.parquet")["seed"].nunique() == 2
+
+
+def test_dask_local_cluster_executor(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            out = engine.run(tiny("baseline"), [0, 1], coverage=None, root=tmp_path,
+                             executor=client.get_executor(), chunk_size=1, progress=False)
+    assert pd.read_parquet(out / "episodes.parquet")["seed"].nunique() == 2
+
+
+def test_saved_networks_load_with_weights_only(tmp_path):
+    out = engine.run(tiny("baseline"), [0], coverage=None, root=tmp_path, workers=1,
+                     progress=False)
+    path = next((out / "chunks").glob("*.networks.pt"))
+    loaded = torch.load(path, weights_only=True)
+    assert loaded["seeds"].tolist() == [0]
+
+
+# ----------------------------------------------------------------------------- config, CLI
+
+
+def test_overrides_are_typed_and_checked():
+    c = apply_overrides(TrainConfig(), ["episodes=20", "dqn.learning_rate=5e-4",
+                                        "dqn.hidden=32,32", "sigma=0.1"])
+    assert c.episodes == 20 and c.dqn.learning_rate == 5e-4 and c.dqn.hidden == (32, 32)
+    with pytest.raises(ValueError, match="unknown field 'dqn.lr'"):
+        apply_overrides(TrainConfig(), ["dqn.lr=1"])
+    with pytest.raises(ValueError, match="bad value for episodes"):
+        apply_overrides(TrainConfig(), ["episodes=many"])
+    with pytest.raises(ValueError, match="FIELD=VALUE"):
+        apply_overrides(TrainConfig(), ["episodes"])
+    with pytest.raises(ValueError, match="gamma"):
+        apply_overrides(TrainConfig(), ["dqn.gamma=2"])
+
+
+def test_parse_seeds():
+    assert parse_seeds("0-3") == [0, 1, 2, 3]
+    assert parse_seeds("5,1,2-3") == [1, 2, 3, 5]
+    for bad in ("3-1", "a", "", "-2"):
+        with pytest.raises(ValueError, match="seed range"):
+            parse_seeds(bad)
+
+
+def test_highway_defaults_follow_highway_env_recipe():
+    c = TrainConfig.default("highway", "coverage")
+    assert c.dqn.hidden == (256, 256) and c.dqn.gamma == 0.8 and c.dqn.batch_size == 32
+    assert TrainConfig.default("cartpole", "coverage").dqn == DQNConfig()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["run", "--env", "pong", "--method", "coverage", "--seeds", "0"], "invalid choice: 'pong'"),
+    (["run", "--env", "cartpole", "--method", "rrt", "--seeds", "0"], "invalid choice: 'rrt'"),
+    (["run", "--env", "cartpole", "--method", "coverage", "--seeds", "9-2"], "bad seed range"),
+    (["run", "--env", "cartpole", "--method", "coverage", "--seeds", "0", "--set", "nope=1"],
+     "unknown field 'nope'"),
+    (["run", "--env", "cartpole", "--method", "coverage", "--seeds", "0", "--episodes", "0"],
+     "episodes must be positive"),
+    (["run", "--env", "cartpole", "--method", "coverage", "--seeds", "0", "--coverage-set",
+      "modes=paper"], "modes must be"),
+])
+def test_cli_refuses_bad_input_before_work(argv, message, capsys, monkeypatch):
+    monkeypatch.setattr(engine, "run", lambda *a, **k: pytest.fail("work started"))
+    with pytest.raises(SystemExit) as exit_info:
+        cli(argv)
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_cli_runs_and_prints_where_results_went(tmp_path, capsys):
+    code = cli(["run", "--env", "cartpole", "--method", "baseline", "--seeds", "0-1",
+                "--episodes", "8", "--k", "4", "--out", str(tmp_path), "--workers", "1",
+                "--set", "dqn.learning_starts=50", "--set", "dqn.buffer_size=1000",
+                "--coverage-set", "reference_states=200", "--coverage-set",
+                "per_batch_max_points=40"])
+    out = capsys.readouterr().out
+    assert code == 0 and f"results: {tmp_path}" in out
+    assert (tmp_path / "cartpole" / "baseline").exists()
+
+
+def test_methods_sharing_a_lockstep_run_match_separate_runs(tmp_path):
+    configs = [tiny("baseline"), tiny("coverage"), tiny("uniform")]
+    mixed = engine.run_sweep(configs, [0, 1], coverage=None, root=tmp_path / "mixed",
+                             workers=1, chunk_size=6, progress=False)
+    for config in configs:
+        alone = engine.run(config, [0, 1], coverage=None, root=tmp_path / config.method,
+                           workers=1, progress=False)
+        pd.testing.assert_frame_equal(pd.read_parquet(mixed[config.hash] / "episodes.parquet"),
+                                      pd.read_parquet(alone / "episodes.parquet"))
