@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.installed
 KERNEL := coverage-drl
 QUICK  ?= 0
 
-.PHONY: all env reproduce test lab benchmarks clean-results
+.PHONY: all env reproduce readme test lab benchmarks clean-results
 
 all: test
 
@@ -24,6 +24,10 @@ env: $(STAMP)
 
 reproduce: $(STAMP)
 	$(PY) -m replication.reproduce $(if $(filter 1,$(QUICK)),--quick,)
+	$(if $(filter 1,$(QUICK)),,$(PY) -m replication.readme)
+
+readme: $(STAMP)
+	$(PY) -m replication.readme
 
 test: $(STAMP)
 	$(PY) -m pytest
@@ -33,6 +37,8 @@ lab: $(STAMP)
 
 benchmarks: $(STAMP)
 	$(PY) benchmarks/apc.py
+	$(PY) benchmarks/dqn.py
+	$(PY) benchmarks/sweep.py
 
 clean-results:
 	rm -rf data/* figures/*

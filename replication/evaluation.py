@@ -7,13 +7,20 @@ box, in gymnasium's `CartPoleVectorEnv` (one sub-env per start).
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import TYPE_CHECKING
+
 import numpy as np
+import pandas as pd
 import torch
 
 from replication.dqn import Params, forward
 from replication.seeding import rng
 
-__all__ = ["greedy_returns", "start_grid", "default_starts"]
+if TYPE_CHECKING:
+    from replication.config import TrainConfig
+
+__all__ = ["greedy_returns", "start_grid", "default_starts", "evaluate_run"]
 
 
 def start_grid(low: np.ndarray, high: np.ndarray, n: int) -> np.ndarray:
@@ -56,3 +63,47 @@ def greedy_returns(params: Params, states: np.ndarray, max_steps: int = 500) -> 
                 break
     env.close()
     return total
+
+
+def evaluate_run(config: TrainConfig, seeds: list[int], root: str | Path, *,
+                 episodes: int = 100, grid: int = 10) -> pd.DataFrame:
+    """Greedy held-out returns of every stored final network of a CartPole run: `episodes`
+    episodes from CartPole's own starts and one from each cell centre of a `grid` x `grid`
+    (x, theta) grid over the box. Cached beside the run (``evaluation-<hash>.parquet``).
+
+    Columns: seed, kind (``default`` or ``grid``), x, theta, return.
+    """
+    from replication.envs import CartPoleAdapter
+    from replication.provenance import config_hash
+    from replication.store import RunStore, read_parquet, write_parquet
+
+    if config.env != "cartpole":
+        raise ValueError(f"held-out evaluation is implemented for cartpole, got {config.env!r}")
+    store = RunStore(root, config.env, config.method, config.hash)
+    path = store.dir / f"evaluation-{config_hash({'episodes': episodes, 'grid': grid})}.parquet"
+    if path.exists():
+        cached = read_parquet(path)
+        if set(seeds) <= set(cached["seed"]):
+            return cached[cached["seed"].isin(seeds)].reset_index(drop=True)
+    networks = store.networks()
+    missing = sorted(set(seeds) - set(networks))
+    if missing:
+        raise ValueError(f"no stored network for seeds {missing} of {store.dir}")
+    adapter = CartPoleAdapter()
+    cells = start_grid(adapter.low, adapter.high, grid)
+    frames = []
+    for seed in sorted(seeds):
+        params = [networks[seed][f"p{j}"] for j in range(len(networks[seed]))]
+        default = default_starts(episodes, seed)
+        velocities = rng(seed, "evaluation/grid").uniform(-0.05, 0.05, size=(len(cells), 2))
+        on_grid = np.c_[cells[:, 0], velocities[:, 0], cells[:, 1], velocities[:, 1]]
+        both = np.r_[default, on_grid]
+        returns = greedy_returns(params, both)
+        frames.append(pd.DataFrame({
+            "seed": np.int64(seed),
+            "kind": ["default"] * episodes + ["grid"] * len(cells),
+            "x": both[:, 0], "theta": both[:, 2], "return": returns,
+        }))
+    out = pd.concat(frames, ignore_index=True)
+    write_parquet(path, out)
+    return out

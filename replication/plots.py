@@ -34,3 +34,29 @@ def plot_embedding(ax: Any, embedding: Any, values: Any, *, vmin: float | None =
     ax.set_xticks([])
     ax.set_yticks([])
     return ax
+
+
+def plot_band(ax: Any, x: Any, values: Any, label: str, color: str | None = None) -> Any:
+    """Mean over runs of `values` (runs, T) against `x` (T,): a line, its 95 % bootstrap band
+    (shaded) and +-1 standard deviation (dashed); the legend label states n."""
+    from replication.stats import mean_band
+
+    values = np.asarray(values, dtype=np.float64)
+    band = mean_band(values)
+    line, = ax.plot(x, band["mean"], color=color, label=f"{label} (n={len(values)})")
+    ax.fill_between(x, band["low"], band["high"], color=line.get_color(), alpha=0.3, lw=0)
+    for sign in (-1, 1):
+        ax.plot(x, band["mean"] + sign * band["sd"], color=line.get_color(), ls="--", lw=0.7)
+    return ax
+
+
+def plot_heatmap(ax: Any, values: Any, low: Any, high: Any, *, cmap: str = "viridis",
+                 vmin: float | None = None, vmax: float | None = None,
+                 labels: tuple[str, str] = ("cart position x", "pole angle θ [rad]")) -> Any:
+    """`values` (nx, ny) over the box [low, high] of (x, theta) as an image."""
+    values = np.asarray(values, dtype=np.float64)
+    ax.imshow(values.T, origin="lower", aspect="auto", cmap=cmap, vmin=vmin, vmax=vmax,
+              extent=(low[0], high[0], low[1], high[1]), interpolation="nearest")
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
+    return ax

@@ -3,6 +3,7 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import papermill
 import pytest
 from papermill.exceptions import PapermillExecutionError
@@ -11,7 +12,25 @@ from replication.reproduce import KERNEL, NOTEBOOKS, REPO, notebooks, quick_para
 
 ALL = notebooks()
 # Tiny parameters per notebook: the smoke scale of `make reproduce QUICK=1`, or smaller.
-TINY = {"00_apc": {"episodes": 20, "k": 10, "max_points": 200, "reference_states": 300}}
+TINY = {
+    "00_apc": {"episodes": 20, "k": 10, "max_points": 200, "reference_states": 300},
+    "01_cartpole": {"runs": 2, "episodes": 20, "k": 10, "max_points": 200,
+                    "per_batch_max_points": 40, "reference_states": 200, "eval_episodes": 5,
+                    "eval_grid": 3, "sensitivity_cell_sizes": [4.0], "workers": 1},
+}
+
+
+# Artifacts each notebook must produce (relative to the temporary data / figures folders).
+EXPECTED = {
+    "00_apc": ["figures/apc_examples.png", "figures/apc_random_policy.png",
+               "figures/apc_reference_map.png", "data/00_apc/apc_random_policy.json"],
+    "01_cartpole": ["figures/cartpole_fig1_baseline_embeddings.png",
+                    "figures/cartpole_fig2_coverage_embeddings.png",
+                    "figures/cartpole_fig3_apc_reward.png", "figures/cartpole_heldout_grid.png",
+                    "figures/cartpole_sensitivity_cell_size.png", "figures/cartpole_headline.md",
+                    "data/cartpole/headline.json", "data/cartpole/heldout.json",
+                    "data/cartpole/sensitivity.json"],
+}
 
 
 def snapshot(folder: Path) -> dict[str, float]:
@@ -23,7 +42,7 @@ def execute(notebook: Path, tmp_path: Path, **parameters) -> Path:
     parameters = {
         **quick_parameters().get(notebook.stem, {}),
         **TINY.get(notebook.stem, {}),
-        "data_dir": str(tmp_path / "data"),
+        "data_dir": str(tmp_path / "data" / ("00_apc" if notebook.stem == "00_apc" else "")),
         "figures_dir": str(tmp_path / "figures"),
         **parameters,
     }
@@ -34,7 +53,7 @@ def execute(notebook: Path, tmp_path: Path, **parameters) -> Path:
 
 def test_every_notebook_has_tiny_parameters():
     assert ALL, "no notebooks found"
-    assert {p.stem for p in ALL} <= set(TINY) | set(quick_parameters())
+    assert {p.stem for p in ALL} <= set(TINY) & set(quick_parameters()) & set(EXPECTED)
 
 
 @pytest.mark.parametrize("notebook", ALL, ids=[p.stem for p in ALL])
@@ -53,6 +72,12 @@ def test_notebook_runs_and_writes_only_into_its_folders(notebook, tmp_path):
     for path in results:
         text = path.read_text()
         assert "NaN" not in text and "Infinity" not in text
+    for relative in EXPECTED[notebook.stem]:
+        assert (tmp_path / relative).exists(), relative
+    if notebook.stem == "01_cartpole":
+        headline = json.loads((tmp_path / "data/cartpole/headline.json").read_text())
+        rows = [r for mode_rows in headline["rows"].values() for r in mode_rows]
+        assert rows and all(np.isfinite([r["estimate"], r["low"], r["high"]]).all() for r in rows)
     assert {name: snapshot(REPO / name) for name in ("figures", "data")} == committed
 
 
