@@ -34,6 +34,7 @@ __all__ = [
     "StartStateWrapper",
     "random_rollout_states",
     "random_policy_episodes",
+    "render_highway_start",
     "make_cartpole",
     "make_highway",
 ]
@@ -470,3 +471,22 @@ def random_policy_episodes(env: gym.Env, episodes: int, seed: int) -> list[np.nd
             if len(out) < episodes:
                 obs, _ = env.reset()
     return out
+
+
+def render_highway_start(env_id: str = "highway-fast-v0", start: Any = None,
+                         seed: int = 0) -> np.ndarray:
+    """An RGB frame (H, W, 3) of a highway start: highway-env's own (``start=None``) or one
+    placed by the adapter. Rendered headless with ``render_mode="rgb_array"`` (do not set
+    ``SDL_VIDEODRIVER=dummy``: highway-env's viewer then draws nothing)."""
+    env, adapter = make_highway(env_id, render_mode="rgb_array")
+    try:
+        if start is None:
+            env.reset(seed=seed)
+        else:
+            adapter.reset(env, start, seed=seed)
+        frame = env.render()
+    finally:
+        env.close()
+    if frame is None or frame.ndim != 3 or frame.std() == 0:
+        raise RuntimeError("highway-env rendered a blank frame (is SDL_VIDEODRIVER=dummy set?)")
+    return np.asarray(frame)

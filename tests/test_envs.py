@@ -295,3 +295,16 @@ def test_random_rollout_states_are_seeded(cartpole):
     assert a.shape == (300, 4) and np.array_equal(a, b) and not np.array_equal(a, c)
     # starts spread over the box: positions far from CartPole's default +-0.05
     assert np.abs(a[:, 0]).max() > 1.0
+
+
+def test_highway_frames_are_drawn_and_differ():
+    from replication.envs import render_highway_start
+
+    _, adapter = make_highway()
+    default = render_highway_start(seed=0)
+    start = adapter.root.copy()
+    start[1:5] = [15.0, 1.0, 40.0, 0.0]
+    placed = render_highway_start(start=start, seed=0)
+    assert default.shape == placed.shape and default.shape[2] == 3
+    assert default.std() > 5 and placed.std() > 5  # not blank
+    assert np.abs(default.astype(int) - placed).sum() > 0

@@ -17,6 +17,9 @@ TINY = {
     "01_cartpole": {"runs": 2, "episodes": 20, "k": 10, "max_points": 200,
                     "per_batch_max_points": 40, "reference_states": 200, "eval_episodes": 5,
                     "eval_grid": 3, "sensitivity_cell_sizes": [4.0], "workers": 1},
+    "02_highway": {"runs": 2, "episodes": 6, "k": 3, "max_points": 100, "reference_states": 100,
+                   "per_batch_max_points": 30, "workers": 1,
+                   "dqn_overrides": ["learning_starts=20", "hidden=32,32"]},
 }
 
 
@@ -30,6 +33,8 @@ EXPECTED = {
                     "figures/cartpole_sensitivity_cell_size.png", "figures/cartpole_headline.md",
                     "data/cartpole/headline.json", "data/cartpole/heldout.json",
                     "data/cartpole/sensitivity.json"],
+    "02_highway": ["figures/highway_fig4_layout.png", "figures/highway_fig5_apc_reward.png",
+                   "figures/highway_headline.md", "data/highway/headline.json"],
 }
 
 
@@ -74,8 +79,9 @@ def test_notebook_runs_and_writes_only_into_its_folders(notebook, tmp_path):
         assert "NaN" not in text and "Infinity" not in text
     for relative in EXPECTED[notebook.stem]:
         assert (tmp_path / relative).exists(), relative
-    if notebook.stem == "01_cartpole":
-        headline = json.loads((tmp_path / "data/cartpole/headline.json").read_text())
+    if notebook.stem in ("01_cartpole", "02_highway"):
+        env = "cartpole" if notebook.stem == "01_cartpole" else "highway"
+        headline = json.loads((tmp_path / f"data/{env}/headline.json").read_text())
         rows = [r for mode_rows in headline["rows"].values() for r in mode_rows]
         assert rows and all(np.isfinite([r["estimate"], r["low"], r["high"]]).all() for r in rows)
     assert {name: snapshot(REPO / name) for name in ("figures", "data")} == committed
