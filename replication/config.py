@@ -99,8 +99,9 @@ class CoverageConfig:
     """Grid cell side, t-SNE units."""
     modes: tuple[str, ...] = ("reference", "per-batch")
     """Embedding modes to compute (see `replication.coverage`)."""
-    per_batch_max_points: int = 500
-    """States per batch embedded by a per-batch fit (each fit costs about 0.5 s at 500)."""
+    per_batch_max_points: int = 300
+    """States per batch embedded by a per-batch fit (a fit costs about 0.2 s at 300, 0.4 s at
+    500: with 500 the APC pass of the 150-run CartPole sweep took 6 of its 16 minutes)."""
     reference_states: int = 5000
     """Random-policy states (starts uniform over the box) the reference map is fitted on."""
     reference_seed: int = 0

@@ -1,8 +1,9 @@
 """Run every notebook through papermill: ``python -m replication.reproduce [--quick] [--only NAME]``.
 
 Notebooks run in name order from ``notebooks/``. Each executed copy is saved beside its data, in
-``data/<notebook>/executed.ipynb`` (``executed-quick.ipynb`` with ``--quick``), never over the
-committed notebook. ``--quick`` passes the smoke-scale parameters of ``notebooks/quick.json``.
+``data/<notebook>/executed.ipynb``, never over the committed notebook. ``--quick`` passes the
+smoke-scale parameters of ``notebooks/quick.json``, which also send every output to
+``data/quick/`` and ``figures/quick/`` so that a smoke run never replaces paper-scale results.
 The first failing notebook stops the run with exit status 1, naming the notebook and the failing
 cell; results already written stay as they are (every write is atomic).
 """
@@ -61,9 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     for notebook in todo:
         params = quick.get(notebook.stem, {})
-        output = REPO / "data" / notebook.stem / (
-            "executed-quick.ipynb" if args.quick else "executed.ipynb"
-        )
+        output = REPO / "data" / ("quick" if args.quick else "") / notebook.stem / "executed.ipynb"
         print(f"[reproduce] {notebook.name} {params or '(paper scale)'} ...", flush=True)
         start = time.perf_counter()
         try:
