@@ -101,7 +101,8 @@ def save_figure(fig: Any, name: str, figures_dir: str | os.PathLike, sidecar: di
     `sidecar` (config, seeds, config hashes...), the git commit and package versions."""
     figures_dir = Path(figures_dir)
     paths = []
-    for ext, kwargs in (("png", {"dpi": 150}), ("pdf", {})):
+    # no creation dates in the files: the same figure gives the same bytes
+    for ext, kwargs in (("png", {"dpi": 150}), ("pdf", {"metadata": {"CreationDate": None}})):
         target = figures_dir / f"{name}.{ext}"
         atomic_write(target, lambda tmp, e=ext, k=kwargs: fig.savefig(tmp, format=e,
                                                                      bbox_inches="tight", **k))
