@@ -35,10 +35,12 @@ test: $(STAMP)
 lab: $(STAMP)
 	$(VENV)/bin/jupyter lab notebooks/
 
+# Each benchmark's printed output is kept in benchmarks/*_result.md and shown in the README.
 benchmarks: $(STAMP)
-	$(PY) benchmarks/apc.py
-	$(PY) benchmarks/dqn.py
-	$(PY) benchmarks/sweep.py
+	$(PY) benchmarks/apc.py | tee benchmarks/apc_result.md
+	$(PY) benchmarks/dqn.py | tee benchmarks/dqn_result.md
+	$(PY) benchmarks/sweep.py | tail -1 | tee benchmarks/sweep_result.md
+	$(PY) -m replication.readme
 
 clean-results:
 	rm -rf data/* figures/*
