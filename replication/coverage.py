@@ -160,11 +160,11 @@ class OccupancyGrid:
     def vote(self, points: Any) -> "OccupancyGrid":
         """Grow the grid to cover `points` (n, 2) and add one vote per point to its cell."""
         cells = self._cells(points)
-        keys, counts = np.unique(
+        keys, inverse = np.unique(
             np.concatenate([self._keys, cells]), axis=0, return_inverse=True
         )
         weights = np.concatenate([self._counts, np.ones(len(cells), dtype=np.int64)])
-        self._counts = np.bincount(counts.ravel(), weights=weights, minlength=len(keys)).astype(
+        self._counts = np.bincount(inverse.ravel(), weights=weights, minlength=len(keys)).astype(
             np.int64
         )
         self._keys = keys

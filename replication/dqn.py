@@ -21,7 +21,6 @@ loss, gradient-norm clipping), so `benchmarks/dqn.py` can train SB3 with the sam
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -336,10 +335,3 @@ def train(
                 for tp, p in zip(target, params):
                     tp.copy_(p)
     return result
-
-
-def config_dict(config: DQNConfig) -> dict:
-    """The config as a JSON-ready dict."""
-    out = dataclasses.asdict(config)
-    out["hidden"] = list(out["hidden"])
-    return out

@@ -89,7 +89,9 @@ def evaluate_run(config: TrainConfig, seeds: list[int], root: str | Path, *,
     missing = sorted(set(seeds) - set(networks))
     if missing:
         raise ValueError(f"no stored network for seeds {missing} of {store.dir}")
-    adapter = CartPoleAdapter()
+    import gymnasium as gym
+
+    adapter = CartPoleAdapter.from_env(gym.make("CartPole-v1"))
     cells = start_grid(adapter.low, adapter.high, grid)
     frames = []
     for seed in sorted(seeds):

@@ -86,7 +86,7 @@ class RunStore:
         write_parquet(files["states.parquet"], states)
         write_parquet(files["episodes.parquet"], episodes)  # last: marks the chunk complete
 
-    def merge(self, seeds: list[int] | None = None) -> None:
+    def merge(self) -> None:
         """Merge every finished chunk into ``episodes.parquet`` and ``states.parquet``."""
         for kind in ("episodes", "states"):
             parts = [read_parquet(p) for p in sorted(self.chunks.glob(f"*.{kind}.parquet"))]

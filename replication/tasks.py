@@ -12,12 +12,11 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from replication.config import ENVS
 from replication.envs import CartPoleAdapter, HighwayAdapter, make_highway
 from replication.seeding import int_seed, rng
 
-__all__ = ["Task", "CartPoleTask", "HighwayTask", "make_task", "ENVS"]
-
-ENVS = ("cartpole", "highway")
+__all__ = ["Task", "CartPoleTask", "HighwayTask", "make_task"]
 
 
 class Task(Protocol):
