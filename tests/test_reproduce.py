@@ -1,0 +1,32 @@
+"""`make reproduce` stops at a failing notebook and names it and its cell."""
+
+import nbformat
+
+import replication.reproduce as reproduce
+
+
+def test_failing_notebook_stops_the_run_and_is_named(tmp_path, monkeypatch, capsys):
+    notebooks = tmp_path / "notebooks"
+    notebooks.mkdir()
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_code_cell("x = 1"),
+                nbformat.v4.new_code_cell("raise ValueError('boom in cell two')")]
+    nb.metadata["kernelspec"] = {"name": reproduce.KERNEL, "display_name": "k",
+                                 "language": "python"}
+    nbformat.write(nb, notebooks / "90_failing.ipynb")
+    nbformat.write(nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("1")]),
+                   notebooks / "91_never_run.ipynb")
+    monkeypatch.setattr(reproduce, "NOTEBOOKS", notebooks)
+    monkeypatch.setattr(reproduce, "REPO", tmp_path)
+    assert reproduce.main([]) == 1
+    err = capsys.readouterr().err
+    assert "FAILED: 90_failing.ipynb, cell 2" in err and "boom in cell two" in err
+    assert (tmp_path / "data" / "90_failing" / "executed.ipynb").exists()
+    assert not (tmp_path / "data" / "91_never_run").exists()
+
+
+def test_unknown_notebook_is_refused(monkeypatch):
+    import pytest
+
+    with pytest.raises(SystemExit, match="unknown notebook"):
+        reproduce.notebooks(["99_nope"])
