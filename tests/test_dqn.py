@@ -18,7 +18,7 @@ def returns(result, seed):
 
 def test_seed_trained_alone_matches_seed_among_others():
     alone = train(CartPoleTask([3]), [3], 40, FAST, k=20)
-    among = train(CartPoleTask(list(range(6))), list(range(6)), 40, FAST, k=20)
+    among = train(CartPoleTask(list(range(50))), list(range(50)), 40, FAST, k=20)
     assert returns(alone, 3) == returns(among, 3)
     for a, b in zip(alone.final_params[0], among.final_params[3]):
         assert torch.allclose(a, b, atol=1e-5)
