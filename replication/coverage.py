@@ -469,15 +469,13 @@ class CoverageTracker:
             if isinstance(reference, ReferenceMap):
                 self.reference_map = reference
             else:
-                self.reference_map = ReferenceMap.fit(
-                    reference,
-                    seed=self.seed,
-                    perplexity=self.perplexity,
-                    standardize=self.standardize,
-                    tsne_kwargs=self.tsne_kwargs,
-                )
+                self.reference_map = self._fit_reference(reference)
             # The map's extent fixes the grid; reference states are not visits, so no votes.
             self.grid.expand(self.reference_map.embedding)
+
+    def _fit_reference(self, states: Any) -> ReferenceMap:
+        return ReferenceMap.fit(states, seed=self.seed, perplexity=self.perplexity,
+                                standardize=self.standardize, tsne_kwargs=self.tsne_kwargs)
 
     @property
     def apc(self) -> float:
@@ -518,13 +516,7 @@ class CoverageTracker:
                 self.tsne_kwargs,
             )
         elif self.reference_map is None:
-            self.reference_map = ReferenceMap.fit(
-                chosen,
-                seed=self.seed,
-                perplexity=self.perplexity,
-                standardize=self.standardize,
-                tsne_kwargs=self.tsne_kwargs,
-            )
+            self.reference_map = self._fit_reference(chosen)
             embedding = self.reference_map.embedding
         else:
             embedding = self.embed(chosen)

@@ -262,8 +262,9 @@ def train(
         obs = next_obs.astype(np.float32, copy=True)
         t += 1
 
-        slot_of = {int(i): j for j, i in enumerate(slot_seed)}
-        for i in np.flatnonzero(active & (terminated | truncated)):
+        finished = np.flatnonzero(active & (terminated | truncated))
+        slot_of = {int(i): j for j, i in enumerate(slot_seed)} if len(finished) else {}
+        for i in finished:
             proposal, applied, meta = starts[i]
             done_episodes[i] += 1
             result.episodes.append({

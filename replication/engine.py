@@ -114,7 +114,7 @@ def train_chunk(parts: list[Part], root: str | Path, progress: bool = False) -> 
         networks: dict[str, Any] = {"seeds": torch.tensor(part_seeds)}
         for j in range(len(result.final_params[0])):
             networks[f"p{j}"] = torch.cat([result.final_params[i][j] for i in slots])
-        RunStore(root, config.env, config.method, config.hash).write_chunk(
+        RunStore.of(root, config).write_chunk(
             part_seeds, episodes, states, networks)
     return parts
 
@@ -174,9 +174,9 @@ def reference_map(train: TrainConfig, coverage: CoverageConfig, root: str | Path
 def coverage_chunk(train: TrainConfig, coverage: CoverageConfig, seeds: list[int],
                    root: str | Path) -> list[int]:
     """APC of every stored batch of `seeds`, in each mode of `coverage`, written as a chunk."""
-    store = RunStore(root, train.env, train.method, train.hash)
-    states = pd.concat([read_parquet(p) for p in sorted(store.chunks.glob("*.states.parquet"))])
-    states = states[states["seed"].isin(seeds)]
+    store = RunStore.of(root, train)
+    states = pd.concat([pd.read_parquet(p, engine="pyarrow", filters=[("seed", "in", seeds)])
+                        for p in sorted(store.chunks.glob("*.states.parquet"))])
     columns = [c for c in states.columns if c.startswith("s") and c[1:].isdigit()]
     ref = reference_map(train, coverage, root) if "reference" in coverage.modes else None
     apc_rows, embedding_parts = [], []
@@ -280,7 +280,7 @@ def run_sweep(
     to_train: dict[str, list[tuple[TrainConfig, int]]] = {}
     to_measure: list[tuple[TrainConfig, int]] = []
     for config in configs:
-        store = RunStore(root, config.env, config.method, config.hash)
+        store = RunStore.of(root, config)
         store.write_config({"train": as_dict(config), "hash": config.hash,
                             "git_commit": git_commit(), "versions": package_versions()})
         trained = store.finished_seeds(config.episodes)
@@ -327,7 +327,7 @@ def run_sweep(
 
     out = {}
     for config in configs:
-        store = RunStore(root, config.env, config.method, config.hash)
+        store = RunStore.of(root, config)
         store.merge()
         if coverage is not None:
             store.merge_coverage(coverage.hash)
@@ -344,7 +344,7 @@ def load(config: TrainConfig, coverage: CoverageConfig | None = None,
          root: str | Path = DATA) -> dict[str, pd.DataFrame]:
     """The merged tables of a stored run: episodes, states and (with `coverage`) coverage and
     embeddings."""
-    store = RunStore(root, config.env, config.method, config.hash)
+    store = RunStore.of(root, config)
     out = {kind: read_parquet(store.dir / f"{kind}.parquet") for kind in ("episodes", "states")}
     if coverage is not None:
         folder = store.coverage_dir(coverage.hash)

@@ -79,7 +79,7 @@ def evaluate_run(config: TrainConfig, seeds: list[int], root: str | Path, *,
 
     if config.env != "cartpole":
         raise ValueError(f"held-out evaluation is implemented for cartpole, got {config.env!r}")
-    store = RunStore(root, config.env, config.method, config.hash)
+    store = RunStore.of(root, config)
     path = store.dir / f"evaluation-{config_hash({'episodes': episodes, 'grid': grid})}.parquet"
     if path.exists():
         cached = read_parquet(path)

@@ -52,6 +52,11 @@ class RunStore:
         self.dir = Path(root) / env / method / train_hash
         self.chunks = self.dir / "chunks"
 
+    @classmethod
+    def of(cls, root: str | Path, config: Any) -> "RunStore":
+        """The store of a `TrainConfig`."""
+        return cls(root, config.env, config.method, config.hash)
+
     # ------------------------------------------------------------------ training chunks
 
     def chunk_files(self, name: str) -> dict[str, Path]:
