@@ -3,7 +3,7 @@
 Prints three tables, all measured in this one invocation on this machine:
 
 1. seconds per batch of `CoverageTracker.add_batch` in both modes, for batches of 1k/5k/20k/50k
-   states (4-D CartPole, 25-D highway-env), with the library's default ``max_points``;
+   states (4-D CartPole, 25-D highway-env), with the library's default ``max_embedded``;
 2. the per-batch t-SNE fit: openTSNE's defaults against ours (`DEFAULT_TSNE`), time ratio and the
    APC of the same batches under both;
 3. placement into a reference map: median placement (``prepare_partial``) against openTSNE's
@@ -23,7 +23,7 @@ import time
 import numpy as np
 import openTSNE
 
-from replication.coverage import DEFAULT_MAX_POINTS, CoverageTracker, ReferenceMap
+from replication.coverage import DEFAULT_MAX_EMBEDDED, CoverageTracker, ReferenceMap
 
 CELL = 2.0
 
@@ -86,11 +86,11 @@ def main() -> None:
     args = parser.parse_args()
     sizes = [500, 1000] if args.quick else [1000, 5000, 20000, 50000]
     n_ref = 1000 if args.quick else 5000
-    n_fit = DEFAULT_MAX_POINTS["per-batch"] // (4 if args.quick else 1)
+    n_fit = DEFAULT_MAX_EMBEDDED["per-batch"] // (4 if args.quick else 1)
     n_place = 500 if args.quick else 5000
     n_pool = max(max(sizes), 3 * n_fit, 3 * n_place)
-    print(f"openTSNE {openTSNE.__version__}; cell size {CELL}; default max_points "
-          f"{DEFAULT_MAX_POINTS}; reference map of {n_ref} states")
+    print(f"openTSNE {openTSNE.__version__}; cell size {CELL}; default max_embedded "
+          f"{DEFAULT_MAX_EMBEDDED}; reference map of {n_ref} states")
 
     data = {
         "cartpole (4-D)": cartpole_states(n_ref + n_pool, 0),
@@ -111,7 +111,7 @@ def main() -> None:
             tracker = CoverageTracker(CELL, mode="per-batch", seed=0)
             _, s = timed(tracker.add_batch, pool[:n])
             rows.append([name, "per-batch", n, s, tracker.history[-1].indices.size])
-    table("Seconds per batch (`add_batch`, default max_points)",
+    table("Seconds per batch (`add_batch`, default max_embedded)",
           ["states", "mode", "batch size", "seconds", "points embedded"], rows)
 
     # 2. per-batch fit: openTSNE defaults vs ours, same batches
@@ -126,7 +126,7 @@ def main() -> None:
         batches = [states[n_ref + i * n_fit: n_ref + (i + 1) * n_fit] for i in range(3)]
         base_s = base_apc = None
         for label, kw in variants.items():
-            tracker = CoverageTracker(CELL, mode="per-batch", seed=0, max_points=n_fit,
+            tracker = CoverageTracker(CELL, mode="per-batch", seed=0, max_embedded=n_fit,
                                       tsne_kwargs=kw)
             t = time.perf_counter()
             for b in batches:
@@ -147,7 +147,7 @@ def main() -> None:
         results = {}
         for iters in (250, 50, 10, 0):
             tracker = CoverageTracker(CELL, seed=0, reference=ref_map, placement_iters=iters,
-                                      max_points=n_place)
+                                      max_embedded=n_place)
             t = time.perf_counter()
             for b in batches:
                 tracker.add_batch(b)

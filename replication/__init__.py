@@ -2,7 +2,8 @@
 Reinforcement Learning* (arXiv 2012.00724).
 
 The numerical core (`replication.coverage`, `replication.starts`) imports no environment;
-`replication.envs` applies start states to gymnasium's CartPole and highway-env.
+`replication.adapters` owns each environment's start-state rules and `replication.highway` the
+start-placing highway-env subclasses. See the README's map for every module.
 """
 
 from replication.coverage import (

@@ -25,7 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seeds", required=True, help="e.g. 0-49, 3 or 0,2,5-7")
     run.add_argument("--episodes", type=int, default=None, help="episodes per seed (1000)")
     run.add_argument("--k", type=int, default=None, help="episodes per stored batch (100)")
-    run.add_argument("--out", type=Path, default=None, help="results root (default: data/)")
+    run.add_argument("--out", type=Path, default=None, help="results store (default: data/runs)")
     run.add_argument("--workers", type=int, default=None,
                      help="processes (default: all cores; 1 runs in-process with an episode bar)")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="FIELD=VALUE",
@@ -33,6 +33,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--coverage-set", dest="coverage_overrides", action="append", default=[],
                      metavar="FIELD=VALUE", help="override a CoverageConfig field; repeatable")
     run.add_argument("--no-coverage", action="store_true", help="skip the APC pass")
+    run.add_argument("--chunk-size", type=int, default=None,
+                     help="runs per lockstep chunk (default: split evenly over the workers)")
+    run.add_argument("--reuse-stale", action="store_true",
+                     help="reuse stored results made by other code (default: recompute them)")
     return parser
 
 
@@ -50,13 +54,16 @@ def main(argv: list[str] | None = None) -> int:
                                  args.overrides)
         coverage = None if args.no_coverage else apply_overrides(CoverageConfig(),
                                                                  args.coverage_overrides)
-        if args.workers is not None and args.workers < 1:
-            raise ValueError(f"--workers must be positive, got {args.workers}")
+        for name in ("workers", "chunk_size"):
+            value = getattr(args, name)
+            if value is not None and value < 1:
+                raise ValueError(f"--{name.replace('_', '-')} must be positive, got {value}")
     except (ValueError, TypeError) as err:
         parser.error(str(err))
-    from replication.engine import DATA, run
+    from replication.engine import run_config
 
-    out = run(config, seeds, coverage=coverage, root=args.out or DATA, workers=args.workers)
+    out = run_config(config, seeds, coverage=coverage, root=args.out, workers=args.workers,
+                     chunk_size=args.chunk_size, reuse_stale=args.reuse_stale)
     print(f"results: {out}")
     if coverage is not None:
         print(f"coverage: {out / 'coverage' / coverage.hash}")

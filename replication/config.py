@@ -12,16 +12,17 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any
 
+from replication.adapters import HIGHWAY_IDS
 from replication.dqn import DQNConfig
+from replication.methods import METHODS
 from replication.provenance import config_hash
 from replication.starts import DEFAULT_SIGMA, DEFAULT_STEP
 
 __all__ = ["METHODS", "ENVS", "TrainConfig", "CoverageConfig", "apply_overrides", "as_dict",
            "parse_seeds"]
 
-METHODS = ("baseline", "coverage", "uniform")
 ENVS = ("cartpole", "highway")
-HIGHWAY_ENV_IDS = ("highway-fast-v0", "highway-v0")
+HIGHWAY_ENV_IDS = tuple(HIGHWAY_IDS)
 
 
 def _highway_dqn() -> DQNConfig:
@@ -39,13 +40,13 @@ class TrainConfig:
     env: str = "cartpole"
     """``cartpole`` or ``highway``."""
     method: str = "baseline"
-    """``baseline`` (the env's own starts), ``coverage`` (the paper's selector) or ``uniform``."""
+    """A start-state method of `replication.methods.METHODS`."""
     episodes: int = 1000
     """Episodes per seed (the paper: 1000)."""
     k: int = 100
     """Episodes per stored batch of visited states (the paper's k)."""
-    max_points: int = 2000
-    """States kept per batch, by a seeded subsample."""
+    states_per_batch: int = 2000
+    """Visited states stored per batch of k episodes and seed, by a seeded subsample."""
     rrt_step: float = DEFAULT_STEP
     """RRT step, box-normalized."""
     sigma: float = DEFAULT_SIGMA
@@ -66,7 +67,7 @@ class TrainConfig:
             raise ValueError(f"unknown method {self.method!r}: choose one of {METHODS}")
         if self.env_id not in HIGHWAY_ENV_IDS:
             raise ValueError(f"unknown env_id {self.env_id!r}: choose one of {HIGHWAY_ENV_IDS}")
-        for name in ("episodes", "k", "max_points"):
+        for name in ("episodes", "k", "states_per_batch"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if not (self.rrt_step > 0 and self.sigma > 0):
@@ -99,9 +100,9 @@ class CoverageConfig:
     """Grid cell side, t-SNE units."""
     modes: tuple[str, ...] = ("reference", "per-batch")
     """Embedding modes to compute (see `replication.coverage`)."""
-    per_batch_max_points: int = 300
-    """States per batch embedded by a per-batch fit (a fit costs about 0.2 s at 300, 0.4 s at
-    500: with 500 the APC pass of the 150-run CartPole sweep took 6 of its 16 minutes)."""
+    per_batch_fit_states: int = 300
+    """States of a batch embedded by a per-batch t-SNE fit (a fit costs about 0.2 s at 300, 0.4 s
+    at 500: with 500 the APC pass of the 150-run CartPole sweep took 6 of its 16 minutes)."""
     reference_states: int = 5000
     """Random-policy states (starts uniform over the box) the reference map is fitted on."""
     reference_seed: int = 0
@@ -121,7 +122,7 @@ class CoverageConfig:
             raise ValueError(f"modes must be a non-empty subset of {MODES}, got {self.modes}")
         if not self.cell_size > 0:
             raise ValueError(f"cell_size must be positive, got {self.cell_size}")
-        for name in ("per_batch_max_points", "reference_states"):
+        for name in ("per_batch_fit_states", "reference_states"):
             if getattr(self, name) < 10:
                 raise ValueError(f"{name} must be at least 10, got {getattr(self, name)}")
         if any(not c > 0 for c in self.extra_cell_sizes):

@@ -39,11 +39,12 @@ from typing import Any, Mapping
 import numpy as np
 
 from replication.seeding import int_seed, rng
+from replication.validation import check_int, check_positive
 
 __all__ = [
     "MODES",
     "MIN_FIT_POINTS",
-    "DEFAULT_MAX_POINTS",
+    "DEFAULT_MAX_EMBEDDED",
     "DEFAULT_TSNE",
     "approximate_pseudo_coverage",
     "OccupancyGrid",
@@ -58,8 +59,8 @@ MIN_FIT_POINTS = 10
 """Fewest points a t-SNE fit accepts. Batches of at least this many points are fitted with
 perplexity ``min(perplexity, (n - 1) / 3)`` (openTSNE needs ``3 * perplexity`` neighbours)."""
 
-DEFAULT_MAX_POINTS = {"reference": 5000, "per-batch": 2000}
-"""Points embedded per batch when ``max_points`` is None (chosen from ``benchmarks/apc.py``:
+DEFAULT_MAX_EMBEDDED = {"reference": 5000, "per-batch": 2000}
+"""Points embedded per batch when ``max_embedded`` is None (chosen from ``benchmarks/apc.py``:
 placing 5k points costs about 0.2 s, while a per-batch fit of 2k points costs about 3 s and one of
 5k about 10 s on a 2-core machine)."""
 
@@ -79,12 +80,7 @@ openTSNE's default iterations: see ``benchmarks/apc.py`` for the time saved and 
 
 
 def _check_cell_size(cell_size: float) -> float:
-    if isinstance(cell_size, bool) or not isinstance(cell_size, numbers.Real):
-        raise TypeError(f"cell_size must be a real number, got {cell_size!r}")
-    value = float(cell_size)
-    if not np.isfinite(value) or value <= 0:
-        raise ValueError(f"cell_size must be a positive finite number, got {cell_size!r}")
-    return value
+    return check_positive(cell_size, "cell_size")
 
 
 def _check_states(states: Any, what: str, n_features: int | None = None) -> np.ndarray:
@@ -111,14 +107,6 @@ def _check_states(states: Any, what: str, n_features: int | None = None) -> np.n
             f"column {col}: {array[row, col]})"
         )
     return array
-
-
-def _check_positive_int(value: Any, what: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise TypeError(f"{what} must be an int, got {value!r}")
-    if value <= 0:
-        raise ValueError(f"{what} must be positive, got {value}")
-    return int(value)
 
 
 # ----------------------------------------------------------------------------- the grid
@@ -363,8 +351,7 @@ class ReferenceMap:
         it for that many iterations against the fixed reference points.
         """
         states = _check_states(states, "states", n_features=self.n_features)
-        if isinstance(n_iter, bool) or not isinstance(n_iter, numbers.Integral) or n_iter < 0:
-            raise ValueError(f"n_iter must be a non-negative int, got {n_iter!r}")
+        check_int(n_iter, "n_iter", minimum=0)
         x = (states - self.mean) / self.scale
         k = min(25, len(self.states))
         if n_iter == 0:
@@ -382,8 +369,10 @@ class BatchCoverage:
     """Coverage after one batch.
 
     ``embedding`` (m, 2) holds the 2-D positions of the batch's embedded states and ``indices``
-    (m,) their rows in the batch as passed (a sorted subsample when the batch exceeds
-    ``max_points``).
+    (m,) their rows in the batch (the states carried from the previous batch first, then the
+    batch as passed; a sorted subsample when there are more than ``max_embedded``). ``carried``:
+    states held back for the next batch because they were too few to fit (then nothing was
+    embedded, see `CoverageTracker.add_batch`).
     """
 
     batch: int
@@ -393,6 +382,7 @@ class BatchCoverage:
     n_states: int
     indices: np.ndarray = field(repr=False)
     embedding: np.ndarray = field(repr=False)
+    carried: int = 0
 
 
 class CoverageTracker:
@@ -406,9 +396,9 @@ class CoverageTracker:
     mode:
         ``"reference"`` (default, comparable across batches and runs) or ``"per-batch"``
         (the paper as written).
-    max_points:
+    max_embedded:
         Cap on the states embedded per batch, by a seeded subsample without replacement.
-        None takes `DEFAULT_MAX_POINTS` of the mode.
+        None takes `DEFAULT_MAX_EMBEDDED` of the mode.
     seed:
         Seeds the subsamples and every t-SNE fit (openTSNE's ``random_state``), through
         named streams of `replication.seeding`: the same batches and seed give the same APC.
@@ -429,7 +419,7 @@ class CoverageTracker:
         self,
         cell_size: float,
         mode: str = "reference",
-        max_points: int | None = None,
+        max_embedded: int | None = None,
         seed: int = 0,
         reference: Any = None,
         *,
@@ -442,26 +432,19 @@ class CoverageTracker:
             raise ValueError(f"unknown mode {mode!r}: choose one of {MODES}")
         self.grid = OccupancyGrid(cell_size)
         self.mode = mode
-        self.max_points = _check_positive_int(
-            DEFAULT_MAX_POINTS[mode] if max_points is None else max_points, "max_points"
-        )
+        self.max_embedded = check_int(
+            DEFAULT_MAX_EMBEDDED[mode] if max_embedded is None else max_embedded, "max_embedded",
+            minimum=1)
         if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
             raise ValueError(f"seed must be a non-negative int, got {seed!r}")
         self.seed = int(seed)
-        if isinstance(perplexity, bool) or not isinstance(perplexity, numbers.Real) or not (
-            np.isfinite(perplexity) and perplexity > 0
-        ):
-            raise ValueError(f"perplexity must be a positive finite number, got {perplexity!r}")
-        self.perplexity = float(perplexity)
-        if isinstance(placement_iters, bool) or not isinstance(placement_iters, numbers.Integral):
-            raise ValueError(f"placement_iters must be a non-negative int, got {placement_iters!r}")
-        if placement_iters < 0:
-            raise ValueError(f"placement_iters must be a non-negative int, got {placement_iters!r}")
-        self.placement_iters = int(placement_iters)
+        self.perplexity = check_positive(perplexity, "perplexity")
+        self.placement_iters = check_int(placement_iters, "placement_iters", minimum=0)
         self.standardize = bool(standardize)
         self.tsne_kwargs = dict(tsne_kwargs or {})
         self.history: list[BatchCoverage] = []
         self._n_features: int | None = None
+        self._carry: np.ndarray | None = None
         self.reference_map: ReferenceMap | None = None
         if reference is not None:
             if mode != "reference":
@@ -485,10 +468,10 @@ class CoverageTracker:
         return self.history[-1].apc
 
     def _subsample(self, n: int, batch: int) -> np.ndarray:
-        if n <= self.max_points:
+        if n <= self.max_embedded:
             return np.arange(n)
         chosen = rng(self.seed, "coverage/subsample", batch).choice(
-            n, size=self.max_points, replace=False
+            n, size=self.max_embedded, replace=False
         )
         return np.sort(chosen)
 
@@ -499,37 +482,49 @@ class CoverageTracker:
         return self.reference_map.place(states, n_iter=self.placement_iters)
 
     def add_batch(self, states: Any) -> float:
-        """Embed a batch of states (n, d), vote it into the grid, and return the APC after it."""
+        """Embed a batch of states (n, d), vote it into the grid, and return the APC after it.
+
+        A batch that needs a t-SNE fit (every batch in per-batch mode, the first in reference
+        mode without a map) but holds fewer than `MIN_FIT_POINTS` states is **carried**: nothing
+        is embedded, the states are prepended to the next batch, and the record says so
+        (``carried`` = the states held back; APC stays as it was, NaN before any fit).
+        """
         n_features = self._n_features
         if self.reference_map is not None:
             n_features = self.reference_map.n_features
         states = _check_states(states, "batch", n_features=n_features)
+        self._n_features = states.shape[1]
+        if self._carry is not None:
+            states = np.concatenate([self._carry, states])
+            self._carry = None
         batch = len(self.history)
+        needs_fit = self.mode == "per-batch" or self.reference_map is None
+        if needs_fit and len(states) < MIN_FIT_POINTS:
+            self._carry = states
+            return self._record(batch, len(states), np.empty(0, np.int64), np.empty((0, 2)),
+                                carried=len(states))
         indices = self._subsample(len(states), batch)
-        chosen = states[indices]
+        embedding = self._embed_batch(states[indices], batch)
+        self.grid.vote(embedding)
+        return self._record(batch, len(states), indices, embedding, carried=0)
+
+    def _embed_batch(self, chosen: np.ndarray, batch: int) -> np.ndarray:
         if self.mode == "per-batch":
             mean, scale = _standardizer(chosen, self.standardize)
-            embedding, _ = _fit_tsne(
-                (chosen - mean) / scale,
-                self.perplexity,
-                int_seed(self.seed, "coverage/tsne", batch),
-                self.tsne_kwargs,
-            )
-        elif self.reference_map is None:
+            embedding, _ = _fit_tsne((chosen - mean) / scale, self.perplexity,
+                                     int_seed(self.seed, "coverage/tsne", batch), self.tsne_kwargs)
+            return embedding
+        if self.reference_map is None:
             self.reference_map = self._fit_reference(chosen)
-            embedding = self.reference_map.embedding
-        else:
-            embedding = self.embed(chosen)
-        self._n_features = states.shape[1]
-        self.grid.vote(embedding)
+            return self.reference_map.embedding
+        return self.embed(chosen)
+
+    def _record(self, batch: int, n_states: int, indices: np.ndarray, embedding: np.ndarray,
+                carried: int) -> float:
+        empty = self.grid.total == 0
         record = BatchCoverage(
-            batch=batch,
-            apc=self.grid.apc,
-            occupied=self.grid.occupied,
-            total=self.grid.total,
-            n_states=len(states),
-            indices=indices,
-            embedding=embedding,
-        )
+            batch=batch, apc=np.nan if empty else self.grid.apc, occupied=self.grid.occupied,
+            total=self.grid.total, n_states=n_states, indices=indices, embedding=embedding,
+            carried=carried)
         self.history.append(record)
         return record.apc

@@ -1,18 +1,16 @@
-"""DQN for N independent seeds trained in lockstep in one process (CleanRL style, one file).
+"""DQN for N independent seeds stacked in one learner (`StackedDQN`, CleanRL style).
 
 Every seed has its own Q-network and target network, replay buffer, Adam state, exploration
 schedule and random streams. The computation is batched across seeds: the networks' weights are
 stacked along a leading seed axis and applied with ``torch.baddbmm``, the loss is the sum of the
 seeds' own losses (so each seed's gradient is its own), Adam is elementwise, and gradient clipping
 uses each seed's own norm. Random numbers come from numpy generators on each seed's named
-streams, never from a shared generator, so seed ``s`` trained alone follows the same trajectory
-as seed ``s`` trained among 50.
+streams, never from a shared generator.
 
-Runs are episode-count driven: every seed trains until it has finished ``episodes`` episodes; a
-seed that is done stops acting and learning, and its final weights are frozen at that moment.
-Because active seeds step together, they share the step counter ``t``: learning starts, training
-frequency, target updates and the exploration schedule are the same function of ``t`` as for a
-single seed.
+The learner knows nothing of start states, coverage or environments: `replication.lockstep`
+drives it. Active seeds step together, so they share the step counter ``t``: learning starts,
+training frequency, target updates and the exploration schedule are the same function of ``t``
+as for a single seed.
 
 Hyperparameters (`DQNConfig`) follow stable-baselines3's DQN semantics (train every
 ``train_freq`` env steps after ``learning_starts``, hard target updates, linear epsilon, Huber
@@ -21,8 +19,7 @@ loss, gradient-norm clipping), so `benchmarks/dqn.py` can train SB3 with the sam
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, Callable
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -30,7 +27,7 @@ from torch.optim.adam import adam
 
 from replication.seeding import rng
 
-__all__ = ["DQNConfig", "TrainResult", "train", "q_values", "init_params"]
+__all__ = ["DQNConfig", "StackedDQN", "Params", "forward", "q_values", "init_params"]
 
 
 @dataclass(frozen=True)
@@ -149,190 +146,114 @@ class _Uniforms:
         return out
 
 
-# ----------------------------------------------------------------------------- training
+# ----------------------------------------------------------------------------- the learner
 
 
-@dataclass
-class TrainResult:
-    """What a lockstep run produced, per seed (lists in the order of `seeds`)."""
+class StackedDQN:
+    """N independent DQNs (one per seed) whose weights are stacked along a leading axis.
 
-    seeds: list[int]
-    episodes: list[dict] = field(default_factory=list)
-    """One row per finished episode: seed, episode, return, length, start, explored,
-    start_epsilon, dqn_epsilon, steps (the seed's env steps so far)."""
-    batches: list[dict] = field(default_factory=list)
-    """One entry per k episodes per seed: seed, episode (the batch's last), states (m, d),
-    q_first_action (m,)."""
-    final_params: list[Params] = field(default_factory=list)
-    """Each seed's weights when it finished (leading axis 1)."""
-
-
-def train(
-    task: Any,
-    seeds: list[int],
-    episodes: int,
-    config: DQNConfig = DQNConfig(),
-    *,
-    selectors: list[Any] | None = None,
-    k: int = 100,
-    max_points: int = 5000,
-    progress: Callable[[int], None] | None = None,
-) -> TrainResult:
-    """Train one DQN per seed on `task` (one sub-env per seed) until each has `episodes` episodes.
-
-    `selectors` (one per seed; None, or a None entry, for the env's own starts) choose every
-    episode's start and receive its return. A seed may appear more than once (e.g. the same seed
-    under two start methods, which then share their initial weights and streams); rows of the
-    result carry ``slot``, the position in `seeds`. Every `k` episodes each seed keeps a seeded subsample of at most
-    `max_points` of the states visited in those episodes, with Q(s, first action) under its
-    network at that moment. `progress(n)` is called with the number of episodes just finished.
+    Rows ("slots") start as the seeds in the order given; `keep` drops the rows of finished seeds
+    so the batched work shrinks. Every method takes and returns arrays over all N seeds (index
+    ``i`` = position in `seeds`), whatever rows remain, so callers never see slots.
     """
-    n, d, n_actions = len(seeds), task.obs_dim, task.n_actions
-    if task.n != n:
-        raise ValueError(f"task has {task.n} sub-envs for {n} seeds")
-    if selectors is None:
-        selectors = [None] * n
-    if len(selectors) != n:
-        raise ValueError(f"{len(selectors)} selectors for {n} seeds")
-    c = config
-    sizes = [d, *map(int, c.hidden), n_actions]
-    # Learning state lives in "slots"; slot j trains seed slot_seed[j]. Finished seeds are
-    # compacted away (below) so that the batched work shrinks as seeds finish.
-    slot_seed = np.arange(n)
-    params = [p.requires_grad_() for p in init_params(seeds, sizes)]
-    target = [p.detach().clone() for p in params]
-    adam_m = [torch.zeros_like(p) for p in params]
-    adam_v = [torch.zeros_like(p) for p in params]
-    adam_steps = [torch.tensor(0.0) for _ in params]
 
-    # replay buffers, one row per slot: [obs, next_obs, action, reward, terminated]; active
-    # seeds step together, so they fill the same position at every step
-    cap = c.buffer_size
-    buf = torch.zeros((n, cap, 2 * d + 3))
-    act_uniforms = _Uniforms(seeds, "dqn/act", 2)
-    replay_uniforms = _Uniforms(seeds, "dqn/replay", c.batch_size, block=64)
+    def __init__(self, seeds: list[int], obs_dim: int, n_actions: int, config: DQNConfig) -> None:
+        self.config, self.n, self.obs_dim, self.n_actions = config, len(seeds), obs_dim, n_actions
+        self.t = 0
+        """Env steps taken (shared by all active seeds)."""
+        self._slot_seed = np.arange(self.n)  # row j holds seed index _slot_seed[j]
+        sizes = [obs_dim, *map(int, config.hidden), n_actions]
+        self.params = [p.requires_grad_() for p in init_params(seeds, sizes)]
+        self.target = [p.detach().clone() for p in self.params]
+        self.adam_m = [torch.zeros_like(p) for p in self.params]
+        self.adam_v = [torch.zeros_like(p) for p in self.params]
+        self.adam_steps = [torch.tensor(0.0) for _ in self.params]
+        # replay rows: [obs, next_obs, action, reward, terminated]; active seeds step together,
+        # so they fill the same position at every step
+        self.buffer = torch.zeros((self.n, config.buffer_size, 2 * obs_dim + 3))
+        self._act_uniforms = _Uniforms(seeds, "dqn/act", 2)
+        self._replay_uniforms = _Uniforms(seeds, "dqn/replay", config.batch_size, block=64)
 
-    result = TrainResult(seeds=list(seeds))
-    result.final_params = [None] * n  # type: ignore[list-item]
-    active = np.ones(n, dtype=bool)
-    done_episodes = np.zeros(n, dtype=np.int64)
-    ep_return = np.zeros(n)
-    ep_length = np.zeros(n, dtype=np.int64)
-    visited: list[list[np.ndarray]] = [[] for _ in range(n)]
-    starts: list[tuple[Any, np.ndarray, dict]] = [None] * n  # type: ignore[list-item]
-    obs = np.zeros((n, d), dtype=np.float32)
+    @property
+    def epsilon(self) -> float:
+        """The exploration epsilon at the current step."""
+        return self.config.epsilon(self.t)
 
-    def begin_episode(i: int) -> None:
-        proposal = selectors[i].propose() if selectors[i] is not None else None
-        meta = {"explored": None, "start_epsilon": np.nan}
-        if selectors[i] is not None and getattr(selectors[i], "history", None):
-            last = selectors[i].history[-1]
-            meta = {"explored": bool(last.explored), "start_epsilon": float(last.epsilon)}
-        obs[i], applied = task.reset(i, proposal)
-        starts[i] = (proposal, applied, meta)
-
-    def slot_params(j: int) -> Params:
-        return [p[j:j + 1].detach().clone() for p in params]
-
-    for i in range(n):
-        begin_episode(i)
-
-    t = 0
-    while active.any():
-        # act: epsilon-greedy on each seed's own network and stream
-        epsilon = c.epsilon(t)
+    def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """Epsilon-greedy actions (N,) on each seed's own network and stream (0 where inactive)."""
         with torch.no_grad():
-            q_now = forward(params, torch.as_tensor(obs[slot_seed])[:, None, :])[:, 0]
-        greedy = np.zeros(n, dtype=np.int64)
-        greedy[slot_seed] = q_now.argmax(-1).numpy()
-        u = act_uniforms.draw()
-        actions = np.where(u[:, 0] < epsilon, (u[:, 1] * n_actions).astype(np.int64), greedy)
+            q_now = forward(self.params, torch.as_tensor(obs[self._slot_seed])[:, None, :])[:, 0]
+        greedy = np.zeros(self.n, dtype=np.int64)
+        greedy[self._slot_seed] = q_now.argmax(-1).numpy()
+        u = self._act_uniforms.draw()
+        random = (u[:, 1] * self.n_actions).astype(np.int64)
+        actions = np.where(u[:, 0] < self.epsilon, random, greedy)
         actions[~active] = 0
-        next_obs, reward, terminated, truncated = task.step(actions, active)
+        return actions
 
-        # store real transitions; a time-limit truncation is not a terminal state
-        row = np.concatenate([obs, next_obs, actions[:, None], reward[:, None],
+    def observe(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
+                next_obs: np.ndarray, terminated: np.ndarray) -> None:
+        """Store one transition per seed (a time-limit truncation is not terminal) and count the
+        step."""
+        row = np.concatenate([obs, next_obs, actions[:, None], rewards[:, None],
                               terminated[:, None]], axis=1)
-        buf[:, t % cap] = torch.as_tensor(row[slot_seed], dtype=torch.float32)
+        self.buffer[:, self.t % self.config.buffer_size] = torch.as_tensor(
+            row[self._slot_seed], dtype=torch.float32)
+        self.t += 1
 
-        for i in np.flatnonzero(active):
-            visited[i].append(obs[i].copy())
-        ep_return += np.where(active, reward, 0.0)
-        ep_length += active
-        obs = next_obs.astype(np.float32, copy=True)
-        t += 1
+    def keep(self, active: np.ndarray) -> None:
+        """Drop the rows of inactive seeds once a quarter of the rows are idle."""
+        keep = np.flatnonzero(active[self._slot_seed])
+        if not 0 < len(keep) <= 0.75 * len(self._slot_seed):
+            return
+        rows = torch.as_tensor(keep)
+        self.params = [p.detach()[rows].clone().requires_grad_() for p in self.params]
+        self.target = [p[rows].clone() for p in self.target]
+        self.adam_m = [m[rows].clone() for m in self.adam_m]
+        self.adam_v = [v[rows].clone() for v in self.adam_v]
+        self.buffer = self.buffer[rows].clone()
+        self._slot_seed = self._slot_seed[keep]
 
-        finished = np.flatnonzero(active & (terminated | truncated))
-        slot_of = {int(i): j for j, i in enumerate(slot_seed)} if len(finished) else {}
-        for i in finished:
-            proposal, applied, meta = starts[i]
-            done_episodes[i] += 1
-            result.episodes.append({
-                "slot": int(i), "seed": seeds[i], "episode": int(done_episodes[i]),
-                "return": float(ep_return[i]), "length": int(ep_length[i]),
-                "start": applied, **meta, "dqn_epsilon": epsilon, "steps": t,
-            })
-            if proposal is not None:
-                selectors[i].report(proposal, float(ep_return[i]))
-            ep_return[i], ep_length[i] = 0.0, 0
-            if done_episodes[i] % k == 0 or done_episodes[i] == episodes:
-                states = np.asarray(visited[i], dtype=np.float64)
-                visited[i] = []
-                if len(states) > max_points:
-                    pick = rng(seeds[i], "dqn/states", int(done_episodes[i])).choice(
-                        len(states), size=max_points, replace=False)
-                    states = states[np.sort(pick)]
-                result.batches.append({
-                    "slot": int(i), "seed": seeds[i], "episode": int(done_episodes[i]),
-                    "states": states,
-                    "q_first_action": q_values(slot_params(slot_of[i]), states)[:, 0],
-                })
-            if done_episodes[i] == episodes:
-                active[i] = False
-                result.final_params[i] = slot_params(slot_of[i])
-            else:
-                begin_episode(i)
-            if progress is not None:
-                progress(1)
+    def seed_params(self, i: int) -> Params:
+        """A copy of seed `i`'s current weights (leading axis 1)."""
+        j = int(np.flatnonzero(self._slot_seed == i)[0])
+        return [p[j:j + 1].detach().clone() for p in self.params]
 
-        # compact: drop the slots of finished seeds once a quarter of the slots are idle
-        keep = np.flatnonzero(active[slot_seed])
-        if 0 < len(keep) <= 0.75 * len(slot_seed):
-            rows = torch.as_tensor(keep)
-            params = [p.detach()[rows].clone().requires_grad_() for p in params]
-            target = [p[rows].clone() for p in target]
-            adam_m = [m[rows].clone() for m in adam_m]
-            adam_v = [v[rows].clone() for v in adam_v]
-            buf = buf[rows].clone()
-            slot_seed = slot_seed[keep]
-
-        # learn: every train_freq steps after learning_starts, each seed on its own batch
-        if t > c.learning_starts and t % c.train_freq == 0 and active.any():
-            size = min(t, cap)
-            mask = torch.as_tensor(active[slot_seed], dtype=torch.float32)
-            slot_rows = torch.arange(len(slot_seed))[:, None]
+    def learn(self, active: np.ndarray) -> None:
+        """After every `train_freq` steps past `learning_starts`, `gradient_steps` updates of
+        every active seed on its own replay batch; then a hard target update when due."""
+        c = self.config
+        if self.t > c.learning_starts and self.t % c.train_freq == 0 and active.any():
+            mask = torch.as_tensor(active[self._slot_seed], dtype=torch.float32)
             for _ in range(c.gradient_steps):
-                u = replay_uniforms.draw()[slot_seed]
-                batch = buf[slot_rows, torch.as_tensor((u * size).astype(np.int64))]
-                b_obs, b_next = batch[..., :d], batch[..., d:2 * d]
-                b_act = batch[..., 2 * d].long()
-                b_rew, b_term = batch[..., 2 * d + 1], batch[..., 2 * d + 2]
-                with torch.no_grad():
-                    q_next = forward(target, b_next).max(-1).values
-                    y = b_rew + c.gamma * (1 - b_term) * q_next
-                q = forward(params, b_obs).gather(-1, b_act[..., None])[..., 0]
-                per_seed = torch.nn.functional.smooth_l1_loss(q, y, reduction="none").mean(-1)
-                grads = torch.autograd.grad((per_seed * mask).sum(), params)
-                # per-seed gradient-norm clipping (SB3: clip_grad_norm_ of each model)
-                norms = torch.sqrt(sum(g.pow(2).flatten(1).sum(1) for g in grads))
-                scale = torch.clamp(c.max_grad_norm / (norms + 1e-6), max=1.0)
-                grads = [g * scale.view(-1, *([1] * (g.dim() - 1))) for g in grads]
-                with torch.no_grad():
-                    adam(params, grads, adam_m, adam_v, [], adam_steps, fused=True,
-                         amsgrad=False, beta1=0.9, beta2=0.999, lr=c.learning_rate,
-                         weight_decay=0.0, eps=c.adam_eps, maximize=False)
-        if t % c.target_update_interval == 0:
+                self._gradient_step(mask)
+        if self.t % c.target_update_interval == 0:
             with torch.no_grad():
-                for tp, p in zip(target, params):
+                for tp, p in zip(self.target, self.params):
                     tp.copy_(p)
-    return result
+
+    def _replay_batch(self) -> tuple[torch.Tensor, ...]:
+        d, size = self.obs_dim, min(self.t, self.config.buffer_size)
+        u = self._replay_uniforms.draw()[self._slot_seed]
+        rows = torch.arange(len(self._slot_seed))[:, None]
+        batch = self.buffer[rows, torch.as_tensor((u * size).astype(np.int64))]
+        return (batch[..., :d], batch[..., d:2 * d], batch[..., 2 * d].long(),
+                batch[..., 2 * d + 1], batch[..., 2 * d + 2])
+
+    def _gradient_step(self, mask: torch.Tensor) -> None:
+        c = self.config
+        b_obs, b_next, b_act, b_rew, b_term = self._replay_batch()
+        with torch.no_grad():
+            q_next = forward(self.target, b_next).max(-1).values
+            y = b_rew + c.gamma * (1 - b_term) * q_next
+        q = forward(self.params, b_obs).gather(-1, b_act[..., None])[..., 0]
+        per_seed = torch.nn.functional.smooth_l1_loss(q, y, reduction="none").mean(-1)
+        grads = torch.autograd.grad((per_seed * mask).sum(), self.params)
+        # per-seed gradient-norm clipping (SB3: clip_grad_norm_ of each model)
+        norms = torch.sqrt(sum(g.pow(2).flatten(1).sum(1) for g in grads))
+        scale = torch.clamp(c.max_grad_norm / (norms + 1e-6), max=1.0)
+        grads = [g * scale.view(-1, *([1] * (g.dim() - 1))) for g in grads]
+        with torch.no_grad():
+            adam(self.params, grads, self.adam_m, self.adam_v, [], self.adam_steps, fused=True,
+                 amsgrad=False, beta1=0.9, beta2=0.999, lr=c.learning_rate,
+                 weight_decay=0.0, eps=c.adam_eps, maximize=False)

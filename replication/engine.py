@@ -1,11 +1,16 @@
-"""The experiment engine: train seeds in chunks, store them, compute APC, resume what is missing.
+"""The experiment engine: train seeds in chunks, store them, measure APC, resume what is missing.
 
-``run_sweep([TrainConfig(...), ...], seeds)`` trains every (config, chunk of seeds) that has no
-valid result yet, on a local process pool by default or on any ``concurrent.futures.Executor``
-(a dask cluster's ``Client.get_executor()`` included), then computes APC of the stored batches
+``run_sweep([TrainConfig(...), ...], seeds)`` trains every (config, seed) that has no valid
+result yet, on a local process pool by default or on any ``concurrent.futures.Executor`` (a dask
+cluster's ``Client.get_executor()`` included), then runs the APC pass (`replication.measure`)
 under a `CoverageConfig` and merges everything into the store (`replication.store`). A rerun
-reuses finished chunks, so an interrupted sweep redoes only unfinished ones; a changed config
-gets a new hash and never overwrites.
+reuses complete chunks made by the same code, so an interrupted sweep redoes only unfinished
+ones; a changed config gets a new hash and never overwrites.
+
+**Same seed, same numbers.** A seed's results do not depend on the seeds it trains beside: every
+seed has its own streams, and every batched operation of the learner computes each seed's rows
+as it would alone (tested bitwise over 300 episodes). So ``workers``, ``chunk_size``, the
+executor and the other methods of a sweep change only the speed, never a stored byte.
 """
 
 from __future__ import annotations
@@ -13,49 +18,22 @@ from __future__ import annotations
 import math
 import os
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Iterable
 
-import numpy as np
 import pandas as pd
 
 from replication.config import CoverageConfig, TrainConfig, as_dict
-from replication.coverage import CoverageTracker, OccupancyGrid, ReferenceMap
-from replication.provenance import config_hash, git_commit, package_versions, write_json
-from replication.seeding import stream
-from replication.starts import StartStateSelector, UniformStartSelector
-from replication.store import (RunStore, chunk_name, load_reference, read_parquet,
-                               save_reference, write_parquet)
+from replication.methods import make_selectors
+from replication.paths import store_root
+from replication.provenance import (code_fingerprint, config_hash, git_commit, package_versions,
+                                    write_json)
+from replication.store import RunStore, episodes_frame, read_parquet, states_frame
 
-__all__ = ["run_sweep", "run", "train_chunk", "coverage_chunk", "reference_map", "make_selectors",
-           "DATA"]
-
-DATA = Path(__file__).resolve().parent.parent / "data"
-
-
-def _task(config: TrainConfig, seeds: list[int]):
-    from replication.tasks import make_task
-
-    if config.env == "highway":
-        return make_task("highway", seeds, env_id=config.env_id)
-    return make_task(config.env, seeds)
-
-
-def make_selectors(config: TrainConfig, adapter: Any, seeds: list[int]) -> list | None:
-    """One start selector per seed for `config.method` (None: the env's own starts)."""
-    if config.method == "baseline":
-        return None
-    if config.method == "coverage":
-        return [StartStateSelector(adapter.low, adapter.high, adapter.root, config.rrt_step,
-                                   config.sigma, config.start_epsilon, config.epsilon_decay,
-                                   seed=stream(seed, "starts")) for seed in seeds]
-    return [UniformStartSelector(adapter.low, adapter.high, seed=stream(seed, "starts"))
-            for seed in seeds]
-
-
-# ----------------------------------------------------------------------------- training
-
+__all__ = ["run_sweep", "run_config", "train_dqn", "train_chunk", "load", "RunTables",
+           "lockstep_key"]
 
 Part = tuple[TrainConfig, list[int]]
 """A config and some of its seeds."""
@@ -72,20 +50,36 @@ def lockstep_key(config: TrainConfig) -> str:
     return config_hash(data)
 
 
-def train_chunk(parts: list[Part], root: str | Path, progress: bool = False) -> list[Part]:
-    """Train every (config, seeds) part in one lockstep run and write each part's chunk files.
+def _task(config: TrainConfig, seeds: list[int]):
+    from replication.tasks import make_task
 
-    All parts must share a `lockstep_key` (env, episodes, k, max_points, DQN); their methods may
-    differ. Seeds are independent, so a seed's results do not depend on its company.
-    """
-    import torch
+    if config.env == "highway":
+        return make_task("highway", seeds, env_id=config.env_id)
+    return make_task(config.env, seeds)
 
-    from replication.dqn import train
 
-    keys = {lockstep_key(config) for config, _ in parts}
-    if len(keys) != 1:
-        raise ValueError("parts of one chunk must differ only in their start method")
-    torch.set_num_threads(1)  # one core per worker; parallelism comes from the pool
+# ----------------------------------------------------------------------------- training
+
+
+def train_dqn(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: int,
+              states_per_batch: int, selectors: list | None = None,
+              progress: Any = None) -> tuple[Any, list[dict]]:
+    """A `StackedDQN` trained on `task` by `run_lockstep`, every episode's start from
+    `selectors` (one per seed; None entries or None: the env's own starts), visited states
+    recorded every `k` episodes. Returns the `LockstepResult` and the recorded batches."""
+    from replication.dqn import StackedDQN, q_values
+    from replication.lockstep import SelectorStarts, StateRecorder, run_lockstep
+
+    learner = StackedDQN(seeds, task.obs_dim, task.n_actions, dqn)
+    recorder = StateRecorder(seeds, k, episodes, states_per_batch, q_values)
+    starts = SelectorStarts(selectors or [None] * len(seeds))
+    result = run_lockstep(task, learner, seeds, episodes, starts=starts, hooks=(recorder,),
+                          progress=progress)
+    return result, recorder.batches
+
+
+def _train(parts: list[Part], progress: bool):
+    """One lockstep run of every part's seeds: (task, LockstepResult, batches)."""
     base = parts[0][0]
     seeds = [s for _, part_seeds in parts for s in part_seeds]
     task = _task(base, seeds)
@@ -98,133 +92,54 @@ def train_chunk(parts: list[Part], root: str | Path, progress: bool = False) -> 
 
         bar = tqdm(total=len(seeds) * base.episodes, unit="episode",
                    desc=", ".join(f"{c.method} {min(p)}-{max(p)}" for c, p in parts))
-    result = train(task, seeds, base.episodes, base.dqn, selectors=selectors, k=base.k,
-                   max_points=base.max_points, progress=bar.update if bar else None)
+    result, batches = train_dqn(task, seeds, base.episodes, base.dqn, k=base.k,
+                                states_per_batch=base.states_per_batch, selectors=selectors,
+                                progress=bar.update if bar else None)
     if bar:
         bar.close()
+    return task, result, batches
 
-    offset = 0
+
+def train_chunk(parts: list[Part], root: str | Path, progress: bool = False) -> list[Part]:
+    """Train every (config, seeds) part in one lockstep run and write each part's chunk files.
+
+    All parts must share a `lockstep_key` (env, episodes, k, states per batch, DQN); their methods
+    may differ. Seeds are independent, so a seed's results do not depend on its company.
+    """
+    import torch
+
+    if len({lockstep_key(config) for config, _ in parts}) != 1:
+        raise ValueError("parts of one chunk must differ only in their start method")
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # one core per chunk; parallelism comes from the pool
+    try:
+        task, result, batches = _train(parts, progress)
+    finally:
+        torch.set_num_threads(threads)
+    code, offset = code_fingerprint("training"), 0
     for config, part_seeds in parts:
-        slots = range(offset, offset + len(part_seeds))
+        indices = set(range(offset, offset + len(part_seeds)))
         offset += len(part_seeds)
-        rows = [r for r in result.episodes if r["slot"] in slots]
-        batches = [b for b in result.batches if b["slot"] in slots]
-        episodes = _episodes_frame(rows, list(task.adapter.names))
-        states = _states_frame(batches)
+        rows = [r for r in result.episodes if r["index"] in indices]
+        chunk_batches = [b for b in batches if b["index"] in indices]
         networks: dict[str, Any] = {"seeds": torch.tensor(part_seeds)}
         for j in range(len(result.final_params[0])):
-            networks[f"p{j}"] = torch.cat([result.final_params[i][j] for i in slots])
+            networks[f"p{j}"] = torch.cat([result.final_params[i][j] for i in sorted(indices)])
         RunStore.of(root, config).write_chunk(
-            part_seeds, episodes, states, networks)
+            part_seeds, code, episodes_frame(rows, list(task.adapter.names)),
+            states_frame(chunk_batches), networks)
     return parts
-
-
-def _episodes_frame(rows: list[dict], names: list[str]) -> pd.DataFrame:
-    episodes = pd.DataFrame({
-        "seed": np.array([r["seed"] for r in rows], dtype=np.int64),
-        "episode": np.array([r["episode"] for r in rows], dtype=np.int64),
-        "return": np.array([r["return"] for r in rows], dtype=np.float64),
-        "length": np.array([r["length"] for r in rows], dtype=np.int64),
-        "steps": np.array([r["steps"] for r in rows], dtype=np.int64),
-        "explored": pd.array([r["explored"] for r in rows], dtype="boolean"),
-        "start_epsilon": np.array([r["start_epsilon"] for r in rows], dtype=np.float64),
-        "dqn_epsilon": np.array([r["dqn_epsilon"] for r in rows], dtype=np.float64),
-    })
-    starts = np.array([r["start"] for r in rows], dtype=np.float64)
-    for j, name in enumerate(names):
-        episodes[f"start_{name}"] = starts[:, j]
-    return episodes.sort_values(["seed", "episode"], kind="stable").reset_index(drop=True)
-
-
-def _states_frame(batches: list[dict]) -> pd.DataFrame:
-    parts = []
-    for b in batches:
-        part = pd.DataFrame(b["states"], columns=[f"s{j}" for j in range(b["states"].shape[1])])
-        part.insert(0, "episode", np.int64(b["episode"]))
-        part.insert(0, "seed", np.int64(b["seed"]))
-        part["q_first_action"] = b["q_first_action"].astype(np.float64)
-        parts.append(part)
-    states = pd.concat(parts, ignore_index=True)
-    return states.sort_values(["seed", "episode"], kind="stable").reset_index(drop=True)
-
-
-# ----------------------------------------------------------------------------- coverage
-
-
-def reference_map(train: TrainConfig, coverage: CoverageConfig, root: str | Path) -> ReferenceMap:
-    """The env's reference t-SNE map, fitted once on random-policy rollouts with starts uniform
-    over the whole box (states no compared method produced) and cached under `root`."""
-    key = coverage.reference_key(train)
-    key_hash = config_hash(key)
-    arrays = load_reference(root, train.env, key_hash)
-    if arrays is not None:
-        return ReferenceMap.from_arrays(arrays["states"], arrays["embedding"], mean=arrays["mean"],
-                                        scale=arrays["scale"], perplexity=arrays["perplexity"])
-    from replication.envs import make_cartpole, make_highway, random_rollout_states
-
-    env, adapter = make_cartpole() if train.env == "cartpole" else make_highway(train.env_id)
-    states = random_rollout_states(env, adapter, coverage.reference_states, coverage.reference_seed)
-    env.close()
-    fitted = ReferenceMap.fit(states, seed=coverage.reference_seed)
-    save_reference(root, train.env, key_hash, fitted.to_arrays(),
-                   {"key": key, "git_commit": git_commit(), "versions": package_versions()})
-    return fitted
-
-
-def coverage_chunk(train: TrainConfig, coverage: CoverageConfig, seeds: list[int],
-                   root: str | Path) -> list[int]:
-    """APC of every stored batch of `seeds`, in each mode of `coverage`, written as a chunk."""
-    store = RunStore.of(root, train)
-    states = pd.concat([pd.read_parquet(p, engine="pyarrow", filters=[("seed", "in", seeds)])
-                        for p in sorted(store.chunks.glob("*.states.parquet"))])
-    columns = [c for c in states.columns if c.startswith("s") and c[1:].isdigit()]
-    ref = reference_map(train, coverage, root) if "reference" in coverage.modes else None
-    apc_rows, embedding_parts = [], []
-    for seed, frame in states.groupby("seed", sort=True):
-        batches = [(int(ep), g) for ep, g in frame.groupby("episode", sort=True)]
-        for mode in coverage.modes:
-            tracker = CoverageTracker(
-                coverage.cell_size, mode=mode, seed=int(seed),
-                max_points=train.max_points if mode == "reference" else coverage.per_batch_max_points,
-                reference=ref if mode == "reference" else None,
-                placement_iters=coverage.placement_iters,
-            )
-            # same placements, other lattices: the cell-size sensitivity (reference mode)
-            extra = {size: OccupancyGrid(size).expand(ref.embedding)
-                     for size in coverage.extra_cell_sizes} if mode == "reference" else {}
-            for episode, g in batches:
-                tracker.add_batch(g[columns].to_numpy(np.float64))
-                h = tracker.history[-1]
-                apc_rows.append({"seed": int(seed), "episode": episode, "mode": mode,
-                                 "cell_size": coverage.cell_size, "apc": h.apc,
-                                 "occupied": h.occupied, "total": h.total})
-                for size, grid in extra.items():
-                    grid.vote(h.embedding)
-                    apc_rows.append({"seed": int(seed), "episode": episode, "mode": mode,
-                                     "cell_size": size, "apc": grid.apc,
-                                     "occupied": grid.occupied, "total": grid.total})
-                if int(seed) in coverage.embedding_seeds:
-                    embedding_parts.append(pd.DataFrame({
-                        "seed": np.int64(seed), "episode": np.int64(episode), "mode": mode,
-                        "x": h.embedding[:, 0], "y": h.embedding[:, 1],
-                        "q_first_action": g["q_first_action"].to_numpy()[h.indices],
-                    }))
-    folder = store.coverage_dir(coverage.hash) / "chunks"
-    name = chunk_name(seeds)
-    embeddings = pd.concat(embedding_parts, ignore_index=True) if embedding_parts else \
-        pd.DataFrame(columns=["seed", "episode", "mode", "x", "y", "q_first_action"])
-    write_parquet(folder / f"{name}.embeddings.parquet", embeddings)
-    write_parquet(folder / f"{name}.coverage.parquet", pd.DataFrame(apc_rows))
-    return seeds
 
 
 def _train_and_measure(parts: list[Part], coverage: CoverageConfig | None, root: str,
                        progress: bool, need_training: bool) -> list[Part]:
+    from replication.measure import measure_chunk
+
     if need_training:
         train_chunk(parts, root, progress=progress)
     if coverage is not None:
         for config, seeds in parts:
-            coverage_chunk(config, coverage, seeds, root)
+            measure_chunk(root, config, coverage, seeds)
     return parts
 
 
@@ -245,16 +160,70 @@ def _split(pairs: list[tuple[TrainConfig, int]], size: int) -> list[list[Part]]:
     return jobs
 
 
+def _plan(configs: list[TrainConfig], seeds: list[int], coverage: CoverageConfig | None,
+          root: str, reuse_stale: bool) -> tuple[dict[str, list], list]:
+    """The (config, seed) pairs still to train (per lockstep group) and to measure."""
+    to_train: dict[str, list[tuple[TrainConfig, int]]] = {}
+    to_measure: list[tuple[TrainConfig, int]] = []
+    for config in configs:
+        store = RunStore.of(root, config)
+        store.write_config({"train": as_dict(config), "hash": config.hash,
+                            "code": code_fingerprint("training"), "git_commit": git_commit(),
+                            "versions": package_versions()})
+        trained = store.finished_seeds(code_fingerprint("training"), reuse_stale)
+        measured = set()
+        if coverage is not None:
+            write_json(store.coverage_dir(coverage.hash) / "config.json",
+                       {"coverage": as_dict(coverage), "hash": coverage.hash,
+                        "code": code_fingerprint("coverage")})
+            measured = store.finished_coverage(coverage.hash, code_fingerprint("coverage"),
+                                               store.seed_digests(), reuse_stale)
+        group = to_train.setdefault(lockstep_key(config), [])
+        group += [(config, s) for s in seeds if s not in trained]
+        if coverage is not None:
+            to_measure += [(config, s) for s in seeds if s in trained and s not in measured]
+    return to_train, to_measure
+
+
+def _execute(jobs: list, coverage: CoverageConfig | None, root: str, executor: Executor | None,
+             workers: int, progress: bool) -> None:
+    if executor is None and workers == 1:
+        for parts, need in jobs:
+            _train_and_measure(parts, coverage, root, progress, need)
+        return
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=sum(len(s) for parts, _ in jobs for _, s in parts), unit="run",
+                   desc="sweep")
+    pool = executor or ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
+                                           mp_context=get_context("spawn"))
+    try:
+        futures = [pool.submit(_train_and_measure, parts, coverage, root, False, need)
+                   for parts, need in jobs]
+        for future in as_completed(futures):
+            done = future.result()
+            if bar:
+                bar.update(sum(len(s) for _, s in done))
+    finally:
+        if executor is None:
+            pool.shutdown()
+        if bar:
+            bar.close()
+
+
 def run_sweep(
     configs: Iterable[TrainConfig],
     seeds: Iterable[int],
     *,
     coverage: CoverageConfig | None = CoverageConfig(),
-    root: str | Path = DATA,
+    root: str | Path | None = None,
     executor: Executor | None = None,
     workers: int | None = None,
     chunk_size: int | None = None,
     progress: bool = True,
+    reuse_stale: bool = False,
 ) -> dict[str, Path]:
     """Train and measure every config for `seeds`, reusing whatever is already stored.
 
@@ -263,93 +232,79 @@ def run_sweep(
     group are split evenly over `workers` processes (default: the machine's cores), or
     `chunk_size` runs per chunk. Chunks run on `executor` (any ``concurrent.futures.Executor``)
     or on a local process pool; ``workers=1`` without an executor runs in this process with a
-    per-episode progress bar. ``coverage=None`` skips APC. Returns ``{config hash: run dir}``.
+    per-episode progress bar. ``coverage=None`` skips APC. Results made by other code are
+    recomputed unless ``reuse_stale=True``. `root` defaults to ``data/runs``. Returns
+    ``{config hash: run dir}``.
     """
+    from replication.measure import reference_map
+
     configs = list(configs)
     seeds = sorted(set(int(s) for s in seeds))
     if not configs or not seeds:
         raise ValueError("run_sweep needs at least one config and one seed")
     if len({c.hash for c in configs}) != len(configs):
         raise ValueError("run_sweep got the same config twice")
-    root = str(root)
+    root = str(root if root is not None else store_root())
     workers = workers or os.cpu_count() or 1
     if coverage is not None and "reference" in coverage.modes:
         for env_config in {(c.env, c.env_id): c for c in configs}.values():
-            reference_map(env_config, coverage, root)  # fit once, before the workers need it
-
-    to_train: dict[str, list[tuple[TrainConfig, int]]] = {}
-    to_measure: list[tuple[TrainConfig, int]] = []
-    for config in configs:
-        store = RunStore.of(root, config)
-        store.write_config({"train": as_dict(config), "hash": config.hash,
-                            "git_commit": git_commit(), "versions": package_versions()})
-        trained = store.finished_seeds(config.episodes)
-        measured = store.finished_coverage(coverage.hash) if coverage is not None else set(seeds)
-        if coverage is not None:
-            write_json(store.coverage_dir(coverage.hash) / "config.json",
-                       {"coverage": as_dict(coverage), "hash": coverage.hash})
-        group = to_train.setdefault(lockstep_key(config), [])
-        group += [(config, s) for s in seeds if s not in trained]
-        to_measure += [(config, s) for s in seeds if s in trained and s not in measured]
+            reference_map(root, env_config, coverage)  # fit once, before the workers need it
+    to_train, to_measure = _plan(configs, seeds, coverage, root, reuse_stale)
     jobs = []
     for pairs in to_train.values():
         size = chunk_size or max(1, math.ceil(len(pairs) / workers))
         jobs += [(parts, True) for parts in _split(pairs, size)]
     size = chunk_size or max(1, math.ceil(len(to_measure) / workers))
     jobs += [(parts, False) for parts in _split(to_measure, size)]
-
-    serial = executor is None and workers == 1
     if jobs:
-        bar = None
-        if progress and not serial:
-            from tqdm.auto import tqdm
-
-            bar = tqdm(total=sum(len(s) for parts, _ in jobs for _, s in parts), unit="run",
-                       desc="sweep")
-        if serial:
-            for parts, need in jobs:
-                _train_and_measure(parts, coverage, root, progress, need)
-        else:
-            pool = executor or ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
-                                                   mp_context=get_context("spawn"))
-            try:
-                futures = [pool.submit(_train_and_measure, parts, coverage, root, False, need)
-                           for parts, need in jobs]
-                for future in as_completed(futures):
-                    done = future.result()
-                    if bar:
-                        bar.update(sum(len(s) for _, s in done))
-            finally:
-                if executor is None:
-                    pool.shutdown()
-        if bar:
-            bar.close()
-
+        _execute(jobs, coverage, root, executor, workers, progress)
     out = {}
     for config in configs:
         store = RunStore.of(root, config)
-        store.merge()
+        store.merge(code_fingerprint("training"), reuse_stale)
         if coverage is not None:
-            store.merge_coverage(coverage.hash)
+            store.merge_coverage(coverage.hash, code_fingerprint("coverage"), reuse_stale)
         out[config.hash] = store.dir
     return out
 
 
-def run(config: TrainConfig, seeds: list[int], **kwargs: Any) -> Path:
+def run_config(config: TrainConfig, seeds: list[int], **kwargs: Any) -> Path:
     """`run_sweep` of one config; returns its run directory."""
     return run_sweep([config], seeds, **kwargs)[config.hash]
 
 
-def load(config: TrainConfig, coverage: CoverageConfig | None = None,
-         root: str | Path = DATA) -> dict[str, pd.DataFrame]:
-    """The merged tables of a stored run: episodes, states and (with `coverage`) coverage and
-    embeddings."""
+@dataclass(frozen=True)
+class RunTables:
+    """The merged tables of a stored run (coverage tables only when a coverage config was given)."""
+
+    episodes: pd.DataFrame
+    states: pd.DataFrame
+    coverage: pd.DataFrame | None = None
+    embeddings: pd.DataFrame | None = None
+
+
+def load(root: str | Path, config: TrainConfig, coverage: CoverageConfig | None = None,
+         seeds: list[int] | None = None) -> RunTables:
+    """The merged tables of a stored run, restricted to `seeds` when given (a missing seed is an
+    error, never a silently smaller table)."""
     store = RunStore.of(root, config)
-    out = {kind: read_parquet(store.dir / f"{kind}.parquet") for kind in ("episodes", "states")}
+    tables: dict[str, pd.DataFrame | None] = {}
+    kinds = [("episodes", store.dir), ("states", store.dir)]
     if coverage is not None:
         folder = store.coverage_dir(coverage.hash)
-        for kind in ("coverage", "embeddings"):
-            path = folder / f"{kind}.parquet"
-            if path.exists():
-                out[kind] = read_parquet(path)
-    return out
+        kinds += [("coverage", folder), ("embeddings", folder)]
+    for kind, folder in kinds:
+        path = folder / f"{kind}.parquet"
+        if not path.exists():
+            if kind in ("episodes", "states", "coverage"):
+                raise FileNotFoundError(f"{path} is missing: run run_sweep first")
+            tables[kind] = None
+            continue
+        frame = read_parquet(path)
+        if seeds is not None:
+            missing = sorted(set(seeds) - set(frame["seed"].unique()))
+            if missing and kind != "embeddings":
+                raise ValueError(f"{path} has no rows for seeds {missing}")
+            frame = frame[frame["seed"].isin(seeds)].reset_index(drop=True)
+        tables[kind] = frame
+    return RunTables(**tables)

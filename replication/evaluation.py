@@ -2,7 +2,8 @@
 
 What does coverage buy? Each final network is run greedily (no exploration, no learning) from
 (a) CartPole's own start distribution and (b) a grid of (position, angle) starts over the whole
-box, in gymnasium's `CartPoleVectorEnv` (one sub-env per start).
+box, in gymnasium's `CartPoleVectorEnv` (one sub-env per start). Start states come from
+`replication.adapters.CartPoleAdapter`, the one owner of CartPole's start rules.
 """
 
 from __future__ import annotations
@@ -14,27 +15,24 @@ import numpy as np
 import pandas as pd
 import torch
 
+from replication.adapters import CartPoleAdapter
 from replication.dqn import Params, forward
 from replication.seeding import rng
 
 if TYPE_CHECKING:
     from replication.config import TrainConfig
 
-__all__ = ["greedy_returns", "start_grid", "default_starts", "evaluate_run"]
+__all__ = ["greedy_returns", "start_grid", "evaluate_run", "grid_means", "heldout_summary"]
 
 
 def start_grid(low: np.ndarray, high: np.ndarray, n: int) -> np.ndarray:
-    """An n x n grid of (x, theta) starts (n*n, 2), cell centres of the box [low, high]."""
+    """An n x n grid of (x, theta) starts (n*n, 2), cell centres of the box [low, high], x
+    varying slowest (row ``i * n + j`` is x cell i, theta cell j)."""
     if n < 1:
         raise ValueError(f"grid size must be positive, got {n}")
     axes = [lo + (np.arange(n) + 0.5) * (hi - lo) / n for lo, hi in zip(low, high)]
     xx, tt = np.meshgrid(*axes, indexing="ij")
     return np.c_[xx.ravel(), tt.ravel()]
-
-
-def default_starts(episodes: int, seed: int) -> np.ndarray:
-    """Full CartPole start states (episodes, 4), drawn as CartPole draws them (uniform +-0.05)."""
-    return rng(seed, "evaluation/default").uniform(-0.05, 0.05, size=(episodes, 4))
 
 
 def greedy_returns(params: Params, states: np.ndarray, max_steps: int = 500) -> np.ndarray:
@@ -65,22 +63,34 @@ def greedy_returns(params: Params, states: np.ndarray, max_steps: int = 500) -> 
     return total
 
 
-def evaluate_run(config: TrainConfig, seeds: list[int], root: str | Path, *,
+def _evaluate_seed(params: Params, seed: int, adapter: CartPoleAdapter, cells: np.ndarray,
+                   episodes: int) -> pd.DataFrame:
+    default = adapter.full_states(None, rng(seed, "evaluation/default"), n=episodes)
+    on_grid = adapter.full_states(cells, rng(seed, "evaluation/grid"))
+    both = np.r_[default, on_grid]
+    return pd.DataFrame({
+        "seed": np.int64(seed), "kind": ["default"] * episodes + ["grid"] * len(cells),
+        "x": both[:, 0], "theta": both[:, 2], "return": greedy_returns(params, both),
+    })
+
+
+def evaluate_run(root: str | Path, config: TrainConfig, seeds: list[int], *,
                  episodes: int = 100, grid: int = 10) -> pd.DataFrame:
     """Greedy held-out returns of every stored final network of a CartPole run: `episodes`
     episodes from CartPole's own starts and one from each cell centre of a `grid` x `grid`
-    (x, theta) grid over the box. Cached beside the run (``evaluation-<hash>.parquet``).
+    (x, theta) grid over the box. Cached beside the run (``evaluation-<hash>.parquet``, keyed by
+    the protocol and the evaluation code).
 
     Columns: seed, kind (``default`` or ``grid``), x, theta, return.
     """
-    from replication.envs import CartPoleAdapter
-    from replication.provenance import config_hash
+    from replication.provenance import code_fingerprint, config_hash
     from replication.store import RunStore, read_parquet, write_parquet
 
     if config.env != "cartpole":
         raise ValueError(f"held-out evaluation is implemented for cartpole, got {config.env!r}")
     store = RunStore.of(root, config)
-    path = store.dir / f"evaluation-{config_hash({'episodes': episodes, 'grid': grid})}.parquet"
+    key = {"episodes": episodes, "grid": grid, "code": code_fingerprint("evaluation")}
+    path = store.dir / f"evaluation-{config_hash(key)}.parquet"
     if path.exists():
         cached = read_parquet(path)
         if set(seeds) <= set(cached["seed"]):
@@ -89,23 +99,36 @@ def evaluate_run(config: TrainConfig, seeds: list[int], root: str | Path, *,
     missing = sorted(set(seeds) - set(networks))
     if missing:
         raise ValueError(f"no stored network for seeds {missing} of {store.dir}")
-    import gymnasium as gym
-
-    adapter = CartPoleAdapter.from_env(gym.make("CartPole-v1"))
+    adapter = CartPoleAdapter()
     cells = start_grid(adapter.low, adapter.high, grid)
-    frames = []
-    for seed in sorted(seeds):
-        params = [networks[seed][f"p{j}"] for j in range(len(networks[seed]))]
-        default = default_starts(episodes, seed)
-        velocities = rng(seed, "evaluation/grid").uniform(-0.05, 0.05, size=(len(cells), 2))
-        on_grid = np.c_[cells[:, 0], velocities[:, 0], cells[:, 1], velocities[:, 1]]
-        both = np.r_[default, on_grid]
-        returns = greedy_returns(params, both)
-        frames.append(pd.DataFrame({
-            "seed": np.int64(seed),
-            "kind": ["default"] * episodes + ["grid"] * len(cells),
-            "x": both[:, 0], "theta": both[:, 2], "return": returns,
-        }))
+    frames = [_evaluate_seed([networks[s][f"p{j}"] for j in range(len(networks[s]))], s, adapter,
+                             cells, episodes) for s in sorted(seeds)]
     out = pd.concat(frames, ignore_index=True)
     write_parquet(path, out)
     return out
+
+
+def grid_means(evaluation: pd.DataFrame, grid: int) -> np.ndarray:
+    """Mean greedy return over seeds per grid start, as an image (grid, grid): [i, j] is x cell i,
+    theta cell j (the order of `start_grid`, kept by row position, never by sorting floats)."""
+    cells = evaluation[evaluation["kind"] == "grid"]
+    per_seed = [g["return"].to_numpy() for _, g in cells.groupby("seed", sort=True)]
+    if any(len(r) != grid * grid for r in per_seed):
+        raise ValueError(f"every seed needs {grid * grid} grid returns")
+    return np.mean(per_seed, axis=0).reshape(grid, grid)
+
+
+def heldout_summary(evaluations: dict[str, pd.DataFrame]) -> list[dict]:
+    """Per method and kind of start: the mean greedy return over seeds (each seed's mean over its
+    starts) with a 95 % percentile-bootstrap interval over seeds."""
+    from replication.stats import mean_band
+
+    rows = []
+    for method, ev in evaluations.items():
+        for kind in ("default", "grid"):
+            per_seed = ev[ev["kind"] == kind].groupby("seed")["return"].mean().to_numpy()
+            band = mean_band(per_seed[:, None])
+            rows.append({"method": method, "starts": kind, "mean return": float(band["mean"][0]),
+                         "95 % CI low": float(band["low"][0]),
+                         "95 % CI high": float(band["high"][0]), "runs": len(per_seed)})
+    return rows

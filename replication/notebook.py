@@ -6,16 +6,48 @@ cell after the parameters calls `check_parameters(globals())`, which reads the k
 history: the cell before it is papermill's injected cell (if any) and the one before that the
 notebook's own parameters cell. Unknown names, and values of another type than the default, stop
 the notebook with a ValueError naming them.
+
+**Smoke scale without papermill** (``pytest --nbval-lax notebooks/``, or JupyterLab): with the
+environment variable ``COVERAGE_DRL_QUICK=1`` the guard sets every parameter that papermill did
+not inject to the notebook's smoke-scale value from ``notebooks/quick.json`` (the values of
+``make reproduce QUICK=1``, which also send outputs to ``data/quick`` and ``figures/quick``).
+Values papermill injected still win.
 """
 
 from __future__ import annotations
 
 import ast
+import json
+import os
 from typing import Any
 
-__all__ = ["check_parameters"]
+__all__ = ["check_parameters", "QUICK_ENV", "quick_parameters"]
 
 INJECTED_HEADER = "# Parameters"
+QUICK_ENV = "COVERAGE_DRL_QUICK"
+
+
+def quick_parameters() -> dict[str, dict]:
+    """notebook stem -> its smoke-scale parameters (``notebooks/quick.json``)."""
+    from replication.paths import NOTEBOOKS
+
+    path = NOTEBOOKS / "quick.json"
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def _apply_quick(namespace: dict, notebook: str | None, known: list[str],
+                 injected: list[str]) -> None:
+    if os.environ.get(QUICK_ENV, "") in ("", "0"):
+        return
+    if notebook is None:
+        raise ValueError(f"{QUICK_ENV} is set but check_parameters was not told the notebook")
+    values = quick_parameters().get(notebook)
+    if values is None:
+        raise ValueError(f"{QUICK_ENV} is set but notebooks/quick.json has no {notebook!r}")
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        raise ValueError(f"notebooks/quick.json sets unknown parameter(s) {unknown} of {notebook}")
+    namespace.update({k: v for k, v in values.items() if k not in injected})
 
 
 def _assigned(source: str) -> list[str]:
@@ -54,10 +86,12 @@ def _compatible(default: Any, value: Any) -> bool:
     return isinstance(value, type(default))
 
 
-def check_parameters(namespace: dict, history: list[str] | None = None) -> dict[str, Any]:
+def check_parameters(namespace: dict, history: list[str] | None = None,
+                     notebook: str | None = None) -> dict[str, Any]:
     """The notebook's parameters (name -> value) after papermill's injection, or a ValueError.
 
-    `history` is the kernel's input history (IPython's ``In``), read from `namespace` by default.
+    `history` is the kernel's input history (IPython's ``In``), read from `namespace` by default;
+    `notebook` (its stem, e.g. ``"01_cartpole"``) finds its smoke-scale values (`QUICK_ENV`).
     """
     if history is None:
         history = list(namespace.get("In", []))
@@ -77,6 +111,7 @@ def check_parameters(namespace: dict, history: list[str] | None = None) -> dict[
         raise ValueError(
             f"unknown parameter(s) {unknown}; this notebook takes {sorted(known)}"
         )
+    _apply_quick(namespace, notebook, known, injected_names)
     # the defaults, re-evaluated from the parameters cell, to check the injected types
     defaults = _literal_defaults(own)
     for name in injected_names:

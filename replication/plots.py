@@ -1,4 +1,5 @@
-"""Plot functions: each takes a matplotlib ``ax``, draws on it, and returns it."""
+"""Plot functions: ``plot_*`` take a matplotlib ``ax``, draw on it and return it; ``figure_*``
+build one whole figure of the paper (or beyond it) from stored tables and return it."""
 
 from __future__ import annotations
 
@@ -8,7 +9,9 @@ import numpy as np
 
 from replication.coverage import OccupancyGrid
 
-__all__ = ["plot_occupancy", "plot_embedding"]
+__all__ = ["plot_occupancy", "plot_embedding", "plot_band", "plot_heatmap", "plot_apc_curves",
+           "plot_return_curves", "figure_apc_reward", "figure_embeddings", "figure_heldout",
+           "figure_sensitivity", "figure_frames"]
 
 
 def plot_occupancy(ax: Any, grid: OccupancyGrid, points: Any = None, **scatter: Any) -> Any:
@@ -60,3 +63,137 @@ def plot_heatmap(ax: Any, values: Any, low: Any, high: Any, *, cmap: str = "viri
     ax.set_xlabel(labels[0])
     ax.set_ylabel(labels[1])
     return ax
+
+
+# ----------------------------------------------------------------------------- paper figures
+
+
+def plot_apc_curves(ax: Any, coverage_by_method: dict, mode: str, cell_size: float) -> Any:
+    """APC over episodes in `mode` at `cell_size`, one band per method (runs, batches)."""
+    from replication.coverage import MODES
+
+    if mode not in MODES:
+        raise ValueError(f"unknown mode {mode!r}: choose one of {MODES}")
+    for method, coverage in coverage_by_method.items():
+        cov = coverage[(coverage["mode"] == mode) & np.isclose(coverage["cell_size"], cell_size)]
+        wide = cov.pivot(index="seed", columns="episode", values="apc")
+        plot_band(ax, wide.columns.to_numpy(), wide.to_numpy(), method)
+    ax.set_title(f"APC, {mode} mode, cell {cell_size}")
+    ax.set_xlabel("episode")
+    ax.set_ylabel("APC")
+    return ax
+
+
+def plot_return_curves(ax: Any, episodes_by_method: dict, window: int = 1) -> Any:
+    """Return per episode, one band per method; each run smoothed by a `window`-episode mean."""
+    for method, episodes in episodes_by_method.items():
+        wide = episodes.pivot(index="seed", columns="episode", values="return")
+        if window > 1:
+            wide = wide.T.rolling(window, min_periods=1).mean().T
+        plot_band(ax, wide.columns.to_numpy(), wide.to_numpy(), method)
+    ax.set_title("reward per episode" + (f" ({window}-episode mean)" if window > 1 else ""))
+    ax.set_xlabel("episode")
+    ax.set_ylabel("return")
+    ax.legend(fontsize=8)
+    return ax
+
+
+def figure_apc_reward(runs: dict, cell_size: float, window: int = 1):
+    """The paper's Figure 3 / Figure 5: APC in both modes and the reward, per method.
+    `runs`: method -> `replication.engine.RunTables` (with coverage)."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+    coverage = {m: t.coverage for m, t in runs.items()}
+    for ax, mode, letter in zip(axes[:2], ("reference", "per-batch"), "ab"):
+        plot_apc_curves(ax, coverage, mode, cell_size)
+        ax.set_title(f"({letter}) " + ax.get_title(), fontsize=10)
+    plot_return_curves(axes[2], {m: t.episodes for m, t in runs.items()}, window)
+    axes[2].set_title("(c) " + axes[2].get_title(), fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def figure_embeddings(embeddings: Any, k: int, title: str, clim: tuple[float, float],
+                      lims: tuple | None = None, columns: int = 5):
+    """The paper's Figures 1-2: one panel per batch of one run's embedded states, coloured by
+    Q(s, first action) on the shared scale `clim`; `lims` ((x0, x1), (y0, y1)) fixes the axes
+    (reference mode: every panel in the same map)."""
+    import matplotlib.pyplot as plt
+
+    batches = sorted(embeddings["episode"].unique())
+    cols = min(columns, len(batches))
+    rows = int(np.ceil(len(batches) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols, 2.5 * rows), squeeze=False)
+    for ax in axes.ravel()[len(batches):]:
+        ax.axis("off")
+    for ax, episode in zip(axes.ravel(), batches):
+        part = embeddings[embeddings["episode"] == episode]
+        plot_embedding(ax, part[["x", "y"]].to_numpy(), part["q_first_action"], vmin=clim[0],
+                       vmax=clim[1])
+        ax.set_title(f"episodes {max(1, episode - k + 1)}-{episode}", fontsize=8)
+        if lims is not None:
+            ax.set_xlim(*lims[0])
+            ax.set_ylim(*lims[1])
+    fig.colorbar(axes.ravel()[0].collections[0], ax=axes, shrink=0.8, label="Q(s, first action)")
+    fig.suptitle(title)
+    return fig
+
+
+def figure_heldout(grids: dict, low: Any, high: Any, baseline: str = "baseline"):
+    """Held-out mean greedy return per start over the (x, theta) box, per method (`grids`: method
+    -> (n, n) image), then each method minus `baseline`."""
+    import matplotlib.pyplot as plt
+
+    others = [m for m in grids if m != baseline]
+    fig, axes = plt.subplots(1, len(grids) + len(others), figsize=(4.4 * (len(grids) + len(others)), 4),
+                             layout="constrained", squeeze=False)
+    axes = axes[0]
+    for ax, (method, grid) in zip(axes, grids.items()):
+        plot_heatmap(ax, grid, low, high, vmin=0, vmax=500)
+        ax.set_title(f"{method}: mean greedy return", fontsize=10)
+    fig.colorbar(axes[0].images[0], ax=axes[:len(grids)], shrink=0.8, label="return")
+    if others:
+        lim = max(1.0, max(np.abs(grids[m] - grids[baseline]).max() for m in others))
+        for ax, method in zip(axes[len(grids):], others):
+            plot_heatmap(ax, grids[method] - grids[baseline], low, high, cmap="RdBu", vmin=-lim,
+                         vmax=lim)
+            ax.set_title(f"{method} - {baseline}", fontsize=10)
+        fig.colorbar(axes[-1].images[0], ax=axes[len(grids):], shrink=0.8,
+                     label="return difference")
+    for ax in axes[1:]:
+        ax.set_ylabel("")
+    return fig
+
+
+def figure_sensitivity(rows: list[dict]):
+    """APC increase over the baseline against the cell size (rows of
+    `replication.report.sensitivity_table`), one line with intervals per method."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    for method in dict.fromkeys(r["method"] for r in rows):
+        part = sorted((r for r in rows if r["method"] == method), key=lambda r: r["cell size"])
+        x = [r["cell size"] for r in part]
+        y = np.array([r["APC increase %"] for r in part])
+        err = [y - [r["low"] for r in part], np.array([r["high"] for r in part]) - y]
+        ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=f"{method} vs baseline")
+    ax.axhline(0, color="grey", lw=0.5)
+    ax.set_xscale("log")
+    ax.set_xlabel("cell size (t-SNE units)")
+    ax.set_ylabel("APC increase at the end [%]")
+    ax.legend(fontsize=8)
+    return fig
+
+
+def figure_frames(frames: dict):
+    """Rendered frames stacked vertically, one titled panel each (the paper's Figure 4)."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(frames), 1, figsize=(9, 2.3 * len(frames)), squeeze=False)
+    for ax, (title, frame) in zip(axes[:, 0], frames.items()):
+        ax.imshow(frame)
+        ax.set_title(title, fontsize=9)
+        ax.axis("off")
+    fig.tight_layout()
+    return fig

@@ -18,8 +18,11 @@ from typing import Any, Callable
 
 __all__ = [
     "PACKAGES",
+    "CODE",
     "config_hash",
+    "code_fingerprint",
     "git_commit",
+    "git_dirty",
     "package_versions",
     "atomic_write",
     "write_json",
@@ -31,6 +34,16 @@ PACKAGES = (
     "stable-baselines3", "openTSNE", "matplotlib", "papermill",
 )
 REPO = Path(__file__).resolve().parent.parent
+
+CODE = {
+    "training": ("adapters", "config", "dqn", "engine", "highway", "lockstep", "methods",
+                 "provenance", "seeding", "starts", "store", "tasks", "validation"),
+    "coverage": ("adapters", "config", "coverage", "highway", "measure", "provenance",
+                 "rollouts", "seeding", "starts", "store", "validation", "wrappers"),
+    "evaluation": ("adapters", "dqn", "evaluation", "seeding", "store"),
+}
+"""The modules of `replication` whose source decides each kind of stored result. A result is
+reused only while the fingerprint of its kind's modules is unchanged."""
 
 
 def _jsonable(value: Any) -> Any:
@@ -45,6 +58,28 @@ def config_hash(config: Any, length: int = 12) -> str:
     """A short stable hash of a JSON-serializable config (keys sorted)."""
     text = json.dumps(config, sort_keys=True, default=_jsonable, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:length]
+
+
+def code_fingerprint(kind: str) -> str:
+    """A short SHA-256 of the source of the modules that produce results of `kind` (a key of
+    `CODE`): any edit to them, a comment included, gives another fingerprint."""
+    if kind not in CODE:
+        raise ValueError(f"unknown result kind {kind!r}: choose one of {sorted(CODE)}")
+    digest = hashlib.sha256()
+    package = Path(__file__).resolve().parent
+    for name in sorted(CODE[kind]):
+        digest.update(name.encode() + b"\0" + (package / f"{name}.py").read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
+
+
+def git_dirty() -> bool | None:
+    """Whether tracked files differ from HEAD (None outside a git checkout)."""
+    try:
+        out = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO,
+                             capture_output=True, text=True, check=True).stdout
+        return bool(out.strip())
+    except (OSError, subprocess.CalledProcessError):
+        return None
 
 
 def git_commit() -> str:
@@ -107,6 +142,7 @@ def save_figure(fig: Any, name: str, figures_dir: str | os.PathLike, sidecar: di
         atomic_write(target, lambda tmp, e=ext, k=kwargs: fig.savefig(tmp, format=e,
                                                                      bbox_inches="tight", **k))
         paths.append(target)
-    meta = {"figure": name, **sidecar, "git_commit": git_commit(), "versions": package_versions()}
+    meta = {"figure": name, **sidecar, "git_commit": git_commit().removesuffix("-dirty"),
+            "git_dirty": git_dirty(), "versions": package_versions()}
     paths.append(write_json(figures_dir / f"{name}.json", meta))
     return paths

@@ -11,9 +11,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from replication.coverage import MODES
 from replication.stats import percent_increase, probability_of_improvement
 
-__all__ = ["PAPER_CARTPOLE", "final_values", "headline", "headline_markdown"]
+__all__ = ["PAPER_CARTPOLE", "final_values", "headline", "headline_tables", "headline_markdown",
+           "sensitivity_table"]
 
 PAPER_CARTPOLE = {"apc": 19.5, "reward": 42.3}
 """The paper's reported increases (coverage vs original) at episode 1000, in percent."""
@@ -22,7 +24,10 @@ PAPER_CARTPOLE = {"apc": 19.5, "reward": 42.3}
 def final_values(episodes: pd.DataFrame, coverage: pd.DataFrame, mode: str,
                  cell_size: float, last: int = 100) -> pd.DataFrame:
     """Per seed: the final APC (`mode`, `cell_size`) and the mean return of the last `last`
-    episodes. Columns seed, apc, reward."""
+    episodes. Columns seed, apc, reward. A run whose APC is undefined (no batch was large enough
+    to embed) is left out."""
+    if mode not in MODES:
+        raise ValueError(f"unknown mode {mode!r}: choose one of {MODES}")
     top = episodes["episode"].max()
     reward = episodes[episodes["episode"] > top - last].groupby("seed")["return"].mean()
     cov = coverage[(coverage["mode"] == mode) & np.isclose(coverage["cell_size"], cell_size)]
@@ -51,22 +56,43 @@ def headline(finals: dict[str, pd.DataFrame], control: str = "baseline") -> list
     return rows
 
 
-def headline_markdown(tables: dict[str, list[dict[str, Any]]], paper: dict[str, float],
-                      note: str) -> str:
-    """A markdown table of `headline` rows per embedding mode, with the paper's numbers."""
-    lines = ["| comparison | metric | APC mode | ours: increase [95 % CI] | P(improvement) | "
-             "means (method / baseline) | runs | paper |", "|---|---|---|---|---|---|---|---|"]
+def headline_tables(runs: dict, modes: tuple[str, ...], cell_size: float,
+                    last: int) -> dict[str, list[dict]]:
+    """`headline` rows per APC mode; `runs`: method -> `replication.engine.RunTables`."""
+    return {mode: headline({m: final_values(t.episodes, t.coverage, mode, cell_size, last=last)
+                            for m, t in runs.items()}) for mode in modes}
+
+
+def sensitivity_table(runs: dict, cell_sizes: list[float], last: int) -> list[dict]:
+    """The APC increase over the baseline (reference mode) at each cell size."""
+    rows = []
+    for size in cell_sizes:
+        for r in headline_tables(runs, ("reference",), size, last)["reference"]:
+            if r["metric"] == "apc":
+                rows.append({"cell size": float(size), "method": r["method"],
+                             "APC increase %": r["estimate"], "low": r["low"], "high": r["high"]})
+    return rows
+
+
+def headline_markdown(tables: dict[str, list[dict[str, Any]]], note: str,
+                      paper: dict[str, float] | None = None) -> str:
+    """A markdown table of `headline` rows per embedding mode; a column with the paper's
+    numbers (coverage rows) only when `paper` is given."""
+    header = ["comparison", "metric", "APC mode", "ours: increase [95 % CI]", "P(improvement)",
+              "means (method / baseline)", "runs"] + (["paper"] if paper else [])
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for position, (mode, rows) in enumerate(tables.items()):
         for r in rows:
             if r["metric"] == "reward" and position > 0:
                 continue  # the reward does not depend on the APC mode: listed once
-            metric = "APC" if r["metric"] == "apc" else "reward per episode"
-            paper_value = f"+{paper[r['metric']]:.1f} %" if r["method"] == "coverage" else "—"
-            mode_cell = mode if r["metric"] == "apc" else "—"
-            lines.append(
-                f"| {r['method']} vs baseline | {metric} | {mode_cell} | "
-                f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}] | "
-                f"{r['probability_of_improvement']:.2f} | "
-                f"{r['treatment_mean']:.4g} / {r['control_mean']:.4g} | "
-                f"{r['n_treatment']} / {r['n_control']} | {paper_value} |")
+            cells = [f"{r['method']} vs baseline",
+                     "APC" if r["metric"] == "apc" else "reward per episode",
+                     mode if r["metric"] == "apc" else "—",
+                     f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}]",
+                     f"{r['probability_of_improvement']:.2f}",
+                     f"{r['treatment_mean']:.4g} / {r['control_mean']:.4g}",
+                     f"{r['n_treatment']} / {r['n_control']}"]
+            if paper:
+                cells.append(f"+{paper[r['metric']]:.1f} %" if r["method"] == "coverage" else "—")
+            lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n\n" + note + "\n"

@@ -1,23 +1,31 @@
 """Run every notebook through papermill: ``python -m replication.reproduce [--quick] [--only NAME]``.
 
-Notebooks run in name order from ``notebooks/``. Each executed copy is saved beside its data, in
-``data/<notebook>/executed.ipynb``, never over the committed notebook. ``--quick`` passes the
+Notebooks run in name order from ``notebooks/``. Each executed copy is saved in
+``data/executed/<notebook>.ipynb``, never over the committed notebook. ``--quick`` passes the
 smoke-scale parameters of ``notebooks/quick.json``, which also send every output to
 ``data/quick/`` and ``figures/quick/`` so that a smoke run never replaces paper-scale results.
 The first failing notebook stops the run with exit status 1, naming the notebook and the failing
 cell; results already written stay as they are (every write is atomic).
+
+Wall times are recorded per notebook in ``<data>/reproduce.json`` (with the commit and whether
+the tree was dirty) and, at paper scale, as the table ``figures/reproduce_times.md`` that the
+README includes. A paper-scale run on a dirty tree says so loudly: its figures would come from
+code that is in no commit.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import os
 import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-NOTEBOOKS = REPO / "notebooks"
+from replication.notebook import quick_parameters
+from replication.paths import DATA, FIGURES, NOTEBOOKS, REPO, executed_path
+
+__all__ = ["notebooks", "quick_parameters", "execute_notebook", "main", "KERNEL"]
+
 KERNEL = "coverage-drl"
 
 
@@ -32,12 +40,8 @@ def notebooks(only: list[str] | None = None) -> list[Path]:
     return found
 
 
-def quick_parameters() -> dict[str, dict]:
-    path = NOTEBOOKS / "quick.json"
-    return json.loads(path.read_text()) if path.exists() else {}
-
-
-def run(notebook: Path, parameters: dict, output: Path, kernel: str = KERNEL) -> None:
+def execute_notebook(notebook: Path, parameters: dict, output: Path, kernel: str = KERNEL) -> None:
+    """Run `notebook` through papermill with `parameters`, saving the executed copy at `output`."""
     import papermill
 
     output.parent.mkdir(parents=True, exist_ok=True)
@@ -45,6 +49,37 @@ def run(notebook: Path, parameters: dict, output: Path, kernel: str = KERNEL) ->
         str(notebook), str(output), parameters=parameters, kernel_name=kernel,
         cwd=str(notebook.parent), progress_bar=False, log_output=False,
     )
+
+
+def _times_markdown(times: dict[str, float], commit: str) -> str:
+    lines = ["| notebook | wall time |", "|---|---|"]
+    lines += [f"| `{name}` | {seconds / 60:.1f} min ({seconds:.0f} s) |" for name, seconds in times.items()]
+    total = sum(times.values())
+    lines.append(f"| **all** | **{total / 60:.1f} min** |")
+    return "\n".join(lines) + (f"\n\nMeasured by `make reproduce` (`replication.reproduce`) at commit "
+                               f"`{commit[:12]}`, {os.cpu_count()} cores, notebooks run in sequence.\n")
+
+
+def _record_times(times: dict[str, float], quick: bool) -> None:
+    from replication.provenance import git_commit, git_dirty, write_json
+
+    data = DATA / "quick" if quick else DATA
+    commit = git_commit().removesuffix("-dirty")
+    write_json(data / "reproduce.json", {"seconds": times, "total_seconds": sum(times.values()),
+                                          "git_commit": commit, "git_dirty": git_dirty(),
+                                          "cores": os.cpu_count(), "quick": quick})
+    if not quick and set(times) == {p.stem for p in notebooks()}:
+        (FIGURES / "reproduce_times.md").write_text(_times_markdown(times, commit))
+
+
+def _warn_if_dirty(quick: bool) -> None:
+    from replication.provenance import git_dirty
+
+    if not quick and git_dirty():
+        bar = "!" * 78
+        print(f"{bar}\n[reproduce] WARNING: the working tree has uncommitted changes. The figures\n"
+              f"and tables of this run come from code that is in no commit; commit first for\n"
+              f"results anyone can trace.\n{bar}", file=sys.stderr, flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,13 +95,15 @@ def main(argv: list[str] | None = None) -> int:
     if not todo:
         print("no notebooks to run")
         return 0
+    _warn_if_dirty(args.quick)
+    times: dict[str, float] = {}
     for notebook in todo:
         params = quick.get(notebook.stem, {})
-        output = REPO / "data" / ("quick" if args.quick else "") / notebook.stem / "executed.ipynb"
+        output = executed_path(DATA / "quick" if args.quick else DATA, notebook.stem)
         print(f"[reproduce] {notebook.name} {params or '(paper scale)'} ...", flush=True)
         start = time.perf_counter()
         try:
-            run(notebook, params, output)
+            execute_notebook(notebook, params, output)
         except PapermillExecutionError as err:
             print(
                 f"[reproduce] FAILED: {notebook.name}, cell {err.exec_count} "
@@ -78,7 +115,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[reproduce] no Jupyter kernel named {KERNEL!r}: run `make reproduce`, which "
                   "registers it", file=sys.stderr)
             return 1
-        print(f"[reproduce] {notebook.name} done in {time.perf_counter() - start:.0f} s -> {output}")
+        times[notebook.stem] = time.perf_counter() - start
+        print(f"[reproduce] {notebook.name} done in {times[notebook.stem]:.0f} s -> {output}")
+    _record_times(times, args.quick)
     return 0
 
 

@@ -20,9 +20,11 @@ from __future__ import annotations
 
 import numbers
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+
+from replication.validation import check_fraction, check_positive, check_seed
 
 DEFAULT_STEP = 0.1
 """RRT step (box-normalized). With epsilon decaying by 0.998, about 430 of 1000 episodes explore;
@@ -32,7 +34,27 @@ about 0.05 in a 2-D box."""
 DEFAULT_SIGMA = 0.02
 """Perturbation scale (box-normalized): a small mutation, 2 % of each dimension's range."""
 
-__all__ = ["DEFAULT_STEP", "DEFAULT_SIGMA", "RRT", "perturb", "Proposal", "StartStateSelector", "UniformStartSelector"]
+__all__ = ["DEFAULT_STEP", "DEFAULT_SIGMA", "StartSelector", "RRT", "perturb", "Proposal",
+           "StartStateSelector", "UniformStartSelector"]
+
+
+@runtime_checkable
+class StartSelector(Protocol):
+    """What every start-state method provides (the RRT selector, the uniform control, DESSCA...).
+
+    ``propose()`` returns the next episode's start (d,) inside ``[low, high]``; ``report(start,
+    score)`` feeds back the return of the episode that began there; ``history`` lists one
+    `Proposal` per call of ``propose`` (where, whether it explored, the epsilon then, its score).
+    The training loop, `replication.wrappers.StartStateWrapper` and the engine use only this.
+    """
+
+    low: np.ndarray
+    high: np.ndarray
+    history: list
+
+    def propose(self) -> np.ndarray: ...
+
+    def report(self, start: Any, score: float) -> None: ...
 
 
 # ----------------------------------------------------------------------------- validation
@@ -61,28 +83,12 @@ def _check_point(point: Any, low: np.ndarray, high: np.ndarray, what: str) -> np
     return point
 
 
-def _check_positive(value: Any, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise TypeError(f"{what} must be a real number, got {value!r}")
-    if not (np.isfinite(value) and value > 0):
-        raise ValueError(f"{what} must be a positive finite number, got {value!r}")
-    return float(value)
-
-
 def _child(seed: Any, index: int) -> np.random.SeedSequence:
     """The `index`-th child stream of `seed`, the same however often it is asked for."""
     parent = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(
-        _check_seed(seed)
+        check_seed(seed)
     )
     return np.random.SeedSequence(parent.entropy, spawn_key=tuple(parent.spawn_key) + (index,))
-
-
-def _check_seed(seed: Any) -> Any:
-    if isinstance(seed, np.random.SeedSequence):
-        return seed
-    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
-        raise ValueError(f"seed must be a non-negative int or a SeedSequence, got {seed!r}")
-    return int(seed)
 
 
 # ----------------------------------------------------------------------------- RRT
@@ -99,10 +105,10 @@ class RRT:
 
     def __init__(self, low: Any, high: Any, step: float, root: Any, seed: Any = 0) -> None:
         self.low, self.high = _check_box(low, high)
-        self.step = _check_positive(step, "step")
+        self.step = check_positive(step, "step")
         root = _check_point(root, self.low, self.high, "root")
         self._span = self.high - self.low
-        self._rng = np.random.default_rng(_check_seed(seed))
+        self._rng = np.random.default_rng(check_seed(seed))
         self._unit = np.empty((64, len(self.low)))  # normalized nodes, grown by doubling
         self._unit[0] = self.normalize(root)
         self._parents = [-1]
@@ -161,7 +167,7 @@ def perturb(
     """`state` (d,) plus Gaussian noise of scale `sigma` in normalized units (sigma * (high - low)
     in box units), clipped to the box."""
     low, high = _check_box(low, high)
-    sigma = _check_positive(sigma, "sigma")
+    sigma = check_positive(sigma, "sigma")
     state = _check_point(state, low, high, "state")
     noisy = state + sigma * (high - low) * rng.standard_normal(len(state))
     return np.clip(noisy, low, high)
@@ -243,17 +249,9 @@ class StartStateSelector(_Selector):
         seed: Any = 0,
     ) -> None:
         super().__init__(low, high)
-        self.sigma = _check_positive(sigma, "sigma")
-        if isinstance(epsilon, bool) or not isinstance(epsilon, numbers.Real) or not (
-            0 <= epsilon <= 1
-        ):
-            raise ValueError(f"epsilon must lie in [0, 1], got {epsilon!r}")
-        if isinstance(epsilon_decay, bool) or not isinstance(epsilon_decay, numbers.Real) or not (
-            0 < epsilon_decay <= 1
-        ):
-            raise ValueError(f"epsilon_decay must lie in (0, 1], got {epsilon_decay!r}")
-        self.epsilon = float(epsilon)
-        self.epsilon_decay = float(epsilon_decay)
+        self.sigma = check_positive(sigma, "sigma")
+        self.epsilon = check_fraction(epsilon, "epsilon")
+        self.epsilon_decay = check_fraction(epsilon_decay, "epsilon_decay", low_open=True)
         tree_seed, own_seed = (_child(seed, i) for i in range(2))
         self.rrt = RRT(self.low, self.high, step, root, seed=tree_seed)
         self._rng = np.random.default_rng(own_seed)
@@ -284,7 +282,7 @@ class UniformStartSelector(_Selector):
 
     def __init__(self, low: Any, high: Any, seed: Any = 0) -> None:
         super().__init__(low, high)
-        self._rng = np.random.default_rng(_check_seed(seed))
+        self._rng = np.random.default_rng(check_seed(seed))
 
     def propose(self) -> np.ndarray:
         start = self.low + (self.high - self.low) * self._rng.random(len(self.low))

@@ -1,35 +1,49 @@
-"""The results store: parquet and JSON under ``data/``, keyed by config hashes, written atomically.
+"""The results store: parquet and JSON under ``data/runs``, keyed by config hashes, written atomically.
 
 Layout of one run (an env, a method and a training-config hash)::
 
     <root>/<env>/<method>/<train hash>/
-        config.json                      resolved TrainConfig, versions, git commit
-        chunks/seeds-0000-0024.episodes.parquet   one file per trained chunk of seeds
-        chunks/seeds-0000-0024.states.parquet
-        chunks/seeds-0000-0024.networks.pt        final weights (a state_dict of tensors)
-        episodes.parquet  states.parquet          all chunks merged, sorted by seed
+        config.json                      resolved TrainConfig, versions, git commit, code
+        chunks/<chunk>.episodes.parquet  one set of files per trained chunk of seeds
+        chunks/<chunk>.states.parquet
+        chunks/<chunk>.networks.pt       final weights (a state_dict of tensors)
+        chunks/<chunk>.json              the chunk's manifest, written last
+        episodes.parquet  states.parquet all complete chunks merged, sorted by (seed, episode)
         coverage/<coverage hash>/
             config.json
-            chunks/seeds-0000-0024.coverage.parquet  (+ .embeddings.parquet)
+            chunks/<chunk>.coverage.parquet, <chunk>.embeddings.parquet, <chunk>.json
             coverage.parquet  embeddings.parquet
+        evaluation-<hash>.parquet        held-out evaluation (`replication.evaluation`)
     <root>/<env>/reference/<hash>/map.parquet, map.json   the env's reference t-SNE map
 
-Nothing is ever unpickled: tables are parquet, metadata JSON, and networks a dict of tensors
-loaded with ``torch.load(weights_only=True)``.
+A chunk's name is a function of its seeds alone (`chunk_name`). Its **manifest** lists the seeds,
+the fingerprint of the code that produced it (`replication.provenance.code_fingerprint`) and the
+SHA-256 of each of its files; it is written after them, so a chunk without a valid manifest is
+unfinished work, never merged. A chunk whose files do not match their manifest is named in a
+warning and redone; one made by other code is redone too (or reused, with a warning, when the
+caller passes ``reuse_stale=True``). Nothing is ever unpickled: tables are parquet, metadata
+JSON, networks a dict of tensors loaded with ``torch.load(weights_only=True)``.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from replication.provenance import atomic_write, write_json
+from replication.provenance import atomic_write, config_hash, write_json
 
-__all__ = ["RunStore", "write_parquet", "read_parquet", "chunk_name"]
+__all__ = ["RunStore", "write_parquet", "read_parquet", "chunk_name", "episodes_frame",
+           "states_frame", "ReferenceCache", "StoreWarning"]
+
+
+class StoreWarning(UserWarning):
+    """A stored file that is corrupt, unfinished or made by other code (and therefore redone)."""
 
 
 def write_parquet(path: Path, frame: pd.DataFrame) -> Path:
@@ -37,12 +51,136 @@ def write_parquet(path: Path, frame: pd.DataFrame) -> Path:
     return atomic_write(path, lambda tmp: frame.to_parquet(tmp, index=False, engine="pyarrow"))
 
 
-def read_parquet(path: Path) -> pd.DataFrame:
-    return pd.read_parquet(path, engine="pyarrow")
+def read_parquet(path: Path, **kwargs: Any) -> pd.DataFrame:
+    return pd.read_parquet(path, engine="pyarrow", **kwargs)
+
+
+def sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def chunk_name(seeds: list[int]) -> str:
-    return f"seeds-{min(seeds):04d}-{max(seeds):04d}-n{len(seeds)}"
+    """A chunk's identity from its seeds alone: ``seeds-<first>-<last>-n<count>-<hash>``."""
+    seeds = sorted(int(s) for s in seeds)
+    return f"seeds-{seeds[0]:04d}-{seeds[-1]:04d}-n{len(seeds)}-{config_hash(seeds, 8)}"
+
+
+# ----------------------------------------------------------------------------- schemas
+
+
+def episodes_frame(rows: list[dict], names: list[str]) -> pd.DataFrame:
+    """The episodes table of one chunk: one row per (seed, episode), start components by name."""
+    episodes = pd.DataFrame({
+        "seed": np.array([r["seed"] for r in rows], dtype=np.int64),
+        "episode": np.array([r["episode"] for r in rows], dtype=np.int64),
+        "return": np.array([r["return"] for r in rows], dtype=np.float64),
+        "length": np.array([r["length"] for r in rows], dtype=np.int64),
+        "steps": np.array([r["steps"] for r in rows], dtype=np.int64),
+        "explored": pd.array([r["explored"] for r in rows], dtype="boolean"),
+        "start_epsilon": np.array([r["start_epsilon"] for r in rows], dtype=np.float64),
+        "dqn_epsilon": np.array([r["dqn_epsilon"] for r in rows], dtype=np.float64),
+    })
+    starts = np.array([r["start"] for r in rows], dtype=np.float64)
+    for j, name in enumerate(names):
+        episodes[f"start_{name}"] = starts[:, j]
+    return episodes.sort_values(["seed", "episode"], kind="stable").reset_index(drop=True)
+
+
+def states_frame(batches: list[dict]) -> pd.DataFrame:
+    """The stored visited states of one chunk: seed, episode (the batch's last), s0.., Q."""
+    parts = []
+    for b in batches:
+        part = pd.DataFrame(b["states"], columns=[f"s{j}" for j in range(b["states"].shape[1])])
+        part.insert(0, "episode", np.int64(b["episode"]))
+        part.insert(0, "seed", np.int64(b["seed"]))
+        part["q_first_action"] = b["q_first_action"].astype(np.float64)
+        parts.append(part)
+    states = pd.concat(parts, ignore_index=True)
+    return states.sort_values(["seed", "episode"], kind="stable").reset_index(drop=True)
+
+
+def state_columns(frame: pd.DataFrame) -> list[str]:
+    return [c for c in frame.columns if c.startswith("s") and c[1:].isdigit()]
+
+
+# ----------------------------------------------------------------------------- chunks
+
+
+class _Chunks:
+    """Chunk files with manifests in one folder (training or coverage)."""
+
+    def __init__(self, folder: Path, kinds: tuple[str, ...]) -> None:
+        self.folder, self.kinds = folder, kinds
+
+    def files(self, name: str) -> dict[str, Path]:
+        return {kind: self.folder / f"{name}.{kind}" for kind in self.kinds}
+
+    def write(self, seeds: list[int], code: str, writers: dict[str, Any], **meta: Any) -> str:
+        """Write each kind with ``writers[kind](path)``, then the manifest."""
+        name = chunk_name(seeds)
+        manifest = self.folder / f"{name}.json"
+        if manifest.exists():
+            manifest.unlink()  # the files below are about to change
+        digests = {}
+        for kind, path in self.files(name).items():
+            writers[kind](path)
+            digests[kind] = sha256(path)
+        write_json(manifest, {"seeds": sorted(int(s) for s in seeds), "code": code,
+                              "files": digests, **meta})
+        return name
+
+    def valid(self, code: str | None, reuse_stale: bool = False) -> dict[str, dict]:
+        """name -> manifest of every complete chunk made by `code` (None: by any code, without
+        a word; see the module docstring)."""
+        out = {}
+        for manifest in sorted(self.folder.glob("*.json")) if self.folder.exists() else []:
+            name = manifest.name[:-len(".json")]
+            problem, meta = self._check(name, manifest)
+            if problem is None and code is not None and meta["code"] != code:
+                if reuse_stale:
+                    warnings.warn(f"{manifest}: made by other code ({meta['code']}, now {code}); "
+                                  "reused because reuse_stale=True", StoreWarning, stacklevel=3)
+                else:
+                    problem = (f"made by other code ({meta['code']}, now {code}): recomputed "
+                               "(pass reuse_stale=True to reuse it)")
+            if problem is not None:
+                warnings.warn(f"{manifest}: {problem}", StoreWarning, stacklevel=3)
+                manifest.unlink()
+                continue
+            out[name] = meta
+        _check_disjoint(out, self.folder)
+        return out
+
+    def _check(self, name: str, manifest: Path) -> tuple[str | None, dict]:
+        try:
+            meta = json.loads(manifest.read_text())
+            files = self.files(name)
+            for kind, path in files.items():
+                if not path.exists():
+                    return f"its file {path.name} is missing: redone", meta
+                if sha256(path) != meta["files"][kind]:
+                    return f"its file {path.name} does not match its manifest: redone", meta
+            return None, meta
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            return f"unreadable manifest ({err}): redone", {}
+
+
+def _check_disjoint(chunks: dict[str, dict], folder: Path) -> None:
+    seen: dict[int, str] = {}
+    for name, meta in chunks.items():
+        for seed in meta["seeds"]:
+            if seed in seen:
+                raise RuntimeError(f"{folder}: seed {seed} is in two complete chunks, "
+                                   f"{seen[seed]} and {name}; remove one of them")
+            seen[seed] = name
+
+
+def _merge(parts: list[pd.DataFrame], keys: list[str], path: Path) -> None:
+    parts = [p for p in parts if len(p)]
+    if not parts:
+        return
+    frame = pd.concat(parts, ignore_index=True).sort_values(keys, kind="stable")
+    write_parquet(path, frame.reset_index(drop=True))
 
 
 class RunStore:
@@ -51,118 +189,144 @@ class RunStore:
     def __init__(self, root: str | Path, env: str, method: str, train_hash: str) -> None:
         self.dir = Path(root) / env / method / train_hash
         self.chunks = self.dir / "chunks"
+        self._training = _Chunks(self.chunks, ("episodes.parquet", "states.parquet", "networks.pt"))
 
     @classmethod
     def of(cls, root: str | Path, config: Any) -> "RunStore":
         """The store of a `TrainConfig`."""
         return cls(root, config.env, config.method, config.hash)
 
+    def write_config(self, config: dict) -> None:
+        write_json(self.dir / "config.json", config)
+
     # ------------------------------------------------------------------ training chunks
 
-    def chunk_files(self, name: str) -> dict[str, Path]:
-        return {kind: self.chunks / f"{name}.{kind}" for kind in
-                ("episodes.parquet", "states.parquet", "networks.pt")}
+    def complete(self, code: str | None, reuse_stale: bool = False) -> dict[str, dict]:
+        """name -> manifest of every complete training chunk made by `code` (None: any)."""
+        return self._training.valid(code, reuse_stale)
 
-    def finished_seeds(self, episodes: int) -> set[int]:
-        """Seeds whose chunk files exist and hold `episodes` episodes each."""
-        done: set[int] = set()
-        for path in sorted(self.chunks.glob("*.episodes.parquet")) if self.chunks.exists() else []:
-            name = path.name[: -len(".episodes.parquet")]
-            files = self.chunk_files(name)
-            if not all(p.exists() for p in files.values()):
-                continue
-            try:
-                frame = read_parquet(path)
-            except Exception:  # an unreadable file is unfinished work, redone
-                continue
-            counts = frame.groupby("seed")["episode"].max()
-            if len(counts) and (counts == episodes).all() and (
-                frame.groupby("seed").size() == episodes
-            ).all():
-                done.update(int(s) for s in counts.index)
-        return done
+    def finished_seeds(self, code: str, reuse_stale: bool = False) -> set[int]:
+        return {s for meta in self.complete(code, reuse_stale).values() for s in meta["seeds"]}
 
-    def write_chunk(self, seeds: list[int], episodes: pd.DataFrame, states: pd.DataFrame,
-                    networks: dict[str, Any]) -> None:
+    def write_chunk(self, seeds: list[int], code: str, episodes: pd.DataFrame,
+                    states: pd.DataFrame, networks: dict[str, Any]) -> str:
         import torch
 
-        files = self.chunk_files(chunk_name(seeds))
-        atomic_write(files["networks.pt"], lambda tmp: torch.save(networks, tmp))
-        write_parquet(files["states.parquet"], states)
-        write_parquet(files["episodes.parquet"], episodes)  # last: marks the chunk complete
+        return self._training.write(seeds, code, {
+            "episodes.parquet": lambda p: write_parquet(p, episodes),
+            "states.parquet": lambda p: write_parquet(p, states),
+            "networks.pt": lambda p: atomic_write(p, lambda tmp: torch.save(networks, tmp)),
+        })
 
-    def merge(self) -> None:
-        """Merge every finished chunk into ``episodes.parquet`` and ``states.parquet``."""
+    def merge(self, code: str, reuse_stale: bool = False) -> None:
+        """Merge every complete chunk into ``episodes.parquet`` and ``states.parquet``."""
+        names = sorted(self.complete(code, reuse_stale))
         for kind in ("episodes", "states"):
-            parts = [read_parquet(p) for p in sorted(self.chunks.glob(f"*.{kind}.parquet"))]
-            frame = pd.concat(parts, ignore_index=True)
-            frame = frame.sort_values(["seed", "episode"], kind="stable").reset_index(drop=True)
-            write_parquet(self.dir / f"{kind}.parquet", frame)
+            parts = [read_parquet(self.chunks / f"{n}.{kind}.parquet") for n in names]
+            _merge(parts, ["seed", "episode"], self.dir / f"{kind}.parquet")
+
+    def states(self, seeds: list[int]) -> tuple[pd.DataFrame, dict[int, str]]:
+        """The stored states of `seeds` from their complete chunks (the sweep has checked their
+        code), and seed -> digest of the states file each came from."""
+        wanted, parts, digests = set(seeds), [], {}
+        for name, meta in sorted(self.complete(code=None).items()):
+            if wanted & set(meta["seeds"]):
+                parts.append(read_parquet(self.chunks / f"{name}.states.parquet",
+                                          filters=[("seed", "in", sorted(wanted))]))
+                digests.update({s: meta["files"]["states.parquet"] for s in meta["seeds"]
+                                if s in wanted})
+        missing = wanted - set(digests)
+        if missing:
+            raise FileNotFoundError(f"{self.dir}: no stored states for seeds {sorted(missing)}")
+        return pd.concat(parts, ignore_index=True), digests
 
     def networks(self) -> dict[int, dict[str, Any]]:
-        """seed -> its final state_dict (tensors), from every chunk."""
+        """seed -> its final state_dict (tensors), from every complete chunk."""
         import torch
 
         out: dict[int, dict[str, Any]] = {}
-        for path in sorted(self.chunks.glob("*.networks.pt")):
-            stacked = torch.load(path, weights_only=True)
+        for name in sorted(self.complete(code=None)):
+            stacked = torch.load(self.chunks / f"{name}.networks.pt", weights_only=True)
             seeds = stacked.pop("seeds").tolist()
             for row, seed in enumerate(seeds):
-                out[int(seed)] = {name: t[row:row + 1] for name, t in stacked.items()}
+                out[int(seed)] = {key: t[row:row + 1] for key, t in stacked.items()}
         return out
-
-    def write_config(self, config: dict) -> None:
-        write_json(self.dir / "config.json", config)
 
     # ------------------------------------------------------------------ coverage
 
     def coverage_dir(self, coverage_hash: str) -> Path:
         return self.dir / "coverage" / coverage_hash
 
-    def finished_coverage(self, coverage_hash: str) -> set[int]:
-        chunks = self.coverage_dir(coverage_hash) / "chunks"
-        done: set[int] = set()
-        for path in sorted(chunks.glob("*.coverage.parquet")) if chunks.exists() else []:
-            try:
-                done.update(int(s) for s in read_parquet(path)["seed"].unique())
-            except Exception:
-                continue
+    def _coverage(self, coverage_hash: str) -> _Chunks:
+        return _Chunks(self.coverage_dir(coverage_hash) / "chunks",
+                       ("coverage.parquet", "embeddings.parquet"))
+
+    def finished_coverage(self, coverage_hash: str, code: str | None, states_digests: dict[int, str],
+                          reuse_stale: bool = False) -> set[int]:
+        """Seeds whose complete coverage chunk was made by `code` from the states files whose
+        digest is ``states_digests[seed]`` (so retrained runs are measured again)."""
+        done = set()
+        for meta in self._coverage(coverage_hash).valid(code, reuse_stale).values():
+            if all(meta.get("states", {}).get(str(s)) == states_digests.get(s)
+                   for s in meta["seeds"]):
+                done.update(meta["seeds"])
         return done
 
-    def merge_coverage(self, coverage_hash: str) -> None:
+    def write_coverage_chunk(self, coverage_hash: str, seeds: list[int], code: str,
+                             coverage: pd.DataFrame, embeddings: pd.DataFrame,
+                             states_digests: dict[int, str]) -> str:
+        return self._coverage(coverage_hash).write(seeds, code, {
+            "coverage.parquet": lambda p: write_parquet(p, coverage),
+            "embeddings.parquet": lambda p: write_parquet(p, embeddings),
+        }, states={str(s): states_digests[s] for s in seeds})
+
+    def merge_coverage(self, coverage_hash: str, code: str, reuse_stale: bool = False) -> None:
+        chunks = self._coverage(coverage_hash)
+        names = sorted(chunks.valid(code, reuse_stale))
         folder = self.coverage_dir(coverage_hash)
         for kind, keys in (("coverage", ["seed", "mode", "cell_size", "episode"]),
                            ("embeddings", ["seed", "mode", "episode"])):
-            parts = [read_parquet(p) for p in sorted((folder / "chunks").glob(f"*.{kind}.parquet"))]
-            parts = [p for p in parts if len(p)]
-            if not parts:
-                continue
-            frame = pd.concat(parts, ignore_index=True).sort_values(keys, kind="stable")
-            write_parquet(folder / f"{kind}.parquet", frame.reset_index(drop=True))
+            parts = [read_parquet(chunks.folder / f"{n}.{kind}.parquet") for n in names]
+            _merge(parts, keys, folder / f"{kind}.parquet")
+
+    def seed_digests(self) -> dict[int, str]:
+        """seed -> digest of the states file of its complete training chunk."""
+        return {s: meta["files"]["states.parquet"]
+                for meta in self.complete(code=None).values() for s in meta["seeds"]}
 
 
-def reference_paths(root: str | Path, env: str, key_hash: str) -> tuple[Path, Path]:
-    folder = Path(root) / env / "reference" / key_hash
-    return folder / "map.parquet", folder / "map.json"
+# ----------------------------------------------------------------------------- reference maps
 
 
-def save_reference(root: str | Path, env: str, key_hash: str, arrays: dict, meta: dict) -> None:
-    table, info = reference_paths(root, env, key_hash)
-    states, embedding = arrays["states"], arrays["embedding"]
-    frame = pd.DataFrame(states, columns=[f"s{j}" for j in range(states.shape[1])])
-    frame["x"], frame["y"] = embedding[:, 0], embedding[:, 1]
-    write_parquet(table, frame)
-    write_json(info, {**meta, "mean": arrays["mean"], "scale": arrays["scale"],
-                      "perplexity": arrays["perplexity"]})
+class ReferenceCache:
+    """The env's reference maps, ``<root>/<env>/reference/<key hash>/map.parquet + map.json``."""
 
+    def __init__(self, root: str | Path, env: str, key_hash: str) -> None:
+        folder = Path(root) / env / "reference" / key_hash
+        self.table, self.info = folder / "map.parquet", folder / "map.json"
 
-def load_reference(root: str | Path, env: str, key_hash: str) -> dict | None:
-    table, info = reference_paths(root, env, key_hash)
-    if not (table.exists() and info.exists()):
-        return None
-    frame = read_parquet(table)
-    meta = json.loads(info.read_text())
-    states = frame[[c for c in frame.columns if c.startswith("s")]].to_numpy(np.float64)
-    return {"states": states, "embedding": frame[["x", "y"]].to_numpy(np.float64),
-            "mean": np.asarray(meta["mean"]), "scale": np.asarray(meta["scale"]),
-            "perplexity": float(meta["perplexity"])}
+    def save(self, arrays: dict, meta: dict) -> None:
+        states, embedding = arrays["states"], arrays["embedding"]
+        frame = pd.DataFrame(states, columns=[f"s{j}" for j in range(states.shape[1])])
+        frame["x"], frame["y"] = embedding[:, 0], embedding[:, 1]
+        write_parquet(self.table, frame)
+        write_json(self.info, {**meta, "mean": arrays["mean"], "scale": arrays["scale"],
+                               "perplexity": arrays["perplexity"], "table": sha256(self.table)})
+
+    def load(self) -> dict | None:
+        """The saved arrays, or None when absent; a table that does not match its record is named
+        in a warning and treated as absent."""
+        if not (self.table.exists() and self.info.exists()):
+            return None
+        try:
+            meta = json.loads(self.info.read_text())
+            if meta.get("table") != sha256(self.table):
+                raise ValueError("map.parquet does not match map.json")
+            frame = read_parquet(self.table)
+        except (OSError, ValueError, KeyError) as err:
+            warnings.warn(f"{self.table.parent}: {err}; refitted", StoreWarning, stacklevel=2)
+            return None
+        return {"states": frame[state_columns(frame)].to_numpy(np.float64),
+                "embedding": frame[["x", "y"]].to_numpy(np.float64),
+                "mean": np.asarray(meta["mean"]), "scale": np.asarray(meta["scale"]),
+                "perplexity": float(meta["perplexity"])}

@@ -12,8 +12,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from replication.config import ENVS
-from replication.envs import CartPoleAdapter, HighwayAdapter, make_highway
+from replication.adapters import CartPoleAdapter, HighwayAdapter
 from replication.seeding import int_seed, rng
 
 __all__ = ["Task", "CartPoleTask", "HighwayTask", "make_task"]
@@ -40,8 +39,9 @@ class CartPoleTask:
     The vector env's own auto-reset (NEXT_STEP: the step after a done returns the reset state with
     reward 0) is bypassed: the trainer resets a finished sub-env right away by setting its column
     of ``env.state`` (shape (4, n)), zeroing its step counter and clearing its done flag, so every
-    step the trainer sees is a real transition. A reset draws all four components uniformly in
-    +-0.05, as CartPole does, from the seed's own stream; a start then sets (x, theta).
+    step the trainer sees is a real transition. A reset draws the full state from the seed's own
+    stream through `CartPoleAdapter.full_states` (CartPole's own distribution, then the start's
+    (x, theta)).
     """
 
     n_actions = 2
@@ -58,9 +58,7 @@ class CartPoleTask:
         self._rngs = [rng(seed, "env/cartpole") for seed in seeds]
 
     def reset(self, i: int, start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        state = self._rngs[i].uniform(-0.05, 0.05, size=4)
-        if start is not None:
-            state[0], state[2] = start
+        state = self.adapter.full_states(start, self._rngs[i], n=1)[0]
         self.env.state[:, i] = state
         self.env.steps[i] = 0
         self.env.prev_done[i] = False
@@ -79,6 +77,8 @@ class HighwayTask:
 
     def __init__(self, seeds: list[int], env_id: str = "highway-fast-v0",
                  config: dict | None = None) -> None:
+        from replication.highway import make_highway
+
         self.n = len(seeds)
         pairs = [make_highway(env_id, config) for _ in seeds]
         self.envs = [env for env, _ in pairs]
@@ -89,29 +89,12 @@ class HighwayTask:
         self._seeded = [False] * self.n
         self._obs = np.zeros((self.n, self.obs_dim), dtype=np.float32)
 
-    def _abstraction(self, i: int) -> np.ndarray:
-        """The abstraction of sub-env `i`'s current scene: ego lane, then (dx, lane) of the
-        vehicles the observation lists, nearest first."""
-        from highway_env.envs.common.abstract import AbstractEnv
-
-        u = self.envs[i].unwrapped
-        ego = u.vehicle
-        others = u.road.close_vehicles_to(
-            ego, AbstractEnv.PERCEPTION_DISTANCE, count=self.adapter.vehicles - 1,
-            see_behind=u.observation_type.see_behind, sort=True,
-        )
-        out = [float(ego.lane_index[2])]
-        for v in others:
-            out += [float(v.position[0] - ego.position[0]), float(v.lane_index[2])]
-        out += [np.nan] * (len(self.adapter.low) - len(out))
-        return np.array(out)
-
     def reset(self, i: int, start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         seed = None if self._seeded[i] else self._seeds[i]
         self._seeded[i] = True
         options = None if start is None else {"start_state": start}
         obs, info = self.envs[i].reset(seed=seed, options=options)
-        applied = info["start_state"] if start is not None else self._abstraction(i)
+        applied = info["start_state"] if start is not None else self.adapter.scene(self.envs[i])
         return np.asarray(obs, dtype=np.float32).ravel(), np.asarray(applied, dtype=np.float64)
 
     def step(self, actions: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -127,6 +110,8 @@ class HighwayTask:
 
 def make_task(env: str, seeds: list[int], **kwargs: Any) -> Task:
     """The task of `env` ("cartpole" or "highway") for `seeds`."""
+    from replication.config import ENVS
+
     if env == "cartpole":
         if kwargs:
             raise ValueError(f"cartpole takes no env options, got {sorted(kwargs)}")

@@ -146,7 +146,7 @@ def test_same_seed_same_apc(mode):
 
 
 def test_history_records_each_batch():
-    tracker = CoverageTracker(2.0, max_points=200, seed=0)
+    tracker = CoverageTracker(2.0, max_embedded=200, seed=0)
     for seed in range(3):
         tracker.add_batch(blobs(500, seed))
     assert [h.batch for h in tracker.history] == [0, 1, 2]
@@ -159,8 +159,8 @@ def test_history_records_each_batch():
 
 
 def test_subsample_depends_on_seed():
-    a = CoverageTracker(2.0, max_points=50, seed=0)
-    b = CoverageTracker(2.0, max_points=50, seed=1)
+    a = CoverageTracker(2.0, max_embedded=50, seed=0)
+    b = CoverageTracker(2.0, max_embedded=50, seed=1)
     states = blobs(400, 3)
     a.add_batch(states)
     b.add_batch(states)
@@ -208,9 +208,24 @@ def test_small_batch_lowers_perplexity():
     assert 0 < tracker.add_batch(blobs(MIN_FIT_POINTS, 0)) <= 1
 
 
-def test_batch_too_small_for_a_fit_is_rejected_before_work():
-    with pytest.raises(ValueError, match=f"at least {MIN_FIT_POINTS} points"):
-        CoverageTracker(2.0, mode="per-batch").add_batch(blobs(MIN_FIT_POINTS - 1, 0))
+def test_batch_too_small_for_a_fit_is_carried_into_the_next_batch():
+    tracker = CoverageTracker(2.0, mode="per-batch", seed=0)
+    first, second = blobs(MIN_FIT_POINTS - 4, 0), blobs(20, 1)
+    assert np.isnan(tracker.add_batch(first))
+    carried = tracker.history[-1]
+    assert carried.carried == len(first) and carried.embedding.shape == (0, 2)
+    assert carried.total == 0
+    apc = tracker.add_batch(second)
+    after = tracker.history[-1]
+    assert 0 < apc <= 1 and after.carried == 0
+    assert after.n_states == len(first) + len(second) and len(after.embedding) == after.n_states
+    # the same states in one batch give the same fit size
+    whole = CoverageTracker(2.0, mode="per-batch", seed=0)
+    whole.add_batch(np.r_[first, second])
+    assert whole.history[-1].n_states == after.n_states
+
+
+def test_reference_map_needs_enough_reference_states():
     with pytest.raises(ValueError, match="at least"):
         CoverageTracker(2.0, reference=blobs(5, 0))
 
@@ -224,8 +239,8 @@ def test_small_batch_can_be_placed_into_a_reference_map():
     "kwargs, error, match",
     [
         ({"mode": "paper"}, ValueError, "unknown mode"),
-        ({"max_points": 0}, ValueError, "max_points"),
-        ({"max_points": 2.5}, TypeError, "max_points"),
+        ({"max_embedded": 0}, ValueError, "max_embedded"),
+        ({"max_embedded": 2.5}, TypeError, "max_embedded"),
         ({"seed": -1}, ValueError, "seed"),
         ({"perplexity": 0}, ValueError, "perplexity"),
         ({"placement_iters": -2}, ValueError, "placement_iters"),

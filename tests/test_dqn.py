@@ -5,11 +5,25 @@ import numpy as np
 import pytest
 import torch
 
-from replication.dqn import DQNConfig, q_values, train
+from replication.dqn import DQNConfig, q_values
+from replication.engine import train_dqn
 from replication.tasks import CartPoleTask, make_task
 
 FAST = DQNConfig(learning_starts=100, exploration_steps=1_000, buffer_size=5_000,
                  target_update_interval=100)
+
+
+class Trained:
+    """A lockstep DQN run as the tests read it."""
+
+    def __init__(self, task, seeds, episodes, config, k, states_per_batch=5000):
+        self.result, self.batches = train_dqn(task, seeds, episodes, config, k=k,
+                                              states_per_batch=states_per_batch)
+        self.episodes, self.final_params = self.result.episodes, self.result.final_params
+
+
+def train(task, seeds, episodes, config, k, max_points=5000):
+    return Trained(task, seeds, episodes, config, k, max_points)
 
 
 def returns(result, seed):

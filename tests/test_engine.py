@@ -12,15 +12,18 @@ import replication.engine as engine
 from replication.cli import main as cli
 from replication.config import CoverageConfig, TrainConfig, apply_overrides, parse_seeds
 from replication.dqn import DQNConfig
+from replication.measure import reference_map
+from replication.provenance import code_fingerprint
 from replication.store import RunStore
 
 TINY_DQN = DQNConfig(learning_starts=50, exploration_steps=300, buffer_size=1_000,
                      target_update_interval=50)
-COVERAGE = CoverageConfig(reference_states=200, per_batch_max_points=40, embedding_seeds=(0,))
+COVERAGE = CoverageConfig(reference_states=200, per_batch_fit_states=40, embedding_seeds=(0,))
+TRAINING = code_fingerprint("training")
 
 
 def tiny(method="coverage", **kw):
-    return TrainConfig(method=method, episodes=12, k=6, max_points=100, dqn=TINY_DQN, **kw)
+    return TrainConfig(method=method, episodes=12, k=6, states_per_batch=100, dqn=TINY_DQN, **kw)
 
 
 def files(run_dir):
@@ -29,32 +32,32 @@ def files(run_dir):
 
 def test_run_writes_the_documented_files(tmp_path):
     config = tiny()
-    out = engine.run(config, [0, 1], coverage=COVERAGE, root=tmp_path, workers=1, progress=False)
+    out = engine.run_config(config, [0, 1], coverage=COVERAGE, root=tmp_path, workers=1, progress=False)
     assert out == tmp_path / "cartpole" / "coverage" / config.hash
     meta = json.loads((out / "config.json").read_text())
     assert meta["train"]["method"] == "coverage" and "git_commit" in meta and "versions" in meta
-    tables = engine.load(config, COVERAGE, root=tmp_path)
-    episodes = tables["episodes"]
+    tables = engine.load(tmp_path, config, COVERAGE)
+    episodes = tables.episodes
     assert set(episodes.columns) >= {"seed", "episode", "return", "length", "start_x",
                                      "start_theta", "explored", "start_epsilon", "dqn_epsilon"}
     assert episodes.groupby("seed").size().tolist() == [12, 12]
     assert episodes["start_epsilon"].iloc[:3].tolist() == pytest.approx([1.0, 0.998, 0.998**2])
-    states = tables["states"]
+    states = tables.states
     assert sorted(states["episode"].unique()) == [6, 12]
     assert {"s0", "s1", "s2", "s3", "q_first_action"} <= set(states.columns)
-    coverage = tables["coverage"]
+    coverage = tables.coverage
     assert set(coverage["mode"]) == {"reference", "per-batch"}
     assert len(coverage) == 2 * 2 * 2 and coverage["apc"].between(0, 1).all()
-    embeddings = tables["embeddings"]
+    embeddings = tables.embeddings
     assert set(embeddings["seed"]) == {0} and np.isfinite(embeddings[["x", "y"]]).all().all()
     networks = RunStore(tmp_path, "cartpole", "coverage", config.hash).networks()
     assert set(networks) == {0, 1} and all(t.shape[0] == 1 for t in networks[0].values())
 
 
 def test_same_config_and_seeds_give_byte_identical_files(tmp_path):
-    a = engine.run(tiny(), [0, 1], coverage=COVERAGE, root=tmp_path / "a", workers=1,
+    a = engine.run_config(tiny(), [0, 1], coverage=COVERAGE, root=tmp_path / "a", workers=1,
                    progress=False)
-    b = engine.run(tiny(), [0, 1], coverage=COVERAGE, root=tmp_path / "b", workers=1,
+    b = engine.run_config(tiny(), [0, 1], coverage=COVERAGE, root=tmp_path / "b", workers=1,
                    progress=False)
     fa, fb = files(a), files(b)
     assert fa.keys() == fb.keys() and len(fa) >= 6
@@ -62,9 +65,9 @@ def test_same_config_and_seeds_give_byte_identical_files(tmp_path):
 
 
 def test_chunking_does_not_change_the_episodes(tmp_path):
-    whole = engine.run(tiny("baseline"), [0, 1, 2], coverage=None, root=tmp_path / "a",
+    whole = engine.run_config(tiny("baseline"), [0, 1, 2], coverage=None, root=tmp_path / "a",
                        workers=1, progress=False)
-    split = engine.run(tiny("baseline"), [0, 1, 2], coverage=None, root=tmp_path / "b",
+    split = engine.run_config(tiny("baseline"), [0, 1, 2], coverage=None, root=tmp_path / "b",
                        workers=1, chunk_size=1, progress=False)
     ea = pd.read_parquet(whole / "episodes.parquet")
     eb = pd.read_parquet(split / "episodes.parquet")
@@ -85,53 +88,55 @@ def test_rerun_reuses_and_interrupted_sweep_resumes(tmp_path, monkeypatch):
 
     monkeypatch.setattr(engine, "train_chunk", flaky)
     with pytest.raises(RuntimeError, match="killed midway"):
-        engine.run(config, [0, 1, 2], coverage=None, root=tmp_path, workers=1, chunk_size=1,
+        engine.run_config(config, [0, 1, 2], coverage=None, root=tmp_path, workers=1, chunk_size=1,
                    progress=False)
     store = RunStore(tmp_path, "cartpole", "uniform", config.hash)
-    assert store.finished_seeds(config.episodes) == {0}
+    assert store.finished_seeds(TRAINING) == {0}
     assert not list(tmp_path.rglob("*.tmp")), "a killed run left a partial file"
     first = {p: p.stat().st_mtime_ns for p in store.chunks.iterdir()}
+    assert len(first) == 4  # three files and the manifest of seed 0's chunk
     calls.clear()
-    engine.run(config, [0, 1, 2], coverage=None, root=tmp_path, workers=1, chunk_size=1,
+    engine.run_config(config, [0, 1, 2], coverage=None, root=tmp_path, workers=1, chunk_size=1,
                progress=False)
     assert calls == [[1], [2]]  # seed 0 was not recomputed
     assert all(p.stat().st_mtime_ns == t for p, t in first.items())
     calls.clear()
-    engine.run(config, [0, 1, 2], coverage=None, root=tmp_path, workers=1, progress=False)
+    engine.run_config(config, [0, 1, 2], coverage=None, root=tmp_path, workers=1, progress=False)
     assert calls == []
 
 
 def test_unreadable_chunk_is_redone(tmp_path):
     config = tiny("baseline")
-    out = engine.run(config, [0], coverage=None, root=tmp_path, workers=1, progress=False)
+    out = engine.run_config(config, [0], coverage=None, root=tmp_path, workers=1, progress=False)
     chunk = next((out / "chunks").glob("*.episodes.parquet"))
     chunk.write_bytes(b"not parquet")
     store = RunStore(tmp_path, "cartpole", "baseline", config.hash)
-    assert store.finished_seeds(config.episodes) == set()
-    engine.run(config, [0], coverage=None, root=tmp_path, workers=1, progress=False)
-    assert store.finished_seeds(config.episodes) == {0}
+    with pytest.warns(UserWarning, match=f"{chunk.name} does not match its manifest"):
+        assert store.finished_seeds(TRAINING) == set()
+    engine.run_config(config, [0], coverage=None, root=tmp_path, workers=1, progress=False)
+    assert store.finished_seeds(TRAINING) == {0}
 
 
 def test_changed_config_gets_a_new_directory(tmp_path):
-    a = engine.run(tiny(), [0], coverage=None, root=tmp_path, workers=1, progress=False)
-    b = engine.run(tiny(sigma=0.05), [0], coverage=None, root=tmp_path, workers=1,
+    a = engine.run_config(tiny(), [0], coverage=None, root=tmp_path, workers=1, progress=False)
+    b = engine.run_config(tiny(sigma=0.05), [0], coverage=None, root=tmp_path, workers=1,
                    progress=False)
     assert a != b and a.exists() and b.exists()
 
 
 def test_coverage_change_needs_no_retraining(tmp_path, monkeypatch):
     config = tiny()
-    engine.run(config, [0], coverage=COVERAGE, root=tmp_path, workers=1, progress=False)
+    engine.run_config(config, [0], coverage=COVERAGE, root=tmp_path, workers=1, progress=False)
     monkeypatch.setattr(engine, "train_chunk", lambda *a, **k: pytest.fail("retrained"))
     other = CoverageConfig(cell_size=5.0, modes=("reference",), reference_states=200)
-    engine.run(config, [0], coverage=other, root=tmp_path, workers=1, progress=False)
-    tables = engine.load(config, other, root=tmp_path)
-    assert set(tables["coverage"]["mode"]) == {"reference"}
+    engine.run_config(config, [0], coverage=other, root=tmp_path, workers=1, progress=False)
+    tables = engine.load(tmp_path, config, other)
+    assert set(tables.coverage["mode"]) == {"reference"}
 
 
 def test_reference_map_is_shared_and_cached(tmp_path):
-    first = engine.reference_map(tiny(), COVERAGE, tmp_path)
-    again = engine.reference_map(tiny("baseline"), COVERAGE, tmp_path)
+    first = reference_map(tmp_path, tiny(), COVERAGE)
+    again = reference_map(tmp_path, tiny("baseline"), COVERAGE)
     assert np.array_equal(first.embedding, again.embedding)
     assert len(list(tmp_path.rglob("map.parquet"))) == 1
 
@@ -150,13 +155,13 @@ def test_dask_local_cluster_executor(tmp_path):
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:
         with distributed.Client(cluster) as client:
-            out = engine.run(tiny("baseline"), [0, 1], coverage=None, root=tmp_path,
+            out = engine.run_config(tiny("baseline"), [0, 1], coverage=None, root=tmp_path,
                              executor=client.get_executor(), chunk_size=1, progress=False)
     assert pd.read_parquet(out / "episodes.parquet")["seed"].nunique() == 2
 
 
 def test_saved_networks_load_with_weights_only(tmp_path):
-    out = engine.run(tiny("baseline"), [0], coverage=None, root=tmp_path, workers=1,
+    out = engine.run_config(tiny("baseline"), [0], coverage=None, root=tmp_path, workers=1,
                      progress=False)
     path = next((out / "chunks").glob("*.networks.pt"))
     loaded = torch.load(path, weights_only=True)
@@ -206,7 +211,7 @@ def test_highway_defaults_follow_highway_env_recipe():
       "modes=paper"], "modes must be"),
 ])
 def test_cli_refuses_bad_input_before_work(argv, message, capsys, monkeypatch):
-    monkeypatch.setattr(engine, "run", lambda *a, **k: pytest.fail("work started"))
+    monkeypatch.setattr(engine, "run_config", lambda *a, **k: pytest.fail("work started"))
     with pytest.raises(SystemExit) as exit_info:
         cli(argv)
     assert exit_info.value.code == 2
@@ -218,7 +223,7 @@ def test_cli_runs_and_prints_where_results_went(tmp_path, capsys):
                 "--episodes", "8", "--k", "4", "--out", str(tmp_path), "--workers", "1",
                 "--set", "dqn.learning_starts=50", "--set", "dqn.buffer_size=1000",
                 "--coverage-set", "reference_states=200", "--coverage-set",
-                "per_batch_max_points=40"])
+                "per_batch_fit_states=40"])
     out = capsys.readouterr().out
     assert code == 0 and f"results: {tmp_path}" in out
     assert (tmp_path / "cartpole" / "baseline").exists()
@@ -229,7 +234,7 @@ def test_methods_sharing_a_lockstep_run_match_separate_runs(tmp_path):
     mixed = engine.run_sweep(configs, [0, 1], coverage=None, root=tmp_path / "mixed",
                              workers=1, chunk_size=6, progress=False)
     for config in configs:
-        alone = engine.run(config, [0, 1], coverage=None, root=tmp_path / config.method,
+        alone = engine.run_config(config, [0, 1], coverage=None, root=tmp_path / config.method,
                            workers=1, progress=False)
         pd.testing.assert_frame_equal(pd.read_parquet(mixed[config.hash] / "episodes.parquet"),
                                       pd.read_parquet(alone / "episodes.parquet"))

@@ -1,4 +1,5 @@
-"""Tests of replication.envs: start states applied to the real CartPole and highway-env."""
+"""Tests of the adapters, the start-placing highway-env subclasses, the wrapper and the rollouts:
+start states applied to the real CartPole and highway-env."""
 
 import gymnasium as gym
 import numpy as np
@@ -7,15 +8,10 @@ from gymnasium.utils.env_checker import check_env
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from replication.envs import (
-    CartPoleAdapter,
-    HighwayAdapter,
-    StartStateWrapper,
-    make_cartpole,
-    make_highway,
-    random_rollout_states,
-    repair_spacing,
-)
+from replication.adapters import CartPoleAdapter, HighwayAdapter, make_cartpole
+from replication.highway import make_highway, repair_spacing
+from replication.rollouts import random_rollout_states
+from replication.wrappers import StartStateWrapper
 from replication.starts import StartStateSelector, UniformStartSelector
 
 
@@ -298,7 +294,7 @@ def test_random_rollout_states_are_seeded(cartpole):
 
 
 def test_highway_frames_are_drawn_and_differ():
-    from replication.envs import render_highway_start
+    from replication.highway import render_highway_start
 
     _, adapter = make_highway()
     default = render_highway_start(seed=0)

@@ -17,12 +17,35 @@ def test_failing_notebook_stops_the_run_and_is_named(tmp_path, monkeypatch, caps
     nbformat.write(nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("1")]),
                    notebooks / "91_never_run.ipynb")
     monkeypatch.setattr(reproduce, "NOTEBOOKS", notebooks)
-    monkeypatch.setattr(reproduce, "REPO", tmp_path)
+    monkeypatch.setattr(reproduce, "DATA", tmp_path / "data")
+    monkeypatch.setattr(reproduce, "FIGURES", tmp_path / "figures")
     assert reproduce.main([]) == 1
     err = capsys.readouterr().err
     assert "FAILED: 90_failing.ipynb, cell 2" in err and "boom in cell two" in err
-    assert (tmp_path / "data" / "90_failing" / "executed.ipynb").exists()
-    assert not (tmp_path / "data" / "91_never_run").exists()
+    assert (tmp_path / "data" / "executed" / "90_failing.ipynb").exists()
+    assert not (tmp_path / "data" / "executed" / "91_never_run.ipynb").exists()
+    assert not (tmp_path / "data" / "reproduce.json").exists()
+
+
+def test_reproduce_records_wall_times(tmp_path, monkeypatch):
+    import json
+
+    notebooks = tmp_path / "notebooks"
+    notebooks.mkdir()
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("x = 1")])
+    nb.metadata["kernelspec"] = {"name": reproduce.KERNEL, "display_name": "k",
+                                 "language": "python"}
+    nbformat.write(nb, notebooks / "90_ok.ipynb")
+    monkeypatch.setattr(reproduce, "NOTEBOOKS", notebooks)
+    monkeypatch.setattr(reproduce, "DATA", tmp_path / "data")
+    monkeypatch.setattr(reproduce, "FIGURES", tmp_path / "figures")
+    (tmp_path / "figures").mkdir()
+    assert reproduce.main([]) == 0
+    record = json.loads((tmp_path / "data" / "reproduce.json").read_text())
+    assert set(record["seconds"]) == {"90_ok"} and record["total_seconds"] > 0
+    assert "git_dirty" in record
+    table = (tmp_path / "figures" / "reproduce_times.md").read_text()
+    assert "`90_ok`" in table and "**all**" in table
 
 
 def test_unknown_notebook_is_refused(monkeypatch):

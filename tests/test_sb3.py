@@ -6,7 +6,8 @@ from stable_baselines3 import DQN
 from stable_baselines3.common.env_util import make_vec_env
 
 from replication.coverage import CoverageTracker
-from replication.envs import CartPoleAdapter, StartStateWrapper
+from replication.adapters import CartPoleAdapter
+from replication.wrappers import StartStateWrapper
 from replication.sb3 import CoverageCallback
 from replication.starts import StartStateSelector
 

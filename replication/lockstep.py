@@ -1,0 +1,205 @@
+"""The training loop: N seeds of a task stepped in lockstep by one learner, with per-episode hooks.
+
+`run_lockstep` is the whole loop, readable top to bottom: act, step the task, store the
+transition, close finished episodes (hooks), drop finished seeds, learn. What is not learning
+lives in hooks:
+
+* a `StartSource` chooses every episode's start and hears its return (`SelectorStarts` wraps one
+  `replication.starts.StartSelector` per seed; `DefaultStarts` keeps the env's own starts);
+* `EpisodeHook` observers see every step and every finished episode (`StateRecorder` keeps the
+  visited states of every k episodes with Q(s, first action) for APC).
+
+Runs are episode-count driven: every seed trains until it has finished ``episodes`` episodes; a
+seed that is done stops acting and learning, and its final weights are kept at that moment.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from replication.seeding import rng
+
+__all__ = ["Learner", "StartSource", "EpisodeHook", "DefaultStarts", "SelectorStarts",
+           "StateRecorder", "LockstepResult", "run_lockstep"]
+
+
+class Learner(Protocol):
+    """What the loop needs of a learner for N seeds (see `replication.dqn.StackedDQN`)."""
+
+    epsilon: float
+
+    def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray: ...
+    def observe(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
+                next_obs: np.ndarray, terminated: np.ndarray) -> None: ...
+    def keep(self, active: np.ndarray) -> None: ...
+    def learn(self, active: np.ndarray) -> None: ...
+    def seed_params(self, i: int) -> Any: ...
+
+
+class StartSource(Protocol):
+    """Chooses the start of seed `i`'s next episode and hears back how it went."""
+
+    def propose(self, i: int) -> tuple[np.ndarray | None, dict]:
+        """A start (None: the env's own) and fields recorded with the episode."""
+
+    def report(self, i: int, start: np.ndarray, score: float) -> None: ...
+
+
+class EpisodeHook(Protocol):
+    """An observer of the loop."""
+
+    def on_step(self, obs: np.ndarray, active: np.ndarray) -> None:
+        """`obs` (N, d): the observations the active seeds acted on."""
+
+    def on_episode_end(self, i: int, episode: int, learner: Learner) -> None:
+        """Seed `i` finished its `episode`-th episode (1-based); `learner` as it is now."""
+
+
+class DefaultStarts:
+    """Every episode from the env's own start distribution."""
+
+    def propose(self, i: int) -> tuple[None, dict]:
+        return None, {"explored": None, "start_epsilon": np.nan}
+
+    def report(self, i: int, start: np.ndarray, score: float) -> None:
+        raise RuntimeError("DefaultStarts proposes no start to report on")
+
+
+class SelectorStarts:
+    """One start selector per seed (a None entry: that seed keeps the env's own starts)."""
+
+    def __init__(self, selectors: list[Any]) -> None:
+        self.selectors = selectors
+
+    def propose(self, i: int) -> tuple[np.ndarray | None, dict]:
+        selector = self.selectors[i]
+        if selector is None:
+            return DefaultStarts().propose(i)
+        start = selector.propose()
+        last = selector.history[-1]
+        return start, {"explored": bool(last.explored), "start_epsilon": float(last.epsilon)}
+
+    def report(self, i: int, start: np.ndarray, score: float) -> None:
+        self.selectors[i].report(start, score)
+
+
+class StateRecorder:
+    """Every `k` episodes (and at a run's last episode), each seed keeps a seeded subsample of
+    at most `states_per_batch` of the states it visited in them, with Q(s, first action) under its
+    network at that moment. ``batches``: one dict per batch (index, episode, states, q_first_action).
+    """
+
+    def __init__(self, seeds: list[int], k: int, episodes: int, states_per_batch: int,
+                 q_values: Callable[[Any, np.ndarray], np.ndarray]) -> None:
+        self.seeds, self.k, self.episodes = list(seeds), k, episodes
+        self.states_per_batch, self._q_values = states_per_batch, q_values
+        self._visited: list[list[np.ndarray]] = [[] for _ in seeds]
+        self.batches: list[dict] = []
+
+    def on_step(self, obs: np.ndarray, active: np.ndarray) -> None:
+        for i in np.flatnonzero(active):
+            self._visited[i].append(obs[i].copy())
+
+    def on_episode_end(self, i: int, episode: int, learner: Learner) -> None:
+        if episode % self.k and episode != self.episodes:
+            return
+        states = np.asarray(self._visited[i], dtype=np.float64)
+        self._visited[i] = []
+        if len(states) > self.states_per_batch:
+            pick = rng(self.seeds[i], "dqn/states", episode).choice(
+                len(states), size=self.states_per_batch, replace=False)
+            states = states[np.sort(pick)]
+        q = self._q_values(learner.seed_params(i), states)[:, 0]
+        self.batches.append({"index": i, "seed": self.seeds[i], "episode": episode,
+                             "states": states, "q_first_action": q})
+
+
+@dataclass
+class LockstepResult:
+    """What a lockstep run produced (lists over the N positions of `seeds`)."""
+
+    seeds: list[int]
+    episodes: list[dict] = field(default_factory=list)
+    """One row per finished episode: index (position in `seeds`), seed, episode, return, length,
+    start, explored, start_epsilon, dqn_epsilon, steps (env steps so far)."""
+    final_params: list[Any] = field(default_factory=list)
+    """Each seed's weights when it finished."""
+
+
+def run_lockstep(task: Any, learner: Learner, seeds: list[int], episodes: int, *,
+                 starts: StartSource | None = None, hooks: tuple = (),
+                 progress: Callable[[int], None] | None = None) -> LockstepResult:
+    """Train `learner` on `task` (one sub-env per seed) until each seed has `episodes` episodes.
+
+    A seed may appear more than once in `seeds` (e.g. under two start methods: the same initial
+    weights and streams); rows carry ``index``, the position in `seeds`. `progress(n)` is called
+    with the number of episodes just finished.
+    """
+    n = len(seeds)
+    if task.n != n:
+        raise ValueError(f"task has {task.n} sub-envs for {n} seeds")
+    starts = starts or DefaultStarts()
+    result = LockstepResult(seeds=list(seeds), final_params=[None] * n)
+    loop = _LoopState(task, starts, n)
+    while loop.active.any():
+        epsilon = learner.epsilon
+        actions = learner.act(loop.obs, loop.active)
+        next_obs, reward, terminated, truncated = task.step(actions, loop.active)
+        learner.observe(loop.obs, actions, reward, next_obs, terminated)
+        for hook in hooks:
+            hook.on_step(loop.obs, loop.active)
+        loop.accumulate(reward, next_obs)
+        for i in np.flatnonzero(loop.active & (terminated | truncated)):
+            record = loop.close_episode(int(i), seeds, epsilon, learner.t)
+            result.episodes.append(record)
+            for hook in hooks:
+                hook.on_episode_end(int(i), record["episode"], learner)
+            if record["episode"] == episodes:
+                loop.active[i] = False
+                result.final_params[i] = learner.seed_params(int(i))
+            else:
+                loop.begin_episode(int(i))
+            if progress is not None:
+                progress(1)
+        learner.keep(loop.active)
+        learner.learn(loop.active)
+    return result
+
+
+class _LoopState:
+    """Per-seed episode bookkeeping of `run_lockstep`: observations, returns, starts."""
+
+    def __init__(self, task: Any, starts: StartSource, n: int) -> None:
+        self.task, self.starts = task, starts
+        self.active = np.ones(n, dtype=bool)
+        self.done = np.zeros(n, dtype=np.int64)
+        self.ep_return = np.zeros(n)
+        self.ep_length = np.zeros(n, dtype=np.int64)
+        self.obs = np.zeros((n, task.obs_dim), dtype=np.float32)
+        self.current: list[tuple] = [None] * n  # type: ignore[list-item]
+        for i in range(n):
+            self.begin_episode(i)
+
+    def begin_episode(self, i: int) -> None:
+        proposal, meta = self.starts.propose(i)
+        self.obs[i], applied = self.task.reset(i, proposal)
+        self.current[i] = (proposal, applied, meta)
+
+    def accumulate(self, reward: np.ndarray, next_obs: np.ndarray) -> None:
+        self.ep_return += np.where(self.active, reward, 0.0)
+        self.ep_length += self.active
+        self.obs = next_obs.astype(np.float32, copy=True)
+
+    def close_episode(self, i: int, seeds: list[int], epsilon: float, steps: int) -> dict:
+        proposal, applied, meta = self.current[i]
+        self.done[i] += 1
+        record = {"index": i, "seed": seeds[i], "episode": int(self.done[i]),
+                  "return": float(self.ep_return[i]), "length": int(self.ep_length[i]),
+                  "start": applied, **meta, "dqn_epsilon": epsilon, "steps": steps}
+        if proposal is not None:
+            self.starts.report(i, proposal, float(self.ep_return[i]))
+        self.ep_return[i], self.ep_length[i] = 0.0, 0
+        return record

@@ -1,0 +1,44 @@
+"""Start-state methods by name: what ``TrainConfig.method`` means.
+
+A method is a factory ``(config, adapter, seeds) -> one StartSelector per seed`` (or None for
+the env's own starts). A new method (DESSCA, say) is one entry here; neither the loop nor the
+engine changes. Every selector is seeded from its seed's ``starts`` stream.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from replication.seeding import stream
+from replication.starts import StartStateSelector, UniformStartSelector
+
+__all__ = ["METHODS", "make_selectors"]
+
+
+def _coverage(config: Any, adapter: Any, seeds: list[int]) -> list:
+    return [StartStateSelector(adapter.low, adapter.high, adapter.root, config.rrt_step,
+                               config.sigma, config.start_epsilon, config.epsilon_decay,
+                               seed=stream(seed, "starts")) for seed in seeds]
+
+
+def _uniform(config: Any, adapter: Any, seeds: list[int]) -> list:
+    return [UniformStartSelector(adapter.low, adapter.high, seed=stream(seed, "starts"))
+            for seed in seeds]
+
+
+_FACTORIES: dict[str, Callable[[Any, Any, list[int]], list | None]] = {
+    "baseline": lambda config, adapter, seeds: None,
+    "coverage": _coverage,
+    "uniform": _uniform,
+}
+
+METHODS = tuple(_FACTORIES)
+"""``baseline`` (the env's own starts), ``coverage`` (the paper's RRT / perturbation selector),
+``uniform`` (starts uniform over the same box: the control the paper lacks)."""
+
+
+def make_selectors(config: Any, adapter: Any, seeds: list[int]) -> list | None:
+    """One start selector per seed for `config.method` (None: the env's own starts)."""
+    if config.method not in _FACTORIES:
+        raise ValueError(f"unknown method {config.method!r}: choose one of {METHODS}")
+    return _FACTORIES[config.method](config, adapter, seeds)

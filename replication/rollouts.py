@@ -1,0 +1,52 @@
+"""Random-policy samples of an environment: the reference sample of APC, and whole episodes."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from replication.adapters import StartStateAdapter
+from replication.seeding import int_seed
+from replication.starts import UniformStartSelector
+from replication.validation import check_int
+from replication.wrappers import StartStateWrapper
+
+__all__ = ["random_rollout_states", "random_policy_episodes"]
+
+
+def random_rollout_states(
+    env: gym.Env, adapter: StartStateAdapter, n_states: int, seed: int
+) -> np.ndarray:
+    """`n_states` observations (n, obs_dim) of random-policy rollouts whose starts are drawn
+    uniformly over the adapter's whole box."""
+    check_int(n_states, "n_states", minimum=1)
+    selector = UniformStartSelector(adapter.low, adapter.high,
+                                    seed=int_seed(seed, "reference/starts"))
+    wrapped = StartStateWrapper(env, selector, adapter)
+    wrapped.action_space.seed(int_seed(seed, "reference/actions"))
+    out = []
+    obs, _ = wrapped.reset(seed=int_seed(seed, "reference/env"))
+    while len(out) < n_states:
+        out.append(np.asarray(obs, dtype=np.float64).ravel())
+        obs, _, terminated, truncated, _ = wrapped.step(wrapped.action_space.sample())
+        if terminated or truncated:
+            obs, _ = wrapped.reset()
+    return np.asarray(out)
+
+
+def random_policy_episodes(env: gym.Env, episodes: int, seed: int) -> list[np.ndarray]:
+    """Observations of `episodes` random-policy episodes of `env` (wrapped or not), one array
+    (T_i, obs_dim) per episode; the env is reset with a seed drawn from `seed`'s streams."""
+    check_int(episodes, "episodes", minimum=1)
+    env.action_space.seed(int_seed(seed, "random-policy/actions"))
+    out, current = [], []
+    obs, _ = env.reset(seed=int_seed(seed, "random-policy/env"))
+    while len(out) < episodes:
+        current.append(np.asarray(obs, dtype=np.float64).ravel())
+        obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            out.append(np.asarray(current))
+            current = []
+            if len(out) < episodes:
+                obs, _ = env.reset()
+    return out

@@ -1,0 +1,51 @@
+"""Argument checks shared by every module: each names the offending argument and value.
+
+Booleans are refused where numbers are expected (``True`` is an ``int`` in Python, and
+``episodes=True`` is a typo, not a count).
+"""
+
+from __future__ import annotations
+
+import numbers
+from typing import Any
+
+import numpy as np
+
+__all__ = ["check_int", "check_positive", "check_fraction", "check_seed"]
+
+
+def check_int(value: Any, what: str, minimum: int | None = None) -> int:
+    """`value` as an int (at least `minimum`), or a TypeError / ValueError naming `what`."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{what} must be an int, got {value!r}")
+    if minimum is not None and value < minimum:
+        raise ValueError(f"{what} must be at least {minimum}, got {value}")
+    return int(value)
+
+
+def check_positive(value: Any, what: str) -> float:
+    """`value` as a positive finite float, or an error naming `what`."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{what} must be a real number, got {value!r}")
+    if not (np.isfinite(value) and value > 0):
+        raise ValueError(f"{what} must be a positive finite number, got {value!r}")
+    return float(value)
+
+
+def check_fraction(value: Any, what: str, *, low_open: bool = False) -> float:
+    """`value` in [0, 1] (or (0, 1] with ``low_open``), or an error naming `what`."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{what} must be a real number, got {value!r}")
+    ok = (0 < value <= 1) if low_open else (0 <= value <= 1)
+    if not ok:
+        raise ValueError(f"{what} must lie in {'(0, 1]' if low_open else '[0, 1]'}, got {value!r}")
+    return float(value)
+
+
+def check_seed(seed: Any) -> Any:
+    """A non-negative int seed (or a `numpy.random.SeedSequence`, returned as is)."""
+    if isinstance(seed, np.random.SeedSequence):
+        return seed
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise ValueError(f"seed must be a non-negative int or a SeedSequence, got {seed!r}")
+    return int(seed)
