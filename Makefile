@@ -1,6 +1,9 @@
 # Two entry points, both safe as the very first command on a fresh clone:
 #   make reproduce [QUICK=1]   every notebook through papermill -> data/ and figures/
 #   make test                  the whole pytest suite (notebooks at reduced scale)
+SHELL := /bin/bash
+# a failing command in a pipeline (a benchmark piped through tee) fails the target
+.SHELLFLAGS := -eu -o pipefail -c
 PYTHON ?= python3.11
 VENV   := .venv
 PY     := $(VENV)/bin/python
@@ -29,8 +32,11 @@ reproduce: $(STAMP)
 readme: $(STAMP)
 	$(PY) -m replication.readme
 
+# The suite, then every notebook as its users run it: nbval at smoke scale (COVERAGE_DRL_QUICK=1,
+# outputs into data/quick and figures/quick).
 test: $(STAMP)
 	$(PY) -m pytest
+	COVERAGE_DRL_QUICK=1 $(PY) -m pytest -p no:cacheprovider --nbval-lax --nbval-cell-timeout=600 notebooks/
 
 lab: $(STAMP)
 	$(VENV)/bin/jupyter lab notebooks/

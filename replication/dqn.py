@@ -7,6 +7,10 @@ seeds' own losses (so each seed's gradient is its own), Adam is elementwise, and
 uses each seed's own norm. Random numbers come from numpy generators on each seed's named
 streams, never from a shared generator.
 
+**Batch invariance.** Every operation computes a seed's rows exactly as it would for that seed
+alone (one torch thread; see `StackedDQN._adam` for the one place that needed care), so a seed's
+trajectory is bitwise the same whatever other seeds share its batch and whenever they finish.
+
 The learner knows nothing of start states, coverage or environments: `replication.lockstep`
 drives it. Active seeds step together, so they share the step counter ``t``: learning starts,
 training frequency, target updates and the exploration schedule are the same function of ``t``
@@ -21,9 +25,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 import torch
-from torch.optim.adam import adam
 
 from replication.seeding import rng
 
@@ -167,7 +172,8 @@ class StackedDQN:
         self.target = [p.detach().clone() for p in self.params]
         self.adam_m = [torch.zeros_like(p) for p in self.params]
         self.adam_v = [torch.zeros_like(p) for p in self.params]
-        self.adam_steps = [torch.tensor(0.0) for _ in self.params]
+        self.adam_step = 0
+        """Adam updates so far (shared: active seeds update together)."""
         # replay rows: [obs, next_obs, action, reward, terminated]; active seeds step together,
         # so they fill the same position at every step
         self.buffer = torch.zeros((self.n, config.buffer_size, 2 * obs_dim + 3))
@@ -253,7 +259,26 @@ class StackedDQN:
         norms = torch.sqrt(sum(g.pow(2).flatten(1).sum(1) for g in grads))
         scale = torch.clamp(c.max_grad_norm / (norms + 1e-6), max=1.0)
         grads = [g * scale.view(-1, *([1] * (g.dim() - 1))) for g in grads]
+        self._adam(grads)
+
+    def _adam(self, grads: list[torch.Tensor]) -> None:
+        """One Adam update (torch's algorithm, betas 0.9 / 0.999, no weight decay) written with
+        one IEEE operation per kernel: every seed's rows then round as they would alone.
+
+        Why not ``torch.optim``'s fused or foreach Adam: their kernels contract several
+        operations (fused multiply-adds) in the vectorized loop but not in the scalar loop that
+        handles a tensor's last few elements, so a seed's result depended on where its rows fell
+        in the stacked tensor (measured: seed 3 alone and among 5 seeds differed in one output
+        bias after 54 updates). Plain multiply, add, sqrt and divide are correctly rounded in both
+        loops.
+        """
+        c, b1, b2 = self.config, 0.9, 0.999
+        self.adam_step += 1
+        step_size = c.learning_rate / (1 - b1 ** self.adam_step)
+        root_correction = math.sqrt(1 - b2 ** self.adam_step)
         with torch.no_grad():
-            adam(self.params, grads, self.adam_m, self.adam_v, [], self.adam_steps, fused=True,
-                 amsgrad=False, beta1=0.9, beta2=0.999, lr=c.learning_rate,
-                 weight_decay=0.0, eps=c.adam_eps, maximize=False)
+            for p, g, m, v in zip(self.params, grads, self.adam_m, self.adam_v):
+                m.mul_(b1).add_(g * (1 - b1))
+                v.mul_(b2).add_((g * g).mul_(1 - b2))
+                denom = v.sqrt().div_(root_correction).add_(c.adam_eps)
+                p.sub_((m / denom).mul_(step_size))

@@ -35,6 +35,17 @@ def quick_parameters() -> dict[str, dict]:
     return json.loads(path.read_text()) if path.exists() else {}
 
 
+def _parameters_cell(notebook: str) -> str:
+    """The source of the cell tagged ``parameters`` in ``notebooks/<notebook>.ipynb``."""
+    from replication.paths import NOTEBOOKS
+
+    cells = json.loads((NOTEBOOKS / f"{notebook}.ipynb").read_text())["cells"]
+    tagged = [c for c in cells if "parameters" in c.get("metadata", {}).get("tags", [])]
+    if len(tagged) != 1:
+        raise ValueError(f"{notebook}.ipynb needs exactly one cell tagged 'parameters'")
+    return "".join(tagged[0]["source"])
+
+
 def _apply_quick(namespace: dict, notebook: str | None, known: list[str],
                  injected: list[str]) -> None:
     if os.environ.get(QUICK_ENV, "") in ("", "0"):
@@ -95,13 +106,16 @@ def check_parameters(namespace: dict, history: list[str] | None = None,
     """
     if history is None:
         history = list(namespace.get("In", []))
-    if len(history) < 2:
+    if len(history) < 2 and notebook is not None:
+        # no input history (nbval runs cells without it): nothing was injected, and the
+        # parameters cell is read from the notebook file itself
+        injected, own = "", _parameters_cell(notebook)
+    elif len(history) < 2:
         raise ValueError("check_parameters must run in the cell right after the parameters cell")
-    previous = history[-2]
-    if previous.lstrip().startswith(INJECTED_HEADER) and len(history) >= 3:
-        injected, own = previous, history[-3]
+    elif history[-2].lstrip().startswith(INJECTED_HEADER) and len(history) >= 3:
+        injected, own = history[-2], history[-3]
     else:
-        injected, own = "", previous
+        injected, own = "", history[-2]
     known = _assigned(own)
     if not known:
         raise ValueError("the cell before check_parameters assigns no parameters")

@@ -8,17 +8,19 @@ import papermill
 import pytest
 from papermill.exceptions import PapermillExecutionError
 
-from replication.reproduce import KERNEL, NOTEBOOKS, REPO, notebooks, quick_parameters
+from replication.notebook import quick_parameters
+from replication.paths import NOTEBOOKS, REPO
+from replication.reproduce import KERNEL, notebooks
 
 ALL = notebooks()
 # Tiny parameters per notebook: the smoke scale of `make reproduce QUICK=1`, or smaller.
 TINY = {
-    "00_apc": {"episodes": 20, "k": 10, "max_points": 200, "reference_states": 300},
-    "01_cartpole": {"runs": 2, "episodes": 20, "k": 10, "max_points": 200,
-                    "per_batch_max_points": 40, "reference_states": 200, "eval_episodes": 5,
+    "00_apc": {"episodes": 20, "k": 10, "max_embedded": 200, "reference_states": 300},
+    "01_cartpole": {"runs": 2, "episodes": 20, "k": 10, "states_per_batch": 200,
+                    "per_batch_fit_states": 40, "reference_states": 200, "eval_episodes": 5,
                     "eval_grid": 3, "sensitivity_cell_sizes": [4.0], "workers": 1},
-    "02_highway": {"runs": 2, "episodes": 6, "k": 3, "max_points": 100, "reference_states": 100,
-                   "per_batch_max_points": 30, "workers": 1,
+    "02_highway": {"runs": 2, "episodes": 6, "k": 3, "states_per_batch": 100,
+                   "reference_states": 100, "per_batch_fit_states": 30, "workers": 1,
                    "dqn_overrides": ["learning_starts=20", "hidden=32,32"]},
 }
 
@@ -26,15 +28,15 @@ TINY = {
 # Artifacts each notebook must produce (relative to the temporary data / figures folders).
 EXPECTED = {
     "00_apc": ["figures/apc_examples.png", "figures/apc_random_policy.png",
-               "figures/apc_reference_map.png", "data/00_apc/apc_random_policy.json"],
+               "figures/apc_reference_map.png", "data/summaries/apc/apc_random_policy.json"],
     "01_cartpole": ["figures/cartpole_fig1_baseline_embeddings.png",
                     "figures/cartpole_fig2_coverage_embeddings.png",
                     "figures/cartpole_fig3_apc_reward.png", "figures/cartpole_heldout_grid.png",
                     "figures/cartpole_sensitivity_cell_size.png", "figures/cartpole_headline.md",
-                    "data/cartpole/headline.json", "data/cartpole/heldout.json",
-                    "data/cartpole/sensitivity.json"],
+                    "data/summaries/cartpole/headline.json", "data/summaries/cartpole/heldout.json",
+                    "data/summaries/cartpole/sensitivity.json"],
     "02_highway": ["figures/highway_fig4_layout.png", "figures/highway_fig5_apc_reward.png",
-                   "figures/highway_headline.md", "data/highway/headline.json"],
+                   "figures/highway_headline.md", "data/summaries/highway/headline.json"],
 }
 
 
@@ -47,7 +49,7 @@ def execute(notebook: Path, tmp_path: Path, **parameters) -> Path:
     parameters = {
         **quick_parameters().get(notebook.stem, {}),
         **TINY.get(notebook.stem, {}),
-        "data_dir": str(tmp_path / "data" / ("00_apc" if notebook.stem == "00_apc" else "")),
+        "data_dir": str(tmp_path / "data"),
         "figures_dir": str(tmp_path / "figures"),
         **parameters,
     }
@@ -81,7 +83,7 @@ def test_notebook_runs_and_writes_only_into_its_folders(notebook, tmp_path):
         assert (tmp_path / relative).exists(), relative
     if notebook.stem in ("01_cartpole", "02_highway"):
         env = "cartpole" if notebook.stem == "01_cartpole" else "highway"
-        headline = json.loads((tmp_path / f"data/{env}/headline.json").read_text())
+        headline = json.loads((tmp_path / f"data/summaries/{env}/headline.json").read_text())
         rows = [r for mode_rows in headline["rows"].values() for r in mode_rows]
         assert rows and all(np.isfinite([r["estimate"], r["low"], r["high"]]).all() for r in rows)
     assert {name: snapshot(REPO / name) for name in ("figures", "data")} == committed
