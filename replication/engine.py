@@ -110,12 +110,11 @@ def train_chunk(parts: list[Part], root: str | Path, progress: bool = False) -> 
 
     if len({lockstep_key(config) for config, _ in parts}) != 1:
         raise ValueError("parts of one chunk must differ only in their start method")
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # one core per chunk; parallelism comes from the pool
-    try:
-        task, result, batches = _train(parts, progress)
-    finally:
-        torch.set_num_threads(threads)
+    # One torch thread: a core per chunk (parallelism comes from the pool), and the kernels
+    # whose batch invariance is tested. Left at 1 (restoring it would race between chunks
+    # that run as threads of one process, e.g. on a threaded dask cluster).
+    torch.set_num_threads(1)
+    task, result, batches = _train(parts, progress)
     code, offset = code_fingerprint("training"), 0
     for config, part_seeds in parts:
         indices = set(range(offset, offset + len(part_seeds)))
