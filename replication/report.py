@@ -15,7 +15,7 @@ from replication.coverage import MODES
 from replication.stats import percent_increase, probability_of_improvement
 
 __all__ = ["PAPER_CARTPOLE", "final_values", "headline", "headline_tables", "headline_markdown",
-           "sensitivity_table"]
+           "sensitivity_table", "compare_headlines", "reproduction_markdown"]
 
 PAPER_CARTPOLE = {"apc": 19.5, "reward": 42.3}
 """The paper's reported increases (coverage vs original) at episode 1000, in percent."""
@@ -96,3 +96,45 @@ def headline_markdown(tables: dict[str, list[dict[str, Any]]], note: str,
                 cells.append(f"+{paper[r['metric']]:.1f} %" if r["method"] == "coverage" else "—")
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n\n" + note + "\n"
+
+
+def _keyed(tables: dict[str, list[dict]]) -> dict[tuple, dict]:
+    """(method, metric, mode) -> row; the reward, the same in every mode's table, once."""
+    out = {}
+    for mode, rows in tables.items():
+        for r in rows:
+            out.setdefault((r["method"], r["metric"], mode if r["metric"] == "apc" else "—"), r)
+    return out
+
+
+def compare_headlines(committed: dict[str, list[dict]], fresh: dict[str, list[dict]]) -> list[dict]:
+    """Each freshly measured headline number beside the committed one (rows of `headline` per
+    mode); ``agrees`` is False when either estimate lies outside the other's interval (None:
+    nothing committed to compare with)."""
+    old = _keyed(committed)
+    out = []
+    for key, r in _keyed(fresh).items():
+        c = old.get(key)
+        agrees = None if c is None else bool(c["low"] <= r["estimate"] <= c["high"]
+                                             and r["low"] <= c["estimate"] <= r["high"])
+        out.append({"comparison": f"{key[0]} vs baseline", "metric": key[1], "mode": key[2],
+                    "fresh": r, "committed": c, "agrees": agrees})
+    return out
+
+
+def reproduction_markdown(comparisons: dict[str, list[dict]], commit: str) -> str:
+    """A table per experiment of `compare_headlines` rows, disagreements flagged."""
+    fmt = lambda r: f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}]"  # noqa: E731
+    lines = [f"Reproduction report of `make reproduce` at commit `{commit[:12]}`: each headline "
+             "number measured now beside the one committed before this run. **DIFFERS**: one "
+             "estimate lies outside the other's 95 % interval.", ""]
+    for experiment, rows in comparisons.items():
+        lines += [f"**{experiment}**", "", "| comparison | metric | APC mode | committed | now | |",
+                  "|---|---|---|---|---|---|"]
+        for r in rows:
+            committed = fmt(r["committed"]) if r["committed"] else "—"
+            verdict = {True: "agrees", False: "**DIFFERS**", None: "new"}[r["agrees"]]
+            lines.append(f"| {r['comparison']} | {r['metric']} | {r['mode']} | {committed} | "
+                         f"{fmt(r['fresh'])} | {verdict} |")
+        lines.append("")
+    return "\n".join(lines)

@@ -16,6 +16,7 @@ code that is in no commit.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -60,16 +61,55 @@ def _times_markdown(times: dict[str, float], commit: str) -> str:
                                f"`{commit[:12]}`, {os.cpu_count()} cores, notebooks run in sequence.\n")
 
 
-def _record_times(times: dict[str, float], quick: bool) -> None:
+def _record_times(times: dict[str, float], quick: bool, report: dict) -> None:
     from replication.provenance import git_commit, git_dirty, write_json
 
     data = DATA / "quick" if quick else DATA
     commit = git_commit().removesuffix("-dirty")
     write_json(data / "reproduce.json", {"seconds": times, "total_seconds": sum(times.values()),
                                           "git_commit": commit, "git_dirty": git_dirty(),
-                                          "cores": os.cpu_count(), "quick": quick})
+                                          "cores": os.cpu_count(), "quick": quick,
+                                          "reproduction": report})
     if not quick and set(times) == {p.stem for p in notebooks()}:
         (FIGURES / "reproduce_times.md").write_text(_times_markdown(times, commit))
+
+
+HEADLINES = ("cartpole", "highway")
+"""Experiments whose notebook writes ``figures/<name>_headline.json`` (rows per APC mode)."""
+
+
+def _committed_headlines() -> dict[str, dict]:
+    """name -> the headline rows committed at HEAD (before this run rewrites them)."""
+    import subprocess
+
+    out = {}
+    for name in HEADLINES:
+        shown = subprocess.run(["git", "show", f"HEAD:figures/{name}_headline.json"], cwd=REPO,
+                               capture_output=True, text=True)
+        if shown.returncode == 0:
+            out[name] = json.loads(shown.stdout)["rows"]
+    return out
+
+
+def _report(committed: dict[str, dict]) -> dict:
+    """Fresh headline numbers beside the committed ones: ``figures/reproduction_report.md``."""
+    from replication.provenance import git_commit
+    from replication.report import compare_headlines, reproduction_markdown
+
+    comparisons = {}
+    for name in HEADLINES:
+        path = FIGURES / f"{name}_headline.json"
+        if path.exists():
+            comparisons[name] = compare_headlines(committed.get(name, {}),
+                                                  json.loads(path.read_text())["rows"])
+    (FIGURES / "reproduction_report.md").write_text(
+        reproduction_markdown(comparisons, git_commit()))
+    differs = [f"{n}: {r['comparison']} {r['metric']} {r['mode']}"
+               for n, rows in comparisons.items() for r in rows if r["agrees"] is False]
+    print("[reproduce] reproduction report: figures/reproduction_report.md; " +
+          (f"{len(differs)} number(s) outside the committed interval: {differs}" if differs
+           else "every number agrees with the committed one (or is new)"))
+    return {"differs": differs}
 
 
 def _warn_if_dirty(quick: bool) -> None:
@@ -96,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
         print("no notebooks to run")
         return 0
     _warn_if_dirty(args.quick)
+    committed = {} if args.quick else _committed_headlines()
     times: dict[str, float] = {}
     for notebook in todo:
         params = quick.get(notebook.stem, {})
@@ -117,7 +158,8 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         times[notebook.stem] = time.perf_counter() - start
         print(f"[reproduce] {notebook.name} done in {times[notebook.stem]:.0f} s -> {output}")
-    _record_times(times, args.quick)
+    report = {} if args.quick or args.only else _report(committed)
+    _record_times(times, args.quick, report)
     return 0
 
 

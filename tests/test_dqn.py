@@ -115,3 +115,21 @@ def test_dqn_config_is_validated():
 def test_make_task_refuses_unknown_env():
     with pytest.raises(ValueError, match="unknown env"):
         make_task("pong", [0])
+
+
+def test_batch_invariant_adam_matches_torch_adam():
+    from replication.dqn import StackedDQN
+
+    config = DQNConfig(learning_rate=3e-3)
+    learner = StackedDQN([0, 1], 4, 2, config)
+    reference = [p.detach().clone().requires_grad_() for p in learner.params]
+    optimizer = torch.optim.Adam(reference, lr=config.learning_rate, eps=config.adam_eps)
+    g = torch.Generator().manual_seed(0)
+    for _ in range(5):
+        grads = [torch.randn(p.shape, generator=g) for p in learner.params]
+        learner._adam(grads)
+        for p, grad in zip(reference, grads):
+            p.grad = grad.clone()
+        optimizer.step()
+    for ours, theirs in zip(learner.params, reference):
+        assert torch.allclose(ours, theirs, rtol=1e-5, atol=1e-7)

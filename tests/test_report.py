@@ -1,0 +1,34 @@
+"""The reproduction report compares fresh headline numbers with the committed ones."""
+
+from replication.report import compare_headlines, headline_markdown, reproduction_markdown
+
+
+def row(method, metric, estimate, low, high):
+    return {"method": method, "metric": metric, "estimate": estimate, "low": low, "high": high,
+            "probability_of_improvement": 0.5, "treatment_mean": 1.0, "control_mean": 1.0,
+            "n_treatment": 5, "n_control": 5}
+
+
+def test_a_number_outside_the_committed_interval_is_flagged():
+    committed = {"reference": [row("coverage", "apc", 10, 5, 15), row("coverage", "reward", 0, -5, 5)],
+                 "per-batch": [row("coverage", "apc", 3, 1, 5), row("coverage", "reward", 0, -5, 5)]}
+    fresh = {"reference": [row("coverage", "apc", 12, 8, 16), row("coverage", "reward", 20, 15, 25)],
+             "per-batch": [row("coverage", "apc", 3, 1, 5), row("coverage", "reward", 20, 15, 25)],
+             }
+    rows = compare_headlines(committed, fresh)
+    verdict = {(r["metric"], r["mode"]): r["agrees"] for r in rows}
+    assert verdict == {("apc", "reference"): True, ("reward", "—"): False,
+                       ("apc", "per-batch"): True}
+    text = reproduction_markdown({"cartpole": rows}, "0" * 40)
+    assert text.count("**DIFFERS**") == 2  # the legend and the reward row
+
+
+def test_nothing_committed_means_new():
+    rows = compare_headlines({}, {"reference": [row("uniform", "apc", 1, 0, 2)]})
+    assert rows[0]["agrees"] is None
+
+
+def test_headline_markdown_has_a_paper_column_only_when_given():
+    tables = {"reference": [row("coverage", "apc", 1, 0, 2)]}
+    assert "paper" not in headline_markdown(tables, "note")
+    assert "| +19.5 % |" in headline_markdown(tables, "note", paper={"apc": 19.5, "reward": 1})
