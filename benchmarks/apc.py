@@ -29,23 +29,13 @@ CELL = 2.0
 
 
 def cartpole_states(n: int, seed: int) -> np.ndarray:
-    import gymnasium as gym
+    """Random-policy CartPole states with starts uniform over the adapter's box (the procedure of
+    the engine's reference sample)."""
+    from replication.adapters import make_cartpole
+    from replication.rollouts import random_rollout_states
 
-    env = gym.make("CartPole-v1")
-    r = np.random.default_rng(seed)
-    out = []
-    obs, _ = env.reset(seed=seed)
-    while len(out) < n:
-        out.append(obs)
-        obs, _, term, trunc, _ = env.step(int(r.integers(2)))
-        if term or trunc:
-            obs, _ = env.reset()
-            u = env.unwrapped
-            u.state = np.array(
-                [r.uniform(-2.0, 2.0), u.state[1], r.uniform(-0.18, 0.18), u.state[3]]
-            )
-            obs = np.array(u.state, dtype=np.float32)
-    return np.asarray(out, dtype=np.float64)
+    env, adapter = make_cartpole()
+    return random_rollout_states(env, adapter, n, seed)
 
 
 def highway_states(n: int, seed: int, real: int) -> np.ndarray:

@@ -23,7 +23,8 @@ from multiprocessing import get_context
 import numpy as np
 from scipy.stats import bootstrap
 
-from replication.dqn import DQNConfig, train
+from replication.dqn import DQNConfig
+from replication.engine import train_dqn
 from replication.tasks import CartPoleTask
 
 TARGET_RATIO = 20.0
@@ -87,7 +88,8 @@ def main() -> None:
 
     seeds = list(range(args.seeds))
     start = time.perf_counter()
-    ours = train(CartPoleTask(seeds), seeds, args.episodes, config, k=100)
+    ours, _ = train_dqn(CartPoleTask(seeds), seeds, args.episodes, config, k=100,
+                        states_per_batch=2000)
     ours_s = time.perf_counter() - start
     ours_steps = sum(e["length"] for e in ours.episodes)
     ours_last = np.array([np.mean([e["return"] for e in ours.episodes
