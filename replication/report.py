@@ -12,9 +12,10 @@ import numpy as np
 import pandas as pd
 
 from replication.coverage import MODES
-from replication.stats import percent_increase, probability_of_improvement
+from replication.stats import (MIN_BOOTSTRAP_RUNS, paired_percent_increase,
+                               paired_probability_of_improvement)
 
-__all__ = ["PAPER_CARTPOLE", "final_values", "headline", "headline_tables", "headline_markdown",
+__all__ = ["PAPER_CARTPOLE", "COMPARISONS", "final_values", "headline", "verdict", "headline_tables", "headline_markdown",
            "sensitivity_table", "compare_headlines", "reproduction_markdown"]
 
 PAPER_CARTPOLE = {"apc": 19.5, "reward": 42.3}
@@ -36,23 +37,36 @@ def final_values(episodes: pd.DataFrame, coverage: pd.DataFrame, mode: str,
     return out.rename_axis("seed").reset_index()
 
 
-def headline(finals: dict[str, pd.DataFrame], control: str = "baseline") -> list[dict[str, Any]]:
-    """Increase of APC and reward of every method over `control`, in percent, with bootstrap
-    intervals and the probability of improvement. `finals`: method -> `final_values` frame."""
+COMPARISONS = (("coverage", "baseline"), ("uniform", "baseline"), ("coverage", "uniform"))
+"""(treatment, control) pairs of the headline: coverage vs uniform separates "the RRT helps" from
+"any spread of starts helps"."""
+
+
+def _paired(frame: pd.DataFrame, base: pd.DataFrame, metric: str) -> tuple[np.ndarray, np.ndarray]:
+    """Per-seed values of both methods on the seeds they share, or a ValueError."""
+    if set(frame["seed"]) != set(base["seed"]):
+        raise ValueError("paired comparison refused: the methods' seeds differ "
+                         f"({sorted(set(frame['seed']) ^ set(base['seed']))} in one only)")
+    joined = frame.set_index("seed")[metric].to_frame("t").join(base.set_index("seed")[metric])
+    return joined["t"].to_numpy(), joined[metric].to_numpy()
+
+
+def headline(finals: dict[str, pd.DataFrame],
+             comparisons: tuple = COMPARISONS) -> list[dict[str, Any]]:
+    """Increase of APC and reward of each (treatment, control) pair of `comparisons` present in
+    `finals` (method -> `final_values` frame), in percent, paired by seed (`paired_percent_increase`:
+    a paired bootstrap from 10 runs on, the runs' range below), with the paired probability of
+    improvement."""
     rows = []
-    base = finals[control]
-    for method, frame in finals.items():
-        if method == control:
+    for method, control in comparisons:
+        if method not in finals or control not in finals:
             continue
         for metric in ("apc", "reward"):
-            inc = percent_increase(frame[metric].to_numpy(), base[metric].to_numpy())
-            rows.append({
-                "method": method, "metric": metric, **inc,
-                "treatment_mean": float(frame[metric].mean()),
-                "control_mean": float(base[metric].mean()),
-                "probability_of_improvement": probability_of_improvement(
-                    frame[metric].to_numpy(), base[metric].to_numpy()),
-            })
+            t, c = _paired(finals[method], finals[control], metric)
+            rows.append({"method": method, "control": control, "metric": metric,
+                         **paired_percent_increase(t, c), "treatment_mean": float(t.mean()),
+                         "control_mean": float(c.mean()),
+                         "probability_of_improvement": paired_probability_of_improvement(t, c)})
     return rows
 
 
@@ -68,42 +82,74 @@ def sensitivity_table(runs: dict, cell_sizes: list[float], last: int) -> list[di
     rows = []
     for size in cell_sizes:
         for r in headline_tables(runs, ("reference",), size, last)["reference"]:
-            if r["metric"] == "apc":
+            if r["metric"] == "apc" and r["control"] == "baseline":
                 rows.append({"cell size": float(size), "method": r["method"],
                              "APC increase %": r["estimate"], "low": r["low"], "high": r["high"]})
     return rows
 
 
+def _interval_cell(r: dict) -> str:
+    mark = " †" if r.get("interval") == "range" else ""
+    return f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}]{mark}"
+
+
+def verdict(r: dict) -> str:
+    """One sentence for a headline row, carried by its interval (never by the estimate alone)."""
+    what = (f"{r['method']} vs {r.get('control', 'baseline')}, "
+            + ("APC" if r["metric"] == "apc" else "reward per episode")
+            + (f" ({r['mode']} mode)" if r["metric"] == "apc" and "mode" in r else ""))
+    if r.get("interval") == "range":
+        return f"{what}: {r['estimate']:+.1f} % from {r['n_treatment']} paired runs, too few for an interval; no verdict."
+    if r["low"] > 0:
+        return f"{what}: higher, {_interval_cell(r)} (the interval excludes 0)."
+    if r["high"] < 0:
+        return f"{what}: lower, {_interval_cell(r)} (the interval excludes 0)."
+    return f"{what}: no difference established, {_interval_cell(r)} (the interval includes 0)."
+
+
 def headline_markdown(tables: dict[str, list[dict[str, Any]]], note: str,
                       paper: dict[str, float] | None = None) -> str:
-    """A markdown table of `headline` rows per embedding mode; a column with the paper's
-    numbers (coverage rows) only when `paper` is given."""
+    """A markdown table of `headline` rows per embedding mode, the intervals' method stated under
+    it, then one generated verdict per row; a column with the paper's numbers (coverage vs
+    baseline) only when `paper` is given."""
     header = ["comparison", "metric", "APC mode", "ours: increase [95 % CI]", "P(improvement)",
-              "means (method / baseline)", "runs"] + (["paper"] if paper else [])
+              "means (method / control)", "runs"] + (["paper"] if paper else [])
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    sentences, few = [], False
     for position, (mode, rows) in enumerate(tables.items()):
         for r in rows:
             if r["metric"] == "reward" and position > 0:
                 continue  # the reward does not depend on the APC mode: listed once
-            cells = [f"{r['method']} vs baseline",
+            few |= r.get("interval") == "range"
+            control = r.get("control", "baseline")
+            cells = [f"{r['method']} vs {control}",
                      "APC" if r["metric"] == "apc" else "reward per episode",
-                     mode if r["metric"] == "apc" else "—",
-                     f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}]",
+                     mode if r["metric"] == "apc" else "—", _interval_cell(r),
                      f"{r['probability_of_improvement']:.2f}",
                      f"{r['treatment_mean']:.4g} / {r['control_mean']:.4g}",
                      f"{r['n_treatment']} / {r['n_control']}"]
             if paper:
-                cells.append(f"+{paper[r['metric']]:.1f} %" if r["method"] == "coverage" else "—")
+                cells.append(f"+{paper[r['metric']]:.1f} %"
+                             if (r["method"], control) == ("coverage", "baseline") else "—")
             lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n\n" + note + "\n"
+            sentences.append("- " + verdict({**r, "mode": mode}))
+    method = ("Intervals: paired percentile bootstrap over seeds (runs share seeds across "
+              f"methods; 5000 resamples) where a method has at least {MIN_BOOTSTRAP_RUNS} runs; "
+              "P(improvement): share of seeds whose run beats the control's run of the same seed.")
+    if few:
+        method += (f" † fewer than {MIN_BOOTSTRAP_RUNS} runs: the bracket is the range over seeds "
+                   "of the per-seed increase, not a confidence interval.")
+    return ("\n".join(lines) + "\n\n" + note + " " + method + "\n\n**Verdicts** (written by code "
+            "from the intervals above):\n\n" + "\n".join(sentences) + "\n")
 
 
 def _keyed(tables: dict[str, list[dict]]) -> dict[tuple, dict]:
-    """(method, metric, mode) -> row; the reward, the same in every mode's table, once."""
+    """(comparison, metric, mode) -> row; the reward, the same in every mode's table, once."""
     out = {}
     for mode, rows in tables.items():
         for r in rows:
-            out.setdefault((r["method"], r["metric"], mode if r["metric"] == "apc" else "—"), r)
+            name = f"{r['method']} vs {r.get('control', 'baseline')}"
+            out.setdefault((name, r["metric"], mode if r["metric"] == "apc" else "—"), r)
     return out
 
 
@@ -117,7 +163,7 @@ def compare_headlines(committed: dict[str, list[dict]], fresh: dict[str, list[di
         c = old.get(key)
         agrees = None if c is None else bool(c["low"] <= r["estimate"] <= c["high"]
                                              and r["low"] <= c["estimate"] <= r["high"])
-        out.append({"comparison": f"{key[0]} vs baseline", "metric": key[1], "mode": key[2],
+        out.append({"comparison": key[0], "metric": key[1], "mode": key[2],
                     "fresh": r, "committed": c, "agrees": agrees})
     return out
 

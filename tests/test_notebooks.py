@@ -86,6 +86,8 @@ def test_notebook_runs_and_writes_only_into_its_folders(notebook, tmp_path):
         headline = json.loads((tmp_path / f"data/summaries/{env}/headline.json").read_text())
         rows = [r for mode_rows in headline["rows"].values() for r in mode_rows]
         assert rows and all(np.isfinite([r["estimate"], r["low"], r["high"]]).all() for r in rows)
+        assert {(r["method"], r["control"]) for r in rows} >= {("coverage", "uniform")}
+        assert all(r["pairing"] == "paired" for r in rows)
     assert {name: snapshot(REPO / name) for name in ("figures", "data")} == committed
 
 

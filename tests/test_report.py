@@ -20,6 +20,7 @@ def test_a_number_outside_the_committed_interval_is_flagged():
     assert verdict == {("apc", "reference"): True, ("reward", "—"): False,
                        ("apc", "per-batch"): True}
     text = reproduction_markdown({"cartpole": rows}, "0" * 40)
+    assert {r["comparison"] for r in rows} == {"coverage vs baseline"}
     assert text.count("**DIFFERS**") == 2  # the legend and the reward row
 
 
@@ -32,3 +33,12 @@ def test_headline_markdown_has_a_paper_column_only_when_given():
     tables = {"reference": [row("coverage", "apc", 1, 0, 2)]}
     assert "paper" not in headline_markdown(tables, "note")
     assert "| +19.5 % |" in headline_markdown(tables, "note", paper={"apc": 19.5, "reward": 1})
+
+
+def test_verdicts_follow_the_intervals():
+    from replication.report import verdict
+
+    assert "higher" in verdict(row("coverage", "apc", 5, 1, 9))
+    assert "no difference established" in verdict(row("coverage", "reward", 5, -1, 9))
+    assert "lower" in verdict(row("uniform", "reward", -5, -9, -1))
+    assert "no verdict" in verdict({**row("uniform", "reward", -5, -9, -1), "interval": "range"})

@@ -45,3 +45,39 @@ def test_probability_of_improvement():
 def test_bad_inputs_raise(call):
     with pytest.raises(ValueError):
         call()
+
+
+def test_paired_interval_is_much_narrower_when_seeds_share_their_luck():
+    from replication.stats import paired_percent_increase
+
+    r = np.random.default_rng(2)
+    seed_effect = r.normal(100, 30, 40)  # large between-seed spread, shared by both methods
+    control = seed_effect + r.normal(0, 1, 40)
+    treatment = seed_effect * 1.05 + r.normal(0, 1, 40)
+    paired = paired_percent_increase(treatment, control)
+    unpaired = percent_increase(treatment, control)
+    assert paired["interval"] == "paired bootstrap" and unpaired["pairing"] == "unpaired"
+    assert paired["low"] > 0 and unpaired["low"] < 0 < unpaired["high"]
+    assert (paired["high"] - paired["low"]) < 0.2 * (unpaired["high"] - unpaired["low"])
+
+
+def test_few_runs_get_their_range_not_a_bootstrap_interval():
+    from replication.stats import paired_percent_increase
+
+    out = paired_percent_increase([11.0, 12.0, 13.0], [10.0, 10.0, 10.0])
+    assert out["interval"] == "range"
+    assert (out["low"], out["high"]) == pytest.approx((10.0, 30.0))
+
+
+def test_pairing_is_refused_when_seeds_differ():
+    import pandas as pd
+
+    from replication.report import headline
+
+    a = pd.DataFrame({"seed": [0, 1, 2], "apc": [0.1, 0.2, 0.3], "reward": [1.0, 2.0, 3.0]})
+    b = pd.DataFrame({"seed": [0, 1, 5], "apc": [0.1, 0.2, 0.3], "reward": [1.0, 2.0, 3.0]})
+    with pytest.raises(ValueError, match="paired comparison refused"):
+        headline({"baseline": a, "coverage": b})
+    rows = headline({"baseline": a, "coverage": a, "uniform": a})
+    assert {(r["method"], r["control"]) for r in rows} == {
+        ("coverage", "baseline"), ("uniform", "baseline"), ("coverage", "uniform")}
