@@ -57,8 +57,11 @@ def _times_markdown(times: dict[str, float], commit: str) -> str:
     lines += [f"| `{name}` | {seconds / 60:.1f} min ({seconds:.0f} s) |" for name, seconds in times.items()]
     total = sum(times.values())
     lines.append(f"| **all** | **{total / 60:.1f} min** |")
-    return "\n".join(lines) + (f"\n\nMeasured by `make reproduce` (`replication.reproduce`) at commit "
-                               f"`{commit[:12]}`, {os.cpu_count()} cores, notebooks run in sequence.\n")
+    return "\n".join(lines) + (
+        f"\n\nMeasured by `make reproduce` (`replication.reproduce`) at commit `{commit[:12]}`, "
+        f"{os.cpu_count()} cores, notebooks in sequence. A run reuses whatever the store already "
+        "holds (results of the same config and code), so these are this run's times; on an empty "
+        "store every run is trained and measured first.\n")
 
 
 def _record_times(times: dict[str, float], quick: bool, report: dict) -> None:
