@@ -18,10 +18,12 @@ from replication.methods import METHODS
 from replication.provenance import config_hash
 from replication.starts import DEFAULT_SIGMA, DEFAULT_STEP
 
-__all__ = ["METHODS", "ENVS", "TrainConfig", "CoverageConfig", "apply_overrides", "as_dict",
+__all__ = ["METHODS", "ENVS", "REFERENCES", "TrainConfig", "CoverageConfig", "apply_overrides", "as_dict",
            "parse_seeds"]
 
 ENVS = ("cartpole", "highway")
+REFERENCES = ("box", "default", "pooled")
+"""What a reference map can be fitted on (`CoverageConfig.reference`)."""
 HIGHWAY_ENV_IDS = tuple(HIGHWAY_IDS)
 
 
@@ -107,6 +109,15 @@ class CoverageConfig:
     """Random-policy states (starts uniform over the box) the reference map is fitted on."""
     reference_seed: int = 0
     """Seed of the reference rollouts and fit: the map belongs to the env, not to a run."""
+    reference: str = "box"
+    """What the reference map is fitted on. ``box``: random-policy rollouts whose starts are
+    uniform over the start box that `coverage` and `uniform` draw from (so it measures "how much of
+    the box-start region a method visits" and favours those methods by construction);
+    ``default``: random-policy rollouts from the env's own default starts; ``pooled``: an equal
+    share of the stored states of every method in `pooled_methods` (all seeds of the sweep, all
+    batches), which favours none of them. A pooled map's identity includes its members."""
+    pooled_methods: tuple[str, ...] = ("baseline", "coverage", "uniform")
+    """``pooled`` only: the methods whose stored states make the map."""
     placement_iters: int = 0
     """openTSNE optimization iterations after median placement (reference mode)."""
     embedding_seeds: tuple[int, ...] = (0,)
@@ -127,6 +138,12 @@ class CoverageConfig:
                 raise ValueError(f"{name} must be at least 10, got {getattr(self, name)}")
         if any(not c > 0 for c in self.extra_cell_sizes):
             raise ValueError(f"extra_cell_sizes must be positive, got {self.extra_cell_sizes}")
+        if self.reference not in REFERENCES:
+            raise ValueError(f"reference must be one of {REFERENCES}, got {self.reference!r}")
+        unknown = set(self.pooled_methods) - set(METHODS)
+        if self.reference == "pooled" and (unknown or not self.pooled_methods):
+            raise ValueError(f"pooled_methods must be a non-empty subset of {METHODS}, got "
+                             f"{self.pooled_methods}")
         if self.placement_iters < 0 or self.reference_seed < 0:
             raise ValueError("placement_iters and reference_seed must be non-negative")
 
@@ -135,8 +152,9 @@ class CoverageConfig:
         return config_hash(as_dict(self))
 
     def reference_key(self, train: TrainConfig) -> dict:
-        """What identifies the env's reference map."""
-        key = {"env": train.env, "states": self.reference_states, "seed": self.reference_seed}
+        """What identifies the env's reference map (a pooled map adds its members)."""
+        key = {"env": train.env, "states": self.reference_states, "seed": self.reference_seed,
+               "reference": self.reference}
         if train.env == "highway":
             key["env_id"] = train.env_id
         return key

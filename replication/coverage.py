@@ -343,6 +343,29 @@ class ReferenceMap:
             "perplexity": self.perplexity,
         }
 
+    OUTSIDE_QUANTILE = 0.99
+    """A placed state counts as outside the reference cloud when its distance to the nearest
+    reference state exceeds this quantile of the reference states' own nearest-neighbour
+    distances (standardized units)."""
+
+    def outside_share(self, states: Any) -> float:
+        """The share of `states` (n, d) lying outside the reference cloud (`OUTSIDE_QUANTILE`).
+
+        Median placement puts every new state at the median position of its nearest reference
+        states, so a state far from all of them still lands inside the map: it is not clamped
+        visibly, it is placed beside its nearest (distant) neighbours. This share says how often
+        that happened."""
+        from scipy.spatial import cKDTree
+
+        states = _check_states(states, "states", n_features=self.n_features)
+        if getattr(self, "_tree", None) is None:
+            reference = (self.states - self.mean) / self.scale
+            self._tree = cKDTree(reference)
+            own, _ = self._tree.query(reference, k=2)
+            self._outside_radius = float(np.quantile(own[:, 1], self.OUTSIDE_QUANTILE))
+        distance, _ = self._tree.query((states - self.mean) / self.scale, k=1)
+        return float(np.mean(distance > self._outside_radius))
+
     def place(self, states: Any, n_iter: int = 0) -> np.ndarray:
         """2-D positions (n, 2) of new `states` (n, d) in this map.
 

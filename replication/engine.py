@@ -5,7 +5,8 @@ result yet, on a local process pool by default or on any ``concurrent.futures.Ex
 cluster's ``Client.get_executor()`` included), then runs the APC pass (`replication.measure`)
 under a `CoverageConfig` and merges everything into the store (`replication.store`). A rerun
 reuses complete chunks made by the same code, so an interrupted sweep redoes only unfinished
-ones; a changed config gets a new hash and never overwrites.
+ones; a changed config gets a new hash and never overwrites. Training comes first, then the
+APC pass (a pooled reference map needs every pooled method's states).
 
 **Same seed, same numbers.** A seed's results do not depend on the seeds it trains beside: every
 seed has its own streams, and every batched operation of the learner computes each seed's rows
@@ -130,15 +131,16 @@ def train_chunk(parts: list[Part], root: str | Path, progress: bool = False) -> 
     return parts
 
 
-def _train_and_measure(parts: list[Part], coverage: CoverageConfig | None, root: str,
-                       progress: bool, need_training: bool) -> list[Part]:
+def _job(parts: list[Part], root: str, progress: bool, coverage: CoverageConfig | None = None,
+         pool_seeds: list[int] | None = None) -> list[Part]:
+    """Train the parts (``coverage=None``) or measure them under `coverage`."""
     from replication.measure import measure_chunk
 
-    if need_training:
+    if coverage is None:
         train_chunk(parts, root, progress=progress)
-    if coverage is not None:
+    else:
         for config, seeds in parts:
-            measure_chunk(root, config, coverage, seeds)
+            measure_chunk(root, config, coverage, seeds, pool_seeds)
     return parts
 
 
@@ -159,48 +161,60 @@ def _split(pairs: list[tuple[TrainConfig, int]], size: int) -> list[list[Part]]:
     return jobs
 
 
-def _plan(configs: list[TrainConfig], seeds: list[int], coverage: CoverageConfig | None,
-          root: str, reuse_stale: bool) -> tuple[dict[str, list], list]:
-    """The (config, seed) pairs still to train (per lockstep group) and to measure."""
+def _plan_training(configs: list[TrainConfig], seeds: list[int], root: str,
+                   reuse_stale: bool) -> dict[str, list]:
+    """The (config, seed) pairs still to train, per lockstep group."""
     to_train: dict[str, list[tuple[TrainConfig, int]]] = {}
-    to_measure: list[tuple[TrainConfig, int]] = []
     for config in configs:
         store = RunStore.of(root, config)
         store.write_config({"train": as_dict(config), "hash": config.hash,
                             "code": code_fingerprint("training"), "git_commit": git_commit(),
                             "versions": package_versions()})
         trained = store.finished_seeds(code_fingerprint("training"), reuse_stale)
-        measured = set()
-        if coverage is not None:
-            write_json(store.coverage_dir(coverage.hash) / "config.json",
-                       {"coverage": as_dict(coverage), "hash": coverage.hash,
-                        "code": code_fingerprint("coverage")})
-            measured = store.finished_coverage(coverage.hash, code_fingerprint("coverage"),
-                                               store.seed_digests(), reuse_stale)
-        group = to_train.setdefault(lockstep_key(config), [])
-        group += [(config, s) for s in seeds if s not in trained]
-        if coverage is not None:
-            to_measure += [(config, s) for s in seeds if s in trained and s not in measured]
-    return to_train, to_measure
+        to_train.setdefault(lockstep_key(config), []).extend(
+            (config, s) for s in seeds if s not in trained)
+    return to_train
 
 
-def _execute(jobs: list, coverage: CoverageConfig | None, root: str, executor: Executor | None,
-             workers: int, progress: bool) -> None:
+def _plan_measuring(configs: list[TrainConfig], seeds: list[int], coverage: CoverageConfig,
+                    root: str, reuse_stale: bool) -> list[tuple[TrainConfig, int]]:
+    """The (config, seed) pairs still to measure under `coverage` (every env's reference map is
+    fitted here, once, before the workers need it)."""
+    from replication.measure import coverage_id, reference_map
+
+    to_measure = []
+    for config in configs:
+        if "reference" in coverage.modes:
+            reference_map(root, config, coverage, seeds)
+        store, cid = RunStore.of(root, config), coverage_id(root, config, coverage, seeds)
+        write_json(store.coverage_dir(cid) / "config.json",
+                   {"coverage": as_dict(coverage), "hash": coverage.hash, "id": cid,
+                    "code": code_fingerprint("coverage")})
+        measured = store.finished_coverage(cid, code_fingerprint("coverage"),
+                                           store.seed_digests(), reuse_stale)
+        to_measure += [(config, s) for s in seeds if s not in measured]
+    return to_measure
+
+
+def _execute(jobs: list[list[Part]], root: str, executor: Executor | None, workers: int,
+             progress: bool, **job: Any) -> None:
+    """Run every job (`_job` with the `job` keywords) in this process or on a pool."""
+    if not jobs:
+        return
     if executor is None and workers == 1:
-        for parts, need in jobs:
-            _train_and_measure(parts, coverage, root, progress, need)
+        for parts in jobs:
+            _job(parts, root, progress, **job)
         return
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=sum(len(s) for parts, _ in jobs for _, s in parts), unit="run",
-                   desc="sweep")
+        bar = tqdm(total=sum(len(s) for parts in jobs for _, s in parts), unit="run",
+                   desc="measure" if job.get("coverage") else "train")
     pool = executor or ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
                                            mp_context=get_context("spawn"))
     try:
-        futures = [pool.submit(_train_and_measure, parts, coverage, root, False, need)
-                   for parts, need in jobs]
+        futures = [pool.submit(_job, parts, root, False, **job) for parts in jobs]
         for future in as_completed(futures):
             done = future.result()
             if bar:
@@ -235,8 +249,6 @@ def run_sweep(
     recomputed unless ``reuse_stale=True``. `root` defaults to ``data/runs``. Returns
     ``{config hash: run dir}``.
     """
-    from replication.measure import reference_map
-
     configs = list(configs)
     seeds = sorted(set(int(s) for s in seeds))
     if not configs or not seeds:
@@ -245,26 +257,27 @@ def run_sweep(
         raise ValueError("run_sweep got the same config twice")
     root = str(root if root is not None else store_root())
     workers = workers or os.cpu_count() or 1
-    if coverage is not None and "reference" in coverage.modes:
-        for env_config in {(c.env, c.env_id): c for c in configs}.values():
-            reference_map(root, env_config, coverage)  # fit once, before the workers need it
-    to_train, to_measure = _plan(configs, seeds, coverage, root, reuse_stale)
     jobs = []
-    for pairs in to_train.values():
-        size = chunk_size or max(1, math.ceil(len(pairs) / workers))
-        jobs += [(parts, True) for parts in _split(pairs, size)]
-    size = chunk_size or max(1, math.ceil(len(to_measure) / workers))
-    jobs += [(parts, False) for parts in _split(to_measure, size)]
-    if jobs:
-        _execute(jobs, coverage, root, executor, workers, progress)
-    out = {}
+    for pairs in _plan_training(configs, seeds, root, reuse_stale).values():
+        jobs += _split(pairs, chunk_size or max(1, math.ceil(len(pairs) / workers)))
+    _execute(jobs, root, executor, workers, progress)
     for config in configs:
-        store = RunStore.of(root, config)
-        store.merge(code_fingerprint("training"), reuse_stale)
-        if coverage is not None:
-            store.merge_coverage(coverage.hash, code_fingerprint("coverage"), reuse_stale)
-        out[config.hash] = store.dir
-    return out
+        RunStore.of(root, config).merge(code_fingerprint("training"), reuse_stale)
+    if coverage is not None:
+        pairs = _plan_measuring(configs, seeds, coverage, root, reuse_stale)
+        jobs = _split(pairs, chunk_size or max(1, math.ceil(len(pairs) / workers)))
+        _execute(jobs, root, executor, workers, progress, coverage=coverage, pool_seeds=seeds)
+        _merge_coverage(configs, seeds, coverage, root, reuse_stale)
+    return {config.hash: RunStore.of(root, config).dir for config in configs}
+
+
+def _merge_coverage(configs: list[TrainConfig], seeds: list[int], coverage: CoverageConfig,
+                    root: str, reuse_stale: bool) -> None:
+    from replication.measure import coverage_id
+
+    for config in configs:
+        RunStore.of(root, config).merge_coverage(coverage_id(root, config, coverage, seeds),
+                                                 code_fingerprint("coverage"), reuse_stale)
 
 
 def run_config(config: TrainConfig, seeds: list[int], **kwargs: Any) -> Path:
@@ -285,12 +298,14 @@ class RunTables:
 def load(root: str | Path, config: TrainConfig, coverage: CoverageConfig | None = None,
          seeds: list[int] | None = None) -> RunTables:
     """The merged tables of a stored run, restricted to `seeds` when given (a missing seed is an
-    error, never a silently smaller table)."""
+    error, never a silently smaller table). A pooled reference needs the `seeds` it pooled."""
+    from replication.measure import coverage_id
+
     store = RunStore.of(root, config)
     tables: dict[str, pd.DataFrame | None] = {}
     kinds = [("episodes", store.dir), ("states", store.dir)]
     if coverage is not None:
-        folder = store.coverage_dir(coverage.hash)
+        folder = store.coverage_dir(coverage_id(root, config, coverage, seeds))
         kinds += [("coverage", folder), ("embeddings", folder)]
     for kind, folder in kinds:
         path = folder / f"{kind}.parquet"

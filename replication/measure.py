@@ -8,6 +8,7 @@ show.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -16,22 +17,66 @@ import pandas as pd
 from replication.config import CoverageConfig, TrainConfig
 from replication.coverage import CoverageTracker, OccupancyGrid, ReferenceMap
 from replication.provenance import code_fingerprint, config_hash, git_commit, package_versions
+from replication.seeding import rng
 from replication.store import ReferenceCache, RunStore, state_columns
 
-__all__ = ["reference_map", "measure_chunk", "EMBEDDING_COLUMNS"]
+__all__ = ["reference_map", "reference_identity", "coverage_id", "measure_chunk",
+           "EMBEDDING_COLUMNS"]
 
 EMBEDDING_COLUMNS = ["seed", "episode", "mode", "x", "y", "q_first_action"]
 
 
-def reference_map(root: str | Path, train: TrainConfig, coverage: CoverageConfig) -> ReferenceMap:
-    """The env's reference t-SNE map, fitted once on random-policy rollouts with starts uniform
-    over the whole box and cached under `root` (keyed by the sample and the coverage code)."""
+def _pool_members(root: str | Path, train: TrainConfig, coverage: CoverageConfig,
+                  seeds: list[int]) -> list[dict]:
+    """A pooled map's members: per method its config hash and the digest of its seeds' states."""
+    members = []
+    for method in coverage.pooled_methods:
+        config = dataclasses.replace(train, method=method)
+        digests = RunStore.of(root, config).seed_digests()
+        missing = sorted(set(seeds) - set(digests))
+        if missing:
+            raise FileNotFoundError(f"pooled reference: {method} has no stored states for seeds "
+                                    f"{missing}; train it first")
+        members.append({"method": method, "train": config.hash,
+                        "states": config_hash([digests[s] for s in sorted(seeds)])})
+    return members
+
+
+def reference_identity(root: str | Path, train: TrainConfig, coverage: CoverageConfig,
+                       seeds: list[int] | None = None) -> dict:
+    """What identifies the reference map of `coverage` for `train`'s env: the sample, the code,
+    and for ``pooled`` the member runs (methods, config hashes, states digests) and seeds."""
     key = {**coverage.reference_key(train), "code": code_fingerprint("coverage")}
-    cache = ReferenceCache(root, train.env, config_hash(key))
-    arrays = cache.load()
-    if arrays is not None:
-        return ReferenceMap.from_arrays(arrays["states"], arrays["embedding"], mean=arrays["mean"],
-                                        scale=arrays["scale"], perplexity=arrays["perplexity"])
+    if coverage.reference == "pooled":
+        if not seeds:
+            raise ValueError("a pooled reference needs the seeds whose states it pools")
+        key["members"] = _pool_members(root, train, coverage, seeds)
+        key["seeds"] = sorted(int(s) for s in seeds)
+    return key
+
+
+def coverage_id(root: str | Path, train: TrainConfig, coverage: CoverageConfig,
+                seeds: list[int] | None = None) -> str:
+    """The folder name of a run's APC under `coverage`: the coverage hash, with the pool's
+    identity for a pooled reference (so another pool is measured anew, never reused)."""
+    if coverage.reference != "pooled":
+        return coverage.hash
+    return config_hash({"coverage": coverage.hash,
+                        "pool": reference_identity(root, train, coverage, seeds)})
+
+
+def _reference_states(root: str | Path, train: TrainConfig, coverage: CoverageConfig,
+                      seeds: list[int] | None) -> np.ndarray:
+    if coverage.reference == "pooled":
+        share = coverage.reference_states // len(coverage.pooled_methods)
+        parts = []
+        for j, method in enumerate(coverage.pooled_methods):
+            frame, _ = RunStore.of(root, dataclasses.replace(train, method=method)).states(seeds)
+            states = frame.sort_values(["seed", "episode"], kind="stable")[state_columns(frame)]
+            pick = rng(coverage.reference_seed, "reference/pool", j).choice(
+                len(states), size=min(share, len(states)), replace=False)
+            parts.append(states.to_numpy(np.float64)[np.sort(pick)])
+        return np.concatenate(parts)
     from replication.rollouts import random_rollout_states
 
     if train.env == "cartpole":
@@ -42,8 +87,23 @@ def reference_map(root: str | Path, train: TrainConfig, coverage: CoverageConfig
         from replication.highway import make_highway
 
         env, adapter = make_highway(train.env_id)
-    states = random_rollout_states(env, adapter, coverage.reference_states, coverage.reference_seed)
+    box = adapter if coverage.reference == "box" else None
+    states = random_rollout_states(env, box, coverage.reference_states, coverage.reference_seed)
     env.close()
+    return states
+
+
+def reference_map(root: str | Path, train: TrainConfig, coverage: CoverageConfig,
+                  seeds: list[int] | None = None) -> ReferenceMap:
+    """The reference t-SNE map of `coverage` (see `CoverageConfig.reference`) for `train`'s env,
+    fitted once and cached under `root` by its `reference_identity`."""
+    key = reference_identity(root, train, coverage, seeds)
+    cache = ReferenceCache(root, train.env, config_hash(key))
+    arrays = cache.load()
+    if arrays is not None:
+        return ReferenceMap.from_arrays(arrays["states"], arrays["embedding"], mean=arrays["mean"],
+                                        scale=arrays["scale"], perplexity=arrays["perplexity"])
+    states = _reference_states(root, train, coverage, seeds)
     fitted = ReferenceMap.fit(states, seed=coverage.reference_seed)
     cache.save(fitted.to_arrays(), {"key": key, "git_commit": git_commit(),
                                     "versions": package_versions()})
@@ -74,7 +134,10 @@ def _measure_seed(seed: int, frame: pd.DataFrame, train: TrainConfig, coverage: 
         for episode, g in batches:
             tracker.add_batch(g[columns].to_numpy(np.float64))
             h = tracker.history[-1]
-            base = {"seed": seed, "episode": episode, "mode": mode, "carried": h.carried}
+            outside = (ref.outside_share(g[columns].to_numpy(np.float64))
+                       if mode == "reference" else np.nan)
+            base = {"seed": seed, "episode": episode, "mode": mode, "carried": h.carried,
+                    "outside": outside}
             rows.append({**base, "cell_size": coverage.cell_size, "apc": h.apc,
                          "occupied": h.occupied, "total": h.total})
             for size, grid in extra.items():
@@ -94,11 +157,15 @@ def _measure_seed(seed: int, frame: pd.DataFrame, train: TrainConfig, coverage: 
 
 
 def measure_chunk(root: str | Path, train: TrainConfig, coverage: CoverageConfig,
-                  seeds: list[int]) -> list[int]:
-    """APC of every stored batch of `seeds`, in each mode of `coverage`, written as a chunk."""
+                  seeds: list[int], pool_seeds: list[int] | None = None) -> list[int]:
+    """APC of every stored batch of `seeds`, in each mode of `coverage`, written as a chunk
+    (`pool_seeds`: the seeds a pooled reference pools, by default `seeds`). Each row also holds
+    ``outside``: the share of the batch's states outside the reference cloud (reference mode)."""
     store = RunStore.of(root, train)
     states, digests = store.states(seeds)
-    ref = reference_map(root, train, coverage) if "reference" in coverage.modes else None
+    pool_seeds = pool_seeds or seeds
+    ref = (reference_map(root, train, coverage, pool_seeds) if "reference" in coverage.modes
+           else None)
     rows, embeddings = [], []
     for seed, frame in states.groupby("seed", sort=True):
         seed_rows, seed_embeddings = _measure_seed(int(seed), frame, train, coverage, ref)
@@ -106,6 +173,7 @@ def measure_chunk(root: str | Path, train: TrainConfig, coverage: CoverageConfig
         embeddings += seed_embeddings
     embedding_frame = (pd.concat(embeddings, ignore_index=True) if embeddings
                        else pd.DataFrame(columns=EMBEDDING_COLUMNS))
-    store.write_coverage_chunk(coverage.hash, seeds, code_fingerprint("coverage"),
+    store.write_coverage_chunk(coverage_id(root, train, coverage, pool_seeds), seeds,
+                               code_fingerprint("coverage"),
                                pd.DataFrame(rows), embedding_frame, digests)
     return seeds

@@ -16,7 +16,8 @@ from replication.stats import (MIN_BOOTSTRAP_RUNS, paired_percent_increase,
                                paired_probability_of_improvement)
 
 __all__ = ["PAPER_CARTPOLE", "COMPARISONS", "final_values", "headline", "verdict", "headline_tables", "headline_markdown",
-           "sensitivity_table", "compare_headlines", "reproduction_markdown"]
+           "sensitivity_table", "reference_tables", "outside_table", "compare_headlines",
+           "reproduction_markdown"]
 
 PAPER_CARTPOLE = {"apc": 19.5, "reward": 42.3}
 """The paper's reported increases (coverage vs original) at episode 1000, in percent."""
@@ -97,7 +98,7 @@ def verdict(r: dict) -> str:
     """One sentence for a headline row, carried by its interval (never by the estimate alone)."""
     what = (f"{r['method']} vs {r.get('control', 'baseline')}, "
             + ("APC" if r["metric"] == "apc" else "reward per episode")
-            + (f" ({r['mode']} mode)" if r["metric"] == "apc" and "mode" in r else ""))
+            + (f" ({r['mode']})" if r["metric"] == "apc" and "mode" in r else ""))
     if r.get("interval") == "range":
         return f"{what}: {r['estimate']:+.1f} % from {r['n_treatment']} paired runs, too few for an interval; no verdict."
     if r["low"] > 0:
@@ -112,7 +113,7 @@ def headline_markdown(tables: dict[str, list[dict[str, Any]]], note: str,
     """A markdown table of `headline` rows per embedding mode, the intervals' method stated under
     it, then one generated verdict per row; a column with the paper's numbers (coverage vs
     baseline) only when `paper` is given."""
-    header = ["comparison", "metric", "APC mode", "ours: increase [95 % CI]", "P(improvement)",
+    header = ["comparison", "metric", "APC mode (map)", "ours: increase [95 % CI]", "P(improvement)",
               "means (method / control)", "runs"] + (["paper"] if paper else [])
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     sentences, few = [], False
@@ -184,3 +185,31 @@ def reproduction_markdown(comparisons: dict[str, list[dict]], commit: str) -> st
                          f"{fmt(r['fresh'])} | {verdict} |")
         lines.append("")
     return "\n".join(lines)
+
+
+def reference_tables(runs: dict[str, dict], cell_size: float, last: int) -> dict[str, list[dict]]:
+    """Headline rows of reference mode under each reference map, then of per-batch mode (which
+    uses no map) once. `runs`: reference name -> method -> `RunTables` measured under it."""
+    out = {}
+    for name, by_method in runs.items():
+        rows = headline_tables(by_method, ("reference",), cell_size, last)["reference"]
+        out[f"reference, {name} map"] = rows
+    for by_method in runs.values():
+        if all((t.coverage["mode"] == "per-batch").any() for t in by_method.values()):
+            out["per-batch"] = headline_tables(by_method, ("per-batch",), cell_size, last)["per-batch"]
+            break
+    return out
+
+
+def outside_table(runs: dict[str, dict]) -> list[dict]:
+    """Per reference map and method: the mean share of stored states that lie outside the
+    reference cloud (`ReferenceMap.outside_share`), over batches and seeds, with its maximum."""
+    rows = []
+    for name, by_method in runs.items():
+        for method, tables in by_method.items():
+            cov = tables.coverage
+            share = cov.loc[cov["mode"] == "reference"].drop_duplicates(["seed", "episode"])
+            rows.append({"reference": name, "method": method,
+                         "mean share outside": float(share["outside"].mean()),
+                         "max share outside": float(share["outside"].max())})
+    return rows

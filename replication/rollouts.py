@@ -15,14 +15,16 @@ __all__ = ["random_rollout_states", "random_policy_episodes"]
 
 
 def random_rollout_states(
-    env: gym.Env, adapter: StartStateAdapter, n_states: int, seed: int
+    env: gym.Env, adapter: StartStateAdapter | None, n_states: int, seed: int
 ) -> np.ndarray:
     """`n_states` observations (n, obs_dim) of random-policy rollouts whose starts are drawn
-    uniformly over the adapter's whole box."""
+    uniformly over the adapter's whole box (``adapter=None``: the env's own starts)."""
     check_int(n_states, "n_states", minimum=1)
-    selector = UniformStartSelector(adapter.low, adapter.high,
-                                    seed=int_seed(seed, "reference/starts"))
-    wrapped = StartStateWrapper(env, selector, adapter)
+    wrapped = env
+    if adapter is not None:
+        selector = UniformStartSelector(adapter.low, adapter.high,
+                                        seed=int_seed(seed, "reference/starts"))
+        wrapped = StartStateWrapper(env, selector, adapter)
     wrapped.action_space.seed(int_seed(seed, "reference/actions"))
     out = []
     obs, _ = wrapped.reset(seed=int_seed(seed, "reference/env"))

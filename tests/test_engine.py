@@ -238,3 +238,45 @@ def test_methods_sharing_a_lockstep_run_match_separate_runs(tmp_path):
                            workers=1, progress=False)
         pd.testing.assert_frame_equal(pd.read_parquet(mixed[config.hash] / "episodes.parquet"),
                                       pd.read_parquet(alone / "episodes.parquet"))
+
+
+def test_pooled_reference_depends_on_its_members_and_is_never_reused(tmp_path):
+    from replication.measure import coverage_id, reference_identity
+
+    configs = [tiny("baseline"), tiny("coverage"), tiny("uniform")]
+    engine.run_sweep(configs, [0, 1], coverage=None, root=tmp_path, workers=1, progress=False)
+    two = CoverageConfig(reference="pooled", pooled_methods=("baseline", "coverage"),
+                         reference_states=200, per_batch_fit_states=40, modes=("reference",))
+    three = CoverageConfig(reference="pooled", reference_states=200, per_batch_fit_states=40,
+                           modes=("reference",))
+    key_two = reference_identity(tmp_path, configs[0], two, [0, 1])
+    key_three = reference_identity(tmp_path, configs[0], three, [0, 1])
+    assert [m["method"] for m in key_three["members"]] == ["baseline", "coverage", "uniform"]
+    assert coverage_id(tmp_path, configs[0], two, [0, 1]) != coverage_id(
+        tmp_path, configs[0], three, [0, 1])
+    assert reference_identity(tmp_path, configs[0], two, [0]) != key_two  # other seeds, other pool
+    engine.run_sweep(configs, [0, 1], coverage=two, root=tmp_path, workers=1, progress=False)
+    engine.run_sweep(configs, [0, 1], coverage=three, root=tmp_path, workers=1, progress=False)
+    maps = list((tmp_path / "cartpole" / "reference").iterdir())
+    assert len(maps) == 2  # the three-method pool was fitted anew, not reused
+    tables = engine.load(tmp_path, configs[1], three, [0, 1])
+    assert tables.coverage["apc"].between(0, 1).all()
+    assert tables.coverage["outside"].between(0, 1).all()
+
+
+def test_default_reference_is_fitted_on_the_envs_own_starts(tmp_path):
+    from replication.measure import reference_map
+
+    box = reference_map(tmp_path, tiny(), CoverageConfig(reference_states=300))
+    default = reference_map(tmp_path, tiny(), CoverageConfig(reference="default",
+                                                              reference_states=300))
+    # CartPole's own starts keep the cart near the centre: a much narrower spread of x
+    assert default.states[:, 0].std() < 0.5 * box.states[:, 0].std()
+    assert default.outside_share(box.states) > box.outside_share(box.states)
+
+
+def test_unknown_reference_is_refused():
+    with pytest.raises(ValueError, match="reference must be one of"):
+        CoverageConfig(reference="mine")
+    with pytest.raises(ValueError, match="pooled_methods"):
+        CoverageConfig(reference="pooled", pooled_methods=("dessca",))
