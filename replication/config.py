@@ -27,6 +27,14 @@ REFERENCES = ("box", "default", "pooled")
 HIGHWAY_ENV_IDS = tuple(HIGHWAY_IDS)
 
 
+HIGHWAY_RRT_STEP = 0.5
+"""RRT step (box-normalized) in highway's 9-D box, from `benchmarks/rrt_step.py`: the smallest
+step whose tree of 430 nodes (the exploring episodes of 1000) spreads within 1 % of the best
+(mean distance of uniform probes to the nearest node 0.490 at 0.5 against 0.582 at CartPole's
+0.1, with which the tree stays near its root). CartPole keeps 0.1 (every step from 0.1 up spreads
+the 2-D tree alike)."""
+
+
 def _highway_dqn() -> DQNConfig:
     """highway-env's documented SB3 DQN recipe (MLP 256x256, lr 5e-4, buffer 15000, learning
     starts 200, batch 32, gamma 0.8, train every step, target update every 50)."""
@@ -81,9 +89,10 @@ class TrainConfig:
 
     @classmethod
     def default(cls, env: str, method: str, **overrides: Any) -> "TrainConfig":
-        """The defaults for `env`: highway-env gets its own DQN recipe."""
-        if env == "highway" and "dqn" not in overrides:
-            overrides["dqn"] = _highway_dqn()
+        """The defaults for `env`: highway-env gets its own DQN recipe and RRT step."""
+        if env == "highway":
+            overrides.setdefault("dqn", _highway_dqn())
+            overrides.setdefault("rrt_step", HIGHWAY_RRT_STEP)
         return cls(env=env, method=method, **overrides)
 
     @property
