@@ -21,7 +21,7 @@ from replication.seeding import rng
 from replication.store import ReferenceCache, RunStore, state_columns
 
 __all__ = ["reference_map", "reference_identity", "coverage_id", "measure_chunk",
-           "EMBEDDING_COLUMNS"]
+           "fit_size_sensitivity", "EMBEDDING_COLUMNS"]
 
 EMBEDDING_COLUMNS = ["seed", "episode", "mode", "x", "y", "q_first_action"]
 
@@ -177,3 +177,48 @@ def measure_chunk(root: str | Path, train: TrainConfig, coverage: CoverageConfig
                                code_fingerprint("coverage"),
                                pd.DataFrame(rows), embedding_frame, digests)
     return seeds
+
+
+def _fit_size_run(root: str, train: TrainConfig, seed: int, size: int, tsne_seed: int,
+                  cell_size: float) -> dict:
+    """Final per-batch APC of one run with fits of `size` states and one t-SNE seed variant."""
+    import time
+
+    from replication.seeding import int_seed
+
+    frame, _ = RunStore.of(root, train).states([seed])
+    columns = state_columns(frame)
+    tracker = CoverageTracker(cell_size, mode="per-batch", max_embedded=size,
+                              seed=int_seed(seed, "fit-size", tsne_seed))
+    start = time.perf_counter()
+    batches = [g[columns].to_numpy(np.float64) for _, g in frame.groupby("episode", sort=True)]
+    for batch in batches:
+        tracker.add_batch(batch)
+    return {"method": train.method, "seed": seed, "fit_states": size, "tsne_seed": tsne_seed,
+            "apc": tracker.apc, "seconds_per_fit": (time.perf_counter() - start) / len(batches)}
+
+
+def fit_size_sensitivity(root: str | Path, configs: dict[str, TrainConfig], seeds: list[int],
+                         sizes: list[int], tsne_seeds: int, cell_size: float,
+                         workers: int | None = None) -> pd.DataFrame:
+    """Per-batch APC after the last batch for fits of each of `sizes` states, per method, seed
+    and t-SNE seed variant (`tsne_seeds` of them: the subsample and the fit's random state), and
+    the seconds per fit. Cached beside the first config's run, keyed by everything it reads."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from replication.store import read_parquet, write_parquet
+
+    key = {"sizes": sorted(sizes), "tsne_seeds": tsne_seeds, "seeds": sorted(seeds),
+           "cell_size": cell_size, "code": code_fingerprint("coverage"),
+           "runs": {m: [c.hash, RunStore.of(root, c).seed_digests()] for m, c in configs.items()}}
+    path = RunStore.of(root, next(iter(configs.values()))).dir / f"fit-size-{config_hash(key)}.parquet"
+    if path.exists():
+        return read_parquet(path)
+    jobs = [(str(root), c, s, n, j, cell_size) for c in configs.values() for s in seeds
+            for n in sorted(sizes) for j in range(tsne_seeds)]
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        rows = list(pool.map(_fit_size_run, *zip(*jobs)))
+    frame = pd.DataFrame(rows)
+    write_parquet(path, frame)
+    return frame

@@ -11,7 +11,7 @@ from replication.coverage import OccupancyGrid
 
 __all__ = ["plot_occupancy", "plot_embedding", "plot_band", "plot_heatmap", "plot_apc_curves",
            "plot_return_curves", "figure_apc_reward", "figure_embeddings", "figure_heldout",
-           "figure_sensitivity", "figure_frames"]
+           "figure_sensitivity", "figure_frames", "figure_starts", "figure_fit_size"]
 
 
 def plot_occupancy(ax: Any, grid: OccupancyGrid, points: Any = None, **scatter: Any) -> Any:
@@ -196,4 +196,68 @@ def figure_frames(frames: dict):
         ax.set_title(title, fontsize=9)
         ax.axis("off")
     fig.tight_layout()
+    return fig
+
+
+def figure_starts(episodes_by_method: dict, names: tuple[str, ...], low: Any, high: Any,
+                  window: int = 50):
+    """Where each method's starts went, and how often its selector explored.
+
+    Two components (CartPole's (x, theta)): one 2-D histogram of starts per method. More
+    (highway's 9): one row of per-component histograms per method. Last panel: the share of
+    exploring proposals (RRT) over episodes, a `window`-episode mean over seeds."""
+    import matplotlib.pyplot as plt
+
+    methods = list(episodes_by_method)
+    columns = [f"start_{n}" for n in names]
+    two_d = len(names) == 2
+    shape = (1, len(methods) + 1) if two_d else (len(methods) + 1, len(names))
+    fig, axes = plt.subplots(*shape, figsize=(4 * shape[1] if two_d else 2.2 * shape[1],
+                                              3.6 if two_d else 1.8 * shape[0]), squeeze=False)
+    for row, method in enumerate(methods):
+        starts = episodes_by_method[method][columns].to_numpy(np.float64)
+        if two_d:
+            ax = axes[0, row]
+            ax.hist2d(starts[:, 0], starts[:, 1], bins=30, range=[[low[0], high[0]], [low[1], high[1]]],
+                      cmap="viridis")
+            ax.set(title=f"{method}: starts", xlabel=names[0], ylabel=names[1])
+            continue
+        for j, name in enumerate(names):
+            ax = axes[row, j]
+            ax.hist(starts[:, j][np.isfinite(starts[:, j])], bins=20, range=(low[j], high[j]))
+            ax.set_title(f"{method}: {name}" if j == 0 else name, fontsize=8)
+            ax.tick_params(labelsize=6)
+    share_ax = axes[0, -1] if two_d else axes[-1, 0]
+    for method, episodes in episodes_by_method.items():
+        explored = episodes.pivot(index="seed", columns="episode", values="explored").astype(float)
+        if explored.notna().any().any():
+            curve = explored.mean(axis=0).rolling(window, min_periods=1).mean()
+            share_ax.plot(curve.index, curve.to_numpy(), label=method)
+    share_ax.set(title="share of exploring starts", xlabel="episode", ylim=(0, 1.05))
+    share_ax.legend(fontsize=7)
+    if not two_d:
+        for ax in axes[-1, 1:]:
+            ax.axis("off")
+    fig.tight_layout()
+    return fig
+
+
+def figure_fit_size(rows: list[dict]):
+    """Per-batch APC increase over the control against the fit size (rows of
+    `replication.report.fit_size_table`), with each row's bracket."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    for method in dict.fromkeys(r["method"] for r in rows):
+        part = [r for r in rows if r["method"] == method]
+        x = np.array([r["fit states"] for r in part], dtype=float)
+        y = np.array([r["estimate"] for r in part])
+        err = [y - [r["low"] for r in part], np.array([r["high"] for r in part]) - y]
+        ax.errorbar(x, y, yerr=err, marker="o", capsize=3,
+                    label=f"{method} vs {part[0]['control']} ({part[0]['interval']})")
+    ax.axhline(0, color="grey", lw=0.5)
+    ax.set_xscale("log")
+    ax.set_xlabel("states per per-batch t-SNE fit")
+    ax.set_ylabel("per-batch APC increase [%]")
+    ax.legend(fontsize=7)
     return fig

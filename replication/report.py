@@ -16,7 +16,7 @@ from replication.stats import (MIN_BOOTSTRAP_RUNS, paired_percent_increase,
                                paired_probability_of_improvement)
 
 __all__ = ["PAPER_CARTPOLE", "COMPARISONS", "final_values", "headline", "verdict", "headline_tables", "headline_markdown",
-           "sensitivity_table", "reference_tables", "outside_table", "compare_headlines",
+           "sensitivity_table", "reference_tables", "outside_table", "fit_size_table", "compare_headlines",
            "reproduction_markdown"]
 
 PAPER_CARTPOLE = {"apc": 19.5, "reward": 42.3}
@@ -212,4 +212,20 @@ def outside_table(runs: dict[str, dict]) -> list[dict]:
             rows.append({"reference": name, "method": method,
                          "mean share outside": float(share["outside"].mean()),
                          "max share outside": float(share["outside"].max())})
+    return rows
+
+
+def fit_size_table(frame: pd.DataFrame, control: str = "baseline") -> list[dict]:
+    """Per fit size: the per-batch APC increase of every method over `control`, paired by seed,
+    on each run's mean over its t-SNE seed variants; ``fit_noise`` is the mean absolute
+    difference between a run's t-SNE variants (APC units), ``seconds_per_fit`` the mean cost."""
+    rows = []
+    for size, part in frame.groupby("fit_states", sort=True):
+        per_run = part.groupby(["method", "seed"])["apc"].mean().unstack("method")
+        noise = part.groupby(["method", "seed"])["apc"].agg(lambda a: a.max() - a.min()).mean()
+        for method in [m for m in per_run.columns if m != control]:
+            inc = paired_percent_increase(per_run[method].to_numpy(), per_run[control].to_numpy())
+            rows.append({"fit states": int(size), "method": method, "control": control,
+                         **inc, "fit_noise": float(noise),
+                         "seconds_per_fit": float(part["seconds_per_fit"].mean())})
     return rows

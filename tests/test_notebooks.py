@@ -18,7 +18,8 @@ TINY = {
     "00_apc": {"episodes": 20, "k": 10, "max_embedded": 200, "reference_states": 300},
     "01_cartpole": {"runs": 2, "episodes": 20, "k": 10, "states_per_batch": 200,
                     "per_batch_fit_states": 40, "reference_states": 200, "eval_episodes": 5,
-                    "eval_grid": 3, "sensitivity_cell_sizes": [4.0], "workers": 1},
+                    "eval_grid": 3, "sensitivity_cell_sizes": [4.0], "workers": 1,
+                    "fit_sizes": [20, 40], "fit_size_seeds": 2, "fit_tsne_seeds": 2},
     "02_highway": {"runs": 2, "episodes": 6, "k": 3, "states_per_batch": 100,
                    "reference_states": 100, "per_batch_fit_states": 30, "workers": 1,
                    "dqn_overrides": ["learning_starts=20", "hidden=32,32"]},
@@ -34,9 +35,13 @@ EXPECTED = {
                     "figures/cartpole_fig3_apc_reward.png", "figures/cartpole_heldout_grid.png",
                     "figures/cartpole_sensitivity_cell_size.png", "figures/cartpole_headline.md",
                     "data/summaries/cartpole/headline.json", "data/summaries/cartpole/heldout.json",
-                    "data/summaries/cartpole/sensitivity.json"],
+                    "data/summaries/cartpole/sensitivity.json",
+                    "data/summaries/cartpole/fit_size.json", "data/summaries/cartpole/outside.json",
+                    "figures/cartpole_start_distributions.png",
+                    "figures/cartpole_fit_size_sensitivity.png"],
     "02_highway": ["figures/highway_fig4_layout.png", "figures/highway_fig5_apc_reward.png",
-                   "figures/highway_headline.md", "data/summaries/highway/headline.json"],
+                   "figures/highway_headline.md", "data/summaries/highway/headline.json",
+                   "figures/highway_start_distributions.png"],
 }
 
 
