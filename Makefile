@@ -41,11 +41,13 @@ test: $(STAMP)
 lab: $(STAMP)
 	$(VENV)/bin/jupyter lab notebooks/
 
-# Each benchmark's printed output is kept in benchmarks/*_result.md and shown in the README.
+# Each benchmark's printed output is kept in benchmarks/*_result.md and shown in the README; a
+# failing benchmark stops the target (pipefail) before its result file is replaced.
 benchmarks: $(STAMP)
-	$(PY) benchmarks/apc.py | tee benchmarks/apc_result.md
-	$(PY) benchmarks/dqn.py | tee benchmarks/dqn_result.md
-	$(PY) benchmarks/sweep.py | tail -1 | tee benchmarks/sweep_result.md
+	$(PY) benchmarks/apc.py | tee benchmarks/.apc.tmp && mv benchmarks/.apc.tmp benchmarks/apc_result.md
+	$(PY) benchmarks/dqn.py | tee benchmarks/.dqn.tmp && mv benchmarks/.dqn.tmp benchmarks/dqn_result.md
+	$(PY) benchmarks/sweep.py | tail -1 | tee benchmarks/.sweep.tmp && mv benchmarks/.sweep.tmp benchmarks/sweep_result.md
+	$(PY) benchmarks/rrt_step.py | tee benchmarks/.rrt.tmp && mv benchmarks/.rrt.tmp benchmarks/rrt_step_result.md
 	$(PY) -m replication.readme
 
 clean-results:
