@@ -1,13 +1,14 @@
 """APC speed and accuracy benchmark: ``python benchmarks/apc.py [--quick]``.
 
-Prints three tables, all measured in this one invocation on this machine:
+Prints four tables, all measured in this one invocation on this machine:
 
 1. seconds per batch of `CoverageTracker.add_batch` in both modes, for batches of 1k/5k/20k/50k
    states (4-D CartPole, 25-D highway-env), with the library's default ``max_embedded``;
 2. the per-batch t-SNE fit: openTSNE's defaults against ours (`DEFAULT_TSNE`), time ratio and the
    APC of the same batches under both;
 3. placement into a reference map: median placement (``prepare_partial``) against openTSNE's
-   ``transform`` with 10/50/250 iterations, time and APC of the same batches.
+   ``transform`` with 10/50/250 iterations, time and APC of the same batches;
+4. the cost of one per-batch fit of 300, 1000 and 2000 states (the fit-size sensitivity).
 
 CartPole states come from random-policy rollouts with starts spread over the box (the same
 procedure as the engine's reference sample). highway-env steps at about 56 steps/s here, so the
@@ -151,6 +152,16 @@ def main() -> None:
     table(f"Placing batches of {n_place} states into a reference map (3 batches)",
           ["states", "placement", "s / batch", "speed-up vs 250 iters", "APC after 3",
            "max |APC - 250 iters| over batches"], rows)
+
+    # 4. the cost of a per-batch fit by its size (the fit-size sensitivity of 01_cartpole)
+    rows = []
+    for name, states in data.items():
+        for size in ([100, 300] if args.quick else [300, 1000, 2000]):
+            tracker = CoverageTracker(CELL, mode="per-batch", seed=0, max_embedded=size)
+            _, s = timed(tracker.add_batch, states[n_ref:n_ref + size])
+            rows.append([name, size, s])
+    table("Per-batch fit by size (our settings, one fit)", ["states", "states fitted", "seconds"],
+          rows)
 
 
 if __name__ == "__main__":
