@@ -8,6 +8,7 @@ the trained runs. Seeds are not part of either config: they are rows of the resu
 from __future__ import annotations
 
 import dataclasses
+import types
 import typing
 from dataclasses import dataclass, field
 from typing import Any
@@ -183,6 +184,12 @@ def as_dict(config: Any) -> dict:
 def _convert(text: str, annotation: Any, where: str) -> Any:
     """`text` as a value of the field's type, or a ValueError."""
     origin = typing.get_origin(annotation)
+    args = typing.get_args(annotation)
+    if origin in (typing.Union, types.UnionType) and type(None) in args:
+        if text.lower() == "none":
+            return None
+        (inner,) = [a for a in args if a is not type(None)]
+        return _convert(text, inner, where)
     try:
         if annotation is bool:
             if text.lower() not in ("true", "false", "1", "0"):

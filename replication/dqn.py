@@ -32,7 +32,7 @@ import torch
 
 from replication.seeding import rng
 
-__all__ = ["DQNConfig", "StackedDQN", "Params", "forward", "q_values", "init_params"]
+__all__ = ["DQNConfig", "ZOO_CARTPOLE_STEPS", "StackedDQN", "Params", "forward", "q_values", "init_params"]
 
 
 @dataclass(frozen=True)
@@ -68,6 +68,17 @@ class DQNConfig:
     """Env steps over which epsilon decays linearly (SB3: exploration_fraction x total steps)."""
     max_grad_norm: float = 10.0
     """Gradient-norm clipping, per seed."""
+    double_q: bool = False
+    """Double DQN targets (van Hasselt, Guez & Silver 2016): the online network picks the next
+    action, the target network values it. Off: the classic max over the target network."""
+    tau: float = 1.0
+    """Polyak coefficient of each target update, ``target <- tau * online + (1 - tau) * target``
+    every `target_update_interval` steps (SB3's ``tau``); 1 is the hard copy of classic DQN."""
+    learning_rate_final: float | None = None
+    """A linear learning-rate schedule: from `learning_rate` at step 0 to this floor at
+    `learning_rate_steps` env steps, constant after. None: a constant learning rate."""
+    learning_rate_steps: int = 100_000
+    """Env steps over which the learning rate decays to `learning_rate_final`."""
 
     def __post_init__(self) -> None:
         checks = {
@@ -85,10 +96,32 @@ class DQNConfig:
             "exploration_steps": self.exploration_steps >= 1,
             "max_grad_norm": self.max_grad_norm > 0,
             "hidden": len(self.hidden) >= 1 and all(int(h) >= 1 for h in self.hidden),
+            "tau": 0 < self.tau <= 1,
+            "learning_rate_final": self.learning_rate_final is None or self.learning_rate_final > 0,
+            "learning_rate_steps": self.learning_rate_steps >= 1,
         }
         for name, ok in checks.items():
             if not ok:
                 raise ValueError(f"DQNConfig.{name}={getattr(self, name)!r} is out of range")
+
+    @classmethod
+    def zoo_cartpole(cls) -> "DQNConfig":
+        """The stable-baselines3 zoo's tuned CartPole-v1 recipe (``hyperparams/dqn.yml`` at commit
+        ce95481b of DLR-RM/rl-baselines3-zoo): MLP 256x256, lr 2.3e-3, batch 64, buffer 100k,
+        learning starts 1000, gamma 0.99, target update every 10 steps, 128 gradient steps every
+        256 env steps, epsilon to 0.04 over 16 % of its budget of 5e4 env steps (8000 steps).
+        Its budget is `ZOO_CARTPOLE_STEPS` env steps."""
+        return cls(hidden=(256, 256), learning_rate=2.3e-3, batch_size=64, buffer_size=100_000,
+                   learning_starts=1000, gamma=0.99, target_update_interval=10, train_freq=256,
+                   gradient_steps=128, exploration_final_eps=0.04,
+                   exploration_steps=int(0.16 * ZOO_CARTPOLE_STEPS))
+
+    def lr(self, t: int) -> float:
+        """The learning rate after `t` env steps."""
+        if self.learning_rate_final is None:
+            return self.learning_rate
+        fraction = min(1.0, t / self.learning_rate_steps)
+        return self.learning_rate + fraction * (self.learning_rate_final - self.learning_rate)
 
     def epsilon(self, t: int) -> float:
         """Exploration epsilon after `t` env steps."""
@@ -96,6 +129,10 @@ class DQNConfig:
         return self.exploration_initial_eps + fraction * (
             self.exploration_final_eps - self.exploration_initial_eps
         )
+
+
+ZOO_CARTPOLE_STEPS = 50_000
+"""The zoo's CartPole-v1 budget (``n_timesteps: 5e4``)."""
 
 
 # ----------------------------------------------------------------------------- networks
@@ -227,16 +264,20 @@ class StackedDQN:
 
     def learn(self, active: np.ndarray) -> None:
         """After every `train_freq` steps past `learning_starts`, `gradient_steps` updates of
-        every active seed on its own replay batch; then a hard target update when due."""
+        every active seed on its own replay batch; then a target update when due (a hard copy,
+        or Polyak averaging with ``tau < 1``)."""
         c = self.config
         if self.t > c.learning_starts and self.t % c.train_freq == 0 and active.any():
             mask = torch.as_tensor(active[self._slot_seed], dtype=torch.float32)
             for _ in range(c.gradient_steps):
-                self._gradient_step(mask)
+                self.update(self._replay_batch(), mask)
         if self.t % c.target_update_interval == 0:
             with torch.no_grad():
                 for tp, p in zip(self.target, self.params):
-                    tp.copy_(p)
+                    if c.tau == 1.0:
+                        tp.copy_(p)
+                    else:  # one IEEE operation per kernel, as in `_adam`
+                        tp.mul_(1 - c.tau).add_(p * c.tau)
 
     def _replay_batch(self) -> tuple[torch.Tensor, ...]:
         d, size = self.obs_dim, min(self.t, self.config.buffer_size)
@@ -246,12 +287,26 @@ class StackedDQN:
         return (batch[..., :d], batch[..., d:2 * d], batch[..., 2 * d].long(),
                 batch[..., 2 * d + 1], batch[..., 2 * d + 2])
 
-    def _gradient_step(self, mask: torch.Tensor) -> None:
+    def targets(self, b_next: torch.Tensor, b_rew: torch.Tensor,
+                b_term: torch.Tensor) -> torch.Tensor:
+        """TD targets ``r + gamma (1 - terminated) Q_target(s', a')`` with a' the target's argmax
+        (classic) or the online network's (`DQNConfig.double_q`)."""
         c = self.config
-        b_obs, b_next, b_act, b_rew, b_term = self._replay_batch()
         with torch.no_grad():
-            q_next = forward(self.target, b_next).max(-1).values
-            y = b_rew + c.gamma * (1 - b_term) * q_next
+            q_target = forward(self.target, b_next)
+            if c.double_q:
+                best = forward(self.params, b_next).argmax(-1, keepdim=True)
+                q_next = q_target.gather(-1, best)[..., 0]
+            else:
+                q_next = q_target.max(-1).values
+            return b_rew + c.gamma * (1 - b_term) * q_next
+
+    def update(self, batch: tuple[torch.Tensor, ...], mask: torch.Tensor) -> None:
+        """One gradient step of every row on its own batch (obs, next_obs, action, reward,
+        terminated; each with a leading row axis); rows where `mask` is 0 learn nothing."""
+        c = self.config
+        b_obs, b_next, b_act, b_rew, b_term = batch
+        y = self.targets(b_next, b_rew, b_term)
         q = forward(self.params, b_obs).gather(-1, b_act[..., None])[..., 0]
         per_seed = torch.nn.functional.smooth_l1_loss(q, y, reduction="none").mean(-1)
         grads = torch.autograd.grad((per_seed * mask).sum(), self.params)
@@ -274,7 +329,7 @@ class StackedDQN:
         """
         c, b1, b2 = self.config, 0.9, 0.999
         self.adam_step += 1
-        step_size = c.learning_rate / (1 - b1 ** self.adam_step)
+        step_size = c.lr(self.t) / (1 - b1 ** self.adam_step)
         root_correction = math.sqrt(1 - b2 ** self.adam_step)
         with torch.no_grad():
             for p, g, m, v in zip(self.params, grads, self.adam_m, self.adam_v):

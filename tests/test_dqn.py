@@ -133,3 +133,110 @@ def test_batch_invariant_adam_matches_torch_adam():
         optimizer.step()
     for ours, theirs in zip(learner.params, reference):
         assert torch.allclose(ours, theirs, rtol=1e-5, atol=1e-7)
+
+
+def _reference_update(learner, batch, config):
+    """One update of seed row 0 by torch.nn + torch.optim.Adam + clip_grad_norm_."""
+    sizes = [learner.obs_dim, *config.hidden, learner.n_actions]
+    def net(params):
+        layers = []
+        for j in range(0, len(params), 2):
+            linear = torch.nn.Linear(sizes[j // 2], sizes[j // 2 + 1])
+            with torch.no_grad():
+                linear.weight.copy_(params[j][0].T)
+                linear.bias.copy_(params[j + 1][0, 0])
+            layers += [linear, torch.nn.ReLU()]
+        return torch.nn.Sequential(*layers[:-1])
+    online, target = net(learner.params), net(learner.target)
+    optimizer = torch.optim.Adam(online.parameters(), lr=config.lr(learner.t), eps=config.adam_eps)
+    obs, nxt, act, rew, term = (b[0] for b in batch)
+    with torch.no_grad():
+        if config.double_q:
+            best = online(nxt).argmax(-1, keepdim=True)
+            q_next = target(nxt).gather(-1, best)[:, 0]
+        else:
+            q_next = target(nxt).max(-1).values
+        y = rew + config.gamma * (1 - term) * q_next
+    q = online(obs).gather(-1, act[:, None])[:, 0]
+    loss = torch.nn.functional.smooth_l1_loss(q, y)
+    optimizer.zero_grad()
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(online.parameters(), config.max_grad_norm)
+    optimizer.step()
+    return [t for layer in online if isinstance(layer, torch.nn.Linear)
+            for t in (layer.weight.detach().T, layer.bias.detach())]
+
+
+@pytest.mark.parametrize("variant", [{}, {"double_q": True},
+                                     {"learning_rate_final": 1e-4, "learning_rate_steps": 10},
+                                     {"max_grad_norm": 0.01}])
+def test_one_update_matches_a_plain_torch_reference(variant):
+    from replication.dqn import StackedDQN
+
+    config = DQNConfig(hidden=(16, 16), **variant)
+    learner = StackedDQN([0], 4, 2, config)
+    learner.t = 5
+    with torch.no_grad():  # a target network that differs from the online one
+        learner.target = [p + 0.05 * torch.randn(p.shape, generator=torch.Generator().manual_seed(j))
+                          for j, p in enumerate(learner.params)]
+    g = torch.Generator().manual_seed(1)
+    batch = (torch.randn(1, 64, 4, generator=g), torch.randn(1, 64, 4, generator=g),
+             torch.randint(0, 2, (1, 64), generator=g), torch.randn(1, 64, generator=g),
+             (torch.rand(1, 64, generator=g) < 0.3).float())
+    expected = _reference_update(learner, batch, config)
+    learner.update(batch, torch.ones(1))
+    for ours, theirs in zip(learner.params, expected):
+        assert torch.allclose(ours[0].reshape(theirs.shape), theirs, rtol=1e-5, atol=1e-6)
+
+
+def test_polyak_target_update_moves_the_target_by_tau():
+    from replication.dqn import StackedDQN
+
+    learner = StackedDQN([0], 4, 2, DQNConfig(hidden=(8,), tau=0.25, target_update_interval=1))
+    old = [t.clone() for t in learner.target]
+    with torch.no_grad():
+        for p in learner.params:
+            p.add_(1.0)
+    learner.t = 1
+    learner.learn(np.zeros(1, dtype=bool))
+    for new, before, p in zip(learner.target, old, learner.params):
+        assert torch.allclose(new, 0.75 * before + 0.25 * p.detach(), atol=1e-7)
+
+
+def test_truncated_transitions_bootstrap_and_terminated_ones_do_not():
+    from replication.dqn import StackedDQN
+    from replication.lockstep import run_lockstep
+
+    class Corridor:
+        """Sub-env 0 always truncates after 3 steps, sub-env 1 terminates after 3 steps."""
+        n, obs_dim, n_actions = 2, 4, 2
+
+        def __init__(self):
+            self.t = np.zeros(2, dtype=int)
+
+        def reset(self, i, start):
+            self.t[i] = 0
+            return np.zeros(4, dtype=np.float32), np.zeros(2)
+
+        def step(self, actions, active):
+            self.t += active
+            done = self.t >= 3
+            return (np.ones((2, 4), dtype=np.float32), np.ones(2),
+                    np.array([False, done[1]]), np.array([done[0], False]))
+
+    learner = StackedDQN([0, 1], 4, 2, DQNConfig(hidden=(8,), learning_starts=10**6))
+    run_lockstep(Corridor(), learner, [0, 1], episodes=2)
+    terminated = learner.buffer[:, :6, -1]
+    assert terminated[0].tolist() == [0.0] * 6  # truncation is not terminal: it bootstraps
+    assert terminated[1].tolist() == [0, 0, 1, 0, 0, 1]
+    y = learner.targets(torch.zeros(2, 1, 4), torch.ones(2, 1), terminated[:, 2:3])
+    assert y[1, 0] == 1.0 and y[0, 0] != 1.0
+
+
+def test_zoo_preset_reads_the_zoo_recipe():
+    from replication.dqn import ZOO_CARTPOLE_STEPS
+
+    zoo = DQNConfig.zoo_cartpole()
+    assert (zoo.hidden, zoo.learning_rate, zoo.train_freq, zoo.gradient_steps) == (
+        (256, 256), 2.3e-3, 256, 128)
+    assert zoo.exploration_steps == 0.16 * ZOO_CARTPOLE_STEPS and zoo.target_update_interval == 10
