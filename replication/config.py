@@ -126,7 +126,7 @@ class CoverageConfig:
     ``default``: random-policy rollouts from the env's own default starts; ``pooled``: an equal
     share of the stored states of every method in `pooled_methods` (all seeds of the sweep, all
     batches), which favours none of them. A pooled map's identity includes its members."""
-    pooled_methods: tuple[str, ...] = ("baseline", "coverage", "uniform")
+    pooled_methods: tuple[str, ...] = METHODS
     """``pooled`` only: the methods whose stored states make the map."""
     placement_iters: int = 0
     """openTSNE optimization iterations after median placement (reference mode)."""

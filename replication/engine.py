@@ -73,8 +73,10 @@ def train_dqn(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: int,
 
     learner = StackedDQN(seeds, task.obs_dim, task.n_actions, dqn)
     recorder = StateRecorder(seeds, k, episodes, states_per_batch, q_values)
-    starts = SelectorStarts(selectors or [None] * len(seeds))
-    result = run_lockstep(task, learner, seeds, episodes, starts=starts, hooks=(recorder,),
+    starts = SelectorStarts(selectors or [None] * len(seeds),
+                            abstraction=getattr(task, "abstraction", None))
+    hooks = (recorder, starts) if starts.observes else (recorder,)
+    result = run_lockstep(task, learner, seeds, episodes, starts=starts, hooks=hooks,
                           progress=progress)
     return result, recorder.batches
 

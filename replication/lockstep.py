@@ -69,10 +69,35 @@ class DefaultStarts:
 
 
 class SelectorStarts:
-    """One start selector per seed (a None entry: that seed keeps the env's own starts)."""
+    """One start selector per seed (a None entry: that seed keeps the env's own starts).
 
-    def __init__(self, selectors: list[Any]) -> None:
+    Also an `EpisodeHook`: a selector with an ``observe(states)`` method (DESSCA) is fed, at
+    each episode's end, the abstraction (``abstraction(i)``, e.g. ``task.abstraction``) of the
+    states its seed visited in that episode."""
+
+    def __init__(self, selectors: list[Any],
+                 abstraction: Callable[[int], np.ndarray] | None = None) -> None:
         self.selectors = selectors
+        self._abstraction = abstraction
+        self._observing = [i for i, s in enumerate(selectors)
+                           if callable(getattr(s, "observe", None))]
+        if self._observing and abstraction is None:
+            raise ValueError("selectors that observe visited states need an abstraction")
+        self._visited: dict[int, list[np.ndarray]] = {i: [] for i in self._observing}
+
+    @property
+    def observes(self) -> bool:
+        return bool(self._observing)
+
+    def on_step(self, obs: np.ndarray, active: np.ndarray) -> None:
+        for i in self._observing:
+            if active[i]:
+                self._visited[i].append(self._abstraction(i))
+
+    def on_episode_end(self, i: int, episode: int, learner: Any) -> None:
+        if i in self._visited:
+            self.selectors[i].observe(np.asarray(self._visited[i]))
+            self._visited[i] = []
 
     def propose(self, i: int) -> tuple[np.ndarray | None, dict]:
         selector = self.selectors[i]

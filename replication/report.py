@@ -38,9 +38,10 @@ def final_values(episodes: pd.DataFrame, coverage: pd.DataFrame, mode: str,
     return out.rename_axis("seed").reset_index()
 
 
-COMPARISONS = (("coverage", "baseline"), ("uniform", "baseline"), ("coverage", "uniform"))
+COMPARISONS = (("coverage", "baseline"), ("uniform", "baseline"), ("dessca", "baseline"),
+               ("coverage", "uniform"), ("coverage", "dessca"))
 """(treatment, control) pairs of the headline: coverage vs uniform separates "the RRT helps" from
-"any spread of starts helps"."""
+"any spread of starts helps"; coverage vs dessca compares it with the peer method."""
 
 
 def _paired(frame: pd.DataFrame, base: pd.DataFrame, metric: str) -> tuple[np.ndarray, np.ndarray]:

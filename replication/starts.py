@@ -186,7 +186,7 @@ class Proposal:
     score: float | None = None
 
 
-class _Selector:
+class SelectorBase:
     """Shared bookkeeping: proposals, pending reports, and their validation."""
 
     def __init__(self, low: Any, high: Any) -> None:
@@ -218,7 +218,7 @@ class _Selector:
         return np.asarray([p.start for p in self.history]).reshape(-1, len(self.low))
 
 
-class StartStateSelector(_Selector):
+class StartStateSelector(SelectorBase):
     """Epsilon-greedy start states: RRT exploration, perturbation exploitation (Algorithm 2).
 
     Parameters
@@ -277,7 +277,7 @@ class StartStateSelector(_Selector):
         return self._record(start, explore, epsilon)
 
 
-class UniformStartSelector(_Selector):
+class UniformStartSelector(SelectorBase):
     """Starts drawn uniformly from the box [low, high]: the control for `StartStateSelector`."""
 
     def __init__(self, low: Any, high: Any, seed: Any = 0) -> None:

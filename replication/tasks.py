@@ -32,6 +32,10 @@ class Task(Protocol):
         """Step every active sub-env; return next observations (n, obs_dim), rewards (n,),
         terminated (n,), truncated (n,). Inactive rows are undefined."""
 
+    def abstraction(self, i: int) -> np.ndarray:
+        """The start-state abstraction of sub-env `i`'s current state (for selectors that
+        observe visited states)."""
+
 
 class CartPoleTask:
     """`len(seeds)` CartPoles in gymnasium's `CartPoleVectorEnv`.
@@ -63,6 +67,10 @@ class CartPoleTask:
         self.env.steps[i] = 0
         self.env.prev_done[i] = False
         return state.astype(np.float32), state[[0, 2]].copy()
+
+    def abstraction(self, i: int) -> np.ndarray:
+        """(x, theta) of sub-env `i`'s current state."""
+        return np.array([self.env.state[0, i], self.env.state[2, i]], dtype=np.float64)
 
     def step(self, actions: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
         obs, reward, terminated, truncated, _ = self.env.step(np.asarray(actions, dtype=np.int64))
@@ -96,6 +104,10 @@ class HighwayTask:
         obs, info = self.envs[i].reset(seed=seed, options=options)
         applied = info["start_state"] if start is not None else self.adapter.scene(self.envs[i])
         return np.asarray(obs, dtype=np.float32).ravel(), np.asarray(applied, dtype=np.float64)
+
+    def abstraction(self, i: int) -> np.ndarray:
+        """The abstraction of sub-env `i`'s current scene (`HighwayAdapter.scene`)."""
+        return self.adapter.scene(self.envs[i])
 
     def step(self, actions: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
         reward = np.zeros(self.n)

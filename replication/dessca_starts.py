@@ -1,0 +1,88 @@
+"""DESSCA as a start-state method, run from its own package (``dessca``, Schenke & Wallscheid,
+arXiv 2105.08990): each episode starts where a kernel density estimate of the states visited so
+far falls furthest below a reference density (uniform over the box).
+
+`DesscaStartSelector` follows the `replication.starts.StartSelector` protocol and adds
+``observe(states)``: the lockstep loop feeds it the abstraction of the states each episode
+visited (DESSCA's paper feeds visited states, not only the starts), at most `states_per_episode`
+of them per episode by a seeded subsample, into a ring buffer of `buffer_size` states (DESSCA's
+own ``buffer_size``), so its cost per proposal stays bounded over 1000 episodes.
+
+* discrete mode (``disc_resolution``): DESSCA's own grid KDE, for low-dimensional boxes (CartPole's
+  2-D box: 20 x 20 cells); deterministic;
+* continuous mode (``disc_resolution=None``): kalepy's KDE and pyswarms' particle swarm, for
+  highway's 9-D box, where a grid of r^9 cells is out of reach.
+
+**Reproducible.** The package and pyswarms draw from numpy's global random state. Every call into
+them runs inside `_isolated`: the global state is swapped for this selector's own
+``RandomState`` (seeded from the selector's seed) and put back afterwards, so selectors never
+share a stream and code outside sees no change.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Any
+
+import numpy as np
+
+from replication.starts import SelectorBase
+from replication.validation import check_int, check_positive, check_seed
+
+__all__ = ["DesscaStartSelector", "DEFAULT_BANDWIDTH", "DEFAULT_RESOLUTION"]
+
+DEFAULT_BANDWIDTH = 0.1
+"""DESSCA's default kernel bandwidth (relative to the box; the package: "a bandwidth of 0.1
+yielded empirically good results")."""
+
+DEFAULT_RESOLUTION = 20
+"""Grid cells per dimension in discrete mode (400 cells in CartPole's 2-D box)."""
+
+
+class DesscaStartSelector(SelectorBase):
+    """Starts chosen by DESSCA's ``DesscaModel.sample_optimally`` (see the module docstring)."""
+
+    def __init__(self, low: Any, high: Any, seed: Any = 0, *, disc_resolution: int | None = None,
+                 bandwidth: float = DEFAULT_BANDWIDTH, buffer_size: int = 2000,
+                 states_per_episode: int = 20) -> None:
+        super().__init__(low, high)
+        from dessca import DesscaModel
+
+        if disc_resolution is not None:
+            check_int(disc_resolution, "disc_resolution", minimum=2)
+        self.states_per_episode = check_int(states_per_episode, "states_per_episode", minimum=1)
+        self._rng = np.random.default_rng(check_seed(seed))
+        self._global = np.random.RandomState(self._rng.integers(2**32 - 1)).get_state()
+        with self._isolated():
+            self.model = DesscaModel(np.c_[self.low, self.high].tolist(),
+                                     bandwidth=check_positive(bandwidth, "bandwidth"),
+                                     disc_resolution=disc_resolution,
+                                     buffer_size=check_int(buffer_size, "buffer_size", minimum=10))
+
+    @contextlib.contextmanager
+    def _isolated(self):
+        outer = np.random.get_state()
+        np.random.set_state(self._global)
+        try:
+            yield
+        finally:
+            self._global = np.random.get_state()
+            np.random.set_state(outer)
+
+    def propose(self) -> np.ndarray:
+        """The start DESSCA suggests (clipped into the box: the swarm's bounds are the box)."""
+        with self._isolated():
+            start = np.asarray(self.model.sample_optimally(), dtype=np.float64).ravel()
+        return self._record(np.clip(start, self.low, self.high), True, np.nan)
+
+    def observe(self, states: Any) -> None:
+        """Feed visited states (n, d) of the abstraction (rows with NaN are dropped; at most
+        `states_per_episode`, by a seeded subsample). Each state enters DESSCA's buffer."""
+        states = np.asarray(states, dtype=np.float64).reshape(-1, len(self.low))
+        states = np.clip(states[np.all(np.isfinite(states), axis=1)], self.low, self.high)
+        if len(states) > self.states_per_episode:
+            pick = self._rng.choice(len(states), size=self.states_per_episode, replace=False)
+            states = states[np.sort(pick)]
+        with self._isolated():
+            for state in states:  # DESSCA's ring buffer takes one state per update
+                self.model.update_coverage_pdf(state[:, None])
