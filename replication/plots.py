@@ -76,8 +76,10 @@ def plot_apc_curves(ax: Any, coverage_by_method: dict, mode: str, cell_size: flo
         raise ValueError(f"unknown mode {mode!r}: choose one of {MODES}")
     for method, coverage in coverage_by_method.items():
         cov = coverage[(coverage["mode"] == mode) & np.isclose(coverage["cell_size"], cell_size)]
-        wide = cov.pivot(index="seed", columns="episode", values="apc")
-        plot_band(ax, wide.columns.to_numpy(), wide.to_numpy(), method)
+        # a batch carried into the next (too few states to fit) has no APC yet: left out
+        wide = cov.pivot(index="seed", columns="episode", values="apc").dropna(axis=1)
+        if wide.shape[1]:
+            plot_band(ax, wide.columns.to_numpy(), wide.to_numpy(), method)
     ax.set_title(f"APC, {mode} mode, cell {cell_size}")
     ax.set_xlabel("episode")
     ax.set_ylabel("APC")
