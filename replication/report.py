@@ -16,7 +16,7 @@ from replication.stats import (MIN_BOOTSTRAP_RUNS, paired_percent_increase,
                                paired_probability_of_improvement)
 
 __all__ = ["PAPER_CARTPOLE", "COMPARISONS", "final_values", "headline", "verdict", "headline_tables", "headline_markdown",
-           "sensitivity_table", "reference_tables", "outside_table", "fit_size_table", "compare_headlines",
+           "sensitivity_table", "reference_tables", "outside_table", "flag_outside", "fit_size_table", "compare_headlines",
            "reproduction_markdown"]
 
 PAPER_CARTPOLE = {"apc": 19.5, "reward": 42.3}
@@ -90,6 +90,25 @@ def sensitivity_table(runs: dict, cell_sizes: list[float], last: int) -> list[di
     return rows
 
 
+OUTSIDE_LIMIT = 0.25
+"""A reference-mode APC comparison is called not interpretable when more than this share of a
+compared method's stored states lies outside the reference cloud (`ReferenceMap.outside_share`)."""
+
+
+def flag_outside(tables: dict[str, list[dict]], outside: list[dict]) -> dict[str, list[dict]]:
+    """`tables` (`reference_tables` output) with ``outside`` added to each reference-mode APC
+    row: the larger mean share outside the map of the two compared methods (`outside_table`)."""
+    share = {(r["reference"], r["method"]): r["mean share outside"] for r in outside}
+    out = {}
+    for label, rows in tables.items():
+        reference = label.removeprefix("reference, ").removesuffix(" map")
+        out[label] = [{**r, "outside": max(share.get((reference, r["method"]), 0.0),
+                                           share.get((reference, r["control"]), 0.0))}
+                      if r["metric"] == "apc" and label.startswith("reference") else r
+                      for r in rows]
+    return out
+
+
 def _interval_cell(r: dict) -> str:
     mark = " †" if r.get("interval") == "range" else ""
     return f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}]{mark}"
@@ -102,6 +121,10 @@ def verdict(r: dict) -> str:
             + (f" ({r['mode']})" if r["metric"] == "apc" and "mode" in r else ""))
     if r.get("interval") == "range":
         return f"{what}: {r['estimate']:+.1f} % from {r['n_treatment']} paired runs, too few for an interval; no verdict."
+    if r.get("outside", 0.0) > OUTSIDE_LIMIT:
+        return (f"{what}: not interpretable, {_interval_cell(r)}: {100 * r['outside']:.0f} % of a "
+                "compared method's stored states lie outside this reference map, and median "
+                "placement puts them beside their nearest reference states instead.")
     if r["low"] > 0:
         return f"{what}: higher, {_interval_cell(r)} (the interval excludes 0)."
     if r["high"] < 0:

@@ -41,7 +41,8 @@ EXPECTED = {
                     "figures/cartpole_fit_size_sensitivity.png"],
     "02_highway": ["figures/highway_fig4_layout.png", "figures/highway_fig5_apc_reward.png",
                    "figures/highway_headline.md", "data/summaries/highway/headline.json",
-                   "figures/highway_start_distributions.png"],
+                   "figures/highway_start_distributions.png",
+                   "data/summaries/highway/outside.json"],
 }
 
 

@@ -42,3 +42,14 @@ def test_verdicts_follow_the_intervals():
     assert "no difference established" in verdict(row("coverage", "reward", 5, -1, 9))
     assert "lower" in verdict(row("uniform", "reward", -5, -9, -1))
     assert "no verdict" in verdict({**row("uniform", "reward", -5, -9, -1), "interval": "range"})
+
+
+def test_a_map_most_states_fall_outside_of_gives_no_verdict():
+    from replication.report import flag_outside, verdict
+
+    tables = {"reference, default map": [{**row("coverage", "apc", -50, -52, -48), "control": "baseline"}]}
+    outside = [{"reference": "default", "method": "coverage", "mean share outside": 0.95},
+               {"reference": "default", "method": "baseline", "mean share outside": 0.5}]
+    flagged = flag_outside(tables, outside)["reference, default map"][0]
+    assert flagged["outside"] == 0.95
+    assert "not interpretable" in verdict({**flagged, "mode": "reference, default map"})
