@@ -13,6 +13,10 @@ own ``buffer_size``), so its cost per proposal stays bounded over 1000 episodes.
 * continuous mode (``disc_resolution=None``): kalepy's KDE and pyswarms' particle swarm, for
   highway's 9-D box, where a grid of r^9 cells is out of reach.
 
+**Quiet.** pyswarms' default logging setup (run when DESSCA builds its swarm) writes
+``report.log`` into the working directory and reconfigures logging; the selector builds the model
+with pyswarms' documented ``LOG_CFG`` pointing at a configuration that sends its records nowhere.
+
 **Reproducible.** The package and pyswarms draw from numpy's global random state. Every call into
 them runs inside `_isolated`: the global state is swapped for this selector's own
 ``RandomState`` (seeded from the selector's seed) and put back afterwards, so selectors never
@@ -22,6 +26,9 @@ share a stream and code outside sees no change.
 from __future__ import annotations
 
 import contextlib
+import os
+import tempfile
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -39,6 +46,32 @@ DEFAULT_RESOLUTION = 20
 """Grid cells per dimension in discrete mode (400 cells in CartPole's 2-D box)."""
 
 
+_QUIET_LOGGING = """version: 1
+disable_existing_loggers: false
+handlers:
+  none: {class: logging.NullHandler}
+loggers:
+  pyswarms: {handlers: [none], propagate: false}
+"""
+
+
+@contextlib.contextmanager
+def _quiet_pyswarms():
+    """pyswarms' ``LOG_CFG`` set, for the block, to a logging configuration without handlers."""
+    path = Path(tempfile.gettempdir()) / "coverage-drl-pyswarms-logging.yaml"
+    if not path.exists() or path.read_text() != _QUIET_LOGGING:
+        path.write_text(_QUIET_LOGGING)
+    before = os.environ.get("LOG_CFG")
+    os.environ["LOG_CFG"] = str(path)
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop("LOG_CFG", None)
+        else:
+            os.environ["LOG_CFG"] = before
+
+
 class DesscaStartSelector(SelectorBase):
     """Starts chosen by DESSCA's ``DesscaModel.sample_optimally`` (see the module docstring)."""
 
@@ -53,7 +86,7 @@ class DesscaStartSelector(SelectorBase):
         self.states_per_episode = check_int(states_per_episode, "states_per_episode", minimum=1)
         self._rng = np.random.default_rng(check_seed(seed))
         self._global = np.random.RandomState(self._rng.integers(2**32 - 1)).get_state()
-        with self._isolated():
+        with self._isolated(), _quiet_pyswarms():
             self.model = DesscaModel(np.c_[self.low, self.high].tolist(),
                                      bandwidth=check_positive(bandwidth, "bandwidth"),
                                      disc_resolution=disc_resolution,

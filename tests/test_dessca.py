@@ -15,6 +15,13 @@ def selector(seed=0, **kw):
     return DesscaStartSelector(BOX.low, BOX.high, seed=seed, disc_resolution=20, **kw)
 
 
+def test_it_writes_no_log_file_into_the_working_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    selector().propose()
+    DesscaStartSelector(HighwayAdapter().low, HighwayAdapter().high, disc_resolution=3).propose()
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_proposals_lie_in_the_box_and_scores_are_recorded():
     s = selector()
     for _ in range(30):
