@@ -13,7 +13,8 @@ own ``buffer_size``), so its cost per proposal stays bounded over 1000 episodes.
 * continuous mode (``disc_resolution=None``): kalepy's KDE and pyswarms' particle swarm, for
   highway's 9-D box, where a grid of r^9 cells is out of reach.
 
-**Quiet.** pyswarms' default logging setup (run when DESSCA builds its swarm) writes
+**Quiet.** pyswarms' default logging setup (run when it is imported and when DESSCA builds its
+swarm) writes
 ``report.log`` into the working directory and reconfigures logging; the selector builds the model
 with pyswarms' documented ``LOG_CFG`` pointing at a configuration that sends its records nowhere.
 
@@ -79,14 +80,14 @@ class DesscaStartSelector(SelectorBase):
                  bandwidth: float = DEFAULT_BANDWIDTH, buffer_size: int = 2000,
                  states_per_episode: int = 20) -> None:
         super().__init__(low, high)
-        from dessca import DesscaModel
-
         if disc_resolution is not None:
             check_int(disc_resolution, "disc_resolution", minimum=2)
         self.states_per_episode = check_int(states_per_episode, "states_per_episode", minimum=1)
         self._rng = np.random.default_rng(check_seed(seed))
         self._global = np.random.RandomState(self._rng.integers(2**32 - 1)).get_state()
         with self._isolated(), _quiet_pyswarms():
+            from dessca import DesscaModel  # importing pyswarms configures its logging
+
             self.model = DesscaModel(np.c_[self.low, self.high].tolist(),
                                      bandwidth=check_positive(bandwidth, "bandwidth"),
                                      disc_resolution=disc_resolution,
