@@ -1,9 +1,14 @@
 """The DESSCA start selector, run from the dessca package."""
 
+import importlib.util
+
 import numpy as np
 import pytest
 
-pytest.importorskip("dessca")
+# found, not imported: importing pyswarms outside the selector's quiet-logging block would write
+# report.log into the working directory
+if importlib.util.find_spec("dessca") is None:
+    pytest.skip("the dessca package is not installed", allow_module_level=True)
 
 from replication.adapters import CartPoleAdapter, HighwayAdapter  # noqa: E402
 from replication.dessca_starts import DesscaStartSelector  # noqa: E402
