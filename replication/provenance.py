@@ -73,27 +73,32 @@ def code_fingerprint(kind: str) -> str:
     return digest.hexdigest()[:16]
 
 
+OUTPUTS = ("figures", "README.md", "data")
+"""What `make reproduce` itself rewrites: changes there do not make the code dirty."""
+
+
 def git_dirty() -> bool | None:
-    """Whether tracked files differ from HEAD (None outside a git checkout)."""
+    """Whether tracked files other than the pipeline's own outputs (`OUTPUTS`) differ from HEAD
+    (None outside a git checkout)."""
+    excludes = [f":(exclude){path}" for path in OUTPUTS]
     try:
-        out = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO,
-                             capture_output=True, text=True, check=True).stdout
+        out = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".",
+                              *excludes], cwd=REPO, capture_output=True, text=True,
+                             check=True).stdout
         return bool(out.strip())
     except (OSError, subprocess.CalledProcessError):
         return None
 
 
 def git_commit() -> str:
-    """The repository's HEAD commit, with ``-dirty`` when tracked files changed; ``unknown``
-    outside a git checkout."""
+    """The repository's HEAD commit, with ``-dirty`` when source files changed (`git_dirty`);
+    ``unknown`` outside a git checkout."""
     try:
         head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True,
                               text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=REPO, capture_output=True, text=True, check=True).stdout
-        return head + ("-dirty" if dirty.strip() else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+    return head + ("-dirty" if git_dirty() else "")
 
 
 def package_versions(names: tuple[str, ...] = PACKAGES) -> dict[str, str]:

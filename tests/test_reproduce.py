@@ -53,3 +53,23 @@ def test_unknown_notebook_is_refused(monkeypatch):
 
     with pytest.raises(SystemExit, match="unknown notebook"):
         reproduce.notebooks(["99_nope"])
+
+
+def test_rewritten_outputs_do_not_make_the_tree_dirty(tmp_path, monkeypatch):
+    import subprocess
+
+    import replication.provenance as provenance
+
+    subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)
+    for name in ("figures/a.png", "README.md", "replication/x.py"):
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text("1")
+    subprocess.run(["git", "-C", str(tmp_path), "add", "."], check=True)
+    subprocess.run(["git", "-C", str(tmp_path), "-c", "user.email=a@b", "-c", "user.name=a",
+                    "commit", "-qm", "x"], check=True)
+    monkeypatch.setattr(provenance, "REPO", tmp_path)
+    (tmp_path / "figures/a.png").write_text("2")
+    (tmp_path / "README.md").write_text("2")
+    assert provenance.git_dirty() is False and not provenance.git_commit().endswith("-dirty")
+    (tmp_path / "replication/x.py").write_text("2")
+    assert provenance.git_dirty() is True and provenance.git_commit().endswith("-dirty")
