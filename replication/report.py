@@ -90,9 +90,11 @@ def sensitivity_table(runs: dict, cell_sizes: list[float], last: int) -> list[di
     return rows
 
 
-OUTSIDE_LIMIT = 0.25
-"""A reference-mode APC comparison is called not interpretable when more than this share of a
-compared method's stored states lies outside the reference cloud (`ReferenceMap.outside_share`)."""
+OUTSIDE_LIMIT = 0.5
+"""A reference-mode APC comparison is called not interpretable when most (more than this share)
+of a compared method's stored states lie outside the reference cloud
+(`ReferenceMap.outside_share`): most of its APC then measures where median placement put states
+the map does not contain."""
 
 
 def flag_outside(tables: dict[str, list[dict]], outside: list[dict]) -> dict[str, list[dict]]:
