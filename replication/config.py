@@ -8,6 +8,7 @@ the trained runs. Seeds are not part of either config: they are rows of the resu
 from __future__ import annotations
 
 import dataclasses
+import types
 import typing
 from dataclasses import dataclass, field
 from typing import Any
@@ -125,7 +126,7 @@ class CoverageConfig:
     ``default``: random-policy rollouts from the env's own default starts; ``pooled``: an equal
     share of the stored states of every method in `pooled_methods` (all seeds of the sweep, all
     batches), which favours none of them. A pooled map's identity includes its members."""
-    pooled_methods: tuple[str, ...] = ("baseline", "coverage", "uniform")
+    pooled_methods: tuple[str, ...] = METHODS
     """``pooled`` only: the methods whose stored states make the map."""
     placement_iters: int = 0
     """openTSNE optimization iterations after median placement (reference mode)."""
@@ -183,6 +184,12 @@ def as_dict(config: Any) -> dict:
 def _convert(text: str, annotation: Any, where: str) -> Any:
     """`text` as a value of the field's type, or a ValueError."""
     origin = typing.get_origin(annotation)
+    args = typing.get_args(annotation)
+    if origin in (typing.Union, types.UnionType) and type(None) in args:
+        if text.lower() == "none":
+            return None
+        (inner,) = [a for a in args if a is not type(None)]
+        return _convert(text, inner, where)
     try:
         if annotation is bool:
             if text.lower() not in ("true", "false", "1", "0"):
