@@ -247,8 +247,8 @@ def test_pooled_reference_depends_on_its_members_and_is_never_reused(tmp_path):
     engine.run_sweep(configs, [0, 1], coverage=None, root=tmp_path, workers=1, progress=False)
     two = CoverageConfig(reference="pooled", pooled_methods=("baseline", "coverage"),
                          reference_states=200, per_batch_fit_states=40, modes=("reference",))
-    three = CoverageConfig(reference="pooled", reference_states=200, per_batch_fit_states=40,
-                           modes=("reference",))
+    three = CoverageConfig(reference="pooled", pooled_methods=("baseline", "coverage", "uniform"),
+                           reference_states=200, per_batch_fit_states=40, modes=("reference",))
     key_two = reference_identity(tmp_path, configs[0], two, [0, 1])
     key_three = reference_identity(tmp_path, configs[0], three, [0, 1])
     assert [m["method"] for m in key_three["members"]] == ["baseline", "coverage", "uniform"]
@@ -279,4 +279,4 @@ def test_unknown_reference_is_refused():
     with pytest.raises(ValueError, match="reference must be one of"):
         CoverageConfig(reference="mine")
     with pytest.raises(ValueError, match="pooled_methods"):
-        CoverageConfig(reference="pooled", pooled_methods=("dessca",))
+        CoverageConfig(reference="pooled", pooled_methods=("nope",))
