@@ -9,7 +9,7 @@ import numpy as np
 
 from replication.coverage import OccupancyGrid
 
-__all__ = ["plot_occupancy", "plot_embedding", "plot_band", "plot_heatmap", "plot_apc_curves",
+__all__ = ["plot_occupancy", "plot_embedding", "plot_band", "plot_effects", "plot_heatmap", "plot_apc_curves",
            "plot_return_curves", "figure_apc_reward", "figure_embeddings", "figure_heldout",
            "figure_sensitivity", "figure_frames", "figure_starts", "figure_fit_size"]
 
@@ -50,6 +50,20 @@ def plot_band(ax: Any, x: Any, values: Any, label: str, color: str | None = None
     ax.fill_between(x, band["low"], band["high"], color=line.get_color(), alpha=0.3, lw=0)
     for sign in (-1, 1):
         ax.plot(x, band["mean"] + sign * band["sd"], color=line.get_color(), ls="--", lw=0.7)
+    return ax
+
+
+def plot_effects(ax: Any, rows: list[dict], x: str, estimate: str, label: Any) -> Any:
+    """One line with brackets ``[low, high]`` per method of `rows` (effect rows of
+    `replication.report`), against ``row[x]`` on a log axis; ``label(row)`` names each line."""
+    for method in dict.fromkeys(r["method"] for r in rows):
+        part = sorted((r for r in rows if r["method"] == method), key=lambda r: r[x])
+        xs = np.array([r[x] for r in part], dtype=float)
+        y = np.array([r[estimate] for r in part])
+        err = [y - [r["low"] for r in part], np.array([r["high"] for r in part]) - y]
+        ax.errorbar(xs, y, yerr=err, marker="o", capsize=3, label=label(part[0]))
+    ax.axhline(0, color="grey", lw=0.5)
+    ax.set_xscale("log")
     return ax
 
 
@@ -174,14 +188,7 @@ def figure_sensitivity(rows: list[dict]):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(5, 3.2))
-    for method in dict.fromkeys(r["method"] for r in rows):
-        part = sorted((r for r in rows if r["method"] == method), key=lambda r: r["cell size"])
-        x = [r["cell size"] for r in part]
-        y = np.array([r["APC increase %"] for r in part])
-        err = [y - [r["low"] for r in part], np.array([r["high"] for r in part]) - y]
-        ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=f"{method} vs baseline")
-    ax.axhline(0, color="grey", lw=0.5)
-    ax.set_xscale("log")
+    plot_effects(ax, rows, "cell size", "APC increase %", lambda r: f"{r['method']} vs baseline")
     ax.set_xlabel("cell size (t-SNE units)")
     ax.set_ylabel("APC increase at the end [%]")
     ax.legend(fontsize=8)
@@ -250,15 +257,8 @@ def figure_fit_size(rows: list[dict]):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(5, 3.2))
-    for method in dict.fromkeys(r["method"] for r in rows):
-        part = [r for r in rows if r["method"] == method]
-        x = np.array([r["fit states"] for r in part], dtype=float)
-        y = np.array([r["estimate"] for r in part])
-        err = [y - [r["low"] for r in part], np.array([r["high"] for r in part]) - y]
-        ax.errorbar(x, y, yerr=err, marker="o", capsize=3,
-                    label=f"{method} vs {part[0]['control']} ({part[0]['interval']})")
-    ax.axhline(0, color="grey", lw=0.5)
-    ax.set_xscale("log")
+    plot_effects(ax, rows, "fit states", "estimate",
+                 lambda r: f"{r['method']} vs {r['control']} ({r['interval']})")
     ax.set_xlabel("states per per-batch t-SNE fit")
     ax.set_ylabel("per-batch APC increase [%]")
     ax.legend(fontsize=7)
