@@ -182,12 +182,12 @@ def _plan_measuring(configs: list[TrainConfig], seeds: list[int], coverage: Cove
                     root: str, reuse_stale: bool) -> list[tuple[TrainConfig, int]]:
     """The (config, seed) pairs still to measure under `coverage` (every env's reference map is
     fitted here, once, before the workers need it)."""
-    from replication.measure import coverage_id, reference_map
+    from replication.measure import coverage_id, ensure_reference_map
 
     to_measure = []
     for config in configs:
         if "reference" in coverage.modes:
-            reference_map(root, config, coverage, seeds)
+            ensure_reference_map(root, config, coverage, seeds)
         store, cid = RunStore.of(root, config), coverage_id(root, config, coverage, seeds)
         write_json(store.coverage_dir(cid) / "config.json",
                    {"coverage": as_dict(coverage), "hash": coverage.hash, "id": cid,

@@ -20,7 +20,7 @@ from replication.provenance import code_fingerprint, config_hash, git_commit, pa
 from replication.seeding import rng
 from replication.store import ReferenceCache, RunStore, state_columns
 
-__all__ = ["reference_map", "reference_identity", "coverage_id", "measure_chunk",
+__all__ = ["reference_map", "ensure_reference_map", "reference_identity", "coverage_id", "measure_chunk",
            "fit_size_sensitivity", "EMBEDDING_COLUMNS"]
 
 EMBEDDING_COLUMNS = ["seed", "episode", "mode", "x", "y", "q_first_action"]
@@ -93,6 +93,15 @@ def _reference_states(root: str | Path, train: TrainConfig, coverage: CoverageCo
     return states
 
 
+def _fit_reference(root: str | Path, train: TrainConfig, coverage: CoverageConfig,
+                   seeds: list[int] | None, key: dict, cache: ReferenceCache) -> ReferenceMap:
+    states = _reference_states(root, train, coverage, seeds)
+    fitted = ReferenceMap.fit(states, seed=coverage.reference_seed)
+    cache.save(fitted.to_arrays(), {"key": key, "git_commit": git_commit(),
+                                    "versions": package_versions()})
+    return fitted
+
+
 def reference_map(root: str | Path, train: TrainConfig, coverage: CoverageConfig,
                   seeds: list[int] | None = None) -> ReferenceMap:
     """The reference t-SNE map of `coverage` (see `CoverageConfig.reference`) for `train`'s env,
@@ -103,11 +112,17 @@ def reference_map(root: str | Path, train: TrainConfig, coverage: CoverageConfig
     if arrays is not None:
         return ReferenceMap.from_arrays(arrays["states"], arrays["embedding"], mean=arrays["mean"],
                                         scale=arrays["scale"], perplexity=arrays["perplexity"])
-    states = _reference_states(root, train, coverage, seeds)
-    fitted = ReferenceMap.fit(states, seed=coverage.reference_seed)
-    cache.save(fitted.to_arrays(), {"key": key, "git_commit": git_commit(),
-                                    "versions": package_versions()})
-    return fitted
+    return _fit_reference(root, train, coverage, seeds, key, cache)
+
+
+def ensure_reference_map(root: str | Path, train: TrainConfig, coverage: CoverageConfig,
+                         seeds: list[int] | None = None) -> None:
+    """Fit and cache the reference map unless it is cached already (without loading it: a loaded
+    map rebuilds its exact-neighbour affinities, seconds for 5000 states)."""
+    key = reference_identity(root, train, coverage, seeds)
+    cache = ReferenceCache(root, train.env, config_hash(key))
+    if cache.load() is None:
+        _fit_reference(root, train, coverage, seeds, key, cache)
 
 
 def _tracker(train: TrainConfig, coverage: CoverageConfig, mode: str, seed: int,

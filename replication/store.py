@@ -153,16 +153,33 @@ class _Chunks:
 
     def _check(self, name: str, manifest: Path) -> tuple[str | None, dict]:
         try:
-            meta = json.loads(manifest.read_text())
             files = self.files(name)
+            stamp = tuple(_stat(p) for p in (manifest, *files.values()))
+            if stamp in _VERIFIED:  # checked before and untouched since: no second hashing
+                return None, _VERIFIED[stamp]
+            meta = json.loads(manifest.read_text())
             for kind, path in files.items():
                 if not path.exists():
                     return f"its file {path.name} is missing: redone", meta
                 if sha256(path) != meta["files"][kind]:
                     return f"its file {path.name} does not match its manifest: redone", meta
+            _VERIFIED[stamp] = meta
             return None, meta
         except (OSError, ValueError, KeyError, TypeError) as err:
             return f"unreadable manifest ({err}): redone", {}
+
+
+_VERIFIED: dict[tuple, dict] = {}
+"""Manifests whose files matched, by the (path, size, mtime) of the manifest and its files: a sweep
+asks for the complete chunks many times, and hashing every file each time is the costly part."""
+
+
+def _stat(path: Path) -> tuple:
+    try:
+        st = path.stat()
+        return (str(path), st.st_size, st.st_mtime_ns)
+    except FileNotFoundError:
+        return (str(path), None, None)
 
 
 def _check_disjoint(chunks: dict[str, dict], folder: Path) -> None:
