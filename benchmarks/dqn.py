@@ -88,7 +88,7 @@ def main() -> None:
 
     seeds = list(range(args.seeds))
     start = time.perf_counter()
-    ours, _ = train_dqn(CartPoleTask(seeds), seeds, args.episodes, config, k=100,
+    ours, _, _ = train_dqn(CartPoleTask(seeds), seeds, args.episodes, config, k=100,
                         states_per_batch=2000)
     ours_s = time.perf_counter() - start
     ours_steps = sum(e["length"] for e in ours.episodes)

@@ -53,7 +53,17 @@ class TrainConfig:
     method: str = "baseline"
     """A start-state method of `replication.methods.METHODS`."""
     episodes: int = 1000
-    """Episodes per seed (the paper: 1000)."""
+    """Episodes per seed (the paper: 1000); with `env_steps`, the most a seed trains."""
+    env_steps: int | None = None
+    """A budget of env steps per seed (None: episodes only). A seed stops at `episodes` episodes
+    or `env_steps` steps, whichever comes first; the episode cut by the step budget is not
+    recorded. For an equal-steps comparison set `episodes` high enough never to bind (methods
+    whose episodes are short get fewer updates per episode under an episode budget)."""
+    eval_every: int = 50
+    """Training episodes between greedy evaluations (`replication.greedy`; also one at the end);
+    0: none (highway's default: there it would cost about a fifth of training)."""
+    eval_episodes: int = 10
+    """Greedy episodes per evaluation, from the env's default start distribution."""
     k: int = 100
     """Episodes per stored batch of visited states (the paper's k)."""
     states_per_batch: int = 2000
@@ -78,9 +88,18 @@ class TrainConfig:
             raise ValueError(f"unknown method {self.method!r}: choose one of {METHODS}")
         if self.env_id not in HIGHWAY_ENV_IDS:
             raise ValueError(f"unknown env_id {self.env_id!r}: choose one of {HIGHWAY_ENV_IDS}")
-        for name in ("episodes", "k", "states_per_batch"):
+        for name in ("episodes", "k", "states_per_batch", "eval_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.env_steps is not None and self.env_steps < 1:
+            raise ValueError(f"env_steps must be positive or None, got {self.env_steps}")
+        if self.eval_every < 0:
+            raise ValueError(f"eval_every must be non-negative, got {self.eval_every}")
+        from replication.greedy import GREEDY_ENVS
+
+        if self.eval_every and self.env not in GREEDY_ENVS:
+            raise ValueError(f"eval_every={self.eval_every}: the greedy evaluation is implemented "
+                             f"for {GREEDY_ENVS}, not {self.env!r}; set eval_every=0")
         if not (self.rrt_step > 0 and self.sigma > 0):
             raise ValueError(f"rrt_step and sigma must be positive, got {self.rrt_step}, {self.sigma}")
         if not 0 <= self.start_epsilon <= 1:
@@ -94,6 +113,7 @@ class TrainConfig:
         if env == "highway":
             overrides.setdefault("dqn", _highway_dqn())
             overrides.setdefault("rrt_step", HIGHWAY_RRT_STEP)
+            overrides.setdefault("eval_every", 0)
         return cls(env=env, method=method, **overrides)
 
     @property

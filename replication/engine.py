@@ -27,6 +27,7 @@ from typing import Any, Iterable
 import pandas as pd
 
 from replication.config import CoverageConfig, TrainConfig, as_dict
+from replication.greedy import evaluate_snapshots, greedy_frame
 from replication.methods import make_selectors
 from replication.paths import store_root
 from replication.provenance import (code_fingerprint, config_hash, git_commit, package_versions,
@@ -63,26 +64,31 @@ def _task(config: TrainConfig, seeds: list[int]):
 
 
 def train_dqn(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: int,
-              states_per_batch: int, selectors: list | None = None,
-              progress: Any = None) -> tuple[Any, list[dict]]:
-    """A `StackedDQN` trained on `task` by `run_lockstep`, every episode's start from
-    `selectors` (one per seed; None entries or None: the env's own starts), visited states
-    recorded every `k` episodes. Returns the `LockstepResult` and the recorded batches."""
+              states_per_batch: int, selectors: list | None = None, max_steps: int | None = None,
+              eval_every: int = 0, progress: Any = None) -> tuple[Any, list[dict], list[dict]]:
+    """A `StackedDQN` trained on `task` by `run_lockstep` for `episodes` episodes or `max_steps`
+    env steps, every episode's start from `selectors` (one per seed; None entries or None: the
+    env's own starts), visited states recorded every `k` episodes, the networks snapshotted every
+    `eval_every` episodes (0: never). Returns the `LockstepResult`, the recorded batches and the
+    snapshots."""
     from replication.dqn import StackedDQN, q_values
-    from replication.lockstep import SelectorStarts, StateRecorder, run_lockstep
+    from replication.lockstep import SelectorStarts, Snapshots, StateRecorder, run_lockstep
 
     learner = StackedDQN(seeds, task.obs_dim, task.n_actions, dqn)
     recorder = StateRecorder(seeds, k, episodes, states_per_batch, q_values)
     starts = SelectorStarts(selectors or [None] * len(seeds),
                             abstraction=getattr(task, "abstraction", None))
-    hooks = (recorder, starts) if starts.observes else (recorder,)
-    result = run_lockstep(task, learner, seeds, episodes, starts=starts, hooks=hooks,
-                          progress=progress)
-    return result, recorder.batches
+    hooks: tuple = (recorder, starts) if starts.observes else (recorder,)
+    snapshots = Snapshots(seeds, eval_every, episodes) if eval_every else None
+    if snapshots is not None:
+        hooks += (snapshots,)
+    result = run_lockstep(task, learner, seeds, episodes, max_steps=max_steps, starts=starts,
+                          hooks=hooks, progress=progress)
+    return result, recorder.batches, snapshots.taken if snapshots else []
 
 
 def _train(parts: list[Part], progress: bool):
-    """One lockstep run of every part's seeds: (task, LockstepResult, batches)."""
+    """One lockstep run of every part's seeds: (task, LockstepResult, batches, greedy rows)."""
     base = parts[0][0]
     seeds = [s for _, part_seeds in parts for s in part_seeds]
     task = _task(base, seeds)
@@ -95,12 +101,14 @@ def _train(parts: list[Part], progress: bool):
 
         bar = tqdm(total=len(seeds) * base.episodes, unit="episode",
                    desc=", ".join(f"{c.method} {min(p)}-{max(p)}" for c, p in parts))
-    result, batches = train_dqn(task, seeds, base.episodes, base.dqn, k=base.k,
-                                states_per_batch=base.states_per_batch, selectors=selectors,
-                                progress=bar.update if bar else None)
+    result, batches, taken = train_dqn(
+        task, seeds, base.episodes, base.dqn, k=base.k, states_per_batch=base.states_per_batch,
+        selectors=selectors, max_steps=base.env_steps, eval_every=base.eval_every,
+        progress=bar.update if bar else None)
     if bar:
         bar.close()
-    return task, result, batches
+    greedy = evaluate_snapshots(base.env, taken, base.eval_episodes) if taken else []
+    return task, result, batches, greedy
 
 
 def train_chunk(parts: list[Part], root: str | Path, progress: bool = False) -> list[Part]:
@@ -117,19 +125,20 @@ def train_chunk(parts: list[Part], root: str | Path, progress: bool = False) -> 
     # whose batch invariance is tested. Left at 1 (restoring it would race between chunks
     # that run as threads of one process, e.g. on a threaded dask cluster).
     torch.set_num_threads(1)
-    task, result, batches = _train(parts, progress)
+    task, result, batches, greedy = _train(parts, progress)
     code, offset = code_fingerprint("training"), 0
     for config, part_seeds in parts:
         indices = set(range(offset, offset + len(part_seeds)))
         offset += len(part_seeds)
         rows = [r for r in result.episodes if r["index"] in indices]
         chunk_batches = [b for b in batches if b["index"] in indices]
+        chunk_greedy = greedy_frame([g for g in greedy if g["index"] in indices])
         networks: dict[str, Any] = {"seeds": torch.tensor(part_seeds)}
         for j in range(len(result.final_params[0])):
             networks[f"p{j}"] = torch.cat([result.final_params[i][j] for i in sorted(indices)])
         RunStore.of(root, config).write_chunk(
             part_seeds, code, episodes_frame(rows, list(task.adapter.names)),
-            states_frame(chunk_batches), networks)
+            states_frame(chunk_batches), networks, chunk_greedy)
     return parts
 
 
@@ -293,6 +302,8 @@ class RunTables:
 
     episodes: pd.DataFrame
     states: pd.DataFrame
+    greedy: pd.DataFrame | None = None
+    """The common greedy evaluation (None when the config has ``eval_every=0``)."""
     coverage: pd.DataFrame | None = None
     embeddings: pd.DataFrame | None = None
 
@@ -305,7 +316,7 @@ def load(root: str | Path, config: TrainConfig, coverage: CoverageConfig | None 
 
     store = RunStore.of(root, config)
     tables: dict[str, pd.DataFrame | None] = {}
-    kinds = [("episodes", store.dir), ("states", store.dir)]
+    kinds = [("episodes", store.dir), ("states", store.dir), ("greedy", store.dir)]
     if coverage is not None:
         folder = store.coverage_dir(coverage_id(root, config, coverage, seeds))
         kinds += [("coverage", folder), ("embeddings", folder)]

@@ -9,8 +9,12 @@ lives in hooks:
 * `EpisodeHook` observers see every step and every finished episode (`StateRecorder` keeps the
   visited states of every k episodes with Q(s, first action) for APC).
 
-Runs are episode-count driven: every seed trains until it has finished ``episodes`` episodes; a
-seed that is done stops acting and learning, and its final weights are kept at that moment.
+A run's budget is episodes, env steps, or both: every seed trains until it has finished
+``episodes`` episodes or, with ``max_steps``, until the learner has taken ``max_steps`` env steps
+(active seeds step together, so each active seed's own step count is the learner's ``t``),
+whichever comes first. A seed that is done stops acting and learning, and its final weights are
+kept at that moment; an episode cut by the step budget is not recorded (hooks hear
+``on_run_end`` instead).
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ import numpy as np
 from replication.seeding import rng
 
 __all__ = ["Learner", "StartSource", "EpisodeHook", "DefaultStarts", "SelectorStarts",
-           "StateRecorder", "LockstepResult", "run_lockstep"]
+           "StateRecorder", "Snapshots", "LockstepResult", "run_lockstep"]
 
 
 class Learner(Protocol):
@@ -56,6 +60,10 @@ class EpisodeHook(Protocol):
 
     def on_episode_end(self, i: int, episode: int, learner: Learner) -> None:
         """Seed `i` finished its `episode`-th episode (1-based); `learner` as it is now."""
+
+    def on_run_end(self, i: int, episodes: int, learner: Learner) -> None:
+        """Seed `i` stopped on the step budget after `episodes` finished episodes (its
+        unfinished episode is dropped)."""
 
 
 class DefaultStarts:
@@ -99,6 +107,9 @@ class SelectorStarts:
             self.selectors[i].observe(np.asarray(self._visited[i]))
             self._visited[i] = []
 
+    def on_run_end(self, i: int, episodes: int, learner: Any) -> None:
+        self._visited.pop(i, None)
+
     def propose(self, i: int) -> tuple[np.ndarray | None, dict]:
         selector = self.selectors[i]
         if selector is None:
@@ -122,6 +133,8 @@ class StateRecorder:
         self.seeds, self.k, self.episodes = list(seeds), k, episodes
         self.states_per_batch, self._q_values = states_per_batch, q_values
         self._visited: list[list[np.ndarray]] = [[] for _ in seeds]
+        self._closed = [0] * len(seeds)  # states of seed i's finished, unflushed episodes
+        self._last = [0] * len(seeds)  # seed i's last flushed episode
         self.batches: list[dict] = []
 
     def on_step(self, obs: np.ndarray, active: np.ndarray) -> None:
@@ -129,10 +142,19 @@ class StateRecorder:
             self._visited[i].append(obs[i].copy())
 
     def on_episode_end(self, i: int, episode: int, learner: Learner) -> None:
-        if episode % self.k and episode != self.episodes:
-            return
+        self._closed[i] = len(self._visited[i])
+        if episode % self.k == 0 or episode == self.episodes:
+            self._flush(i, episode, learner)
+
+    def on_run_end(self, i: int, episodes: int, learner: Learner) -> None:
+        """A step-budget end: the finished episodes since the last batch make a last batch."""
+        del self._visited[i][self._closed[i]:]
+        if episodes > self._last[i]:
+            self._flush(i, episodes, learner)
+
+    def _flush(self, i: int, episode: int, learner: Learner) -> None:
         states = np.asarray(self._visited[i], dtype=np.float64)
-        self._visited[i] = []
+        self._visited[i], self._closed[i], self._last[i] = [], 0, episode
         if len(states) > self.states_per_batch:
             pick = rng(self.seeds[i], "dqn/states", episode).choice(
                 len(states), size=self.states_per_batch, replace=False)
@@ -140,6 +162,38 @@ class StateRecorder:
         q = self._q_values(learner.seed_params(i), states)[:, 0]
         self.batches.append({"index": i, "seed": self.seeds[i], "episode": episode,
                              "states": states, "q_first_action": q})
+
+
+class Snapshots:
+    """Each seed's weights every `every` episodes and when it stops (for the greedy evaluation,
+    `replication.greedy`). ``taken``: one dict per snapshot (index, seed, episode, steps, params).
+    """
+
+    def __init__(self, seeds: list[int], every: int, episodes: int) -> None:
+        if every < 1:
+            raise ValueError(f"snapshot interval must be positive, got {every}")
+        self.seeds, self.every, self.episodes = list(seeds), every, episodes
+        self.taken: list[dict] = []
+        self._last = [0] * len(seeds)
+
+    def on_step(self, obs: np.ndarray, active: np.ndarray) -> None:
+        pass
+
+    def on_episode_end(self, i: int, episode: int, learner: Learner) -> None:
+        if episode % self.every == 0 or episode == self.episodes:
+            self._take(i, episode, learner)
+
+    def on_run_end(self, i: int, episodes: int, learner: Learner) -> None:
+        """The network at the step budget; it replaces a snapshot taken at the same (last
+        finished) episode, since learning went on after it."""
+        if episodes == self._last[i]:
+            self.taken = [t for t in self.taken if not (t["index"] == i and t["episode"] == episodes)]
+        self._take(i, episodes, learner)
+
+    def _take(self, i: int, episode: int, learner: Learner) -> None:
+        self._last[i] = episode
+        self.taken.append({"index": i, "seed": self.seeds[i], "episode": episode,
+                           "steps": int(learner.t), "params": learner.seed_params(i)})
 
 
 @dataclass
@@ -155,9 +209,11 @@ class LockstepResult:
 
 
 def run_lockstep(task: Any, learner: Learner, seeds: list[int], episodes: int, *,
-                 starts: StartSource | None = None, hooks: tuple = (),
-                 progress: Callable[[int], None] | None = None) -> LockstepResult:
-    """Train `learner` on `task` (one sub-env per seed) until each seed has `episodes` episodes.
+                 max_steps: int | None = None, starts: StartSource | None = None,
+                 hooks: tuple = (), progress: Callable[[int], None] | None = None
+                 ) -> LockstepResult:
+    """Train `learner` on `task` (one sub-env per seed) until each seed has `episodes` episodes
+    or the learner has taken `max_steps` env steps (None: no step budget).
 
     A seed may appear more than once in `seeds` (e.g. under two start methods: the same initial
     weights and streams); rows carry ``index``, the position in `seeds`. `progress(n)` is called
@@ -168,8 +224,10 @@ def run_lockstep(task: Any, learner: Learner, seeds: list[int], episodes: int, *
         raise ValueError(f"task has {task.n} sub-envs for {n} seeds")
     starts = starts or DefaultStarts()
     result = LockstepResult(seeds=list(seeds), final_params=[None] * n)
+    if max_steps is not None and max_steps < 1:
+        raise ValueError(f"max_steps must be positive or None, got {max_steps}")
     loop = _LoopState(task, starts, n)
-    while loop.active.any():
+    while loop.active.any() and (max_steps is None or learner.t < max_steps):
         epsilon = learner.epsilon
         actions = learner.act(loop.obs, loop.active)
         next_obs, reward, terminated, truncated = task.step(actions, loop.active)
@@ -191,6 +249,10 @@ def run_lockstep(task: Any, learner: Learner, seeds: list[int], episodes: int, *
                 progress(1)
         learner.keep(loop.active)
         learner.learn(loop.active)
+    for i in np.flatnonzero(loop.active):  # stopped by the step budget
+        result.final_params[i] = learner.seed_params(int(i))
+        for hook in hooks:
+            hook.on_run_end(int(i), int(loop.done[i]), learner)
     return result
 
 

@@ -7,8 +7,10 @@ Layout of one run (an env, a method and a training-config hash)::
         chunks/<chunk>.episodes.parquet  one set of files per trained chunk of seeds
         chunks/<chunk>.states.parquet
         chunks/<chunk>.networks.pt       final weights (a state_dict of tensors)
+        chunks/<chunk>.greedy.parquet    the common greedy evaluation (`replication.greedy`)
         chunks/<chunk>.json              the chunk's manifest, written last
-        episodes.parquet  states.parquet all complete chunks merged, sorted by (seed, episode)
+        episodes.parquet  states.parquet  greedy.parquet
+                                         all complete chunks merged, sorted by (seed, episode)
         coverage/<coverage hash>/
             config.json
             chunks/<chunk>.coverage.parquet, <chunk>.embeddings.parquet, <chunk>.json
@@ -206,7 +208,8 @@ class RunStore:
     def __init__(self, root: str | Path, env: str, method: str, train_hash: str) -> None:
         self.dir = Path(root) / env / method / train_hash
         self.chunks = self.dir / "chunks"
-        self._training = _Chunks(self.chunks, ("episodes.parquet", "states.parquet", "networks.pt"))
+        self._training = _Chunks(self.chunks, ("episodes.parquet", "states.parquet", "networks.pt",
+                                               "greedy.parquet"))
 
     @classmethod
     def of(cls, root: str | Path, config: Any) -> "RunStore":
@@ -226,21 +229,24 @@ class RunStore:
         return {s for meta in self.complete(code, reuse_stale).values() for s in meta["seeds"]}
 
     def write_chunk(self, seeds: list[int], code: str, episodes: pd.DataFrame,
-                    states: pd.DataFrame, networks: dict[str, Any]) -> str:
+                    states: pd.DataFrame, networks: dict[str, Any], greedy: pd.DataFrame) -> str:
         import torch
 
         return self._training.write(seeds, code, {
             "episodes.parquet": lambda p: write_parquet(p, episodes),
             "states.parquet": lambda p: write_parquet(p, states),
             "networks.pt": lambda p: atomic_write(p, lambda tmp: torch.save(networks, tmp)),
+            "greedy.parquet": lambda p: write_parquet(p, greedy),
         })
 
     def merge(self, code: str, reuse_stale: bool = False) -> None:
-        """Merge every complete chunk into ``episodes.parquet`` and ``states.parquet``."""
+        """Merge every complete chunk into ``episodes.parquet``, ``states.parquet`` and
+        ``greedy.parquet``."""
         names = sorted(self.complete(code, reuse_stale))
-        for kind in ("episodes", "states"):
+        for kind, keys in (("episodes", ["seed", "episode"]), ("states", ["seed", "episode"]),
+                           ("greedy", ["seed", "episode", "eval"])):
             parts = [read_parquet(self.chunks / f"{n}.{kind}.parquet") for n in names]
-            _merge(parts, ["seed", "episode"], self.dir / f"{kind}.parquet")
+            _merge(parts, keys, self.dir / f"{kind}.parquet")
 
     def states(self, seeds: list[int]) -> tuple[pd.DataFrame, dict[int, str]]:
         """The stored states of `seeds` from their complete chunks (the sweep has checked their

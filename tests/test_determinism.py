@@ -25,7 +25,8 @@ def config(method):
 
 
 def stored(run_dir: Path) -> dict[str, bytes]:
-    return {name: (run_dir / name).read_bytes() for name in ("episodes.parquet", "states.parquet")}
+    return {name: (run_dir / name).read_bytes() for name in ("episodes.parquet", "states.parquet",
+                                                           "greedy.parquet")}
 
 
 @pytest.fixture(scope="module")

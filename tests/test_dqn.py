@@ -17,7 +17,7 @@ class Trained:
     """A lockstep DQN run as the tests read it."""
 
     def __init__(self, task, seeds, episodes, config, k, states_per_batch=5000):
-        self.result, self.batches = train_dqn(task, seeds, episodes, config, k=k,
+        self.result, self.batches, _ = train_dqn(task, seeds, episodes, config, k=k,
                                               states_per_batch=states_per_batch)
         self.episodes, self.final_params = self.result.episodes, self.result.final_params
 

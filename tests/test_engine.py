@@ -94,7 +94,7 @@ def test_rerun_reuses_and_interrupted_sweep_resumes(tmp_path, monkeypatch):
     assert store.finished_seeds(TRAINING) == {0}
     assert not list(tmp_path.rglob("*.tmp")), "a killed run left a partial file"
     first = {p: p.stat().st_mtime_ns for p in store.chunks.iterdir()}
-    assert len(first) == 4  # three files and the manifest of seed 0's chunk
+    assert len(first) == 5  # four files and the manifest of seed 0's chunk
     calls.clear()
     engine.run_config(config, [0, 1, 2], coverage=None, root=tmp_path, workers=1, chunk_size=1,
                progress=False)

@@ -1,0 +1,93 @@
+"""The common greedy evaluation: every method's networks judged the same way, during training.
+
+A method's training returns come from its own starts and its own exploration noise, so they
+cannot compare learners fairly (a method whose starts are hard scores low while learning well).
+Here every `replication.lockstep.Snapshots` snapshot of a seed's network (every
+``TrainConfig.eval_every`` episodes and at the end) plays ``TrainConfig.eval_episodes`` greedy
+episodes (argmax Q, no learning) from the **environment's own default start distribution**. The
+start of evaluation episode ``j`` of the snapshot at training episode ``e`` of seed ``s`` comes
+from the stream ``(s, "greedy/starts", e, j)``: the same for every method, so comparisons at a
+seed are paired. All snapshots of a chunk play side by side in one vector env (one sub-env per
+snapshot and episode), their networks stacked like `replication.dqn.StackedDQN`'s.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+
+from replication.dqn import forward
+from replication.seeding import rng
+
+__all__ = ["GREEDY_ENVS", "evaluate_snapshots", "greedy_frame"]
+
+GREEDY_ENVS = ("cartpole",)
+"""Envs with a batched greedy evaluation (highway's would cost as much as its training)."""
+
+
+def _stack(taken: list[dict]) -> list[torch.Tensor]:
+    """The snapshots' networks stacked along the seed axis (each has a leading axis of 1)."""
+    return [torch.cat([t["params"][j] for t in taken]) for j in range(len(taken[0]["params"]))]
+
+
+def _cartpole_play(params: list[torch.Tensor], starts: np.ndarray, n: int,
+                   max_steps: int = 500) -> np.ndarray:
+    """Returns (S * n,) of greedy episodes: snapshot ``s`` plays rows ``s * n ... s * n + n - 1``
+    of `starts` (full states, (S * n, 4)) in gymnasium's `CartPoleVectorEnv`."""
+    from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
+
+    m = len(starts)
+    env = CartPoleVectorEnv(num_envs=m, max_episode_steps=max_steps)
+    env.reset(seed=0)  # its own generator is never used: every start is set below
+    env.state = starts.T.copy()
+    obs = starts.astype(np.float32)
+    alive, total = np.ones(m, dtype=bool), np.zeros(m)
+    with torch.no_grad():
+        for _ in range(max_steps):
+            q = forward(params, torch.as_tensor(obs).reshape(-1, n, obs.shape[1]))
+            actions = q.argmax(-1).reshape(m).numpy().astype(np.int64)
+            obs, reward, terminated, truncated, _ = env.step(actions)
+            total += np.where(alive, reward, 0.0)
+            alive &= ~(terminated | truncated)
+            if not alive.any():
+                break
+    env.close()
+    return total
+
+
+def evaluate_snapshots(env: str, taken: list[dict], n_episodes: int) -> list[dict]:
+    """Greedy returns of every snapshot: one row per (snapshot, evaluation episode) with index
+    (the snapshot's position in the lockstep run), seed, episode (the training episode of the snapshot), steps (training env steps then), eval (j)
+    and return."""
+    from replication.adapters import CartPoleAdapter
+
+    if env not in GREEDY_ENVS:
+        raise ValueError(f"greedy evaluation is implemented for {GREEDY_ENVS}, got {env!r} "
+                         "(set eval_every=0)")
+    if n_episodes < 1:
+        raise ValueError(f"n_episodes must be positive, got {n_episodes}")
+    if not taken:
+        return []
+    adapter = CartPoleAdapter()
+    starts = np.concatenate([
+        adapter.full_states(None, rng(t["seed"], "greedy/starts", t["episode"], j), n=1)
+        for t in taken for j in range(n_episodes)])
+    returns = _cartpole_play(_stack(taken), starts, n_episodes)
+    return [{"index": t["index"], "seed": t["seed"], "episode": t["episode"], "steps": t["steps"], "eval": j,
+             "return": float(returns[s * n_episodes + j])}
+            for s, t in enumerate(taken) for j in range(n_episodes)]
+
+
+def greedy_frame(rows: list[dict[str, Any]]) -> pd.DataFrame:
+    """The greedy table of one chunk, sorted by (seed, episode, eval)."""
+    frame = pd.DataFrame({
+        "seed": np.array([r["seed"] for r in rows], dtype=np.int64),
+        "episode": np.array([r["episode"] for r in rows], dtype=np.int64),
+        "steps": np.array([r["steps"] for r in rows], dtype=np.int64),
+        "eval": np.array([r["eval"] for r in rows], dtype=np.int64),
+        "return": np.array([r["return"] for r in rows], dtype=np.float64),
+    })
+    return frame.sort_values(["seed", "episode", "eval"], kind="stable").reset_index(drop=True)

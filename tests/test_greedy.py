@@ -1,0 +1,88 @@
+"""Tests of the step budget and the common greedy evaluation."""
+
+import numpy as np
+import pytest
+
+from replication.adapters import CartPoleAdapter
+from replication.config import TrainConfig
+from replication.dqn import DQNConfig
+from replication.engine import train_dqn
+from replication.evaluation import greedy_returns
+from replication.greedy import evaluate_snapshots
+from replication.seeding import rng
+from replication.tasks import CartPoleTask
+
+FAST = DQNConfig(hidden=(16,), learning_starts=100, exploration_steps=1_000, buffer_size=5_000,
+                 target_update_interval=100)
+
+
+def test_step_budget_stops_every_seed_at_exactly_that_many_steps():
+    seeds = [0, 1, 2]
+    result, batches, taken = train_dqn(CartPoleTask(seeds), seeds, 10_000, FAST, k=5,
+                                       states_per_batch=10_000, max_steps=700, eval_every=4)
+    for i, seed in enumerate(seeds):
+        rows = [r for r in result.episodes if r["seed"] == seed]
+        assert rows and rows[-1]["steps"] <= 700
+        assert sum(r["length"] for r in rows) <= 700  # the cut episode is not recorded
+        last = [b for b in batches if b["seed"] == seed][-1]
+        assert last["episode"] == rows[-1]["episode"]  # a last batch at the last finished one
+        stored = sum(len(b["states"]) for b in batches if b["seed"] == seed)
+        assert stored == sum(r["length"] for r in rows)  # no state of the cut episode
+        snaps = [t for t in taken if t["seed"] == seed]
+        assert snaps[-1]["episode"] == rows[-1]["episode"] and snaps[-1]["steps"] == 700
+        assert result.final_params[i] is not None
+
+
+def test_episode_budget_binds_when_it_comes_first():
+    result, _, _ = train_dqn(CartPoleTask([0]), [0], 5, FAST, k=5, states_per_batch=100,
+                             max_steps=10**6)
+    assert [r["episode"] for r in result.episodes] == [1, 2, 3, 4, 5]
+
+
+def test_snapshots_are_taken_every_eval_every_episodes_and_at_the_end():
+    _, _, taken = train_dqn(CartPoleTask([0, 1]), [0, 1], 10, FAST, k=5, states_per_batch=100,
+                            eval_every=4)
+    assert sorted((t["seed"], t["episode"]) for t in taken) == [
+        (0, 4), (0, 8), (0, 10), (1, 4), (1, 8), (1, 10)]
+
+
+def test_batched_greedy_evaluation_equals_each_network_alone():
+    seeds = [0, 1, 2]
+    _, _, taken = train_dqn(CartPoleTask(seeds), seeds, 30, FAST, k=10, states_per_batch=100,
+                            eval_every=10)
+    rows = evaluate_snapshots("cartpole", taken, 4)
+    adapter = CartPoleAdapter()
+    for s, t in enumerate(taken):
+        starts = np.concatenate([adapter.full_states(None, rng(t["seed"], "greedy/starts",
+                                                               t["episode"], j), n=1)
+                                 for j in range(4)])
+        alone = greedy_returns(t["params"], starts)
+        batched = [r["return"] for r in rows[4 * s:4 * s + 4]]
+        assert np.array_equal(alone, batched), (t["seed"], t["episode"])
+    assert len({r["return"] for r in rows}) > 1
+
+
+def test_greedy_starts_are_paired_across_methods_and_differ_across_episodes():
+    snap = {"index": 0, "seed": 5, "episode": 50, "steps": 0}
+    other = dict(snap, episode=100)
+    first = [rng(5, "greedy/starts", 50, j).random() for j in range(3)]
+    assert first == [rng(snap["seed"], "greedy/starts", snap["episode"], j).random()
+                     for j in range(3)]
+    assert first != [rng(5, "greedy/starts", other["episode"], j).random() for j in range(3)]
+
+
+def test_greedy_evaluation_refuses_envs_without_it():
+    with pytest.raises(ValueError, match="eval_every=0"):
+        evaluate_snapshots("highway", [], 10)
+    with pytest.raises(ValueError, match="eval_every=7"):
+        TrainConfig(env="highway", eval_every=7)
+    assert TrainConfig.default("highway", "baseline").eval_every == 0
+
+
+def test_train_config_validates_the_budgets():
+    with pytest.raises(ValueError, match="env_steps"):
+        TrainConfig(env_steps=0)
+    with pytest.raises(ValueError, match="eval_every"):
+        TrainConfig(eval_every=-1)
+    with pytest.raises(ValueError, match="eval_episodes"):
+        TrainConfig(eval_episodes=0)
