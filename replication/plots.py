@@ -11,7 +11,8 @@ from replication.coverage import OccupancyGrid
 
 __all__ = ["plot_occupancy", "plot_embedding", "plot_band", "plot_effects", "plot_heatmap", "plot_apc_curves",
            "plot_return_curves", "figure_apc_reward", "figure_embeddings", "figure_heldout",
-           "figure_sensitivity", "figure_frames", "figure_starts", "figure_fit_size"]
+           "figure_sensitivity", "figure_frames", "figure_starts", "figure_fit_size",
+           "plot_forest", "figure_forest", "figure_greedy_curves"]
 
 
 def plot_occupancy(ax: Any, grid: OccupancyGrid, points: Any = None, **scatter: Any) -> Any:
@@ -262,4 +263,60 @@ def figure_fit_size(rows: list[dict]):
     ax.set_xlabel("states per per-batch t-SNE fit")
     ax.set_ylabel("per-batch APC increase [%]")
     ax.legend(fontsize=7)
+    return fig
+
+
+def plot_forest(ax: Any, rows: list[dict], labels: list[str]) -> Any:
+    """A forest plot: per label (top to bottom) and method, the effect ``estimate`` with its
+    ``[low, high]`` bracket (rows carry ``learner``, ``method``, ``control``, ``interval``);
+    a dagger marks a range bracket (fewer than 10 runs), not a confidence interval."""
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    offsets = np.linspace(-0.15, 0.15, len(methods)) if len(methods) > 1 else [0.0]
+    for method, offset in zip(methods, offsets):
+        part = {r["learner"]: r for r in rows if r["method"] == method}
+        ys = [i + offset for i, lab in enumerate(labels) if lab in part]
+        got = [part[lab] for lab in labels if lab in part]
+        est = np.array([r["estimate"] for r in got])
+        err = [est - [r["low"] for r in got], np.array([r["high"] for r in got]) - est]
+        ax.errorbar(est, ys, xerr=err, fmt="o", capsize=3,
+                    label=f"{method} vs {got[0]['control']}" if got else method)
+    ax.axvline(0, color="grey", lw=0.6)
+    ax.set_yticks(range(len(labels)))
+    ax.set_yticklabels([lab + (" †" if any(r["learner"] == lab and r["interval"] == "range"
+                                          for r in rows) else "") for lab in labels], fontsize=8)
+    ax.set_ylim(len(labels) - 0.5, -0.5)  # first label on top (idempotent under sharey)
+    return ax
+
+
+def figure_forest(rows_by_metric: dict[str, list[dict]], labels: list[str]):
+    """One forest panel per metric (title: the metric), learners top to bottom in `labels`."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(rows_by_metric), figsize=(4.2 * len(rows_by_metric),
+                                                              0.45 * len(labels) + 1.6),
+                             sharey=True, squeeze=False)
+    for ax, (metric, rows) in zip(axes[0], rows_by_metric.items()):
+        plot_forest(ax, rows, labels)
+        ax.set(title=metric, xlabel="increase over baseline [%] (95 % paired bootstrap)")
+    axes[0, 0].legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    return fig
+
+
+def figure_greedy_curves(curves: dict[str, dict[str, tuple]], ncols: int = 3):
+    """One panel per learner: mean greedy return (common protocol) over training episodes per
+    method, with 95 % bootstrap bands; ``curves[learner][method] = (episodes (T,), (runs, T))``."""
+    import matplotlib.pyplot as plt
+
+    n = len(curves)
+    nrows = int(np.ceil(n / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 2.9 * nrows), squeeze=False)
+    for ax, (learner, by_method) in zip(axes.flat, curves.items()):
+        for method, (x, values) in by_method.items():
+            plot_band(ax, x, values, method)
+        ax.set(title=learner, xlabel="training episode", ylabel="greedy return", ylim=(0, 520))
+        ax.legend(fontsize=6)
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    fig.tight_layout()
     return fig

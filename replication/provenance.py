@@ -36,7 +36,8 @@ PACKAGES = (
 REPO = Path(__file__).resolve().parent.parent
 
 CODE = {
-    "training": ("adapters", "config", "dessca_starts", "dqn", "engine", "highway", "lockstep",
+    "training": ("adapters", "config", "dessca_starts", "dqn", "engine", "greedy", "highway",
+                 "lockstep",
                  "methods",
                  "provenance", "seeding", "starts", "store", "tasks", "validation"),
     "coverage": ("adapters", "config", "coverage", "highway", "measure", "provenance",

@@ -23,6 +23,9 @@ TINY = {
     "02_highway": {"runs": 2, "episodes": 6, "k": 3, "states_per_batch": 100,
                    "reference_states": 100, "per_batch_fit_states": 30, "workers": 1,
                    "dqn_overrides": ["learning_starts=20", "hidden=32,32"]},
+    "03_learners": {"paper_runs": 2, "episodes": 20, "eval_every": 10, "main_runs": 2,
+                    "grid_runs": 2, "step_budget": 1200, "zoo_steps": 1030, "step_eval_every": 5,
+                    "tuning_runs": 2, "workers": 1},
 }
 
 
@@ -38,11 +41,16 @@ EXPECTED = {
                     "data/summaries/cartpole/sensitivity.json",
                     "data/summaries/cartpole/fit_size.json", "data/summaries/cartpole/outside.json",
                     "figures/cartpole_start_distributions.png",
-                    "figures/cartpole_fit_size_sensitivity.png"],
+                    "figures/cartpole_fit_size_sensitivity.png", "figures/cartpole_greedy.md",
+                    "data/summaries/cartpole/greedy.json"],
     "02_highway": ["figures/highway_fig4_layout.png", "figures/highway_fig5_apc_reward.png",
                    "figures/highway_headline.md", "data/summaries/highway/headline.json",
                    "figures/highway_start_distributions.png",
                    "data/summaries/highway/outside.json"],
+    "03_learners": ["figures/learners_forest.png", "figures/learners_greedy_curves.png",
+                    "figures/learners_effects.md", "figures/learners_solved.md",
+                    "figures/learners_verdict.md", "data/summaries/learners/search.json",
+                    "data/summaries/learners/effects.json", "data/summaries/learners/solved.json"],
 }
 
 

@@ -1,0 +1,206 @@
+"""How well a learner learned: per-seed summaries of the training and greedy curves, and their
+paired effects between start methods.
+
+Questions each number answers:
+
+* ``reward`` -- the paper's definition: mean training return of a run's last 100 episodes (its
+  own starts, its own exploration noise);
+* ``greedy_final`` -- how good is the final network on the task as posed? Mean greedy return of
+  the last snapshot from the env's default starts (`replication.greedy`);
+* ``auc_train`` / ``auc_greedy`` -- how good over the whole run, wherever a collapse falls? The
+  normalized area under the training-return curve (mean return over all episodes) and under the
+  greedy curve (trapezoid over the snapshots' training episodes, divided by their span);
+* ``episodes_to`` / ``steps_to`` -- how fast? The first episode (and the env steps then) at which
+  the mean training return of the last `window` episodes reaches `threshold` (CartPole-v1's
+  "solved" 475); NaN when never.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from replication.stats import paired_percent_increase, paired_probability_of_improvement
+
+__all__ = ["SOLVED", "METRICS", "METRIC_NAMES", "seed_metrics", "greedy_curve",
+           "learning_effects", "solved_table", "effect_verdict", "effects_markdown",
+           "claim_summary", "solved_markdown"]
+
+SOLVED = 475.0
+"""CartPole-v1's reward threshold (``gymnasium.envs.registry["CartPole-v1"].reward_threshold``)."""
+
+METRICS = ("reward", "greedy_final", "auc_train", "auc_greedy")
+"""The per-seed metrics compared between methods (see the module docstring)."""
+
+
+def _first_reach(returns: np.ndarray, steps: np.ndarray, threshold: float,
+                 window: int) -> tuple[float, float]:
+    if len(returns) < window:
+        return np.nan, np.nan
+    means = np.convolve(returns, np.ones(window) / window, mode="valid")
+    hit = np.flatnonzero(means >= threshold)
+    if not len(hit):
+        return np.nan, np.nan
+    j = hit[0] + window - 1  # the episode (0-based) that completes the window
+    return float(j + 1), float(steps[j])
+
+
+def seed_metrics(episodes: pd.DataFrame, greedy: pd.DataFrame | None, *, last: int = 100,
+                 threshold: float = SOLVED, window: int = 100) -> pd.DataFrame:
+    """One row per seed: `METRICS` plus episodes_to, steps_to, episodes (finished) and steps
+    (at the last finished episode). `greedy` None: the greedy columns are NaN."""
+    rows = []
+    for seed, run in episodes.sort_values(["seed", "episode"]).groupby("seed", sort=True):
+        returns, steps = run["return"].to_numpy(), run["steps"].to_numpy()
+        to_ep, to_steps = _first_reach(returns, steps, threshold, window)
+        row = {"seed": int(seed), "reward": float(returns[-last:].mean()),
+               "auc_train": float(returns.mean()), "episodes_to": to_ep, "steps_to": to_steps,
+               "episodes": len(returns), "steps": int(steps[-1])}
+        row.update(_greedy_metrics(greedy, int(seed)))
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _greedy_metrics(greedy: pd.DataFrame | None, seed: int) -> dict[str, float]:
+    if greedy is None:
+        return {"greedy_final": np.nan, "auc_greedy": np.nan}
+    curve = greedy[greedy["seed"] == seed].groupby("episode")["return"].mean()
+    if curve.empty:
+        raise ValueError(f"no greedy evaluation of seed {seed}")
+    x, y = curve.index.to_numpy(np.float64), curve.to_numpy()
+    auc = float(y[0]) if len(x) == 1 else float(np.trapezoid(y, x) / (x[-1] - x[0]))
+    return {"greedy_final": float(y[-1]), "auc_greedy": auc}
+
+
+def greedy_curve(greedy: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """(training episodes (T,), mean greedy return (runs, T)) on the snapshots every run has."""
+    wide = greedy.groupby(["seed", "episode"])["return"].mean().unstack("episode")
+    wide = wide.dropna(axis=1)
+    return wide.columns.to_numpy(), wide.to_numpy()
+
+
+def learning_effects(metrics: dict[str, pd.DataFrame], comparisons: tuple,
+                     names: tuple[str, ...] = METRICS) -> list[dict[str, Any]]:
+    """For each (treatment, control) of `comparisons` present in `metrics` (method ->
+    `seed_metrics` frame) and each metric: the paired percent increase of the means
+    (`paired_percent_increase`: paired bootstrap from 10 seeds, the range below) and the paired
+    probability of improvement. The methods must share their seeds."""
+    rows = []
+    for method, control in comparisons:
+        if method not in metrics or control not in metrics:
+            continue
+        t_frame, c_frame = metrics[method].set_index("seed"), metrics[control].set_index("seed")
+        if set(t_frame.index) != set(c_frame.index):
+            raise ValueError(f"{method} and {control} do not share their seeds")
+        for name in names:
+            t = t_frame[name].to_numpy()
+            c = c_frame.loc[t_frame.index, name].to_numpy()
+            if not (np.isfinite(t).all() and np.isfinite(c).all()):
+                continue
+            rows.append({"method": method, "control": control, "metric": name,
+                         **paired_percent_increase(t, c), "treatment_mean": float(t.mean()),
+                         "control_mean": float(c.mean()),
+                         "probability_of_improvement": paired_probability_of_improvement(t, c)})
+    return rows
+
+
+def solved_table(metrics: dict[str, pd.DataFrame]) -> list[dict[str, Any]]:
+    """Per method: how many runs reached the threshold, and the median episodes and env steps
+    until they did, counting a run that never did as its whole budget (so the median is a lower
+    bound when fewer than half reached it)."""
+    rows = []
+    for method, m in metrics.items():
+        reached = np.isfinite(m["episodes_to"].to_numpy())
+        episodes = np.where(reached, m["episodes_to"], m["episodes"])
+        steps = np.where(reached, m["steps_to"], m["steps"])
+        rows.append({"method": method, "runs": len(m), "reached": int(reached.sum()),
+                     "median episodes to reach": float(np.median(episodes)),
+                     "median env steps to reach": float(np.median(steps)),
+                     "median is a lower bound": bool(reached.sum() <= len(m) / 2)})
+    return rows
+
+
+METRIC_NAMES = {"reward": "reward per episode (last 100 training episodes)",
+                "greedy_final": "final greedy return", "auc_train": "AUC of training return",
+                "auc_greedy": "AUC of greedy return"}
+"""How each metric is named in tables and verdicts."""
+
+
+def _cell(r: dict) -> str:
+    mark = " †" if r["interval"] == "range" else ""
+    return f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}]{mark}"
+
+
+def effect_verdict(r: dict) -> str:
+    """One sentence for an effect row, carried by its interval."""
+    what = f"{r['learner']}: {r['method']} vs {r['control']}, {METRIC_NAMES[r['metric']]}"
+    if r["interval"] == "range":
+        return f"{what}: {r['estimate']:+.1f} % from {r['n_treatment']} paired runs, too few for an interval; no verdict."
+    if r["low"] > 0:
+        return f"{what}: higher, {_cell(r)}."
+    if r["high"] < 0:
+        return f"{what}: lower, {_cell(r)}."
+    return f"{what}: no difference established, {_cell(r)}."
+
+
+def effects_markdown(rows: list[dict], note: str) -> str:
+    """A markdown table of `learning_effects` rows (each with ``learner``), the interval method
+    under it, then a verdict per coverage-vs-baseline row."""
+    header = ["learner", "comparison", "metric", "increase [95 % CI]", "P(improvement)",
+              "means (method / control)", "runs"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        lines.append("| " + " | ".join([
+            r["learner"], f"{r['method']} vs {r['control']}", METRIC_NAMES[r["metric"]], _cell(r),
+            f"{r['probability_of_improvement']:.2f}",
+            f"{r['treatment_mean']:.4g} / {r['control_mean']:.4g}", str(r["n_treatment"])]) + " |")
+    method = ("Intervals: paired percentile bootstrap over seeds (5000 resamples; every method of "
+              "a learner trains the same seeds); † fewer than 10 runs: the range over seeds of the "
+              "per-seed increase, not a confidence interval. P(improvement): share of seeds whose "
+              "run beats the control's run of the same seed.")
+    sentences = [f"- {effect_verdict(r)}" for r in rows
+                 if (r["method"], r["control"]) == ("coverage", "baseline")]
+    return ("\n".join(lines) + "\n\n" + note + " " + method + "\n\n**Verdicts, coverage vs "
+            "baseline** (written by code from the intervals above):\n\n" + "\n".join(sentences)
+            + "\n")
+
+
+def claim_summary(rows: list[dict]) -> str:
+    """Under which learners the paper's claim (coverage raises the reward per episode over the
+    baseline) holds, by its interval, for the paper's reward and the final greedy return."""
+    lines = []
+    for metric in ("reward", "greedy_final"):
+        part = [r for r in rows if (r["method"], r["control"], r["metric"])
+                == ("coverage", "baseline", metric)]
+        groups = {"higher": [], "lower": [], "no difference established": [], "too few runs": []}
+        for r in part:
+            key = ("too few runs" if r["interval"] == "range" else "higher" if r["low"] > 0
+                   else "lower" if r["high"] < 0 else "no difference established")
+            groups[key].append(f"{r['learner']} ({_cell(r)})")
+        said = "; ".join(f"**{k}** under {', '.join(v)}" for k, v in groups.items() if v)
+        lines.append(f"- Coverage vs baseline, {METRIC_NAMES[metric]}: {said}.")
+    judged = [r for r in rows if (r["method"], r["control"], r["metric"]) ==
+              ("coverage", "baseline", "reward") and r["interval"] != "range"]
+    holds = [r["learner"] for r in judged if r["low"] > 0]
+    head = ("Too few runs per learner for a verdict on the paper's reward claim." if not judged else
+            f"The paper's reward claim holds (a paired 95 % interval above zero) under: "
+            f"{', '.join(holds)}." if holds else
+            "The paper's reward claim holds under none of these learners: no paired 95 % interval "
+            "of coverage vs baseline lies above zero.")
+    return head + "\n\n" + "\n".join(lines) + "\n"
+
+
+def solved_markdown(rows: list[dict]) -> str:
+    """`solved_table` rows (each with ``learner``) as a markdown table."""
+    lines = ["| learner | method | reached / runs | median episodes | median env steps |",
+             "|---|---|---|---|---|"]
+    for r in rows:
+        bound = " (lower bound)" if r["median is a lower bound"] else ""
+        lines.append(f"| {r['learner']} | {r['method']} | {r['reached']} / {r['runs']} | "
+                     f"{r['median episodes to reach']:.0f}{bound} | "
+                     f"{r['median env steps to reach']:.0f}{bound} |")
+    return "\n".join(lines) + ("\n\nThe threshold: a 100-episode mean training return of "
+                               f"{SOLVED:.0f} (CartPole-v1's reward threshold); a run that never "
+                               "reached it counts as its whole budget.\n")
