@@ -197,6 +197,10 @@ class StackedDQN:
     Rows ("slots") start as the seeds in the order given; `keep` drops the rows of finished seeds
     so the batched work shrinks. Every method takes and returns arrays over all N seeds (index
     ``i`` = position in `seeds`), whatever rows remain, so callers never see slots.
+
+    All weights of a row live in one flat row of ``flat`` (rows, P); `params` are views of it
+    (shapes as `init_params`), so the gradient, its clipping and Adam are a handful of kernels
+    over one (rows, P) tensor instead of a few per layer tensor (`benchmarks/dqn.py`).
     """
 
     def __init__(self, seeds: list[int], obs_dim: int, n_actions: int, config: DQNConfig) -> None:
@@ -205,10 +209,13 @@ class StackedDQN:
         """Env steps taken (shared by all active seeds)."""
         self._slot_seed = np.arange(self.n)  # row j holds seed index _slot_seed[j]
         sizes = [obs_dim, *map(int, config.hidden), n_actions]
-        self.params = [p.requires_grad_() for p in init_params(seeds, sizes)]
-        self.target = [p.detach().clone() for p in self.params]
-        self.adam_m = [torch.zeros_like(p) for p in self.params]
-        self.adam_v = [torch.zeros_like(p) for p in self.params]
+        stacked = init_params(seeds, sizes)
+        self._shapes = [tuple(p.shape[1:]) for p in stacked]
+        self.flat = torch.cat([p.flatten(1) for p in stacked], 1).requires_grad_()
+        """Every row's online weights, (rows, P)."""
+        self.target_flat = self.flat.detach().clone()
+        self.adam_m = torch.zeros_like(self.target_flat)
+        self.adam_v = torch.zeros_like(self.target_flat)
         self.adam_step = 0
         """Adam updates so far (shared: active seeds update together)."""
         # replay rows: [obs, next_obs, action, reward, terminated]; active seeds step together,
@@ -216,6 +223,29 @@ class StackedDQN:
         self.buffer = torch.zeros((self.n, config.buffer_size, 2 * obs_dim + 3))
         self._act_uniforms = _Uniforms(seeds, "dqn/act", 2)
         self._replay_uniforms = _Uniforms(seeds, "dqn/replay", config.batch_size, block=64)
+
+    def _views(self, flat: torch.Tensor) -> Params:
+        """The layer tensors of `flat` (rows, P) as views, shapes as `init_params`."""
+        out, start = [], 0
+        for shape in self._shapes:
+            size = math.prod(shape)
+            out.append(flat[:, start:start + size].view(flat.shape[0], *shape))
+            start += size
+        return out
+
+    @property
+    def params(self) -> Params:
+        """The online weights, per layer (views of `flat`)."""
+        return self._views(self.flat)
+
+    @property
+    def target(self) -> Params:
+        """The target weights, per layer (views of `target_flat`)."""
+        return self._views(self.target_flat)
+
+    @target.setter
+    def target(self, layers: Params) -> None:
+        self.target_flat = torch.cat([p.detach().flatten(1) for p in layers], 1)
 
     @property
     def epsilon(self) -> float:
@@ -225,7 +255,8 @@ class StackedDQN:
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
         """Epsilon-greedy actions (N,) on each seed's own network and stream (0 where inactive)."""
         with torch.no_grad():
-            q_now = forward(self.params, torch.as_tensor(obs[self._slot_seed])[:, None, :])[:, 0]
+            q_now = forward(self._views(self.flat.detach()),
+                            torch.as_tensor(obs[self._slot_seed])[:, None, :])[:, 0]
         greedy = np.zeros(self.n, dtype=np.int64)
         greedy[self._slot_seed] = q_now.argmax(-1).numpy()
         u = self._act_uniforms.draw()
@@ -250,17 +281,17 @@ class StackedDQN:
         if not 0 < len(keep) <= 0.75 * len(self._slot_seed):
             return
         rows = torch.as_tensor(keep)
-        self.params = [p.detach()[rows].clone().requires_grad_() for p in self.params]
-        self.target = [p[rows].clone() for p in self.target]
-        self.adam_m = [m[rows].clone() for m in self.adam_m]
-        self.adam_v = [v[rows].clone() for v in self.adam_v]
+        self.flat = self.flat.detach()[rows].clone().requires_grad_()
+        self.target_flat = self.target_flat[rows].clone()
+        self.adam_m = self.adam_m[rows].clone()
+        self.adam_v = self.adam_v[rows].clone()
         self.buffer = self.buffer[rows].clone()
         self._slot_seed = self._slot_seed[keep]
 
     def seed_params(self, i: int) -> Params:
         """A copy of seed `i`'s current weights (leading axis 1)."""
         j = int(np.flatnonzero(self._slot_seed == i)[0])
-        return [p[j:j + 1].detach().clone() for p in self.params]
+        return [p[j:j + 1].clone() for p in self._views(self.flat.detach())]
 
     def learn(self, active: np.ndarray) -> None:
         """After every `train_freq` steps past `learning_starts`, `gradient_steps` updates of
@@ -273,11 +304,10 @@ class StackedDQN:
                 self.update(self._replay_batch(), mask)
         if self.t % c.target_update_interval == 0:
             with torch.no_grad():
-                for tp, p in zip(self.target, self.params):
-                    if c.tau == 1.0:
-                        tp.copy_(p)
-                    else:  # one IEEE operation per kernel, as in `_adam`
-                        tp.mul_(1 - c.tau).add_(p * c.tau)
+                if c.tau == 1.0:
+                    self.target_flat.copy_(self.flat)
+                else:  # one IEEE operation per kernel, as in `_adam`
+                    self.target_flat.mul_(1 - c.tau).add_(self.flat * c.tau)
 
     def _replay_batch(self) -> tuple[torch.Tensor, ...]:
         d, size = self.obs_dim, min(self.t, self.config.buffer_size)
@@ -307,18 +337,20 @@ class StackedDQN:
         c = self.config
         b_obs, b_next, b_act, b_rew, b_term = batch
         y = self.targets(b_next, b_rew, b_term)
-        q = forward(self.params, b_obs).gather(-1, b_act[..., None])[..., 0]
+        layers = self.params
+        q = forward(layers, b_obs).gather(-1, b_act[..., None])[..., 0]
         per_seed = torch.nn.functional.smooth_l1_loss(q, y, reduction="none").mean(-1)
-        grads = torch.autograd.grad((per_seed * mask).sum(), self.params)
-        # per-seed gradient-norm clipping (SB3: clip_grad_norm_ of each model)
-        norms = torch.sqrt(sum(g.pow(2).flatten(1).sum(1) for g in grads))
+        grads = torch.autograd.grad((per_seed * mask).sum(), layers)
+        grad = torch.cat([g.flatten(1) for g in grads], 1)
+        # per-seed gradient-norm clipping (SB3: clip_grad_norm_ of each model), one row each
+        norms = grad.pow(2).sum(1, keepdim=True).sqrt_()
         scale = torch.clamp(c.max_grad_norm / (norms + 1e-6), max=1.0)
-        grads = [g * scale.view(-1, *([1] * (g.dim() - 1))) for g in grads]
-        self._adam(grads)
+        self._adam(grad.mul_(scale))
 
-    def _adam(self, grads: list[torch.Tensor]) -> None:
-        """One Adam update (torch's algorithm, betas 0.9 / 0.999, no weight decay) written with
-        one IEEE operation per kernel: every seed's rows then round as they would alone.
+    def _adam(self, grad: torch.Tensor) -> None:
+        """One Adam update of `flat` by `grad` (rows, P) (torch's algorithm, betas 0.9 / 0.999,
+        no weight decay) written with one IEEE operation per kernel: every seed's rows then
+        round as they would alone.
 
         Why not ``torch.optim``'s fused or foreach Adam: their kernels contract several
         operations (fused multiply-adds) in the vectorized loop but not in the scalar loop that
@@ -331,9 +363,9 @@ class StackedDQN:
         self.adam_step += 1
         step_size = c.lr(self.t) / (1 - b1 ** self.adam_step)
         root_correction = math.sqrt(1 - b2 ** self.adam_step)
+        m, v = self.adam_m, self.adam_v
         with torch.no_grad():
-            for p, g, m, v in zip(self.params, grads, self.adam_m, self.adam_v):
-                m.mul_(b1).add_(g * (1 - b1))
-                v.mul_(b2).add_((g * g).mul_(1 - b2))
-                denom = v.sqrt().div_(root_correction).add_(c.adam_eps)
-                p.sub_((m / denom).mul_(step_size))
+            m.mul_(b1).add_(grad * (1 - b1))
+            v.mul_(b2).add_((grad * grad).mul_(1 - b2))
+            denom = v.sqrt().div_(root_correction).add_(c.adam_eps)
+            self.flat.sub_((m / denom).mul_(step_size))

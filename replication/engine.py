@@ -71,9 +71,17 @@ def train_dqn(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: int,
     env's own starts), visited states recorded every `k` episodes, the networks snapshotted every
     `eval_every` episodes (0: never). Returns the `LockstepResult`, the recorded batches and the
     snapshots."""
+    import torch
+
     from replication.dqn import StackedDQN, q_values
     from replication.lockstep import SelectorStarts, Snapshots, StateRecorder, run_lockstep
 
+    # Denormal floats (Adam's first moment of a dead unit decays through them: 14 % of its
+    # entries after 150 CartPole episodes) make each kernel touching them about 4x slower;
+    # flushed to zero, 25 seeds x 250 episodes train 22 % faster with every return and final
+    # weight bitwise unchanged (their contributions are below float32's resolution of the
+    # weights; tested in tests/test_determinism.py). Left on, like the thread count.
+    torch.set_flush_denormal(True)
     learner = StackedDQN(seeds, task.obs_dim, task.n_actions, dqn)
     recorder = StateRecorder(seeds, k, episodes, states_per_batch, q_values)
     starts = SelectorStarts(selectors or [None] * len(seeds),

@@ -84,3 +84,21 @@ def test_cli_in_a_fresh_process_gives_the_same_bytes(reference, tmp_path):
     subprocess.run(argv, check=True, capture_output=True)
     run_dir = tmp_path / "cartpole" / "uniform" / config("uniform").hash
     assert stored(run_dir) == reference["uniform"]
+
+
+def test_flushing_denormals_changes_no_byte(reference, tmp_path, monkeypatch):
+    """`train_dqn` flushes denormal floats to zero for speed; a run with them kept (the flag
+    cleared again right after `train_dqn` set it) stores the same bytes."""
+    import torch
+
+    from replication import engine as eng
+
+    original = torch.set_flush_denormal
+    monkeypatch.setattr(torch, "set_flush_denormal", lambda on: original(False))
+    try:
+        dirs = eng.run_sweep([config(m) for m in METHODS], SEEDS, coverage=None, root=tmp_path,
+                             workers=1, chunk_size=len(SEEDS) * len(METHODS), progress=False)
+    finally:
+        original(True)
+    for method in METHODS:
+        assert stored(dirs[config(method).hash]) == reference[method], method

@@ -127,7 +127,7 @@ def test_batch_invariant_adam_matches_torch_adam():
     g = torch.Generator().manual_seed(0)
     for _ in range(5):
         grads = [torch.randn(p.shape, generator=g) for p in learner.params]
-        learner._adam(grads)
+        learner._adam(torch.cat([grad.flatten(1) for grad in grads], 1))
         for p, grad in zip(reference, grads):
             p.grad = grad.clone()
         optimizer.step()
