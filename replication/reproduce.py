@@ -52,29 +52,44 @@ def execute_notebook(notebook: Path, parameters: dict, output: Path, kernel: str
     )
 
 
-def _times_markdown(times: dict[str, float], commit: str) -> str:
-    lines = ["| notebook | wall time |", "|---|---|"]
-    lines += [f"| `{name}` | {seconds / 60:.1f} min ({seconds:.0f} s) |" for name, seconds in times.items()]
-    total = sum(times.values())
-    lines.append(f"| **all** | **{total / 60:.1f} min** |")
+def _times_markdown(record: dict[str, dict]) -> str:
+    """The latest recorded wall time of every notebook, with the commit and date of its run."""
+    lines = ["| notebook | wall time | measured at commit | on |", "|---|---|---|---|"]
+    for name, r in sorted(record.items()):
+        lines.append(f"| `{name}` | {r['seconds'] / 60:.1f} min ({r['seconds']:.0f} s) | "
+                     f"`{r['git_commit'][:12]}` | {r['date']} |")
+    total = sum(r["seconds"] for r in record.values())
+    commits = {r["git_commit"] for r in record.values()}
+    lines.append(f"| **all** | **{total / 60:.1f} min** | "
+                 + ("one run" if len(commits) == 1 else "sum over the runs above") + " | |")
+    cores = {r["cores"] for r in record.values()}
     return "\n".join(lines) + (
-        f"\n\nMeasured by `make reproduce` (`replication.reproduce`) at commit `{commit[:12]}`, "
-        f"{os.cpu_count()} cores, notebooks in sequence. A run reuses whatever the store already "
-        "holds (results of the same config and code), so these are this run's times; on an empty "
-        "store every run is trained and measured first.\n")
+        f"\n\nMeasured by `make reproduce` (`replication.reproduce`), {', '.join(map(str, sorted(cores)))} "
+        "cores, notebooks in sequence; each notebook's latest run (`--only` runs update their rows). "
+        "A run reuses whatever the store already holds (results of the same config and code), so "
+        "these are the times of those runs; on an empty store every run is trained and measured "
+        "first.\n")
 
 
 def _record_times(times: dict[str, float], quick: bool, report: dict) -> None:
+    import datetime
+
     from replication.provenance import git_commit, git_dirty, write_json
 
     data = DATA / "quick" if quick else DATA
     commit = git_commit().removesuffix("-dirty")
-    write_json(data / "reproduce.json", {"seconds": times, "total_seconds": sum(times.values()),
-                                          "git_commit": commit, "git_dirty": git_dirty(),
-                                          "cores": os.cpu_count(), "quick": quick,
-                                          "reproduction": report})
-    if not quick and set(times) == {p.stem for p in notebooks()}:
-        (FIGURES / "reproduce_times.md").write_text(_times_markdown(times, commit))
+    path = data / "reproduce.json"
+    previous = json.loads(path.read_text()).get("notebooks", {}) if path.exists() else {}
+    today = datetime.date.today().isoformat()
+    record = {**previous, **{name: {"seconds": seconds, "git_commit": commit, "date": today,
+                                    "cores": os.cpu_count(), "git_dirty": git_dirty()}
+                             for name, seconds in times.items()}}
+    record = {name: r for name, r in record.items() if name in {p.stem for p in notebooks()}}
+    write_json(path, {"seconds": times, "total_seconds": sum(times.values()),
+                      "git_commit": commit, "git_dirty": git_dirty(), "cores": os.cpu_count(),
+                      "quick": quick, "reproduction": report, "notebooks": record})
+    if not quick:
+        (FIGURES / "reproduce_times.md").write_text(_times_markdown(record))
 
 
 HEADLINES = ("cartpole", "highway")
