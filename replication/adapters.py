@@ -10,6 +10,9 @@ gymnasium's ``CartPole-v1`` and highway driving highway-env's own ``HighwayEnv``
   velocities as CartPole draws them (uniform in +-`CARTPOLE_START_HALF_WIDTH`).
 * `HighwayAdapter`: where the V observed vehicles begin (see its docstring); the start-placing
   highway-env subclasses that apply it live in `replication.highway`.
+* `ClassicControlAdapter`: gymnasium classic-control tasks whose state is ``env.unwrapped.state``
+  after a reset (`CLASSIC_IDS`: MountainCar-v0, Acrobot-v1): some state components set to the
+  start, the rest as the env drew them, the observation from the env's own code.
 """
 
 from __future__ import annotations
@@ -21,7 +24,8 @@ import gymnasium as gym
 import numpy as np
 
 __all__ = ["StartStateAdapter", "check_start", "CARTPOLE_START_HALF_WIDTH", "CartPoleAdapter",
-           "make_cartpole", "HIGHWAY_IDS", "HighwayAdapter", "highway_box"]
+           "make_cartpole", "HIGHWAY_IDS", "HighwayAdapter", "highway_box", "CLASSIC_IDS",
+           "ClassicControlAdapter", "classic_adapter", "make_classic"]
 
 HIGHWAY_IDS = {
     "highway-fast-v0": "CoverageHighwayFast-v0",
@@ -249,3 +253,94 @@ class HighwayAdapter:
     ) -> tuple[np.ndarray, dict]:
         start = check_start(start, self)
         return env.reset(seed=seed, options={**(options or {}), "start_state": start})
+
+
+# ----------------------------------------------------------------------------- classic control
+
+CLASSIC_IDS = {"mountaincar": "MountainCar-v0", "acrobot": "Acrobot-v1"}
+"""Project env name -> gymnasium id of the classic-control tasks with settable states."""
+
+
+@dataclass(frozen=True)
+class ClassicControlAdapter:
+    """Start states for a gymnasium classic-control env whose state vector is
+    ``env.unwrapped.state`` after a reset: components `columns` of the state are set to the
+    start, the others keep the env's own draw; the observation comes from the env's own
+    ``_get_ob`` (Acrobot) or is the state itself (MountainCar). Physics, termination and time
+    limit stay gymnasium's."""
+
+    env_id: str
+    names: tuple[str, ...]
+    box_low: tuple[float, ...]
+    box_high: tuple[float, ...]
+    start_root: tuple[float, ...]
+    columns: tuple[int, ...]
+
+    @property
+    def low(self) -> np.ndarray:
+        return np.array(self.box_low, dtype=np.float64)
+
+    @property
+    def high(self) -> np.ndarray:
+        return np.array(self.box_high, dtype=np.float64)
+
+    @property
+    def root(self) -> np.ndarray:
+        """The centre of the env's own start distribution, in the abstraction."""
+        return np.array(self.start_root, dtype=np.float64)
+
+    def abstraction_of(self, env: gym.Env) -> np.ndarray:
+        """The abstraction of `env`'s current state."""
+        return np.asarray(env.unwrapped.state, dtype=np.float64)[list(self.columns)]
+
+    @staticmethod
+    def observation(env: gym.Env) -> np.ndarray:
+        u = env.unwrapped
+        ob = u._get_ob() if hasattr(u, "_get_ob") else u.state
+        return np.asarray(ob, dtype=np.float32)
+
+    def reset(
+        self, env: gym.Env, start: Any, *, seed: int | None = None, options: dict | None = None
+    ) -> tuple[np.ndarray, dict]:
+        start = check_start(start, self)
+        _, info = env.reset(seed=seed, options=options)
+        u = env.unwrapped
+        state = np.array(u.state, dtype=np.float64)  # the other components as the env drew them
+        state[list(self.columns)] = start
+        u.state = state
+        return self.observation(env), {**info, "start_state": start}
+
+
+def classic_adapter(name: str, env: gym.Env | None = None) -> ClassicControlAdapter:
+    """The adapter of `name` (a key of `CLASSIC_IDS`), its box read from the env.
+
+    * MountainCar-v0: (position, velocity), the whole state, over the observation box
+      ([min_position, max_position] x [-max_speed, max_speed]); root (-0.5, 0), the centre of the
+      env's start draw (position uniform in [-0.6, -0.4], velocity 0).
+    * Acrobot-v1: the two joint angles over [-pi, pi] (the env wraps them there); the angular
+      velocities as the env draws them (uniform in +-0.1); root (0, 0), the hanging pose.
+    """
+    if name not in CLASSIC_IDS:
+        raise ValueError(f"unknown classic-control env {name!r}: choose one of {sorted(CLASSIC_IDS)}")
+    own = env is None
+    env = env or gym.make(CLASSIC_IDS[name])
+    u = env.unwrapped
+    if name == "mountaincar":
+        adapter = ClassicControlAdapter(CLASSIC_IDS[name], ("position", "velocity"),
+                                        (float(u.min_position), -float(u.max_speed)),
+                                        (float(u.max_position), float(u.max_speed)),
+                                        (-0.5, 0.0), (0, 1))
+    else:
+        adapter = ClassicControlAdapter(CLASSIC_IDS[name], ("theta1", "theta2"),
+                                        (-np.pi, -np.pi), (np.pi, np.pi), (0.0, 0.0), (0, 1))
+    if own:
+        env.close()
+    return adapter
+
+
+def make_classic(name: str, **kwargs: Any) -> tuple[gym.Env, ClassicControlAdapter]:
+    """``gym.make`` of the classic-control task `name` and its adapter."""
+    env = gym.make(CLASSIC_IDS[name], **kwargs) if name in CLASSIC_IDS else None
+    if env is None:
+        raise ValueError(f"unknown classic-control env {name!r}: choose one of {sorted(CLASSIC_IDS)}")
+    return env, classic_adapter(name, env)

@@ -24,6 +24,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--method", required=True, choices=METHODS)
     run.add_argument("--seeds", required=True, help="e.g. 0-49, 3 or 0,2,5-7")
     run.add_argument("--episodes", type=int, default=None, help="episodes per seed (1000)")
+    run.add_argument("--env-steps", type=int, default=None,
+                     help="env-step budget per seed (default: none; mountaincar and acrobot: the zoo's)")
     run.add_argument("--k", type=int, default=None, help="episodes per stored batch (100)")
     run.add_argument("--out", type=Path, default=None, help="results store (default: data/runs)")
     run.add_argument("--workers", type=int, default=None,
@@ -50,6 +52,8 @@ def main(argv: list[str] | None = None) -> int:
             base["episodes"] = args.episodes
         if args.k is not None:
             base["k"] = args.k
+        if args.env_steps is not None:
+            base["env_steps"] = args.env_steps
         config = apply_overrides(TrainConfig.default(args.env, args.method, **base),
                                  args.overrides)
         coverage = None if args.no_coverage else apply_overrides(CoverageConfig(),

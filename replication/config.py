@@ -10,19 +10,19 @@ from __future__ import annotations
 import dataclasses
 import types
 import typing
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
-from replication.adapters import HIGHWAY_IDS
-from replication.dqn import DQNConfig
+from replication.adapters import CLASSIC_IDS, HIGHWAY_IDS
+from replication.dqn import ZOO_ACROBOT_STEPS, ZOO_MOUNTAINCAR_STEPS, DQNConfig
 from replication.methods import METHODS
 from replication.provenance import config_hash
 from replication.starts import DEFAULT_SIGMA, DEFAULT_STEP
 
-__all__ = ["METHODS", "ENVS", "REFERENCES", "TrainConfig", "CoverageConfig", "apply_overrides", "as_dict",
+__all__ = ["METHODS", "ENVS", "REFERENCES", "NO_EPISODE_LIMIT", "TrainConfig", "CoverageConfig", "apply_overrides", "as_dict",
            "parse_seeds"]
 
-ENVS = ("cartpole", "highway")
+ENVS = ("cartpole", "highway", *CLASSIC_IDS)
 REFERENCES = ("box", "default", "pooled")
 """What a reference map can be fitted on (`CoverageConfig.reference`)."""
 HIGHWAY_ENV_IDS = tuple(HIGHWAY_IDS)
@@ -44,12 +44,34 @@ def _highway_dqn() -> DQNConfig:
                      gradient_steps=1, target_update_interval=50, exploration_steps=2_000)
 
 
+NO_EPISODE_LIMIT = 10**6
+"""The episode count of a step-budget run: more than any budget here allows, so only the env
+steps bind."""
+
+
+def _classic_defaults(env: str) -> dict[str, Any]:
+    """MountainCar and Acrobot: the zoo's recipe and budget (`DQNConfig.zoo_mountaincar`,
+    `DQNConfig.zoo_acrobot`), with a 64x64 network instead of 256x256 (and, for Acrobot, one
+    gradient step every 4 env steps instead of 4) so that 10 seeds per method of 4 methods fit
+    the time budget: measured, a 256x256 update of 20 seeds x 128 transitions costs about 10x a
+    64x64 one, and the zoo's Acrobot recipe makes 1e5 of them per seed. ``04_beyond`` shows
+    whether the smaller learner still learns at the zoo's budget. Greedy evaluation every 50
+    episodes, 5 episodes each (a greedy Acrobot episode can last 500 steps)."""
+    if env == "mountaincar":
+        dqn, steps = replace(DQNConfig.zoo_mountaincar(), hidden=(64, 64)), ZOO_MOUNTAINCAR_STEPS
+    else:
+        dqn = replace(DQNConfig.zoo_acrobot(), hidden=(64, 64), gradient_steps=1)
+        steps = ZOO_ACROBOT_STEPS
+    return {"dqn": dqn, "env_steps": steps, "episodes": NO_EPISODE_LIMIT, "k": 50,
+            "eval_every": 50, "eval_episodes": 5}
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """One method on one environment: everything that decides the trained runs."""
 
     env: str = "cartpole"
-    """``cartpole`` or ``highway``."""
+    """One of `ENVS`: ``cartpole``, ``highway``, ``mountaincar``, ``acrobot``."""
     method: str = "baseline"
     """A start-state method of `replication.methods.METHODS`."""
     episodes: int = 1000
@@ -109,7 +131,11 @@ class TrainConfig:
 
     @classmethod
     def default(cls, env: str, method: str, **overrides: Any) -> "TrainConfig":
-        """The defaults for `env`: highway-env gets its own DQN recipe and RRT step."""
+        """The defaults for `env`: highway-env gets its own DQN recipe and RRT step, MountainCar
+        and Acrobot the zoo's recipes and budgets (`_classic_defaults`)."""
+        if env in CLASSIC_IDS:
+            for name, value in _classic_defaults(env).items():
+                overrides.setdefault(name, value)
         if env == "highway":
             overrides.setdefault("dqn", _highway_dqn())
             overrides.setdefault("rrt_step", HIGHWAY_RRT_STEP)
@@ -119,7 +145,7 @@ class TrainConfig:
     @property
     def hash(self) -> str:
         data = as_dict(self)
-        if self.env == "cartpole":
+        if self.env != "highway":
             data.pop("env_id")  # irrelevant, so not part of the identity
         return config_hash(data)
 

@@ -57,7 +57,7 @@ def _task(config: TrainConfig, seeds: list[int]):
 
     if config.env == "highway":
         return make_task("highway", seeds, env_id=config.env_id)
-    return make_task(config.env, seeds)
+    return make_task(config.env, seeds)  # cartpole and the classic-control tasks
 
 
 # ----------------------------------------------------------------------------- training
@@ -107,13 +107,14 @@ def _train(parts: list[Part], progress: bool):
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=len(seeds) * base.episodes, unit="episode",
+        total = len(seeds) * base.episodes if base.env_steps is None else None
+        bar = tqdm(total=total, unit="episode",
                    desc=", ".join(f"{c.method} {min(p)}-{max(p)}" for c, p in parts))
     result, batches, taken = train_dqn(
         task, seeds, base.episodes, base.dqn, k=base.k, states_per_batch=base.states_per_batch,
         selectors=selectors, max_steps=base.env_steps, eval_every=base.eval_every,
-        progress=bar.update if bar else None)
-    if bar:
+        progress=bar.update if bar is not None else None)
+    if bar is not None:
         bar.close()
     greedy = evaluate_snapshots(base.env, taken, base.eval_episodes) if taken else []
     return task, result, batches, greedy
@@ -236,12 +237,12 @@ def _execute(jobs: list[list[Part]], root: str, executor: Executor | None, worke
         futures = [pool.submit(_job, parts, root, False, **job) for parts in jobs]
         for future in as_completed(futures):
             done = future.result()
-            if bar:
+            if bar is not None:
                 bar.update(sum(len(s) for _, s in done))
     finally:
         if executor is None:
             pool.shutdown()
-        if bar:
+        if bar is not None:
             bar.close()
 
 

@@ -20,11 +20,11 @@ import pandas as pd
 import torch
 
 from replication.dqn import forward
-from replication.seeding import rng
+from replication.seeding import int_seed, rng
 
 __all__ = ["GREEDY_ENVS", "evaluate_snapshots", "greedy_frame"]
 
-GREEDY_ENVS = ("cartpole",)
+GREEDY_ENVS = ("cartpole", "mountaincar", "acrobot")
 """Envs with a batched greedy evaluation (highway's would cost as much as its training)."""
 
 
@@ -58,6 +58,28 @@ def _cartpole_play(params: list[torch.Tensor], starts: np.ndarray, n: int,
     return total
 
 
+def _classic_play(name: str, params: list[torch.Tensor], seeds: list[int], n: int) -> np.ndarray:
+    """Returns (S * n,) of greedy episodes of a classic-control task (`CLASSIC_IDS`), sub-env
+    ``s * n + j`` reset with the seed ``seeds[s * n + j]`` (its default start), then stepped
+    greedily until it terminates or hits gymnasium's time limit."""
+    import gymnasium as gym
+
+    from replication.adapters import CLASSIC_IDS
+
+    envs = [gym.make(CLASSIC_IDS[name]) for _ in seeds]
+    obs = np.stack([env.reset(seed=seed)[0] for env, seed in zip(envs, seeds)]).astype(np.float32)
+    alive, total = np.ones(len(envs), dtype=bool), np.zeros(len(envs))
+    with torch.no_grad():
+        while alive.any():
+            q = forward(params, torch.as_tensor(obs).reshape(-1, n, obs.shape[1]))
+            actions = q.argmax(-1).reshape(-1).numpy()
+            for i in np.flatnonzero(alive):
+                obs[i], reward, terminated, truncated, _ = envs[i].step(int(actions[i]))
+                total[i] += reward
+                alive[i] = not (terminated or truncated)
+    return total
+
+
 def evaluate_snapshots(env: str, taken: list[dict], n_episodes: int) -> list[dict]:
     """Greedy returns of every snapshot: one row per (snapshot, evaluation episode) with index
     (the snapshot's position in the lockstep run), seed, episode (the training episode of the snapshot), steps (training env steps then), eval (j)
@@ -71,11 +93,16 @@ def evaluate_snapshots(env: str, taken: list[dict], n_episodes: int) -> list[dic
         raise ValueError(f"n_episodes must be positive, got {n_episodes}")
     if not taken:
         return []
-    adapter = CartPoleAdapter()
-    starts = np.concatenate([
-        adapter.full_states(None, rng(t["seed"], "greedy/starts", t["episode"], j), n=1)
-        for t in taken for j in range(n_episodes)])
-    returns = _cartpole_play(_stack(taken), starts, n_episodes)
+    if env == "cartpole":
+        adapter = CartPoleAdapter()
+        starts = np.concatenate([
+            adapter.full_states(None, rng(t["seed"], "greedy/starts", t["episode"], j), n=1)
+            for t in taken for j in range(n_episodes)])
+        returns = _cartpole_play(_stack(taken), starts, n_episodes)
+    else:  # the env's own start draw, seeded from the same paired stream
+        seeds = [int_seed(t["seed"], "greedy/starts", t["episode"], j)
+                 for t in taken for j in range(n_episodes)]
+        returns = _classic_play(env, _stack(taken), seeds, n_episodes)
     return [{"index": t["index"], "seed": t["seed"], "episode": t["episode"], "steps": t["steps"], "eval": j,
              "return": float(returns[s * n_episodes + j])}
             for s, t in enumerate(taken) for j in range(n_episodes)]

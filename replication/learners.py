@@ -22,7 +22,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pandas as pd
 
-from replication.config import TrainConfig
+from replication.config import NO_EPISODE_LIMIT, TrainConfig
 from replication.dqn import ZOO_CARTPOLE_STEPS, DQNConfig
 
 __all__ = ["TUNING_SEEDS", "STEP_BUDGET", "candidates", "grid", "late_greedy", "search_table",
@@ -111,11 +111,6 @@ class Study:
             return TrainConfig(method=method, episodes=episodes, eval_every=eval_every, dqn=self.dqn)
         return TrainConfig(method=method, episodes=NO_EPISODE_LIMIT, env_steps=self.env_steps,
                            eval_every=step_eval_every, dqn=self.dqn)
-
-
-NO_EPISODE_LIMIT = 10**6
-"""The episode count of a step-budget run: more than any budget here allows (CartPole episodes
-last at least 8 steps), so only the env steps bind."""
 
 
 def study_plan(stable: str, *, paper_runs: int, main_runs: int, grid_runs: int,

@@ -83,6 +83,10 @@ def _reference_states(root: str | Path, train: TrainConfig, coverage: CoverageCo
         from replication.adapters import make_cartpole
 
         env, adapter = make_cartpole()
+    elif train.env in ("mountaincar", "acrobot"):
+        from replication.adapters import make_classic
+
+        env, adapter = make_classic(train.env)
     else:
         from replication.highway import make_highway
 

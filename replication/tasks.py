@@ -12,10 +12,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from replication.adapters import CartPoleAdapter, HighwayAdapter
+from replication.adapters import CLASSIC_IDS, CartPoleAdapter, HighwayAdapter, classic_adapter
 from replication.seeding import int_seed, rng
 
-__all__ = ["Task", "CartPoleTask", "HighwayTask", "make_task"]
+__all__ = ["Task", "CartPoleTask", "HighwayTask", "ClassicTask", "make_task"]
 
 
 class Task(Protocol):
@@ -120,10 +120,59 @@ class HighwayTask:
         return self._obs.copy(), reward, terminated, truncated
 
 
+class ClassicTask:
+    """`len(seeds)` gymnasium classic-control envs (`CLASSIC_IDS`: MountainCar-v0, Acrobot-v1,
+    each with gymnasium's own time limit), stepped one after another. Sub-env ``i`` is seeded once
+    from seed ``i``'s ``env/<name>`` stream, so its default starts (and, with a chosen start, the
+    components the start leaves alone) come from that stream alone."""
+
+    def __init__(self, name: str, seeds: list[int]) -> None:
+        import gymnasium as gym
+
+        if name not in CLASSIC_IDS:
+            raise ValueError(f"unknown classic-control env {name!r}: choose one of {sorted(CLASSIC_IDS)}")
+        self.n = len(seeds)
+        self.envs = [gym.make(CLASSIC_IDS[name]) for _ in seeds]
+        self.adapter = classic_adapter(name, self.envs[0])
+        self.obs_dim = int(np.prod(self.envs[0].observation_space.shape))
+        self.n_actions = int(self.envs[0].action_space.n)
+        self._seeds = [int_seed(seed, f"env/{name}") for seed in seeds]
+        self._seeded = [False] * self.n
+        self._obs = np.zeros((self.n, self.obs_dim), dtype=np.float32)
+
+    def reset(self, i: int, start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        seed = None if self._seeded[i] else self._seeds[i]
+        self._seeded[i] = True
+        env = self.envs[i]
+        if start is None:
+            obs, _ = env.reset(seed=seed)
+        else:
+            obs, _ = self.adapter.reset(env, start, seed=seed)
+        return np.asarray(obs, dtype=np.float32), self.adapter.abstraction_of(env)
+
+    def abstraction(self, i: int) -> np.ndarray:
+        """The abstraction of sub-env `i`'s current state."""
+        return self.adapter.abstraction_of(self.envs[i])
+
+    def step(self, actions: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
+        reward = np.zeros(self.n)
+        terminated = np.zeros(self.n, dtype=bool)
+        truncated = np.zeros(self.n, dtype=bool)
+        for i in np.flatnonzero(active):
+            obs, r, term, trunc, _ = self.envs[i].step(int(actions[i]))
+            self._obs[i] = obs
+            reward[i], terminated[i], truncated[i] = r, term, trunc
+        return self._obs.copy(), reward, terminated, truncated
+
+
 def make_task(env: str, seeds: list[int], **kwargs: Any) -> Task:
-    """The task of `env` ("cartpole" or "highway") for `seeds`."""
+    """The task of `env` (one of `replication.config.ENVS`) for `seeds`."""
     from replication.config import ENVS
 
+    if env in CLASSIC_IDS:
+        if kwargs:
+            raise ValueError(f"{env} takes no env options, got {sorted(kwargs)}")
+        return ClassicTask(env, seeds)
     if env == "cartpole":
         if kwargs:
             raise ValueError(f"cartpole takes no env options, got {sorted(kwargs)}")
