@@ -37,7 +37,7 @@ import numpy as np
 from replication.starts import SelectorBase
 from replication.validation import check_int, check_positive, check_seed
 
-__all__ = ["DesscaStartSelector", "DEFAULT_BANDWIDTH", "DEFAULT_RESOLUTION"]
+__all__ = ["DesscaStartSelector", "DEFAULT_BANDWIDTH", "DEFAULT_RESOLUTION", "proposal_cost"]
 
 DEFAULT_BANDWIDTH = 0.1
 """DESSCA's default kernel bandwidth (relative to the box; the package: "a bandwidth of 0.1
@@ -120,3 +120,27 @@ class DesscaStartSelector(SelectorBase):
         with self._isolated():
             for state in states:  # DESSCA's ring buffer takes one state per update
                 self.model.update_coverage_pdf(state[:, None])
+
+
+def proposal_cost(low: Any, high: Any, *, disc_resolution: int | None, visited: int = 2000,
+                  proposals: int = 10, seed: int = 0) -> dict[str, float]:
+    """What DESSCA adds to every episode once its buffer is full, over the box [low, high]: the
+    seconds per proposal and per ``observe`` of one episode's states (`states_per_episode`),
+    for a selector fed `visited` states (uniform over the box) episode by episode as in training
+    (wall clock on this machine; means over `proposals` proposals and all the feeds)."""
+    import time
+
+    selector = DesscaStartSelector(low, high, seed=seed, disc_resolution=disc_resolution,
+                                   buffer_size=visited)
+    states = np.random.default_rng(seed).uniform(selector.low, selector.high,
+                                                 size=(visited, len(selector.low)))
+    chunks = np.array_split(states, max(1, visited // selector.states_per_episode))
+    start = time.perf_counter()
+    for chunk in chunks:
+        selector.observe(chunk)
+    observe = (time.perf_counter() - start) / len(chunks)
+    start = time.perf_counter()
+    for _ in range(check_int(proposals, "proposals", minimum=1)):
+        selector.report(selector.propose(), 0.0)
+    return {"seconds per proposal": (time.perf_counter() - start) / proposals,
+            "seconds per episode's observe": observe}

@@ -26,7 +26,7 @@ from replication.stats import paired_percent_increase, paired_probability_of_imp
 
 __all__ = ["SOLVED", "METRICS", "METRIC_NAMES", "seed_metrics", "greedy_curve",
            "learning_effects", "solved_table", "effect_verdict", "effects_markdown",
-           "claim_summary", "solved_markdown"]
+           "claim_summary", "solved_markdown", "learned_table"]
 
 SOLVED = 475.0
 """CartPole-v1's reward threshold (``gymnasium.envs.registry["CartPole-v1"].reward_threshold``)."""
@@ -204,3 +204,20 @@ def solved_markdown(rows: list[dict]) -> str:
     return "\n".join(lines) + ("\n\nThe threshold: a 100-episode mean training return of "
                                f"{SOLVED:.0f} (CartPole-v1's reward threshold); a run that never "
                                "reached it counts as its whole budget.\n")
+
+
+def learned_table(metrics: dict[str, pd.DataFrame], random_returns: Any) -> list[dict[str, Any]]:
+    """Did each method's learner learn the task at its budget? Per method: the mean final greedy
+    return over runs with a 95 % percentile-bootstrap interval over runs, beside the random
+    policy's mean return; ``learned`` when the interval lies above it."""
+    from replication.stats import mean_band
+
+    floor = float(np.mean(random_returns))
+    rows = []
+    for method, m in metrics.items():
+        band = mean_band(m["greedy_final"].to_numpy()[:, None])
+        low, high = float(band["low"][0]), float(band["high"][0])
+        rows.append({"method": method, "runs": len(m), "final greedy return": float(band["mean"][0]),
+                     "95 % CI low": low, "95 % CI high": high, "random policy": floor,
+                     "learned": bool(low > floor)})
+    return rows

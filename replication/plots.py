@@ -107,6 +107,7 @@ def plot_return_curves(ax: Any, episodes_by_method: dict, window: int = 1) -> An
         wide = episodes.pivot(index="seed", columns="episode", values="return")
         if window > 1:
             wide = wide.T.rolling(window, min_periods=1).mean().T
+        wide = wide.dropna(axis=1)  # step-budget runs: the episodes every run reached
         plot_band(ax, wide.columns.to_numpy(), wide.to_numpy(), method)
     ax.set_title("reward per episode" + (f" ({window}-episode mean)" if window > 1 else ""))
     ax.set_xlabel("episode")
@@ -303,9 +304,11 @@ def figure_forest(rows_by_metric: dict[str, list[dict]], labels: list[str]):
     return fig
 
 
-def figure_greedy_curves(curves: dict[str, dict[str, tuple]], ncols: int = 3):
-    """One panel per learner: mean greedy return (common protocol) over training episodes per
-    method, with 95 % bootstrap bands; ``curves[learner][method] = (episodes (T,), (runs, T))``."""
+def figure_greedy_curves(curves: dict[str, dict[str, tuple]], ncols: int = 3,
+                         ylim: tuple[float, float] | None = (0, 520)):
+    """One panel per learner (or task): mean greedy return (common protocol) over training
+    episodes per method, with 95 % bootstrap bands; ``curves[panel][method] = (episodes (T,),
+    (runs, T))``; `ylim` None: each panel's own range."""
     import matplotlib.pyplot as plt
 
     n = len(curves)
@@ -314,7 +317,9 @@ def figure_greedy_curves(curves: dict[str, dict[str, tuple]], ncols: int = 3):
     for ax, (learner, by_method) in zip(axes.flat, curves.items()):
         for method, (x, values) in by_method.items():
             plot_band(ax, x, values, method)
-        ax.set(title=learner, xlabel="training episode", ylabel="greedy return", ylim=(0, 520))
+        ax.set(title=learner, xlabel="training episode", ylabel="greedy return")
+        if ylim is not None:
+            ax.set_ylim(*ylim)
         ax.legend(fontsize=6)
     for ax in list(axes.flat)[n:]:
         ax.axis("off")

@@ -17,7 +17,7 @@ from replication.stats import (MIN_BOOTSTRAP_RUNS, paired_percent_increase,
 
 __all__ = ["PAPER_CARTPOLE", "COMPARISONS", "final_values", "headline", "verdict", "headline_tables", "headline_markdown",
            "sensitivity_table", "reference_tables", "outside_table", "flag_outside", "fit_size_table", "compare_headlines",
-           "reproduction_markdown"]
+           "reproduction_markdown", "markdown_table", "task_verdicts"]
 
 PAPER_CARTPOLE = {"apc": 19.5, "reward": 42.3}
 """The paper's reported increases (coverage vs original) at episode 1000, in percent."""
@@ -25,15 +25,17 @@ PAPER_CARTPOLE = {"apc": 19.5, "reward": 42.3}
 
 def final_values(episodes: pd.DataFrame, coverage: pd.DataFrame, mode: str,
                  cell_size: float, last: int = 100) -> pd.DataFrame:
-    """Per seed: the final APC (`mode`, `cell_size`) and the mean return of the last `last`
-    episodes. Columns seed, apc, reward. A run whose APC is undefined (no batch was large enough
+    """Per seed: the final APC (`mode`, `cell_size`: its last batch) and the mean return of its
+    last `last` episodes. Columns seed, apc, reward. A run whose APC is undefined (no batch was large enough
     to embed) is left out."""
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}: choose one of {MODES}")
-    top = episodes["episode"].max()
-    reward = episodes[episodes["episode"] > top - last].groupby("seed")["return"].mean()
+    ordered = episodes.sort_values(["seed", "episode"], kind="stable")
+    reward = ordered.groupby("seed")["return"].agg(lambda r: r.iloc[-last:].mean())
     cov = coverage[(coverage["mode"] == mode) & np.isclose(coverage["cell_size"], cell_size)]
-    final = cov[cov["episode"] == cov["episode"].max()].set_index("seed")["apc"]
+    # each run's last batch (step-budget runs end at different episodes)
+    final = cov.sort_values(["seed", "episode"], kind="stable").groupby("seed")["apc"].agg(
+        lambda a: a.iloc[-1])
     out = pd.DataFrame({"apc": final, "reward": reward}).dropna()
     return out.rename_axis("seed").reset_index()
 
@@ -255,3 +257,31 @@ def fit_size_table(frame: pd.DataFrame, control: str = "baseline") -> list[dict]
                          **inc, "fit_noise": float(noise),
                          "seconds_per_fit": float(part["seconds_per_fit"].mean())})
     return rows
+
+
+def markdown_table(rows: list[dict], floatfmt: str = "{:.3g}") -> str:
+    """`rows` (dicts with the same keys) as a markdown table, floats through `floatfmt`."""
+    if not rows:
+        raise ValueError("markdown_table needs at least one row")
+    keys = list(rows[0])
+    cell = lambda v: floatfmt.format(v) if isinstance(v, float) else str(v)  # noqa: E731
+    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    lines += ["| " + " | ".join(cell(r[k]) for k in keys) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def task_verdicts(task: str, tables: dict[str, list[dict]], greedy_rows: list[dict]) -> str:
+    """The verdicts of one task: APC and reward rows of `tables` (`reference_tables` output) and
+    the final-greedy rows of `replication.learning.learning_effects`, for every comparison
+    involving coverage, each carried by its interval."""
+    from replication.learning import effect_verdict
+
+    lines = [f"**{task}**", ""]
+    for label, rows in tables.items():
+        for r in rows:
+            if "coverage" in (r["method"], r["control"]) and (r["metric"] == "apc" or
+                                                               label == next(iter(tables))):
+                lines.append(f"- {verdict({**r, 'mode': label})}")
+    lines += [f"- {effect_verdict({**r, 'learner': task})}" for r in greedy_rows
+              if "coverage" in (r["method"], r["control"])]
+    return "\n".join(lines) + "\n"

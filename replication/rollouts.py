@@ -11,7 +11,7 @@ from replication.starts import UniformStartSelector
 from replication.validation import check_int
 from replication.wrappers import StartStateWrapper
 
-__all__ = ["random_rollout_states", "random_policy_episodes"]
+__all__ = ["random_rollout_states", "random_policy_episodes", "random_policy_returns"]
 
 
 def random_rollout_states(
@@ -52,3 +52,21 @@ def random_policy_episodes(env: gym.Env, episodes: int, seed: int) -> list[np.nd
             if len(out) < episodes:
                 obs, _ = env.reset()
     return out
+
+
+def random_policy_returns(env: gym.Env, episodes: int, seed: int) -> np.ndarray:
+    """Returns (episodes,) of the uniform random policy from the env's own starts: the floor a
+    learner must clear to have learned anything."""
+    check_int(episodes, "episodes", minimum=1)
+    env.action_space.seed(int_seed(seed, "random-policy/actions"))
+    out, total = [], 0.0
+    env.reset(seed=int_seed(seed, "random-policy/env"))
+    while len(out) < episodes:
+        _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+        total += float(reward)
+        if terminated or truncated:
+            out.append(total)
+            total = 0.0
+            if len(out) < episodes:
+                env.reset()
+    return np.asarray(out)

@@ -41,15 +41,17 @@ def mean_band(values: Any, confidence: float = 0.95, seed: int = 0) -> dict[str,
 
 def percent_increase(treatment: Any, control: Any, confidence: float = 0.95,
                      seed: int = 0) -> dict[str, float]:
-    """100 * (mean(treatment) - mean(control)) / mean(control) over independent runs (runs,),
-    with a bootstrap interval resampling both groups."""
+    """100 * (mean(treatment) - mean(control)) / |mean(control)| over independent runs (runs,),
+    with a bootstrap interval resampling both groups. Dividing by the magnitude keeps the sign
+    meaning "higher": with negative rewards (MountainCar's -200 floor) a treatment mean of -150
+    against -200 is +25 %, not -25 %."""
     treatment = _check_runs(treatment, "treatment", 1)
     control = _check_runs(control, "control", 1)
     if control.mean() == 0:
         raise ValueError("the control's mean is 0: a percentage increase is undefined")
 
     def statistic(t, c, axis=-1):
-        return 100 * (t.mean(axis=axis) - c.mean(axis=axis)) / c.mean(axis=axis)
+        return 100 * (t.mean(axis=axis) - c.mean(axis=axis)) / np.abs(c.mean(axis=axis))
 
     ci = bootstrap((treatment, control), statistic, vectorized=True, n_resamples=N_RESAMPLES,
                    confidence_level=confidence, method="percentile", random_state=seed)
@@ -79,8 +81,9 @@ only C(2n-1, n) distinct resamples (10 with 3 runs), too few for a 2.5 % tail.""
 
 def paired_percent_increase(treatment: Any, control: Any, confidence: float = 0.95,
                             seed: int = 0) -> dict[str, Any]:
-    """100 * (mean(treatment) - mean(control)) / mean(control) over runs paired by seed (row i of
-    both comes from the same seed: same initial weights and streams).
+    """100 * (mean(treatment) - mean(control)) / |mean(control)| over runs paired by seed (row i
+    of both comes from the same seed: same initial weights and streams); positive means higher,
+    whatever the control's sign (see `percent_increase`).
 
     With at least `MIN_BOOTSTRAP_RUNS` pairs the interval is a percentile bootstrap that resamples
     seeds jointly (``interval: "paired bootstrap"``); with fewer it is the range over seeds of the
@@ -95,7 +98,7 @@ def paired_percent_increase(treatment: Any, control: Any, confidence: float = 0.
         raise ValueError("the control's mean is 0: a percentage increase is undefined")
 
     def statistic(t, c, axis=-1):
-        return 100 * (t.mean(axis=axis) - c.mean(axis=axis)) / c.mean(axis=axis)
+        return 100 * (t.mean(axis=axis) - c.mean(axis=axis)) / np.abs(c.mean(axis=axis))
 
     estimate = float(statistic(treatment, control))
     n = len(treatment)
@@ -107,7 +110,7 @@ def paired_percent_increase(treatment: Any, control: Any, confidence: float = 0.
         if not (np.isfinite(low) and np.isfinite(high)):
             low = high = estimate
     else:
-        per_seed = 100 * (treatment - control) / control.mean()
+        per_seed = 100 * (treatment - control) / abs(control.mean())
         low, high, method = float(per_seed.min()), float(per_seed.max()), "range"
     return {"estimate": estimate, "low": low, "high": high, "n_treatment": n, "n_control": n,
             "interval": method, "pairing": "paired"}

@@ -26,6 +26,9 @@ TINY = {
     "03_learners": {"paper_runs": 2, "episodes": 20, "eval_every": 10, "main_runs": 2,
                     "grid_runs": 2, "step_budget": 1200, "zoo_steps": 1030, "step_eval_every": 5,
                     "tuning_runs": 2, "workers": 1},
+    "04_beyond": {"runs": 2, "env_steps": 800, "k": 2, "states_per_batch": 200,
+                  "per_batch_fit_states": 30, "reference_states": 300, "random_episodes": 2,
+                  "cost_visited": 100, "workers": 1},
 }
 
 
@@ -51,6 +54,12 @@ EXPECTED = {
                     "figures/learners_effects.md", "figures/learners_solved.md",
                     "figures/learners_verdict.md", "data/summaries/learners/search.json",
                     "data/summaries/learners/effects.json", "data/summaries/learners/solved.json"],
+    "04_beyond": ["figures/beyond_headline.md", "figures/beyond_verdict.md",
+                  "figures/beyond_mountaincar_apc_reward.png", "figures/beyond_acrobot_apc_reward.png",
+                  "figures/beyond_greedy_curves.png", "figures/dessca_cost.md",
+                  "figures/beyond_mountaincar_start_distributions.png",
+                  "data/summaries/beyond/learned.json", "data/summaries/beyond/dessca_cost.json",
+                  "data/summaries/beyond/mountaincar.json", "data/summaries/beyond/acrobot.json"],
 }
 
 

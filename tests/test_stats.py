@@ -81,3 +81,12 @@ def test_pairing_is_refused_when_seeds_differ():
     rows = headline({"baseline": a, "coverage": a, "uniform": a})
     assert {(r["method"], r["control"]) for r in rows} == {
         ("coverage", "baseline"), ("uniform", "baseline"), ("coverage", "uniform")}
+
+
+def test_percent_increase_is_positive_when_higher_even_below_zero():
+    from replication.stats import paired_percent_increase, percent_increase
+
+    control = np.array([-200.0, -200.0, -190.0, -210.0])
+    treatment = control + 50  # higher (less negative) returns
+    for result in (paired_percent_increase(treatment, control), percent_increase(treatment, control)):
+        assert result["estimate"] == pytest.approx(25.0) and result["low"] > 0
