@@ -48,6 +48,173 @@ def repair_spacing(dx: Any, lanes: Any, ego_lane: int, min_gap: float) -> np.nda
     return dx
 
 
+class _LaneTable:
+    """Every candidate vehicle's coordinates in one lane, as Python lists: s, on-lane flags."""
+
+    def __init__(self, lane: Any, candidates: list) -> None:
+        self.s, self.on = [], []
+        for v in candidates:
+            s, lateral = lane.local_coordinates(v.position)
+            self.s.append(s)
+            self.on.append(lane.on_lane(v.position, s, lateral, margin=1))
+
+
+def _indexed_road_class():
+    from highway_env.road.road import Road
+    from highway_env.vehicle.objects import Landmark
+
+    class IndexedRoad(Road):
+        """highway-env's ``Road`` whose ``neighbour_vehicles`` reads per-lane tables of every
+        vehicle's lane coordinates, computed once per lane and simulation step instead of once per
+        query (highway-env scans all vehicles for every query: 38 % of ``highway-fast-v0``'s step,
+        its issue #36). Exact: the same ``local_coordinates`` and ``on_lane`` calls give the same
+        floats, and the selection keeps ``Road.neighbour_vehicles``'s rules (the nearest vehicle
+        at or ahead of s, the last of equals; the nearest behind, the first of equals; the first
+        lane a vehicle is on). Tables are dropped whenever positions change (``step``) or the
+        vehicles do (keyed by their counts)."""
+
+        def step(self, dt: float) -> None:
+            super().step(dt)
+            self._tables = {}
+
+        def _candidates(self) -> tuple[list, dict]:
+            key = (len(self.vehicles), len(self.objects))
+            cache = getattr(self, "_tables", None)
+            if cache is None or cache.get("key") != key:
+                candidates = [v for v in self.vehicles + self.objects if not isinstance(v, Landmark)]
+                cache = self._tables = {"key": key, "candidates": candidates}
+            return cache["candidates"], cache
+
+        def _lanes_offsets(self, lane: Any, lane_index: tuple) -> list:
+            """The lanes ``Road.neighbour_vehicles`` searches, in its order, with offsets."""
+            lanes_offsets = [(lane, 0)]
+            if self.neighbour_vehicles_connected_lanes:
+                _from, _to, _id = lane_index
+                for next_lanes in self.network.graph.get(_to, {}).values():
+                    if _id < len(next_lanes):
+                        lanes_offsets.append((next_lanes[_id], lane.length))
+                    elif next_lanes:
+                        lanes_offsets.append((next_lanes[0], lane.length))
+                for to_dict in self.network.graph.values():
+                    if _from in to_dict:
+                        prev_lanes = to_dict[_from]
+                        if _id < len(prev_lanes):
+                            prev_lane = prev_lanes[_id]
+                        elif prev_lanes:
+                            prev_lane = prev_lanes[0]
+                        else:
+                            continue
+                        lanes_offsets.append((prev_lane, -prev_lane.length))
+            return lanes_offsets
+
+        def neighbour_vehicles(self, vehicle: Any, lane_index: Any = None) -> tuple:
+            lane_index = lane_index or vehicle.lane_index
+            if not lane_index:
+                return None, None
+            lane = self.network.get_lane(lane_index)
+            s = lane.local_coordinates(vehicle.position)[0]
+            candidates, cache = self._candidates()
+            tables = []
+            for search_lane, offset in self._lanes_offsets(lane, lane_index):
+                table = cache.get(id(search_lane))
+                if table is None:
+                    table = cache[id(search_lane)] = _LaneTable(search_lane, candidates)
+                tables.append((table, offset))
+            s_front = s_rear = v_front = v_rear = None
+            for j, v in enumerate(candidates):  # Road.neighbour_vehicles's loop, on the tables
+                if v is vehicle:
+                    continue
+                for table, offset in tables:
+                    if not table.on[j]:
+                        continue
+                    s_v = table.s[j] + offset
+                    if s <= s_v and (s_front is None or s_v <= s_front):
+                        s_front, v_front = s_v, v
+                    if s_v < s and (s_rear is None or s_v > s_rear):
+                        s_rear, v_rear = s_v, v
+                    break
+            return v_front, v_rear
+
+    return IndexedRoad
+
+
+IndexedRoad = _indexed_road_class()
+
+
+def _fast_kinematics_class():
+    from highway_env.envs.common.observation import KinematicObservation
+    from highway_env.road.lane import AbstractLane
+    from highway_env.vehicle.kinematics import Vehicle
+
+    class FastKinematicObservation(KinematicObservation):
+        """highway-env's ``KinematicObservation`` built in numpy instead of pandas (21 % of
+        ``highway-fast-v0``'s step, mostly DataFrame construction and normalization), for the
+        features that need no lane geometry (`SIMPLE`; others fall back to highway-env's own
+        code). Exact: the same values (``position``, ``velocity``, the ego's subtracted as in
+        ``Vehicle.to_dict``), the same ``lmap`` and clipping arithmetic in float64, the same rows,
+        padding, order and cast."""
+
+        SIMPLE = ("presence", "x", "y", "vx", "vy")
+
+        def _row(self, vehicle: Any, origin: Any) -> list[float]:
+            velocity = vehicle.velocity
+            d = {"presence": 1, "x": vehicle.position[0], "y": vehicle.position[1],
+                 "vx": velocity[0], "vy": velocity[1]}
+            if origin is not None:
+                o_velocity = origin.velocity
+                for key, value in (("x", origin.position[0]), ("y", origin.position[1]),
+                                   ("vx", o_velocity[0]), ("vy", o_velocity[1])):
+                    d[key] -= value
+            return [d[f] for f in self.features]
+
+        def _ranges(self) -> dict:
+            if not self.features_range:  # as KinematicObservation.normalize_obs sets them
+                side_lanes = self.env.road.network.all_side_lanes(self.observer_vehicle.lane_index)
+                self.features_range = {
+                    "x": [-5.0 * Vehicle.MAX_SPEED, 5.0 * Vehicle.MAX_SPEED],
+                    "y": [-AbstractLane.DEFAULT_WIDTH * len(side_lanes),
+                          AbstractLane.DEFAULT_WIDTH * len(side_lanes)],
+                    "vx": [-2 * Vehicle.MAX_SPEED, 2 * Vehicle.MAX_SPEED],
+                    "vy": [-2 * Vehicle.MAX_SPEED, 2 * Vehicle.MAX_SPEED],
+                }
+            return self.features_range
+
+        def observe(self) -> np.ndarray:
+            if not self.env.road or set(self.features) - set(self.SIMPLE):
+                return super().observe()
+            from highway_env import utils
+
+            ego = self.observer_vehicle
+            close = self.env.road.close_objects_to(
+                ego, self.env.PERCEPTION_DISTANCE, count=self.vehicles_count - 1,
+                see_behind=self.see_behind, sort=self.order == "sorted",
+                vehicles_only=not self.include_obstacles)
+            origin = ego if not self.absolute else None
+            rows = [self._row(ego, None)]
+            if close:
+                rows += [self._row(v, origin) for v in close[-self.vehicles_count + 1:]]
+            data = np.array(rows, dtype=np.float64)
+            if self.normalize:
+                for feature, f_range in self._ranges().items():
+                    if feature in self.features:
+                        j = self.features.index(feature)
+                        data[:, j] = utils.lmap(data[:, j], [f_range[0], f_range[1]], [-1, 1])
+                        if self.clip:
+                            data[:, j] = np.clip(data[:, j], -1, 1)
+            if len(data) < self.vehicles_count:
+                data = np.concatenate([data, np.zeros((self.vehicles_count - len(data),
+                                                       len(self.features)))])
+            obs = data.copy()
+            if self.order == "shuffled":
+                self.env.np_random.shuffle(obs[1:])
+            return obs.astype(self.space().dtype)
+
+    return FastKinematicObservation
+
+
+FastKinematicObservation = _fast_kinematics_class()
+
+
 class _PlacedStartMixin:
     """Adds ``reset(options={"start_state": s})`` to a highway-env ``HighwayEnv``."""
 
@@ -68,6 +235,24 @@ class _PlacedStartMixin:
         if self.applied_start is not None:
             info = {**info, "start_state": self.applied_start.copy()}
         return obs, info
+
+    def define_spaces(self) -> None:
+        """highway-env's spaces; a kinematic observation becomes `FastKinematicObservation`
+        (the same object with numpy's ``observe``)."""
+        super().define_spaces()
+        from highway_env.envs.common.observation import KinematicObservation
+
+        if type(self.observation_type) is KinematicObservation:
+            self.observation_type.__class__ = FastKinematicObservation
+
+    def _create_road(self) -> None:
+        """highway-env's road, as an `IndexedRoad` (same network, generator and settings)."""
+        super()._create_road()
+        road = self.road
+        self.road = IndexedRoad(network=road.network, vehicles=road.vehicles,
+                                road_objects=road.objects, np_random=road.np_random,
+                                record_history=road.record_history,
+                                neighbour_vehicles_connected_lanes=road.neighbour_vehicles_connected_lanes)
 
     def _create_vehicles(self) -> None:
         if self._start_request is None:

@@ -1,0 +1,47 @@
+"""The fast highway subclasses (`IndexedRoad`, `FastKinematicObservation`) change no trajectory:
+same seed and same actions give the same observations, rewards and terminations as highway-env's
+own ``highway-fast-v0`` and ``highway-v0``."""
+
+import gymnasium as gym
+import highway_env  # noqa: F401  (registers highway-env's ids)
+import numpy as np
+import pytest
+
+from replication.highway import FastKinematicObservation, IndexedRoad, make_highway
+
+
+def _same_trajectories(env_id: str, episodes: int, config: dict) -> int:
+    theirs = gym.make(env_id, config=config)
+    ours, _ = make_highway(env_id, config)
+    actions = np.random.default_rng(1).integers(5, size=10**5)
+    steps = 0
+    for episode in range(episodes):
+        o_theirs, _ = theirs.reset(seed=episode)
+        o_ours, _ = ours.reset(seed=episode)
+        assert np.array_equal(o_theirs, o_ours), episode
+        done = False
+        while not done:
+            a = int(actions[steps])
+            t = theirs.step(a)
+            o = ours.step(a)
+            steps += 1
+            assert np.array_equal(t[0], o[0]), (episode, steps)
+            assert (t[1], t[2], t[3]) == (o[1], o[2], o[3]), (episode, steps)
+            done = t[2] or t[3]
+    assert isinstance(ours.unwrapped.road, IndexedRoad)
+    assert type(ours.unwrapped.observation_type) is FastKinematicObservation
+    return steps
+
+
+@pytest.mark.parametrize("env_id, duration", [("highway-fast-v0", 5), ("highway-v0", 1)])
+def test_200_episodes_are_identical_to_highway_envs_own(env_id, duration):
+    # short episodes keep the test quick; each reset builds a new traffic scene, random actions
+    # change lanes and crash
+    steps = _same_trajectories(env_id, 200, {"duration": duration})
+    assert steps >= 200
+
+
+def test_other_observation_features_fall_back_to_highway_envs_code():
+    config = {"duration": 3, "observation": {"type": "Kinematics",
+                                             "features": ["presence", "x", "y", "cos_h", "sin_h"]}}
+    assert _same_trajectories("highway-fast-v0", 5, config) > 0
