@@ -1,15 +1,22 @@
-"""Our lockstep DQN against stable-baselines3's DQN, same hyperparameters, on CartPole-v1:
-``python benchmarks/dqn.py [--seeds 50] [--sb3-seeds 10] [--episodes 1000]``.
+"""Our lockstep DQN against stable-baselines3's DQN, same hyperparameters, on CartPole-v1, on a
+fair protocol: ``python benchmarks/dqn.py [--reps 3] [--parity-seeds 20] [--margin 30] ...``.
 
-Prints, from this one invocation on this machine:
+What is compared: **N seeds trained together by one process (ours) against one seed at a time
+(SB3)**, in env steps per second per seed-step. Everything runs in this process's child
+processes one after another, each pinned to the same single core (``os.sched_setaffinity``) with
+one torch thread and denormals flushed (ours sets that in `train_dqn`; SB3 gets the same), so no
+two trainings ever compete for a core.
 
-* per-seed training throughput: env steps per second of ours training `--seeds` seeds batched in
-  one process on one core, against SB3 training one seed at a time on one core (target >= 20x);
-* learning parity: the mean return of episodes 901-1000 (the last 100) per seed, averaged over
-  seeds with a 95 % bootstrap interval (scipy.stats.bootstrap), for both; ours must not be below
-  SB3's interval.
-
-SB3's seeds run two at a time in separate processes (each timed on its own core).
+1. **Throughput**, `--reps` repetitions (median reported): ours trains `--seeds` seeds batched for
+   `--throughput-episodes` episodes; SB3 trains one seed for as many episodes.
+2. **Learning parity**, decided by a margin fixed before any run (`--margin`, return points): the
+   mean return of episodes 901-1000 of `--parity-seeds` seeds of each, and the 95 % bootstrap
+   interval (scipy.stats.bootstrap, independent samples) of the difference ours - SB3. Parity is
+   shown when the whole interval lies inside [-margin, +margin]; "not shown" otherwise (a wide
+   interval is not a difference either).
+3. **The zoo preset** (`DQNConfig.zoo_cartpole`: 256x256, 128 gradient steps every 256 env steps)
+   on its 5e4-step budget: ours `--zoo-seeds` batched against SB3 one seed at a time
+   (`--zoo-sb3-seeds`), the throughput ratio where the compute per step is larger.
 """
 
 from __future__ import annotations
@@ -23,23 +30,29 @@ from multiprocessing import get_context
 import numpy as np
 from scipy.stats import bootstrap
 
-from replication.dqn import DQNConfig
-from replication.engine import train_dqn
-from replication.tasks import CartPoleTask
+from replication.dqn import ZOO_CARTPOLE_STEPS, DQNConfig
 
 TARGET_RATIO = 20.0
+CORE = sorted(os.sched_getaffinity(0))[0]
 
 
-def sb3_run(seed: int, episodes: int, config: DQNConfig) -> tuple[list[float], int, float]:
-    """One SB3 DQN seed until `episodes` episodes: (returns, env steps, seconds)."""
+def _pin() -> None:
     import torch
+
+    os.sched_setaffinity(0, {CORE})
+    torch.set_num_threads(1)
+    torch.set_flush_denormal(True)
+
+
+def sb3_run(seed: int, episodes: int | None, steps: int | None,
+            config: DQNConfig) -> tuple[list[float], int, float]:
+    """One SB3 DQN seed for `episodes` episodes or `steps` env steps: (returns, env steps, s)."""
+    _pin()
     from stable_baselines3 import DQN
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
 
-    torch.set_num_threads(1)
-
-    class StopAfterEpisodes(BaseCallback):
+    class Stop(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
             self.returns: list[float] = []
@@ -48,13 +61,13 @@ def sb3_run(seed: int, episodes: int, config: DQNConfig) -> tuple[list[float], i
             for info in self.locals["infos"]:
                 if "episode" in info:
                     self.returns.append(float(info["episode"]["r"]))
-            return len(self.returns) < episodes
+            return episodes is None or len(self.returns) < episodes
 
-    total = 10**7  # an upper bound; the callback stops at the episode count
+    total = steps or 10**7  # with an episode count: an upper bound the callback stops before
     model = DQN(
         "MlpPolicy", make_vec_env("CartPole-v1", n_envs=1, seed=seed),
         learning_rate=config.learning_rate, buffer_size=config.buffer_size,
-        learning_starts=config.learning_starts, batch_size=config.batch_size, tau=1.0,
+        learning_starts=config.learning_starts, batch_size=config.batch_size, tau=config.tau,
         gamma=config.gamma, train_freq=config.train_freq, gradient_steps=config.gradient_steps,
         target_update_interval=config.target_update_interval,
         exploration_fraction=config.exploration_steps / total,
@@ -62,63 +75,98 @@ def sb3_run(seed: int, episodes: int, config: DQNConfig) -> tuple[list[float], i
         exploration_final_eps=config.exploration_final_eps, max_grad_norm=config.max_grad_norm,
         policy_kwargs={"net_arch": list(config.hidden)}, seed=seed, device="cpu", verbose=0,
     )
-    callback = StopAfterEpisodes()
+    callback = Stop()
     start = time.perf_counter()
     model.learn(total, callback=callback)
-    return callback.returns[:episodes], int(model.num_timesteps), time.perf_counter() - start
+    return callback.returns, int(model.num_timesteps), time.perf_counter() - start
 
 
-def interval(values: np.ndarray) -> tuple[float, float, float]:
-    ci = bootstrap((values,), np.mean, confidence_level=0.95, n_resamples=10_000,
-                   random_state=0).confidence_interval
-    return float(values.mean()), float(ci.low), float(ci.high)
+def ours_run(seeds: list[int], episodes: int | None, steps: int | None,
+             config: DQNConfig) -> tuple[dict[int, list[float]], int, float]:
+    """Our batched DQN on `seeds`: (returns per seed, env steps of all seeds, seconds)."""
+    _pin()
+    from replication.config import NO_EPISODE_LIMIT
+    from replication.engine import train_dqn
+    from replication.tasks import CartPoleTask
+
+    start = time.perf_counter()
+    result, _, _ = train_dqn(CartPoleTask(seeds), seeds, episodes or NO_EPISODE_LIMIT, config,
+                             k=100, states_per_batch=2000, max_steps=steps)
+    seconds = time.perf_counter() - start
+    returns = {s: [e["return"] for e in result.episodes if e["seed"] == s] for s in seeds}
+    return returns, sum(e["length"] for e in result.episodes), seconds
+
+
+def _child(function, *args):
+    """`function(*args)` in a fresh process pinned to the benchmark core, one at a time."""
+    with ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn")) as pool:
+        return pool.submit(function, *args).result()
+
+
+def throughput(args: argparse.Namespace, config: DQNConfig, episodes: int | None,
+               steps: int | None, seeds: int, sb3_seeds: int) -> tuple[list[float], list[float]]:
+    ours, sb3 = [], []
+    for rep in range(args.reps):
+        _, n, seconds = _child(ours_run, list(range(seeds)), episodes, steps, config)
+        ours.append(n / seconds)
+    for rep in range(max(args.reps, sb3_seeds)):
+        _, n, seconds = _child(sb3_run, rep, episodes, steps, config)
+        sb3.append(n / seconds)
+    return ours, sb3
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=50, help="seeds batched in our run")
-    parser.add_argument("--sb3-seeds", type=int, default=10)
-    parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--seeds", type=int, default=50, help="seeds batched in our throughput runs")
+    parser.add_argument("--reps", type=int, default=3, help="repetitions of each throughput run")
+    parser.add_argument("--throughput-episodes", type=int, default=300)
+    parser.add_argument("--parity-seeds", type=int, default=20, help="seeds of each for parity")
+    parser.add_argument("--episodes", type=int, default=1000, help="episodes of the parity runs")
+    parser.add_argument("--margin", type=float, default=30.0,
+                        help="equivalence margin of the parity test, return points")
+    parser.add_argument("--zoo-seeds", type=int, default=10)
+    parser.add_argument("--zoo-sb3-seeds", type=int, default=3)
+    parser.add_argument("--zoo-steps", type=int, default=ZOO_CARTPOLE_STEPS,
+                        help="env steps of the zoo runs (the zoo's budget)")
     args = parser.parse_args()
-    import torch
-
-    torch.set_num_threads(1)
     config = DQNConfig()
+    print(f"DQNConfig: {config}\n\nAll runs pinned to core {CORE}, one at a time, one torch "
+          "thread, denormals flushed. Ours: N seeds trained together; SB3: one seed at a time; "
+          "env steps per second per seed-step.\n")
+    ours, sb3 = throughput(args, config, args.throughput_episodes, None, args.seeds, args.reps)
+    ratio = np.median(ours) / np.median(sb3)
+    print("| | runs | median env steps / s | all runs |\n|---|---|---|---|")
+    print(f"| ours, {args.seeds} seeds batched, {args.throughput_episodes} episodes | {len(ours)} | "
+          f"{np.median(ours):.0f} | {', '.join(f'{r:.0f}' for r in ours)} |")
+    print(f"| SB3, one seed, {args.throughput_episodes} episodes | {len(sb3)} | {np.median(sb3):.0f} | "
+          f"{', '.join(f'{r:.0f}' for r in sb3)} |")
+    print(f"\n**throughput ratio ours / SB3: {ratio:.1f}x** (target >= {TARGET_RATIO:.0f}x: "
+          f"{'met' if ratio >= TARGET_RATIO else 'missed'})\n")
+    parity(args, config)
+    zoo = DQNConfig.zoo_cartpole()
+    z_ours, z_sb3 = throughput(args, zoo, None, args.zoo_steps, args.zoo_seeds,
+                               args.zoo_sb3_seeds)
+    print(f"\nzoo preset ({args.zoo_steps} env steps; ours {args.zoo_seeds} seeds batched): "
+          f"ours {np.median(z_ours):.0f}, SB3 {np.median(z_sb3):.0f} env steps / s per seed-step: "
+          f"**{np.median(z_ours) / np.median(z_sb3):.1f}x**")
+
+
+def parity(args: argparse.Namespace, config: DQNConfig) -> None:
     last = min(100, args.episodes)
-
-    seeds = list(range(args.seeds))
-    start = time.perf_counter()
-    ours, _, _ = train_dqn(CartPoleTask(seeds), seeds, args.episodes, config, k=100,
-                        states_per_batch=2000)
-    ours_s = time.perf_counter() - start
-    ours_steps = sum(e["length"] for e in ours.episodes)
-    ours_last = np.array([np.mean([e["return"] for e in ours.episodes
-                                   if e["seed"] == s and e["episode"] > args.episodes - last])
-                          for s in seeds])
-
-    with ProcessPoolExecutor(max_workers=min(2, os.cpu_count() or 1),
-                             mp_context=get_context("spawn")) as pool:
-        runs = list(pool.map(sb3_run, range(args.sb3_seeds), [args.episodes] * args.sb3_seeds,
-                             [config] * args.sb3_seeds))
-    sb3_rate = np.mean([steps / seconds for _, steps, seconds in runs])
-    sb3_last = np.array([np.mean(r[-last:]) for r, _, _ in runs])
-
-    ours_rate = ours_steps / ours_s
-    ratio = ours_rate / sb3_rate
-    print(f"DQNConfig: {config}")
-    print(f"\n| | seeds | env steps | seconds | env steps / s (one core) |")
-    print("|---|---|---|---|---|")
-    print(f"| ours, batched | {args.seeds} | {ours_steps} | {ours_s:.0f} | {ours_rate:.0f} |")
-    print(f"| SB3, one seed at a time | {args.sb3_seeds} | {sum(s for _, s, _ in runs)} | "
-          f"{sum(t for _, _, t in runs):.0f} | {sb3_rate:.0f} (mean per seed) |")
-    print(f"\nthroughput ratio ours/SB3: {ratio:.1f}x (target >= {TARGET_RATIO:.0f}x: "
-          f"{'met' if ratio >= TARGET_RATIO else 'missed'})")
-    om, olo, ohi = interval(ours_last)
-    sm, slo, shi = interval(sb3_last)
-    print(f"\nmean return, episodes {args.episodes - last + 1}-{args.episodes} (95 % bootstrap CI):")
-    print(f"  ours ({args.seeds} seeds): {om:.1f} [{olo:.1f}, {ohi:.1f}]")
-    print(f"  SB3  ({args.sb3_seeds} seeds): {sm:.1f} [{slo:.1f}, {shi:.1f}]")
-    print(f"  parity (ours not below SB3's interval): {'yes' if om >= slo else 'NO'}")
+    seeds = list(range(args.parity_seeds))
+    returns, _, _ = _child(ours_run, seeds, args.episodes, None, config)
+    ours = np.array([np.mean(returns[s][-last:]) for s in seeds])
+    sb3 = np.array([np.mean(_child(sb3_run, s, args.episodes, None, config)[0][-last:])
+                    for s in seeds])
+    diff = lambda a, b, axis=-1: a.mean(axis=axis) - b.mean(axis=axis)  # noqa: E731
+    ci = bootstrap((ours, sb3), diff, vectorized=True, n_resamples=10_000, confidence_level=0.95,
+                   method="percentile", random_state=0).confidence_interval
+    shown = -args.margin <= ci.low and ci.high <= args.margin
+    print(f"learning parity, mean return of episodes {args.episodes - last + 1}-{args.episodes}, "
+          f"{len(seeds)} seeds each: ours {ours.mean():.1f}, SB3 {sb3.mean():.1f}; difference "
+          f"{diff(ours, sb3):+.1f} [{ci.low:+.1f}, {ci.high:+.1f}] (95 % percentile bootstrap, "
+          f"independent samples); margin +-{args.margin:.0f} fixed beforehand: parity "
+          f"{'**shown**' if shown else '**not shown**'}")
 
 
 if __name__ == "__main__":
