@@ -16,6 +16,7 @@ executor and the other methods of a sweep change only the speed, never a stored 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
@@ -34,7 +35,7 @@ from replication.provenance import (code_fingerprint, config_hash, git_commit, p
                                     write_json)
 from replication.store import RunStore, episodes_frame, read_parquet, states_frame
 
-__all__ = ["run_sweep", "run_config", "train_dqn", "train_chunk", "load", "RunTables",
+__all__ = ["run_sweep", "run_config", "train_dqn", "flushed_denormals", "train_chunk", "load", "RunTables",
            "lockstep_key"]
 
 Part = tuple[TrainConfig, list[int]]
@@ -63,6 +64,33 @@ def _task(config: TrainConfig, seeds: list[int]):
 # ----------------------------------------------------------------------------- training
 
 
+def _flushing() -> bool:
+    """Whether the CPU flushes denormal floats now (then a float32 denormal reads as 0)."""
+    import numpy as np
+
+    return bool(np.float32(1e-39) * np.float32(1.0) == 0)
+
+
+@contextlib.contextmanager
+def flushed_denormals():
+    """Denormal floats flushed to zero for the block, the previous mode restored after.
+
+    Why: denormals (Adam's first moment of a dead unit decays through them: 14 % of its entries
+    after 150 CartPole episodes) make each kernel touching them about 4x slower; flushed, 25
+    seeds x 250 episodes train 22 % faster with every stored byte unchanged (their contributions
+    lie below float32's resolution of the weights; tested in tests/test_determinism.py). Scoped,
+    because the mode is process-wide CPU state other code (t-SNE, hypothesis) must not inherit.
+    """
+    import torch
+
+    before = _flushing()
+    torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(before)
+
+
 def train_dqn(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: int,
               states_per_batch: int, selectors: list | None = None, max_steps: int | None = None,
               eval_every: int = 0, progress: Any = None) -> tuple[Any, list[dict], list[dict]]:
@@ -71,17 +99,9 @@ def train_dqn(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: int,
     env's own starts), visited states recorded every `k` episodes, the networks snapshotted every
     `eval_every` episodes (0: never). Returns the `LockstepResult`, the recorded batches and the
     snapshots."""
-    import torch
-
     from replication.dqn import StackedDQN, q_values
     from replication.lockstep import SelectorStarts, Snapshots, StateRecorder, run_lockstep
 
-    # Denormal floats (Adam's first moment of a dead unit decays through them: 14 % of its
-    # entries after 150 CartPole episodes) make each kernel touching them about 4x slower;
-    # flushed to zero, 25 seeds x 250 episodes train 22 % faster with every return and final
-    # weight bitwise unchanged (their contributions are below float32's resolution of the
-    # weights; tested in tests/test_determinism.py). Left on, like the thread count.
-    torch.set_flush_denormal(True)
     learner = StackedDQN(seeds, task.obs_dim, task.n_actions, dqn)
     recorder = StateRecorder(seeds, k, episodes, states_per_batch, q_values)
     starts = SelectorStarts(selectors or [None] * len(seeds),
@@ -90,8 +110,9 @@ def train_dqn(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: int,
     snapshots = Snapshots(seeds, eval_every, episodes) if eval_every else None
     if snapshots is not None:
         hooks += (snapshots,)
-    result = run_lockstep(task, learner, seeds, episodes, max_steps=max_steps, starts=starts,
-                          hooks=hooks, progress=progress)
+    with flushed_denormals():
+        result = run_lockstep(task, learner, seeds, episodes, max_steps=max_steps, starts=starts,
+                              hooks=hooks, progress=progress)
     return result, recorder.batches, snapshots.taken if snapshots else []
 
 

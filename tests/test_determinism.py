@@ -95,10 +95,19 @@ def test_flushing_denormals_changes_no_byte(reference, tmp_path, monkeypatch):
 
     original = torch.set_flush_denormal
     monkeypatch.setattr(torch, "set_flush_denormal", lambda on: original(False))
-    try:
-        dirs = eng.run_sweep([config(m) for m in METHODS], SEEDS, coverage=None, root=tmp_path,
-                             workers=1, chunk_size=len(SEEDS) * len(METHODS), progress=False)
-    finally:
-        original(True)
+    dirs = eng.run_sweep([config(m) for m in METHODS], SEEDS, coverage=None, root=tmp_path,
+                         workers=1, chunk_size=len(SEEDS) * len(METHODS), progress=False)
     for method in METHODS:
         assert stored(dirs[config(method).hash]) == reference[method], method
+
+
+def test_training_leaves_the_denormal_mode_as_it_found_it():
+    import numpy as np
+
+    from replication.engine import _flushing, train_dqn
+    from replication.tasks import CartPoleTask
+
+    assert not _flushing()
+    train_dqn(CartPoleTask([0]), [0], 2, DQN, k=1, states_per_batch=10)
+    assert not _flushing()
+    assert np.float32(1e-39) != 0  # subnormals representable again (hypothesis needs them)
