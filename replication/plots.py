@@ -47,7 +47,8 @@ def plot_band(ax: Any, x: Any, values: Any, label: str, color: str | None = None
 
     values = np.asarray(values, dtype=np.float64)
     band = mean_band(values)
-    line, = ax.plot(x, band["mean"], color=color, label=f"{label} (n={len(values)})")
+    line, = ax.plot(x, band["mean"], color=color, label=f"{label} (n={len(values)})",
+                    marker="o" if values.shape[1] == 1 else None)  # one point: still visible
     ax.fill_between(x, band["low"], band["high"], color=line.get_color(), alpha=0.3, lw=0)
     for sign in (-1, 1):
         ax.plot(x, band["mean"] + sign * band["sd"], color=line.get_color(), ls="--", lw=0.7)
