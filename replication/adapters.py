@@ -69,6 +69,18 @@ def check_start(start: Any, adapter: StartStateAdapter) -> np.ndarray:
     return start
 
 
+def _reset_and_set(env: gym.Env, start: np.ndarray, columns: tuple[int, ...],
+                   seed: int | None, options: dict | None) -> dict:
+    """Reset `env`, then set components `columns` of ``env.unwrapped.state`` to `start` (the
+    others as the env drew them); the reset's info."""
+    _, info = env.reset(seed=seed, options=options)
+    u = env.unwrapped
+    state = np.array(u.state, dtype=np.float64)
+    state[list(columns)] = start
+    u.state = state
+    return info
+
+
 # ----------------------------------------------------------------------------- CartPole
 
 CARTPOLE_START_HALF_WIDTH = 0.05
@@ -123,12 +135,8 @@ class CartPoleAdapter:
         self, env: gym.Env, start: Any, *, seed: int | None = None, options: dict | None = None
     ) -> tuple[np.ndarray, dict]:
         start = check_start(start, self)
-        _, info = env.reset(seed=seed, options=options)
-        u = env.unwrapped
-        state = np.array(u.state, dtype=np.float64)  # velocities as CartPole drew them
-        state[0], state[2] = start
-        u.state = state
-        return np.array(state, dtype=np.float32), {**info, "start_state": start}
+        info = _reset_and_set(env, start, (0, 2), seed, options)  # velocities as CartPole drew
+        return np.array(env.unwrapped.state, dtype=np.float32), {**info, "start_state": start}
 
 
 def make_cartpole(**kwargs: Any) -> tuple[gym.Env, CartPoleAdapter]:
@@ -303,11 +311,7 @@ class ClassicControlAdapter:
         self, env: gym.Env, start: Any, *, seed: int | None = None, options: dict | None = None
     ) -> tuple[np.ndarray, dict]:
         start = check_start(start, self)
-        _, info = env.reset(seed=seed, options=options)
-        u = env.unwrapped
-        state = np.array(u.state, dtype=np.float64)  # the other components as the env drew them
-        state[list(self.columns)] = start
-        u.state = state
+        info = _reset_and_set(env, start, self.columns, seed, options)
         return self.observation(env), {**info, "start_state": start}
 
 

@@ -13,10 +13,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
-import torch
 
 from replication.adapters import CartPoleAdapter
-from replication.dqn import Params, forward
+from replication.dqn import Params
 from replication.seeding import rng
 
 if TYPE_CHECKING:
@@ -38,29 +37,12 @@ def start_grid(low: np.ndarray, high: np.ndarray, n: int) -> np.ndarray:
 def greedy_returns(params: Params, states: np.ndarray, max_steps: int = 500) -> np.ndarray:
     """Returns (n,) of greedy episodes of one network (leading axis 1) from full start `states`
     (n, 4); an episode ends when CartPole terminates or after `max_steps` steps."""
-    from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
+    from replication.greedy import cartpole_play
 
     states = np.asarray(states, dtype=np.float64)
     if states.ndim != 2 or states.shape[1] != 4:
         raise ValueError(f"states must have shape (n, 4), got {states.shape}")
-    n = len(states)
-    env = CartPoleVectorEnv(num_envs=n, max_episode_steps=max_steps)
-    env.reset(seed=0)
-    env.state = states.T.copy()
-    obs = states.astype(np.float32)
-    alive = np.ones(n, dtype=bool)
-    total = np.zeros(n)
-    with torch.no_grad():
-        for _ in range(max_steps):
-            q = forward(params, torch.as_tensor(obs)[None])[0]
-            actions = q.argmax(-1).numpy().astype(np.int64)
-            obs, reward, terminated, truncated, _ = env.step(actions)
-            total += np.where(alive, reward, 0.0)
-            alive &= ~(terminated | truncated)
-            if not alive.any():
-                break
-    env.close()
-    return total
+    return cartpole_play(params, states, len(states), max_steps)
 
 
 def _evaluate_seed(params: Params, seed: int, adapter: CartPoleAdapter, cells: np.ndarray,

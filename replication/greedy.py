@@ -22,7 +22,7 @@ import torch
 from replication.dqn import forward
 from replication.seeding import int_seed, rng
 
-__all__ = ["GREEDY_ENVS", "evaluate_snapshots", "greedy_frame"]
+__all__ = ["GREEDY_ENVS", "evaluate_snapshots", "greedy_frame", "cartpole_play"]
 
 GREEDY_ENVS = ("cartpole", "mountaincar", "acrobot")
 """Envs with a batched greedy evaluation (highway's would cost as much as its training)."""
@@ -33,7 +33,7 @@ def _stack(taken: list[dict]) -> list[torch.Tensor]:
     return [torch.cat([t["params"][j] for t in taken]) for j in range(len(taken[0]["params"]))]
 
 
-def _cartpole_play(params: list[torch.Tensor], starts: np.ndarray, n: int,
+def cartpole_play(params: list[torch.Tensor], starts: np.ndarray, n: int,
                    max_steps: int = 500) -> np.ndarray:
     """Returns (S * n,) of greedy episodes: snapshot ``s`` plays rows ``s * n ... s * n + n - 1``
     of `starts` (full states, (S * n, 4)) in gymnasium's `CartPoleVectorEnv`."""
@@ -98,7 +98,7 @@ def evaluate_snapshots(env: str, taken: list[dict], n_episodes: int) -> list[dic
         starts = np.concatenate([
             adapter.full_states(None, rng(t["seed"], "greedy/starts", t["episode"], j), n=1)
             for t in taken for j in range(n_episodes)])
-        returns = _cartpole_play(_stack(taken), starts, n_episodes)
+        returns = cartpole_play(_stack(taken), starts, n_episodes)
     else:  # the env's own start draw, seeded from the same paired stream
         seeds = [int_seed(t["seed"], "greedy/starts", t["episode"], j)
                  for t in taken for j in range(n_episodes)]

@@ -42,7 +42,7 @@ CODE = {
                  "provenance", "seeding", "starts", "store", "tasks", "validation"),
     "coverage": ("adapters", "config", "coverage", "highway", "measure", "provenance",
                  "rollouts", "seeding", "starts", "store", "validation", "wrappers"),
-    "evaluation": ("adapters", "dqn", "evaluation", "seeding", "store"),
+    "evaluation": ("adapters", "dqn", "evaluation", "greedy", "seeding", "store"),
 }
 """The modules of `replication` whose source decides each kind of stored result. A result is
 reused only while the fingerprint of its kind's modules is unchanged."""

@@ -37,6 +37,21 @@ class Task(Protocol):
         observe visited states)."""
 
 
+def _step_each(envs: list, actions: np.ndarray, active: np.ndarray,
+               obs: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Step every active env of `envs` one after another; `obs` (n, obs_dim) keeps each env's
+    latest observation (flattened). Returns a copy of it, rewards, terminated, truncated."""
+    n = len(envs)
+    reward = np.zeros(n)
+    terminated = np.zeros(n, dtype=bool)
+    truncated = np.zeros(n, dtype=bool)
+    for i in np.flatnonzero(active):
+        ob, r, term, trunc, _ = envs[i].step(int(actions[i]))
+        obs[i] = np.asarray(ob, dtype=np.float32).ravel()
+        reward[i], terminated[i], truncated[i] = r, term, trunc
+    return obs.copy(), reward, terminated, truncated
+
+
 class CartPoleTask:
     """`len(seeds)` CartPoles in gymnasium's `CartPoleVectorEnv`.
 
@@ -110,14 +125,7 @@ class HighwayTask:
         return self.adapter.scene(self.envs[i])
 
     def step(self, actions: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
-        reward = np.zeros(self.n)
-        terminated = np.zeros(self.n, dtype=bool)
-        truncated = np.zeros(self.n, dtype=bool)
-        for i in np.flatnonzero(active):
-            obs, r, term, trunc, _ = self.envs[i].step(int(actions[i]))
-            self._obs[i] = np.asarray(obs, dtype=np.float32).ravel()
-            reward[i], terminated[i], truncated[i] = r, term, trunc
-        return self._obs.copy(), reward, terminated, truncated
+        return _step_each(self.envs, actions, active, self._obs)
 
 
 class ClassicTask:
@@ -155,14 +163,7 @@ class ClassicTask:
         return self.adapter.abstraction_of(self.envs[i])
 
     def step(self, actions: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
-        reward = np.zeros(self.n)
-        terminated = np.zeros(self.n, dtype=bool)
-        truncated = np.zeros(self.n, dtype=bool)
-        for i in np.flatnonzero(active):
-            obs, r, term, trunc, _ = self.envs[i].step(int(actions[i]))
-            self._obs[i] = obs
-            reward[i], terminated[i], truncated[i] = r, term, trunc
-        return self._obs.copy(), reward, terminated, truncated
+        return _step_each(self.envs, actions, active, self._obs)
 
 
 def make_task(env: str, seeds: list[int], **kwargs: Any) -> Task:
