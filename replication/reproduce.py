@@ -176,6 +176,7 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         times[notebook.stem] = time.perf_counter() - start
         print(f"[reproduce] {notebook.name} done in {times[notebook.stem]:.0f} s -> {output}")
+        _record_times({notebook.stem: times[notebook.stem]}, args.quick, {})  # kept if a later one fails
     report = {} if args.quick or args.only else _report(committed)
     _record_times(times, args.quick, report)
     return 0
