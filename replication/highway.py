@@ -59,6 +59,29 @@ class _LaneTable:
             self.on.append(lane.on_lane(v.position, s, lateral, margin=1))
 
 
+def _lanes_offsets(road: Any, lane: Any, lane_index: tuple) -> list:
+    """The lanes ``Road.neighbour_vehicles`` searches, in its order, with offsets."""
+    lanes_offsets = [(lane, 0)]
+    if road.neighbour_vehicles_connected_lanes:
+        _from, _to, _id = lane_index
+        for next_lanes in road.network.graph.get(_to, {}).values():
+            if _id < len(next_lanes):
+                lanes_offsets.append((next_lanes[_id], lane.length))
+            elif next_lanes:
+                lanes_offsets.append((next_lanes[0], lane.length))
+        for to_dict in road.network.graph.values():
+            if _from in to_dict:
+                prev_lanes = to_dict[_from]
+                if _id < len(prev_lanes):
+                    prev_lane = prev_lanes[_id]
+                elif prev_lanes:
+                    prev_lane = prev_lanes[0]
+                else:
+                    continue
+                lanes_offsets.append((prev_lane, -prev_lane.length))
+    return lanes_offsets
+
+
 def _indexed_road_class():
     from highway_env.road.road import Road
     from highway_env.vehicle.objects import Landmark
@@ -85,28 +108,6 @@ def _indexed_road_class():
                 cache = self._tables = {"key": key, "candidates": candidates}
             return cache["candidates"], cache
 
-        def _lanes_offsets(self, lane: Any, lane_index: tuple) -> list:
-            """The lanes ``Road.neighbour_vehicles`` searches, in its order, with offsets."""
-            lanes_offsets = [(lane, 0)]
-            if self.neighbour_vehicles_connected_lanes:
-                _from, _to, _id = lane_index
-                for next_lanes in self.network.graph.get(_to, {}).values():
-                    if _id < len(next_lanes):
-                        lanes_offsets.append((next_lanes[_id], lane.length))
-                    elif next_lanes:
-                        lanes_offsets.append((next_lanes[0], lane.length))
-                for to_dict in self.network.graph.values():
-                    if _from in to_dict:
-                        prev_lanes = to_dict[_from]
-                        if _id < len(prev_lanes):
-                            prev_lane = prev_lanes[_id]
-                        elif prev_lanes:
-                            prev_lane = prev_lanes[0]
-                        else:
-                            continue
-                        lanes_offsets.append((prev_lane, -prev_lane.length))
-            return lanes_offsets
-
         def neighbour_vehicles(self, vehicle: Any, lane_index: Any = None) -> tuple:
             lane_index = lane_index or vehicle.lane_index
             if not lane_index:
@@ -115,7 +116,7 @@ def _indexed_road_class():
             s = lane.local_coordinates(vehicle.position)[0]
             candidates, cache = self._candidates()
             tables = []
-            for search_lane, offset in self._lanes_offsets(lane, lane_index):
+            for search_lane, offset in _lanes_offsets(self, lane, lane_index):
                 table = cache.get(id(search_lane))
                 if table is None:
                     table = cache[id(search_lane)] = _LaneTable(search_lane, candidates)

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from replication.report import interval_cell
 from replication.stats import paired_percent_increase, paired_probability_of_improvement
 
 __all__ = ["SOLVED", "METRICS", "METRIC_NAMES", "seed_metrics", "greedy_curve",
@@ -128,21 +129,16 @@ METRIC_NAMES = {"reward": "reward per episode (last 100 training episodes)",
 """How each metric is named in tables and verdicts."""
 
 
-def _cell(r: dict) -> str:
-    mark = " †" if r["interval"] == "range" else ""
-    return f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}]{mark}"
-
-
 def effect_verdict(r: dict) -> str:
     """One sentence for an effect row, carried by its interval."""
     what = f"{r['learner']}: {r['method']} vs {r['control']}, {METRIC_NAMES[r['metric']]}"
     if r["interval"] == "range":
         return f"{what}: {r['estimate']:+.1f} % from {r['n_treatment']} paired runs, too few for an interval; no verdict."
     if r["low"] > 0:
-        return f"{what}: higher, {_cell(r)}."
+        return f"{what}: higher, {interval_cell(r)}."
     if r["high"] < 0:
-        return f"{what}: lower, {_cell(r)}."
-    return f"{what}: no difference established, {_cell(r)}."
+        return f"{what}: lower, {interval_cell(r)}."
+    return f"{what}: no difference established, {interval_cell(r)}."
 
 
 def effects_markdown(rows: list[dict], note: str) -> str:
@@ -153,7 +149,7 @@ def effects_markdown(rows: list[dict], note: str) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
         lines.append("| " + " | ".join([
-            r["learner"], f"{r['method']} vs {r['control']}", METRIC_NAMES[r["metric"]], _cell(r),
+            r["learner"], f"{r['method']} vs {r['control']}", METRIC_NAMES[r["metric"]], interval_cell(r),
             f"{r['probability_of_improvement']:.2f}",
             f"{r['treatment_mean']:.4g} / {r['control_mean']:.4g}", str(r["n_treatment"])]) + " |")
     method = ("Intervals: paired percentile bootstrap over seeds (5000 resamples; every method of "
@@ -178,7 +174,7 @@ def claim_summary(rows: list[dict]) -> str:
         for r in part:
             key = ("too few runs" if r["interval"] == "range" else "higher" if r["low"] > 0
                    else "lower" if r["high"] < 0 else "no difference established")
-            groups[key].append(f"{r['learner']} ({_cell(r)})")
+            groups[key].append(f"{r['learner']} ({interval_cell(r)})")
         said = "; ".join(f"**{k}** under {', '.join(v)}" for k, v in groups.items() if v)
         lines.append(f"- Coverage vs baseline, {METRIC_NAMES[metric]}: {said}.")
     judged = [r for r in rows if (r["method"], r["control"], r["metric"]) ==

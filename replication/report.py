@@ -113,7 +113,8 @@ def flag_outside(tables: dict[str, list[dict]], outside: list[dict]) -> dict[str
     return out
 
 
-def _interval_cell(r: dict) -> str:
+def interval_cell(r: dict) -> str:
+    """An effect row as ``+x.x % [low, high]``, † when the bracket is a range (too few runs)."""
     mark = " †" if r.get("interval") == "range" else ""
     return f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}]{mark}"
 
@@ -126,14 +127,14 @@ def verdict(r: dict) -> str:
     if r.get("interval") == "range":
         return f"{what}: {r['estimate']:+.1f} % from {r['n_treatment']} paired runs, too few for an interval; no verdict."
     if r.get("outside", 0.0) > OUTSIDE_LIMIT:
-        return (f"{what}: not interpretable, {_interval_cell(r)}: {100 * r['outside']:.0f} % of a "
+        return (f"{what}: not interpretable, {interval_cell(r)}: {100 * r['outside']:.0f} % of a "
                 "compared method's stored states lie outside this reference map, and median "
                 "placement puts them beside their nearest reference states instead.")
     if r["low"] > 0:
-        return f"{what}: higher, {_interval_cell(r)} (the interval excludes 0)."
+        return f"{what}: higher, {interval_cell(r)} (the interval excludes 0)."
     if r["high"] < 0:
-        return f"{what}: lower, {_interval_cell(r)} (the interval excludes 0)."
-    return f"{what}: no difference established, {_interval_cell(r)} (the interval includes 0)."
+        return f"{what}: lower, {interval_cell(r)} (the interval excludes 0)."
+    return f"{what}: no difference established, {interval_cell(r)} (the interval includes 0)."
 
 
 def headline_markdown(tables: dict[str, list[dict[str, Any]]], note: str,
@@ -153,7 +154,7 @@ def headline_markdown(tables: dict[str, list[dict[str, Any]]], note: str,
             control = r.get("control", "baseline")
             cells = [f"{r['method']} vs {control}",
                      "APC" if r["metric"] == "apc" else "reward per episode",
-                     mode if r["metric"] == "apc" else "—", _interval_cell(r),
+                     mode if r["metric"] == "apc" else "—", interval_cell(r),
                      f"{r['probability_of_improvement']:.2f}",
                      f"{r['treatment_mean']:.4g} / {r['control_mean']:.4g}",
                      f"{r['n_treatment']} / {r['n_control']}"]
