@@ -55,15 +55,17 @@ def _classic_defaults(env: str) -> dict[str, Any]:
     gradient step every 4 env steps instead of 4) so that 10 seeds per method of 4 methods fit
     the time budget: measured, a 256x256 update of 20 seeds x 128 transitions costs about 10x a
     64x64 one, and the zoo's Acrobot recipe makes 1e5 of them per seed. ``04_beyond`` shows
-    whether the smaller learner still learns at the zoo's budget. Greedy evaluation every 50
-    episodes, 5 episodes each (a greedy Acrobot episode can last 500 steps)."""
+    whether the smaller learner still learns at the zoo's budget. Greedy evaluation every 10,000
+    env steps (12 and 10 snapshots, plus the end), 10 episodes each: by steps, not episodes,
+    because coverage's exploitation moves MountainCar's starts next to the flag, its episodes
+    shorten from about 180 to about 40 steps, and snapshots every 50 episodes would multiply."""
     if env == "mountaincar":
         dqn, steps = replace(DQNConfig.zoo_mountaincar(), hidden=(64, 64)), ZOO_MOUNTAINCAR_STEPS
     else:
         dqn = replace(DQNConfig.zoo_acrobot(), hidden=(64, 64), gradient_steps=1)
         steps = ZOO_ACROBOT_STEPS
     return {"dqn": dqn, "env_steps": steps, "episodes": NO_EPISODE_LIMIT, "k": 50,
-            "eval_every": 50, "eval_episodes": 5}
+            "eval_every": 0, "eval_every_steps": 10_000, "eval_episodes": 10}
 
 
 @dataclass(frozen=True)
@@ -84,6 +86,10 @@ class TrainConfig:
     eval_every: int = 50
     """Training episodes between greedy evaluations (`replication.greedy`; also one at the end);
     0: none (highway's default: there it would cost about a fifth of training)."""
+    eval_every_steps: int = 0
+    """Env steps between greedy evaluations instead (0: by episodes, `eval_every`); the cadence of
+    step-budget runs, where methods make different numbers of episodes in the same steps. Only
+    one of `eval_every` and `eval_every_steps` may be set."""
     eval_episodes: int = 10
     """Greedy episodes per evaluation, from the env's default start distribution."""
     k: int = 100
@@ -115,13 +121,19 @@ class TrainConfig:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.env_steps is not None and self.env_steps < 1:
             raise ValueError(f"env_steps must be positive or None, got {self.env_steps}")
-        if self.eval_every < 0:
-            raise ValueError(f"eval_every must be non-negative, got {self.eval_every}")
+        for name in ("eval_every", "eval_every_steps"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be non-negative, got {getattr(self, name)}")
+        if self.eval_every and self.eval_every_steps:
+            raise ValueError(f"eval_every={self.eval_every} and eval_every_steps="
+                             f"{self.eval_every_steps}: set one cadence, the other 0")
         from replication.greedy import GREEDY_ENVS
 
-        if self.eval_every and self.env not in GREEDY_ENVS:
-            raise ValueError(f"eval_every={self.eval_every}: the greedy evaluation is implemented "
-                             f"for {GREEDY_ENVS}, not {self.env!r}; set eval_every=0")
+        cadence = self.eval_every or self.eval_every_steps
+        if cadence and self.env not in GREEDY_ENVS:
+            raise ValueError(f"eval_every={self.eval_every}, eval_every_steps="
+                             f"{self.eval_every_steps}: the greedy evaluation is implemented "
+                             f"for {GREEDY_ENVS}, not {self.env!r}; set both to 0")
         if not (self.rrt_step > 0 and self.sigma > 0):
             raise ValueError(f"rrt_step and sigma must be positive, got {self.rrt_step}, {self.sigma}")
         if not 0 <= self.start_epsilon <= 1:
@@ -147,6 +159,8 @@ class TrainConfig:
         data = as_dict(self)
         if self.env != "highway":
             data.pop("env_id")  # irrelevant, so not part of the identity
+        if not self.eval_every_steps:
+            data.pop("eval_every_steps")  # the default: configs from before it keep their hash
         return config_hash(data)
 
 

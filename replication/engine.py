@@ -93,11 +93,12 @@ def flushed_denormals():
 
 def train_dqn(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: int,
               states_per_batch: int, selectors: list | None = None, max_steps: int | None = None,
-              eval_every: int = 0, progress: Any = None) -> tuple[Any, list[dict], list[dict]]:
+              eval_every: int = 0, eval_every_steps: int = 0,
+              progress: Any = None) -> tuple[Any, list[dict], list[dict]]:
     """A `StackedDQN` trained on `task` by `run_lockstep` for `episodes` episodes or `max_steps`
     env steps, every episode's start from `selectors` (one per seed; None entries or None: the
     env's own starts), visited states recorded every `k` episodes, the networks snapshotted every
-    `eval_every` episodes (0: never). Returns the `LockstepResult`, the recorded batches and the
+    `eval_every` episodes or `eval_every_steps` env steps (both 0: never). Returns the `LockstepResult`, the recorded batches and the
     snapshots."""
     from replication.dqn import StackedDQN, q_values
     from replication.lockstep import SelectorStarts, Snapshots, StateRecorder, run_lockstep
@@ -107,7 +108,8 @@ def train_dqn(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: int,
     starts = SelectorStarts(selectors or [None] * len(seeds),
                             abstraction=getattr(task, "abstraction", None))
     hooks: tuple = (recorder, starts) if starts.observes else (recorder,)
-    snapshots = Snapshots(seeds, eval_every, episodes) if eval_every else None
+    snapshots = (Snapshots(seeds, eval_every, episodes, every_steps=eval_every_steps)
+                 if eval_every or eval_every_steps else None)
     if snapshots is not None:
         hooks += (snapshots,)
     with flushed_denormals():
@@ -134,6 +136,7 @@ def _train(parts: list[Part], progress: bool):
     result, batches, taken = train_dqn(
         task, seeds, base.episodes, base.dqn, k=base.k, states_per_batch=base.states_per_batch,
         selectors=selectors, max_steps=base.env_steps, eval_every=base.eval_every,
+        eval_every_steps=base.eval_every_steps,
         progress=bar.update if bar is not None else None)
     if bar is not None:
         bar.close()
@@ -333,7 +336,7 @@ class RunTables:
     episodes: pd.DataFrame
     states: pd.DataFrame
     greedy: pd.DataFrame | None = None
-    """The common greedy evaluation (None when the config has ``eval_every=0``)."""
+    """The common greedy evaluation (None when the config has no greedy cadence)."""
     coverage: pd.DataFrame | None = None
     embeddings: pd.DataFrame | None = None
 

@@ -3,11 +3,13 @@
 A method's training returns come from its own starts and its own exploration noise, so they
 cannot compare learners fairly (a method whose starts are hard scores low while learning well).
 Here every `replication.lockstep.Snapshots` snapshot of a seed's network (every
-``TrainConfig.eval_every`` episodes and at the end) plays ``TrainConfig.eval_episodes`` greedy
-episodes (argmax Q, no learning) from the **environment's own default start distribution**. The
-start of evaluation episode ``j`` of the snapshot at training episode ``e`` of seed ``s`` comes
-from the stream ``(s, "greedy/starts", e, j)``: the same for every method, so comparisons at a
-seed are paired. All snapshots of a chunk play side by side in one vector env (one sub-env per
+``TrainConfig.eval_every`` episodes, or every ``TrainConfig.eval_every_steps`` env steps, and at
+the end) plays ``TrainConfig.eval_episodes`` greedy episodes (argmax Q, no learning) from the
+**environment's own default start distribution**. The start of evaluation episode ``j`` of the
+snapshot at training episode ``e`` of seed ``s`` comes from the stream
+``(s, "greedy/starts", e, j)``, and that of a snapshot at env step ``t`` (step cadence) from
+``(s, "greedy/starts-at-step", t, j)``: the same for every method at the same point, so
+comparisons at a seed are paired. All snapshots of a chunk play side by side in one vector env (one sub-env per
 snapshot and episode), their networks stacked like `replication.dqn.StackedDQN`'s.
 """
 
@@ -80,6 +82,13 @@ def _classic_play(name: str, params: list[torch.Tensor], seeds: list[int], n: in
     return total
 
 
+def _stream(t: dict, j: int) -> tuple:
+    """The key of evaluation episode `j`'s start of snapshot `t` (see the module docstring)."""
+    if t.get("by_steps"):
+        return (t["seed"], "greedy/starts-at-step", t["steps"], j)
+    return (t["seed"], "greedy/starts", t["episode"], j)
+
+
 def evaluate_snapshots(env: str, taken: list[dict], n_episodes: int) -> list[dict]:
     """Greedy returns of every snapshot: one row per (snapshot, evaluation episode) with index
     (the snapshot's position in the lockstep run), seed, episode (the training episode of the snapshot), steps (training env steps then), eval (j)
@@ -96,11 +105,11 @@ def evaluate_snapshots(env: str, taken: list[dict], n_episodes: int) -> list[dic
     if env == "cartpole":
         adapter = CartPoleAdapter()
         starts = np.concatenate([
-            adapter.full_states(None, rng(t["seed"], "greedy/starts", t["episode"], j), n=1)
+            adapter.full_states(None, rng(*_stream(t, j)), n=1)
             for t in taken for j in range(n_episodes)])
         returns = cartpole_play(_stack(taken), starts, n_episodes)
     else:  # the env's own start draw, seeded from the same paired stream
-        seeds = [int_seed(t["seed"], "greedy/starts", t["episode"], j)
+        seeds = [int_seed(*_stream(t, j))
                  for t in taken for j in range(n_episodes)]
         returns = _classic_play(env, _stack(taken), seeds, n_episodes)
     return [{"index": t["index"], "seed": t["seed"], "episode": t["episode"], "steps": t["steps"], "eval": j,
@@ -109,7 +118,8 @@ def evaluate_snapshots(env: str, taken: list[dict], n_episodes: int) -> list[dic
 
 
 def greedy_frame(rows: list[dict[str, Any]]) -> pd.DataFrame:
-    """The greedy table of one chunk, sorted by (seed, episode, eval)."""
+    """The greedy table of one chunk, sorted by (seed, steps, eval) (in the episode cadence the
+    same order as by episode)."""
     frame = pd.DataFrame({
         "seed": np.array([r["seed"] for r in rows], dtype=np.int64),
         "episode": np.array([r["episode"] for r in rows], dtype=np.int64),
@@ -117,4 +127,4 @@ def greedy_frame(rows: list[dict[str, Any]]) -> pd.DataFrame:
         "eval": np.array([r["eval"] for r in rows], dtype=np.int64),
         "return": np.array([r["return"] for r in rows], dtype=np.float64),
     })
-    return frame.sort_values(["seed", "episode", "eval"], kind="stable").reset_index(drop=True)
+    return frame.sort_values(["seed", "steps", "eval"], kind="stable").reset_index(drop=True)

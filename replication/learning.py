@@ -9,7 +9,8 @@ Questions each number answers:
   the last snapshot from the env's default starts (`replication.greedy`);
 * ``auc_train`` / ``auc_greedy`` -- how good over the whole run, wherever a collapse falls? The
   normalized area under the training-return curve (mean return over all episodes) and under the
-  greedy curve (trapezoid over the snapshots' training episodes, divided by their span);
+  greedy curve (trapezoid over the snapshots' training episodes -- or env steps, ``axis="steps"``,
+  for step-cadence runs -- divided by their span);
 * ``episodes_to`` / ``steps_to`` -- how fast? The first episode (and the env steps then) at which
   the mean training return of the last `window` episodes reaches `threshold` (CartPole-v1's
   "solved" 475); NaN when never.
@@ -25,7 +26,7 @@ import pandas as pd
 from replication.report import interval_cell
 from replication.stats import paired_percent_increase, paired_probability_of_improvement
 
-__all__ = ["SOLVED", "METRICS", "METRIC_NAMES", "seed_metrics", "greedy_curve",
+__all__ = ["SOLVED", "METRICS", "GREEDY_AXES", "METRIC_NAMES", "seed_metrics", "greedy_curve",
            "learning_effects", "solved_table", "effect_verdict", "effects_markdown",
            "claim_summary", "solved_markdown", "learned_table"]
 
@@ -48,10 +49,24 @@ def _first_reach(returns: np.ndarray, steps: np.ndarray, threshold: float,
     return float(j + 1), float(steps[j])
 
 
+GREEDY_AXES = ("episode", "steps")
+"""What the greedy curve runs over: training episodes (episode cadence) or env steps (step
+cadence, `TrainConfig.eval_every_steps`, where methods' episode counts differ)."""
+
+
+def _check_axis(axis: str) -> str:
+    if axis not in GREEDY_AXES:
+        raise ValueError(f"axis must be one of {GREEDY_AXES}, got {axis!r}")
+    return axis
+
+
 def seed_metrics(episodes: pd.DataFrame, greedy: pd.DataFrame | None, *, last: int = 100,
-                 threshold: float = SOLVED, window: int = 100) -> pd.DataFrame:
+                 threshold: float = SOLVED, window: int = 100,
+                 axis: str = "episode") -> pd.DataFrame:
     """One row per seed: `METRICS` plus episodes_to, steps_to, episodes (finished) and steps
-    (at the last finished episode). `greedy` None: the greedy columns are NaN."""
+    (at the last finished episode). `greedy` None: the greedy columns are NaN; `axis`: what the
+    greedy AUC integrates over (`GREEDY_AXES`)."""
+    _check_axis(axis)
     rows = []
     for seed, run in episodes.sort_values(["seed", "episode"]).groupby("seed", sort=True):
         returns, steps = run["return"].to_numpy(), run["steps"].to_numpy()
@@ -59,15 +74,15 @@ def seed_metrics(episodes: pd.DataFrame, greedy: pd.DataFrame | None, *, last: i
         row = {"seed": int(seed), "reward": float(returns[-last:].mean()),
                "auc_train": float(returns.mean()), "episodes_to": to_ep, "steps_to": to_steps,
                "episodes": len(returns), "steps": int(steps[-1])}
-        row.update(_greedy_metrics(greedy, int(seed)))
+        row.update(_greedy_metrics(greedy, int(seed), axis))
         rows.append(row)
     return pd.DataFrame(rows)
 
 
-def _greedy_metrics(greedy: pd.DataFrame | None, seed: int) -> dict[str, float]:
+def _greedy_metrics(greedy: pd.DataFrame | None, seed: int, axis: str) -> dict[str, float]:
     if greedy is None:
         return {"greedy_final": np.nan, "auc_greedy": np.nan}
-    curve = greedy[greedy["seed"] == seed].groupby("episode")["return"].mean()
+    curve = greedy[greedy["seed"] == seed].groupby(axis)["return"].mean()
     if curve.empty:
         raise ValueError(f"no greedy evaluation of seed {seed}")
     x, y = curve.index.to_numpy(np.float64), curve.to_numpy()
@@ -75,9 +90,10 @@ def _greedy_metrics(greedy: pd.DataFrame | None, seed: int) -> dict[str, float]:
     return {"greedy_final": float(y[-1]), "auc_greedy": auc}
 
 
-def greedy_curve(greedy: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
-    """(training episodes (T,), mean greedy return (runs, T)) on the snapshots every run has."""
-    wide = greedy.groupby(["seed", "episode"])["return"].mean().unstack("episode")
+def greedy_curve(greedy: pd.DataFrame, axis: str = "episode") -> tuple[np.ndarray, np.ndarray]:
+    """(training episodes or env steps (T,), mean greedy return (runs, T)) on the snapshots every
+    run has (`axis`: `GREEDY_AXES`)."""
+    wide = greedy.groupby(["seed", _check_axis(axis)])["return"].mean().unstack(axis)
     wide = wide.dropna(axis=1)
     return wide.columns.to_numpy(), wide.to_numpy()
 

@@ -65,6 +65,10 @@ class EpisodeHook(Protocol):
         """Seed `i` stopped on the step budget after `episodes` finished episodes (its
         unfinished episode is dropped)."""
 
+    def on_learned(self, learner: Learner, active: np.ndarray) -> None:
+        """The learner has taken ``learner.t`` env steps and learned from them (end of a loop
+        iteration); `active`: the seeds still training."""
+
 
 class DefaultStarts:
     """Every episode from the env's own start distribution."""
@@ -110,6 +114,9 @@ class SelectorStarts:
     def on_run_end(self, i: int, episodes: int, learner: Any) -> None:
         self._visited.pop(i, None)
 
+    def on_learned(self, learner: Any, active: np.ndarray) -> None:
+        pass
+
     def propose(self, i: int) -> tuple[np.ndarray | None, dict]:
         selector = self.selectors[i]
         if selector is None:
@@ -152,6 +159,9 @@ class StateRecorder:
         if episodes > self._last[i]:
             self._flush(i, episodes, learner)
 
+    def on_learned(self, learner: Learner, active: np.ndarray) -> None:
+        pass
+
     def _flush(self, i: int, episode: int, learner: Learner) -> None:
         states = np.asarray(self._visited[i], dtype=np.float64)
         self._visited[i], self._closed[i], self._last[i] = [], 0, episode
@@ -165,35 +175,52 @@ class StateRecorder:
 
 
 class Snapshots:
-    """Each seed's weights every `every` episodes and when it stops (for the greedy evaluation,
-    `replication.greedy`). ``taken``: one dict per snapshot (index, seed, episode, steps, params).
+    """Each seed's weights every `every` episodes, or with ``every_steps`` every that many env
+    steps instead, and when it stops (for the greedy evaluation, `replication.greedy`).
+    ``taken``: one dict per snapshot (index, seed, episode: the seed's finished episodes then,
+    steps, params). Step snapshots are taken after the learner learned from that step, at the
+    same step for every active seed (active seeds share ``t``).
     """
 
-    def __init__(self, seeds: list[int], every: int, episodes: int) -> None:
-        if every < 1:
-            raise ValueError(f"snapshot interval must be positive, got {every}")
+    def __init__(self, seeds: list[int], every: int, episodes: int, every_steps: int = 0) -> None:
+        if (every < 1) == (every_steps < 1):
+            raise ValueError("set exactly one positive snapshot interval, got every="
+                             f"{every}, every_steps={every_steps}")
         self.seeds, self.every, self.episodes = list(seeds), every, episodes
+        self.every_steps = every_steps
         self.taken: list[dict] = []
-        self._last = [0] * len(seeds)
+        self._last = [0] * len(seeds)  # seed i's episode at its last snapshot
+        self._last_t = [-1] * len(seeds)  # and the learner's t then
+        self._done = [0] * len(seeds)  # seed i's finished episodes
 
     def on_step(self, obs: np.ndarray, active: np.ndarray) -> None:
         pass
 
     def on_episode_end(self, i: int, episode: int, learner: Learner) -> None:
-        if episode % self.every == 0 or episode == self.episodes:
+        self._done[i] = episode
+        if self.every_steps < 1 and (episode % self.every == 0 or episode == self.episodes):
             self._take(i, episode, learner)
 
+    def on_learned(self, learner: Learner, active: np.ndarray) -> None:
+        if self.every_steps > 0 and learner.t % self.every_steps == 0:
+            for i in np.flatnonzero(active):
+                self._take(int(i), self._done[i], learner)
+
     def on_run_end(self, i: int, episodes: int, learner: Learner) -> None:
-        """The network at the step budget; it replaces a snapshot taken at the same (last
-        finished) episode, since learning went on after it."""
-        if episodes == self._last[i]:
+        """The network at the step budget; it replaces a snapshot taken at the same point (by
+        episodes: the same last finished episode; by steps: the same step), since in the episode
+        cadence learning went on after it, and in the step cadence it is the same network."""
+        if self.every_steps < 1 and episodes == self._last[i]:
             self.taken = [t for t in self.taken if not (t["index"] == i and t["episode"] == episodes)]
+        if self.every_steps > 0 and int(learner.t) == self._last_t[i]:
+            self.taken = [t for t in self.taken if not (t["index"] == i and t["steps"] == learner.t)]
         self._take(i, episodes, learner)
 
     def _take(self, i: int, episode: int, learner: Learner) -> None:
-        self._last[i] = episode
+        self._last[i], self._last_t[i] = episode, int(learner.t)
         self.taken.append({"index": i, "seed": self.seeds[i], "episode": episode,
-                           "steps": int(learner.t), "params": learner.seed_params(i)})
+                           "steps": int(learner.t), "by_steps": self.every_steps > 0,
+                           "params": learner.seed_params(i)})
 
 
 @dataclass
@@ -249,6 +276,8 @@ def run_lockstep(task: Any, learner: Learner, seeds: list[int], episodes: int, *
                 progress(1)
         learner.keep(loop.active)
         learner.learn(loop.active)
+        for hook in hooks:
+            hook.on_learned(learner, loop.active)
     for i in np.flatnonzero(loop.active):  # stopped by the step budget
         result.final_params[i] = learner.seed_params(int(i))
         for hook in hooks:

@@ -306,10 +306,11 @@ def figure_forest(rows_by_metric: dict[str, list[dict]], labels: list[str]):
 
 
 def figure_greedy_curves(curves: dict[str, dict[str, tuple]], ncols: int = 3,
-                         ylim: tuple[float, float] | None = (0, 520)):
+                         ylim: tuple[float, float] | None = (0, 520),
+                         xlabel: str = "training episode"):
     """One panel per learner (or task): mean greedy return (common protocol) over training
-    episodes per method, with 95 % bootstrap bands; ``curves[panel][method] = (episodes (T,),
-    (runs, T))``; `ylim` None: each panel's own range."""
+    episodes (or env steps: `xlabel`) per method, with 95 % bootstrap bands;
+    ``curves[panel][method] = (x (T,), (runs, T))``; `ylim` None: each panel's own range."""
     import matplotlib.pyplot as plt
 
     n = len(curves)
@@ -318,7 +319,7 @@ def figure_greedy_curves(curves: dict[str, dict[str, tuple]], ncols: int = 3,
     for ax, (learner, by_method) in zip(axes.flat, curves.items()):
         for method, (x, values) in by_method.items():
             plot_band(ax, x, values, method)
-        ax.set(title=learner, xlabel="training episode", ylabel="greedy return")
+        ax.set(title=learner, xlabel=xlabel, ylabel="greedy return")
         if ylim is not None:
             ax.set_ylim(*ylim)
         ax.legend(fontsize=6)

@@ -244,7 +244,7 @@ class RunStore:
         ``greedy.parquet``."""
         names = sorted(self.complete(code, reuse_stale))
         for kind, keys in (("episodes", ["seed", "episode"]), ("states", ["seed", "episode"]),
-                           ("greedy", ["seed", "episode", "eval"])):
+                           ("greedy", ["seed", "steps", "eval"])):
             parts = [read_parquet(self.chunks / f"{n}.{kind}.parquet") for n in names]
             _merge(parts, keys, self.dir / f"{kind}.parquet")
 

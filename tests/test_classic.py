@@ -65,9 +65,12 @@ def test_task_resets_to_starts_and_its_default_starts_come_from_the_seed(name):
 @pytest.mark.parametrize("name", sorted(CLASSIC_IDS))
 def test_defaults_use_the_zoo_budget_and_store_a_greedy_table(name, tmp_path):
     config = TrainConfig.default(name, "uniform", env_steps=600, k=2, states_per_batch=100,
-                                 eval_every=2, eval_episodes=2)
-    assert TrainConfig.default(name, "baseline").env_steps in (120_000, 100_000)
+                                 eval_every_steps=200, eval_episodes=2)
+    default = TrainConfig.default(name, "baseline")
+    assert default.env_steps in (120_000, 100_000)
+    assert (default.eval_every, default.eval_every_steps) == (0, 10_000)  # by steps
     run_config(config, [0, 1], coverage=None, root=tmp_path, workers=1, progress=False)
     tables = load(tmp_path, config, seeds=[0, 1])
     assert tables.episodes.groupby("seed")["steps"].max().le(600).all()
     assert set(tables.greedy["seed"]) == {0, 1} and tables.greedy["return"].lt(0).all()
+    assert sorted(set(tables.greedy["steps"])) == [200, 400, 600]

@@ -2,13 +2,14 @@
 
 import numpy as np
 import pytest
+import torch
 
 from replication.adapters import CartPoleAdapter
 from replication.config import TrainConfig
 from replication.dqn import DQNConfig
 from replication.engine import train_dqn
 from replication.evaluation import greedy_returns
-from replication.greedy import evaluate_snapshots
+from replication.greedy import _stream, evaluate_snapshots
 from replication.seeding import rng
 from replication.tasks import CartPoleTask
 
@@ -86,3 +87,54 @@ def test_train_config_validates_the_budgets():
         TrainConfig(eval_every=-1)
     with pytest.raises(ValueError, match="eval_episodes"):
         TrainConfig(eval_episodes=0)
+    with pytest.raises(ValueError, match="set one cadence"):
+        TrainConfig(eval_every=5, eval_every_steps=100)
+    with pytest.raises(ValueError, match="eval_every_steps=100"):
+        TrainConfig(env="highway", eval_every=0, eval_every_steps=100)
+
+
+def test_step_snapshots_come_every_n_env_steps_for_every_seed_and_at_the_budget():
+    seeds = [0, 1]
+    _, _, taken = train_dqn(CartPoleTask(seeds), seeds, 10_000, FAST, k=5, states_per_batch=100,
+                            max_steps=700, eval_every_steps=200)
+    assert sorted((t["seed"], t["steps"]) for t in taken) == [
+        (s, t) for s in seeds for t in (200, 400, 600, 700)]
+    _, _, on_budget = train_dqn(CartPoleTask(seeds), seeds, 10_000, FAST, k=5,
+                                states_per_batch=100, max_steps=600, eval_every_steps=200)
+    assert sorted((t["seed"], t["steps"]) for t in on_budget) == [
+        (s, t) for s in seeds for t in (200, 400, 600)]  # the end is not taken twice
+    assert all(t["by_steps"] for t in taken)
+
+
+def test_a_step_snapshot_is_the_network_of_a_run_stopped_at_that_step():
+    seeds = [0, 1]
+    _, _, taken = train_dqn(CartPoleTask(seeds), seeds, 10_000, FAST, k=5, states_per_batch=100,
+                            max_steps=700, eval_every_steps=400)
+    stopped, _, _ = train_dqn(CartPoleTask(seeds), seeds, 10_000, FAST, k=5, states_per_batch=100,
+                              max_steps=400)
+    for i, seed in enumerate(seeds):
+        snap = next(t for t in taken if t["seed"] == seed and t["steps"] == 400)
+        episodes = [r["episode"] for r in stopped.episodes if r["seed"] == seed]
+        assert snap["episode"] == episodes[-1]  # the seed's finished episodes then
+        for a, b in zip(snap["params"], stopped.final_params[i]):
+            assert torch.equal(a, b)
+
+
+def test_step_snapshots_pair_by_step_across_methods_whatever_their_episode_counts():
+    a = {"seed": 3, "episode": 12, "steps": 5000, "by_steps": True}
+    b = dict(a, episode=40)  # another method: more, shorter episodes in the same steps
+    assert [_stream(a, j) for j in range(3)] == [_stream(b, j) for j in range(3)]
+    assert _stream(a, 0) != _stream(dict(a, steps=10_000), 0)
+    by_episode = dict(a, by_steps=False)
+    assert _stream(by_episode, 1) == (3, "greedy/starts", 12, 1)  # the episode cadence's key
+    assert _stream(by_episode, 1) != _stream(dict(by_episode, episode=40), 1)
+
+
+def test_the_step_cadence_leaves_the_hash_of_configs_without_it_unchanged():
+    from replication.config import as_dict
+    from replication.provenance import config_hash
+
+    data = as_dict(TrainConfig())
+    del data["env_id"], data["eval_every_steps"]
+    assert TrainConfig().hash == config_hash(data)
+    assert TrainConfig(eval_every=0, eval_every_steps=100).hash != TrainConfig(eval_every=0).hash

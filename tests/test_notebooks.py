@@ -28,7 +28,7 @@ TINY = {
                     "tuning_runs": 2, "workers": 1},
     "04_beyond": {"runs": 2, "env_steps": 800, "k": 2, "states_per_batch": 200,
                   "per_batch_fit_states": 30, "reference_states": 300, "random_episodes": 2,
-                  "cost_visited": 100, "workers": 1},
+                  "cost_visited": 100, "eval_every_steps": 400, "eval_episodes": 2, "workers": 1},
 }
 
 
