@@ -17,7 +17,7 @@ from replication.stats import (MIN_BOOTSTRAP_RUNS, paired_percent_increase,
 
 __all__ = ["PAPER_CARTPOLE", "COMPARISONS", "final_values", "headline", "verdict", "headline_tables", "headline_markdown",
            "sensitivity_table", "reference_tables", "outside_table", "flag_outside", "fit_size_table", "compare_headlines",
-           "reproduction_markdown", "markdown_table", "task_verdicts"]
+           "reproduction_markdown", "markdown_table", "task_verdicts", "start_drift"]
 
 PAPER_CARTPOLE = {"apc": 19.5, "reward": 42.3}
 """The paper's reported increases (coverage vs original) at episode 1000, in percent."""
@@ -269,6 +269,33 @@ def markdown_table(rows: list[dict], floatfmt: str = "{:.3g}") -> str:
     lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     lines += ["| " + " | ".join(cell(r[k]) for k in keys) + " |" for r in rows]
     return "\n".join(lines) + "\n"
+
+
+def start_drift(episodes_by_method: dict[str, pd.DataFrame], names: tuple[str, ...],
+                fraction: float = 0.2) -> list[dict]:
+    """Where each method's starts drifted, and what that did to its episodes: per method, the
+    mean over runs of the episodes a run finished, the mean episode length over its first and
+    last `fraction` of episodes, and the mean start (each of `names`) over the last `fraction`
+    (NaN for the env's own starts, which are not recorded). Answers: do a method's "best" starts
+    make its episodes easier, so that it makes more of them in the same env steps?"""
+    if not 0 < fraction <= 0.5:
+        raise ValueError(f"fraction must lie in (0, 0.5], got {fraction}")
+    rows = []
+    for method, episodes in episodes_by_method.items():
+        per_seed = []
+        for _, run in episodes.sort_values(["seed", "episode"]).groupby("seed", sort=True):
+            n = max(1, int(len(run) * fraction))
+            last = run.iloc[-n:]
+            per_seed.append([len(run), run["length"].iloc[:n].mean(), last["length"].mean(),
+                             *(last[f"start_{name}"].mean() for name in names)])
+        means = np.mean(np.array(per_seed, dtype=np.float64), axis=0)
+        share = f"{fraction:.0%}"
+        rows.append({"method": method, "runs": len(per_seed), "episodes per run": float(means[0]),
+                     f"length, first {share}": float(means[1]),
+                     f"length, last {share}": float(means[2]),
+                     **{f"start {name}, last {share}": float(v)
+                        for name, v in zip(names, means[3:])}})
+    return rows
 
 
 def task_verdicts(task: str, tables: dict[str, list[dict]], greedy_rows: list[dict]) -> str:

@@ -57,6 +57,7 @@ EXPECTED = {
     "04_beyond": ["figures/beyond_headline.md", "figures/beyond_verdict.md",
                   "figures/beyond_mountaincar_apc_reward.png", "figures/beyond_acrobot_apc_reward.png",
                   "figures/beyond_greedy_curves.png", "figures/dessca_cost.md",
+                  "figures/beyond_learned.md", "figures/beyond_starts.md",
                   "figures/beyond_mountaincar_start_distributions.png",
                   "data/summaries/beyond/learned.json", "data/summaries/beyond/dessca_cost.json",
                   "data/summaries/beyond/mountaincar.json", "data/summaries/beyond/acrobot.json"],

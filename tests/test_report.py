@@ -53,3 +53,20 @@ def test_a_map_most_states_fall_outside_of_gives_no_verdict():
     flagged = flag_outside(tables, outside)["reference, default map"][0]
     assert flagged["outside"] == 0.95
     assert "not interpretable" in verdict({**flagged, "mode": "reference, default map"})
+
+
+def test_start_drift_reports_the_shortening_of_episodes_and_where_the_starts_went():
+    import numpy as np
+    import pandas as pd
+    import pytest
+
+    from replication.report import start_drift
+
+    run = pd.DataFrame({"seed": 0, "episode": np.arange(1, 11), "length": [100] * 2 + [50] * 6 + [10] * 2,
+                        "start_x": [-0.5] * 8 + [0.4, 0.6]})
+    rows = start_drift({"coverage": pd.concat([run, run.assign(seed=1)])}, ("x",))
+    assert rows == [{"method": "coverage", "runs": 2, "episodes per run": 10.0,
+                     "length, first 20%": 100.0, "length, last 20%": 10.0,
+                     "start x, last 20%": 0.5}]
+    with pytest.raises(ValueError, match="fraction"):
+        start_drift({"coverage": run}, ("x",), fraction=0.9)
