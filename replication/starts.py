@@ -18,6 +18,8 @@ Pure numpy: this module imports no environment.
 
 from __future__ import annotations
 
+import bisect
+
 import numbers
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
@@ -205,12 +207,17 @@ class SelectorBase:
         if isinstance(score, bool) or not isinstance(score, numbers.Real) or not np.isfinite(score):
             raise ValueError(f"score must be a finite number, got {score!r}")
         for position in range(len(self._pending) - 1, -1, -1):
-            proposal = self.history[self._pending[position]]
+            index = self._pending[position]
+            proposal = self.history[index]
             if proposal.start.shape == start.shape and np.array_equal(proposal.start, start):
                 proposal.score = float(score)
                 del self._pending[position]
+                self._scored(index)
                 return
         raise ValueError(f"start {start} was not proposed by this selector or is already scored")
+
+    def _scored(self, index: int) -> None:
+        """`history[index]` has just been scored (a hook for subclasses)."""
 
     @property
     def starts(self) -> np.ndarray:
@@ -255,14 +262,24 @@ class StartStateSelector(SelectorBase):
         tree_seed, own_seed = (_child(seed, i) for i in range(2))
         self.rrt = RRT(self.low, self.high, step, root, seed=tree_seed)
         self._rng = np.random.default_rng(own_seed)
+        self._best_score = -np.inf
+        self._ties: list[int] = []  # history indices scored `_best_score`, in history order
+
+    def _scored(self, index: int) -> None:
+        score = self.history[index].score
+        if score > self._best_score:
+            self._best_score, self._ties = score, [index]
+        elif score == self._best_score:
+            bisect.insort(self._ties, index)
 
     def _best_start(self) -> np.ndarray | None:
-        scored = [p for p in self.history if p.score is not None]
-        if not scored:
+        """A uniformly drawn start among the best-scoring ones (ties in history order). Kept
+        incrementally: a scan of the whole history per proposal made a MountainCar run whose
+        episodes shrink to a few steps (tens of thousands of them) quadratic in its episodes."""
+        if not self._ties:
             return None
-        scores = np.array([p.score for p in scored])
-        best = np.flatnonzero(scores == scores.max())
-        return scored[int(self._rng.choice(best))].start
+        # choice over a count draws exactly as choice over an array of that length
+        return self.history[self._ties[int(self._rng.choice(len(self._ties)))]].start
 
     def propose(self) -> np.ndarray:
         """The next start state (d,); epsilon then decays once."""

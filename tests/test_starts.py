@@ -189,3 +189,34 @@ def test_bad_selector_arguments(kwargs, error, match):
     args = {"low": LOW, "high": HIGH, "root": [0, 0], "step": 0.1, "sigma": 0.02, **kwargs}
     with pytest.raises(error, match=match):
         StartStateSelector(**args)
+
+
+def _scan_best_start(selector: StartStateSelector) -> np.ndarray | None:
+    """The definition: a uniform draw among the scored proposals with the top score, in history
+    order (the whole history scanned, as the selector once did on every proposal)."""
+    scored = [p for p in selector.history if p.score is not None]
+    if not scored:
+        return None
+    scores = np.array([p.score for p in scored])
+    best = np.flatnonzero(scores == scores.max())
+    return scored[int(selector._rng.choice(best))].start
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), scores=st.lists(st.integers(-3, 0), min_size=1, max_size=80),
+       lag=st.integers(0, 3), order=st.randoms(use_true_random=False))
+def test_the_incremental_best_start_draws_as_the_full_scan(seed, scores, lag, order):
+    # two selectors on the same seed; reports arrive up to `lag` proposals late, in any order
+    fast, slow = (StartStateSelector([0, 0], [1, 1], root=[0.5, 0.5], epsilon=0.5, seed=seed)
+                  for _ in range(2))
+    slow._best_start = lambda: _scan_best_start(slow)
+    pending = []
+    for score in scores:
+        a, b = fast.propose(), slow.propose()
+        assert np.array_equal(a, b)
+        pending.append((a, float(score)))
+        if len(pending) > lag:
+            start, value = pending.pop(order.randrange(len(pending)))
+            fast.report(start, value)
+            slow.report(start, value)
+    assert fast._rng.random() == slow._rng.random()  # the same draws were made
