@@ -2,8 +2,11 @@
 [--episodes 1000]``.
 
 Trains baseline, coverage and uniform for every seed (the paper: 50 runs x 2 methods; we add the
-uniform control) with APC every k = 100 episodes in both embedding modes, into a fresh temporary
-store, on all cores, and prints the wall time against the 15-minute target.
+uniform control; DESSCA is left out so the number stays comparable with the first wave's 150 runs)
+with the common greedy evaluation every 50 episodes (`TrainConfig`'s default) and APC every
+k = 100 episodes in both embedding modes on the box reference map, into a fresh temporary store, on
+all cores, and prints the wall time against the 8-minute target (the speed issue's; the first
+wave's was 15).
 """
 
 from __future__ import annotations
@@ -13,10 +16,11 @@ import os
 import tempfile
 import time
 
-from replication.config import METHODS, CoverageConfig, TrainConfig
+from replication.config import CoverageConfig, TrainConfig
 from replication.engine import run_sweep
 
-TARGET_S = 15 * 60
+TARGET_S = 8 * 60
+METHODS = ("baseline", "coverage", "uniform")
 
 
 def main() -> None:
@@ -27,11 +31,14 @@ def main() -> None:
     configs = [TrainConfig(method=m, episodes=args.episodes) for m in METHODS]
     with tempfile.TemporaryDirectory() as root:
         start = time.perf_counter()
+        run_sweep(configs, list(range(args.seeds)), coverage=None, root=root)
+        trained = time.perf_counter() - start  # then the APC pass over the stored runs
         run_sweep(configs, list(range(args.seeds)), coverage=CoverageConfig(), root=root)
         wall = time.perf_counter() - start
     runs = len(configs) * args.seeds
     print(f"\nCartPole sweep: {runs} runs x {args.episodes} episodes, APC every 100 episodes in "
-          f"both modes, {os.cpu_count()} cores: {wall:.0f} s = {wall / 60:.1f} min "
+          f"both modes, greedy evaluation every 50, {os.cpu_count()} cores: {wall:.0f} s = {wall / 60:.1f} min "
+          f"(training {trained:.0f} s, APC {wall - trained:.0f} s) "
           f"(target {TARGET_S / 60:.0f} min: {'met' if wall <= TARGET_S else 'missed'}; "
           f"ratio target/ours {TARGET_S / wall:.2f})")
 
