@@ -58,14 +58,27 @@ def _classic_defaults(env: str) -> dict[str, Any]:
     whether the smaller learner still learns at the zoo's budget. Greedy evaluation every 10,000
     env steps (12 and 10 snapshots, plus the end), 10 episodes each: by steps, not episodes,
     because coverage's exploitation moves MountainCar's starts next to the flag, its episodes
-    shorten from about 180 to about 40 steps, and snapshots every 50 episodes would multiply."""
+    shorten from about 180 to about 2 steps (it starts at the flag), and snapshots every 50
+    episodes would multiply. States are stored every 5,000 env steps (24 and 20 batches) rather
+    than every k episodes, for the same reason: by episodes that method would keep all its
+    states and the others a subsample, and APC would favour it by sample size alone."""
     if env == "mountaincar":
         dqn, steps = replace(DQNConfig.zoo_mountaincar(), hidden=(64, 64)), ZOO_MOUNTAINCAR_STEPS
     else:
         dqn = replace(DQNConfig.zoo_acrobot(), hidden=(64, 64), gradient_steps=1)
         steps = ZOO_ACROBOT_STEPS
-    return {"dqn": dqn, "env_steps": steps, "episodes": NO_EPISODE_LIMIT, "k": 50,
+    return {"dqn": dqn, "env_steps": steps, "episodes": NO_EPISODE_LIMIT, "k_steps": 5_000,
             "eval_every": 0, "eval_every_steps": 10_000, "eval_episodes": 10}
+
+
+def _longest_episode(env: str) -> int:
+    """The time limit of `env`'s episodes (gymnasium's registry; highway: its duration in policy
+    steps, at most 40 for the ids here)."""
+    if env == "highway":
+        return 40
+    import gymnasium
+
+    return int(gymnasium.spec({"cartpole": "CartPole-v1", **CLASSIC_IDS}[env]).max_episode_steps)
 
 
 @dataclass(frozen=True)
@@ -94,6 +107,10 @@ class TrainConfig:
     """Greedy episodes per evaluation, from the env's default start distribution."""
     k: int = 100
     """Episodes per stored batch of visited states (the paper's k)."""
+    k_steps: int = 0
+    """Env steps per stored batch instead of `k` episodes (0: by episodes); for step-budget
+    runs, so that every method stores as many states per env step however short its episodes
+    (`replication.lockstep.StateRecorder`). Must exceed the env's longest episode."""
     states_per_batch: int = 2000
     """Visited states stored per batch of k episodes and seed, by a seeded subsample."""
     rrt_step: float = DEFAULT_STEP
@@ -121,7 +138,7 @@ class TrainConfig:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.env_steps is not None and self.env_steps < 1:
             raise ValueError(f"env_steps must be positive or None, got {self.env_steps}")
-        for name in ("eval_every", "eval_every_steps"):
+        for name in ("eval_every", "eval_every_steps", "k_steps"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be non-negative, got {getattr(self, name)}")
         if self.eval_every and self.eval_every_steps:
@@ -134,6 +151,10 @@ class TrainConfig:
             raise ValueError(f"eval_every={self.eval_every}, eval_every_steps="
                              f"{self.eval_every_steps}: the greedy evaluation is implemented "
                              f"for {GREEDY_ENVS}, not {self.env!r}; set both to 0")
+        if self.k_steps and self.k_steps <= _longest_episode(self.env):
+            raise ValueError(f"k_steps={self.k_steps} must exceed the longest {self.env} episode "
+                             f"({_longest_episode(self.env)} steps): batches are labelled by the "
+                             "episodes finished in them")
         if not (self.rrt_step > 0 and self.sigma > 0):
             raise ValueError(f"rrt_step and sigma must be positive, got {self.rrt_step}, {self.sigma}")
         if not 0 <= self.start_epsilon <= 1:
@@ -159,8 +180,9 @@ class TrainConfig:
         data = as_dict(self)
         if self.env != "highway":
             data.pop("env_id")  # irrelevant, so not part of the identity
-        if not self.eval_every_steps:
-            data.pop("eval_every_steps")  # the default: configs from before it keep their hash
+        for name in ("eval_every_steps", "k_steps"):
+            if not getattr(self, name):
+                data.pop(name)  # the default: configs from before it keep their hash
         return config_hash(data)
 
 

@@ -133,15 +133,23 @@ class StateRecorder:
     """Every `k` episodes (and at a run's last episode), each seed keeps a seeded subsample of
     at most `states_per_batch` of the states it visited in them, with Q(s, first action) under its
     network at that moment. ``batches``: one dict per batch (index, episode, states, q_first_action).
+
+    With ``k_steps`` a batch is instead every `k_steps` env steps (the states visited in them,
+    an unfinished episode's included; the remainder at the step budget), labelled by the seed's
+    finished episodes then: so that under a step budget every method stores as many states per
+    step, however short its episodes (by episodes, a method whose episodes shrink to a few steps
+    would keep all its states and others a subsample).
     """
 
     def __init__(self, seeds: list[int], k: int, episodes: int, states_per_batch: int,
-                 q_values: Callable[[Any, np.ndarray], np.ndarray]) -> None:
-        self.seeds, self.k, self.episodes = list(seeds), k, episodes
+                 q_values: Callable[[Any, np.ndarray], np.ndarray], k_steps: int = 0) -> None:
+        self.seeds, self.k, self.episodes, self.k_steps = list(seeds), k, episodes, k_steps
         self.states_per_batch, self._q_values = states_per_batch, q_values
         self._visited: list[list[np.ndarray]] = [[] for _ in seeds]
         self._closed = [0] * len(seeds)  # states of seed i's finished, unflushed episodes
         self._last = [0] * len(seeds)  # seed i's last flushed episode
+        self._done = [0] * len(seeds)  # seed i's finished episodes
+        self._flushed = [False] * len(seeds)
         self.batches: list[dict] = []
 
     def on_step(self, obs: np.ndarray, active: np.ndarray) -> None:
@@ -149,20 +157,32 @@ class StateRecorder:
             self._visited[i].append(obs[i].copy())
 
     def on_episode_end(self, i: int, episode: int, learner: Learner) -> None:
-        self._closed[i] = len(self._visited[i])
-        if episode % self.k == 0 or episode == self.episodes:
+        self._closed[i], self._done[i] = len(self._visited[i]), episode
+        if not self.k_steps and (episode % self.k == 0 or episode == self.episodes):
             self._flush(i, episode, learner)
+        elif self.k_steps and episode == self.episodes and self._visited[i]:
+            self._flush(i, episode, learner)  # the episode budget ended it between batches
+
+    def on_learned(self, learner: Learner, active: np.ndarray) -> None:
+        if self.k_steps and learner.t % self.k_steps == 0:
+            for i in np.flatnonzero(active):
+                self._flush(int(i), self._done[i], learner)
 
     def on_run_end(self, i: int, episodes: int, learner: Learner) -> None:
-        """A step-budget end: the finished episodes since the last batch make a last batch."""
-        del self._visited[i][self._closed[i]:]
+        """A step-budget end: the finished episodes since the last batch make a last batch (by
+        steps: the states since the last batch, if an episode finished in them; the states of
+        the cut episode alone are dropped, as that episode is)."""
+        if not self.k_steps or episodes == self._last[i]:
+            del self._visited[i][self._closed[i]:]
         if episodes > self._last[i]:
             self._flush(i, episodes, learner)
 
-    def on_learned(self, learner: Learner, active: np.ndarray) -> None:
-        pass
-
     def _flush(self, i: int, episode: int, learner: Learner) -> None:
+        if self._flushed[i] and episode == self._last[i]:
+            raise ValueError(f"k_steps={self.k_steps}: seed {self.seeds[i]} finished no episode "
+                             f"since its last batch (episode {episode}); batches are labelled by "
+                             "episode, so k_steps must exceed the longest episode")
+        self._flushed[i] = True
         states = np.asarray(self._visited[i], dtype=np.float64)
         self._visited[i], self._closed[i], self._last[i] = [], 0, episode
         if len(states) > self.states_per_batch:

@@ -84,8 +84,19 @@ def plot_heatmap(ax: Any, values: Any, low: Any, high: Any, *, cmap: str = "viri
 # ----------------------------------------------------------------------------- paper figures
 
 
-def plot_apc_curves(ax: Any, coverage_by_method: dict, mode: str, cell_size: float) -> Any:
-    """APC over episodes in `mode` at `cell_size`, one band per method (runs, batches)."""
+def _batch_axis(cov: Any, batch_steps: int | None) -> Any:
+    """`cov` with an ``x`` column: the batch's episode, or (step batches, `batch_steps`) its
+    number times `batch_steps` -- the env steps at its end (runs' episode labels differ there)."""
+    if batch_steps is None:
+        return cov.assign(x=cov["episode"])
+    order = cov.sort_values(["seed", "episode"], kind="stable")
+    return order.assign(x=(order.groupby("seed").cumcount() + 1) * batch_steps)
+
+
+def plot_apc_curves(ax: Any, coverage_by_method: dict, mode: str, cell_size: float,
+                    batch_steps: int | None = None) -> Any:
+    """APC over episodes (or env steps: `batch_steps`, the steps per batch) in `mode` at
+    `cell_size`, one band per method (runs, batches)."""
     from replication.coverage import MODES
 
     if mode not in MODES:
@@ -93,41 +104,54 @@ def plot_apc_curves(ax: Any, coverage_by_method: dict, mode: str, cell_size: flo
     for method, coverage in coverage_by_method.items():
         cov = coverage[(coverage["mode"] == mode) & np.isclose(coverage["cell_size"], cell_size)]
         # a batch carried into the next (too few states to fit) has no APC yet: left out
-        wide = cov.pivot(index="seed", columns="episode", values="apc").dropna(axis=1)
+        wide = _batch_axis(cov, batch_steps).pivot(index="seed", columns="x", values="apc")
+        wide = wide.dropna(axis=1)
         if wide.shape[1]:
             plot_band(ax, wide.columns.to_numpy(), wide.to_numpy(), method)
     ax.set_title(f"APC, {mode} mode, cell {cell_size}")
-    ax.set_xlabel("episode")
+    ax.set_xlabel("episode" if batch_steps is None else "env step")
     ax.set_ylabel("APC")
     return ax
 
 
-def plot_return_curves(ax: Any, episodes_by_method: dict, window: int = 1) -> Any:
-    """Return per episode, one band per method; each run smoothed by a `window`-episode mean."""
+def plot_return_curves(ax: Any, episodes_by_method: dict, window: int = 1,
+                       step_bin: int | None = None) -> Any:
+    """Return per episode, one band per method; each run smoothed by a `window`-episode mean.
+    With `step_bin`: the mean return of the episodes each run finished in every `step_bin` env
+    steps instead (step-budget runs, whose episode counts differ by method)."""
     for method, episodes in episodes_by_method.items():
-        wide = episodes.pivot(index="seed", columns="episode", values="return")
-        if window > 1:
-            wide = wide.T.rolling(window, min_periods=1).mean().T
+        if step_bin is None:
+            wide = episodes.pivot(index="seed", columns="episode", values="return")
+            if window > 1:
+                wide = wide.T.rolling(window, min_periods=1).mean().T
+        else:
+            bins = (episodes["steps"] - 1) // step_bin * step_bin + step_bin
+            wide = episodes.assign(x=bins).groupby(["seed", "x"])["return"].mean().unstack("x")
         wide = wide.dropna(axis=1)  # step-budget runs: the episodes every run reached
         plot_band(ax, wide.columns.to_numpy(), wide.to_numpy(), method)
-    ax.set_title("reward per episode" + (f" ({window}-episode mean)" if window > 1 else ""))
-    ax.set_xlabel("episode")
+    if step_bin is None:
+        ax.set_title("reward per episode" + (f" ({window}-episode mean)" if window > 1 else ""))
+    else:
+        ax.set_title(f"reward per episode, mean per {step_bin} env steps")
+    ax.set_xlabel("episode" if step_bin is None else "env step")
     ax.set_ylabel("return")
     ax.legend(fontsize=8)
     return ax
 
 
-def figure_apc_reward(runs: dict, cell_size: float, window: int = 1):
+def figure_apc_reward(runs: dict, cell_size: float, window: int = 1,
+                      batch_steps: int | None = None):
     """The paper's Figure 3 / Figure 5: APC in both modes and the reward, per method.
-    `runs`: method -> `replication.engine.RunTables` (with coverage)."""
+    `runs`: method -> `replication.engine.RunTables` (with coverage); `batch_steps`: step-batched
+    runs (`TrainConfig.k_steps`), plotted over env steps."""
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 4))
     coverage = {m: t.coverage for m, t in runs.items()}
     for ax, mode, letter in zip(axes[:2], ("reference", "per-batch"), "ab"):
-        plot_apc_curves(ax, coverage, mode, cell_size)
+        plot_apc_curves(ax, coverage, mode, cell_size, batch_steps)
         ax.set_title(f"({letter}) " + ax.get_title(), fontsize=10)
-    plot_return_curves(axes[2], {m: t.episodes for m, t in runs.items()}, window)
+    plot_return_curves(axes[2], {m: t.episodes for m, t in runs.items()}, window, batch_steps)
     axes[2].set_title("(c) " + axes[2].get_title(), fontsize=10)
     fig.tight_layout()
     return fig

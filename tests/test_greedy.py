@@ -130,11 +130,38 @@ def test_step_snapshots_pair_by_step_across_methods_whatever_their_episode_count
     assert _stream(by_episode, 1) != _stream(dict(by_episode, episode=40), 1)
 
 
-def test_the_step_cadence_leaves_the_hash_of_configs_without_it_unchanged():
+def test_the_step_cadences_leave_the_hash_of_configs_without_them_unchanged():
     from replication.config import as_dict
     from replication.provenance import config_hash
 
     data = as_dict(TrainConfig())
-    del data["env_id"], data["eval_every_steps"]
+    del data["env_id"], data["eval_every_steps"], data["k_steps"]
     assert TrainConfig().hash == config_hash(data)
     assert TrainConfig(eval_every=0, eval_every_steps=100).hash != TrainConfig(eval_every=0).hash
+    assert TrainConfig(k_steps=600).hash != TrainConfig().hash
+
+
+def test_step_batches_store_as_many_states_per_step_whatever_the_episode_lengths():
+    seeds = [0, 1]
+    result, batches, _ = train_dqn(CartPoleTask(seeds), seeds, 10_000, FAST, k=5,
+                                   states_per_batch=10_000, max_steps=1000, k_steps=300)
+    for seed in seeds:
+        mine = [b for b in batches if b["seed"] == seed]
+        sizes = [len(b["states"]) for b in mine]
+        assert sizes[:3] == [300, 300, 300]  # every window of 300 steps, partial episodes too
+        finished = [r for r in result.episodes if r["seed"] == seed]
+        labels = [b["episode"] for b in mine]
+        assert labels == sorted(set(labels))  # one batch per label, increasing
+        assert labels[-1] == finished[-1]["episode"]
+        assert sum(sizes) <= 1000
+    _, capped, _ = train_dqn(CartPoleTask([0]), [0], 10_000, FAST, k=5, states_per_batch=100,
+                             max_steps=600, k_steps=300)
+    assert [len(b["states"]) for b in capped] == [100, 100]  # the subsample cap applies
+
+
+def test_a_step_batch_shorter_than_an_episode_is_refused():
+    with pytest.raises(ValueError, match="k_steps=3: seed 0 finished no episode"):
+        train_dqn(CartPoleTask([0]), [0], 10_000, FAST, k=5, states_per_batch=100,
+                  max_steps=100, k_steps=3)
+    with pytest.raises(ValueError, match="k_steps=500 must exceed the longest acrobot episode"):
+        TrainConfig.default("acrobot", "baseline", k_steps=500)

@@ -26,7 +26,7 @@ TINY = {
     "03_learners": {"paper_runs": 2, "episodes": 20, "eval_every": 10, "main_runs": 2,
                     "grid_runs": 2, "step_budget": 1200, "zoo_steps": 1030, "step_eval_every": 5,
                     "tuning_runs": 2, "workers": 1},
-    "04_beyond": {"runs": 2, "env_steps": 800, "k": 2, "states_per_batch": 200,
+    "04_beyond": {"runs": 2, "env_steps": 1100, "k_steps": 550, "states_per_batch": 200,
                   "per_batch_fit_states": 30, "reference_states": 300, "random_episodes": 2,
                   "cost_visited": 100, "eval_every_steps": 400, "eval_episodes": 2, "workers": 1},
 }
