@@ -272,29 +272,35 @@ def markdown_table(rows: list[dict], floatfmt: str = "{:.3g}") -> str:
 
 
 def start_drift(episodes_by_method: dict[str, pd.DataFrame], names: tuple[str, ...],
-                fraction: float = 0.2) -> list[dict]:
+                fraction: float = 0.2, angles: tuple[str, ...] = (), short: int = 5) -> list[dict]:
     """Where each method's starts drifted, and what that did to its episodes: per method, the
     mean over runs of the episodes a run finished, the mean episode length over its first and
-    last `fraction` of episodes, and the mean start (each of `names`) over the last `fraction`
-    (NaN for the env's own starts, which are not recorded). Answers: do a method's "best" starts
-    make its episodes easier, so that it makes more of them in the same env steps?"""
+    last `fraction` of episodes, the share of its last `fraction` that lasted at most `short`
+    steps, and the mean start of each of `names` over the last `fraction` (for the components in
+    `angles`, the mean absolute start: a mean angle near 0 can come from starts near +-pi).
+    Answers: do a method's "best" starts make its episodes trivial, so that it makes many more
+    of them in the same env steps?"""
     if not 0 < fraction <= 0.5:
         raise ValueError(f"fraction must lie in (0, 0.5], got {fraction}")
-    rows = []
+    if set(angles) - set(names):
+        raise ValueError(f"angles {sorted(set(angles) - set(names))} are not among {names}")
+    share, rows = f"{fraction:.0%}", []
     for method, episodes in episodes_by_method.items():
         per_seed = []
         for _, run in episodes.sort_values(["seed", "episode"]).groupby("seed", sort=True):
             n = max(1, int(len(run) * fraction))
             last = run.iloc[-n:]
+            starts = [(last[f"start_{c}"].abs() if c in angles else last[f"start_{c}"]).mean()
+                      for c in names]
             per_seed.append([len(run), run["length"].iloc[:n].mean(), last["length"].mean(),
-                             *(last[f"start_{name}"].mean() for name in names)])
+                             (last["length"] <= short).mean(), *starts])
         means = np.mean(np.array(per_seed, dtype=np.float64), axis=0)
-        share = f"{fraction:.0%}"
         rows.append({"method": method, "runs": len(per_seed), "episodes per run": float(means[0]),
                      f"length, first {share}": float(means[1]),
                      f"length, last {share}": float(means[2]),
-                     **{f"start {name}, last {share}": float(v)
-                        for name, v in zip(names, means[3:])}})
+                     f"share <= {short} steps, last {share}": float(means[3]),
+                     **{(f"|start {c}|" if c in angles else f"start {c}") + f", last {share}":
+                        float(v) for c, v in zip(names, means[4:])}})
     return rows
 
 

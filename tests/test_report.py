@@ -62,11 +62,14 @@ def test_start_drift_reports_the_shortening_of_episodes_and_where_the_starts_wen
 
     from replication.report import start_drift
 
-    run = pd.DataFrame({"seed": 0, "episode": np.arange(1, 11), "length": [100] * 2 + [50] * 6 + [10] * 2,
-                        "start_x": [-0.5] * 8 + [0.4, 0.6]})
-    rows = start_drift({"coverage": pd.concat([run, run.assign(seed=1)])}, ("x",))
+    run = pd.DataFrame({"seed": 0, "episode": np.arange(1, 11), "length": [100] * 2 + [50] * 6 + [3, 10],
+                        "start_x": [-0.5] * 8 + [0.4, 0.6], "start_a": [0.0] * 8 + [-3.0, 3.0]})
+    rows = start_drift({"coverage": pd.concat([run, run.assign(seed=1)])}, ("x", "a"), angles=("a",))
     assert rows == [{"method": "coverage", "runs": 2, "episodes per run": 10.0,
-                     "length, first 20%": 100.0, "length, last 20%": 10.0,
-                     "start x, last 20%": 0.5}]
+                     "length, first 20%": 100.0, "length, last 20%": 6.5,
+                     "share <= 5 steps, last 20%": 0.5, "start x, last 20%": 0.5,
+                     "|start a|, last 20%": 3.0}]
     with pytest.raises(ValueError, match="fraction"):
         start_drift({"coverage": run}, ("x",), fraction=0.9)
+    with pytest.raises(ValueError, match="angles"):
+        start_drift({"coverage": run}, ("x",), angles=("a",))
