@@ -299,7 +299,7 @@ def start_drift(episodes_by_method: dict[str, pd.DataFrame], names: tuple[str, .
                      f"length, first {share}": float(means[1]),
                      f"length, last {share}": float(means[2]),
                      f"share <= {short} steps, last {share}": float(means[3]),
-                     **{(f"|start {c}|" if c in angles else f"start {c}") + f", last {share}":
+                     **{(f"abs start {c}" if c in angles else f"start {c}") + f", last {share}":
                         float(v) for c, v in zip(names, means[4:])}})
     return rows
 

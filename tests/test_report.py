@@ -68,7 +68,7 @@ def test_start_drift_reports_the_shortening_of_episodes_and_where_the_starts_wen
     assert rows == [{"method": "coverage", "runs": 2, "episodes per run": 10.0,
                      "length, first 20%": 100.0, "length, last 20%": 6.5,
                      "share <= 5 steps, last 20%": 0.5, "start x, last 20%": 0.5,
-                     "|start a|, last 20%": 3.0}]
+                     "abs start a, last 20%": 3.0}]
     with pytest.raises(ValueError, match="fraction"):
         start_drift({"coverage": run}, ("x",), fraction=0.9)
     with pytest.raises(ValueError, match="angles"):
