@@ -26,7 +26,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--episodes", type=int, default=None, help="episodes per seed (1000)")
     run.add_argument("--env-steps", type=int, default=None,
                      help="env-step budget per seed (default: none; mountaincar and acrobot: the zoo's)")
-    run.add_argument("--k", type=int, default=None, help="episodes per stored batch (100)")
+    run.add_argument("--k", type=int, default=None,
+                     help="episodes per stored batch (100; mountaincar and acrobot batch by "
+                          "k_steps=5000 env steps instead: --set k_steps=N)")
     run.add_argument("--out", type=Path, default=None, help="results store (default: data/runs)")
     run.add_argument("--workers", type=int, default=None,
                      help="processes (default: all cores; 1 runs in-process with an episode bar)")
@@ -56,6 +58,10 @@ def main(argv: list[str] | None = None) -> int:
             base["env_steps"] = args.env_steps
         config = apply_overrides(TrainConfig.default(args.env, args.method, **base),
                                  args.overrides)
+        if args.k is not None and config.k_steps:
+            raise ValueError(f"--k {args.k}: {args.env} stores its states every k_steps="
+                             f"{config.k_steps} env steps, so k would be ignored; use --set "
+                             "k_steps=N, or --set k_steps=0 to batch by --k episodes")
         coverage = None if args.no_coverage else apply_overrides(CoverageConfig(),
                                                                  args.coverage_overrides)
         for name in ("workers", "chunk_size"):

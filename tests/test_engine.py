@@ -209,6 +209,8 @@ def test_highway_defaults_follow_highway_env_recipe():
      "episodes must be positive"),
     (["run", "--env", "cartpole", "--method", "coverage", "--seeds", "0", "--coverage-set",
       "modes=paper"], "modes must be"),
+    (["run", "--env", "mountaincar", "--method", "coverage", "--seeds", "0", "--k", "20"],
+     "k would be ignored"),
 ])
 def test_cli_refuses_bad_input_before_work(argv, message, capsys, monkeypatch):
     monkeypatch.setattr(engine, "run_config", lambda *a, **k: pytest.fail("work started"))
