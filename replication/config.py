@@ -151,10 +151,11 @@ class TrainConfig:
             raise ValueError(f"eval_every={self.eval_every}, eval_every_steps="
                              f"{self.eval_every_steps}: the greedy evaluation is implemented "
                              f"for {GREEDY_ENVS}, not {self.env!r}; set both to 0")
-        if self.k_steps and self.k_steps <= _longest_episode(self.env):
+        longest = _longest_episode(self.env) if self.k_steps else 0
+        if self.k_steps and self.k_steps <= longest:
             raise ValueError(f"k_steps={self.k_steps} must exceed the longest {self.env} episode "
-                             f"({_longest_episode(self.env)} steps): batches are labelled by the "
-                             "episodes finished in them")
+                             f"({longest} steps): batches are labelled by the episodes finished "
+                             "in them")
         if not (self.rrt_step > 0 and self.sigma > 0):
             raise ValueError(f"rrt_step and sigma must be positive, got {self.rrt_step}, {self.sigma}")
         if not 0 <= self.start_epsilon <= 1:

@@ -65,9 +65,10 @@ class EpisodeHook(Protocol):
         """Seed `i` stopped on the step budget after `episodes` finished episodes (its
         unfinished episode is dropped)."""
 
-    def on_learned(self, learner: Learner, active: np.ndarray) -> None:
+    def on_learned(self, learner: Learner, active: np.ndarray, done: np.ndarray) -> None:
         """The learner has taken ``learner.t`` env steps and learned from them (end of a loop
-        iteration); `active`: the seeds still training."""
+        iteration); `active`: the seeds still training; `done` (N,): each seed's finished
+        episodes."""
 
 
 class DefaultStarts:
@@ -114,7 +115,7 @@ class SelectorStarts:
     def on_run_end(self, i: int, episodes: int, learner: Any) -> None:
         self._visited.pop(i, None)
 
-    def on_learned(self, learner: Any, active: np.ndarray) -> None:
+    def on_learned(self, learner: Any, active: np.ndarray, done: np.ndarray) -> None:
         pass
 
     def propose(self, i: int) -> tuple[np.ndarray | None, dict]:
@@ -148,7 +149,6 @@ class StateRecorder:
         self._visited: list[list[np.ndarray]] = [[] for _ in seeds]
         self._closed = [0] * len(seeds)  # states of seed i's finished, unflushed episodes
         self._last = [0] * len(seeds)  # seed i's last flushed episode
-        self._done = [0] * len(seeds)  # seed i's finished episodes
         self._flushed = [False] * len(seeds)
         self.batches: list[dict] = []
 
@@ -157,16 +157,16 @@ class StateRecorder:
             self._visited[i].append(obs[i].copy())
 
     def on_episode_end(self, i: int, episode: int, learner: Learner) -> None:
-        self._closed[i], self._done[i] = len(self._visited[i]), episode
+        self._closed[i] = len(self._visited[i])
         if not self.k_steps and (episode % self.k == 0 or episode == self.episodes):
             self._flush(i, episode, learner)
         elif self.k_steps and episode == self.episodes and self._visited[i]:
             self._flush(i, episode, learner)  # the episode budget ended it between batches
 
-    def on_learned(self, learner: Learner, active: np.ndarray) -> None:
+    def on_learned(self, learner: Learner, active: np.ndarray, done: np.ndarray) -> None:
         if self.k_steps and learner.t % self.k_steps == 0:
             for i in np.flatnonzero(active):
-                self._flush(int(i), self._done[i], learner)
+                self._flush(int(i), int(done[i]), learner)
 
     def on_run_end(self, i: int, episodes: int, learner: Learner) -> None:
         """A step-budget end: the finished episodes since the last batch make a last batch (by
@@ -209,35 +209,28 @@ class Snapshots:
         self.seeds, self.every, self.episodes = list(seeds), every, episodes
         self.every_steps = every_steps
         self.taken: list[dict] = []
-        self._last = [0] * len(seeds)  # seed i's episode at its last snapshot
-        self._last_t = [-1] * len(seeds)  # and the learner's t then
-        self._done = [0] * len(seeds)  # seed i's finished episodes
 
     def on_step(self, obs: np.ndarray, active: np.ndarray) -> None:
         pass
 
     def on_episode_end(self, i: int, episode: int, learner: Learner) -> None:
-        self._done[i] = episode
         if self.every_steps < 1 and (episode % self.every == 0 or episode == self.episodes):
             self._take(i, episode, learner)
 
-    def on_learned(self, learner: Learner, active: np.ndarray) -> None:
+    def on_learned(self, learner: Learner, active: np.ndarray, done: np.ndarray) -> None:
         if self.every_steps > 0 and learner.t % self.every_steps == 0:
             for i in np.flatnonzero(active):
-                self._take(int(i), self._done[i], learner)
+                self._take(int(i), int(done[i]), learner)
 
     def on_run_end(self, i: int, episodes: int, learner: Learner) -> None:
         """The network at the step budget; it replaces a snapshot taken at the same point (by
         episodes: the same last finished episode; by steps: the same step), since in the episode
         cadence learning went on after it, and in the step cadence it is the same network."""
-        if self.every_steps < 1 and episodes == self._last[i]:
-            self.taken = [t for t in self.taken if not (t["index"] == i and t["episode"] == episodes)]
-        if self.every_steps > 0 and int(learner.t) == self._last_t[i]:
-            self.taken = [t for t in self.taken if not (t["index"] == i and t["steps"] == learner.t)]
+        key, at = ("steps", int(learner.t)) if self.every_steps > 0 else ("episode", episodes)
+        self.taken = [t for t in self.taken if not (t["index"] == i and t[key] == at)]
         self._take(i, episodes, learner)
 
     def _take(self, i: int, episode: int, learner: Learner) -> None:
-        self._last[i], self._last_t[i] = episode, int(learner.t)
         self.taken.append({"index": i, "seed": self.seeds[i], "episode": episode,
                            "steps": int(learner.t), "by_steps": self.every_steps > 0,
                            "params": learner.seed_params(i)})
@@ -297,7 +290,7 @@ def run_lockstep(task: Any, learner: Learner, seeds: list[int], episodes: int, *
         learner.keep(loop.active)
         learner.learn(loop.active)
         for hook in hooks:
-            hook.on_learned(learner, loop.active)
+            hook.on_learned(learner, loop.active, loop.done)
     for i in np.flatnonzero(loop.active):  # stopped by the step budget
         result.final_params[i] = learner.seed_params(int(i))
         for hook in hooks:
