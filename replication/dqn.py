@@ -30,6 +30,7 @@ import math
 import numpy as np
 import torch
 
+from replication.kernels import adam_moments, adam_step
 from replication.seeding import rng
 
 __all__ = ["DQNConfig", "ZOO_CARTPOLE_STEPS", "ZOO_MOUNTAINCAR_STEPS", "ZOO_ACROBOT_STEPS", "StackedDQN", "Params", "forward", "q_values", "init_params"]
@@ -182,11 +183,36 @@ def init_params(seeds: list[int], sizes: list[int]) -> Params:
 
 def forward(params: Params, x: torch.Tensor) -> torch.Tensor:
     """Q-values (N, B, actions) of inputs (N, B, obs_dim), seed by seed."""
+    return forward_saved(params, x)[0]
+
+
+def forward_saved(params: Params, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
+    """Q-values (N, B, actions) and the input of every layer (x and the hidden ReLU outputs),
+    which `backward` needs."""
+    inputs = [x]
     for j in range(0, len(params), 2):
         x = torch.baddbmm(params[j + 1], x, params[j])
         if j + 2 < len(params):
-            x = torch.relu(x)
-    return x
+            x = torch.relu_(x)
+            inputs.append(x)
+    return x, inputs
+
+
+def backward(params: Params, inputs: list[torch.Tensor], grad: torch.Tensor) -> Params:
+    """The gradients of every layer tensor of `params` given the gradient (N, B, actions) of the
+    output of `forward_saved` and its saved `inputs`: the kernels torch's autograd runs for
+    ``baddbmm`` and ``relu`` (``derivatives.yaml``: ``grad.bmm(W^T)``, ``x^T.bmm(grad)``, the bias
+    summed over the batch, ``threshold_backward`` on the ReLU output), called directly, so the
+    gradients are autograd's bit for bit without building its graph (`tests/test_dqn.py`)."""
+    grads: Params = [torch.empty(0)] * len(params)
+    for j in range(len(params) - 2, -1, -2):
+        x = inputs[j // 2]
+        grads[j] = torch.bmm(x.transpose(1, 2), grad)
+        grads[j + 1] = grad.sum(1, keepdim=True)
+        if j:
+            grad = torch.ops.aten.threshold_backward(
+                torch.bmm(grad, params[j].transpose(1, 2)), x, 0)
+    return grads
 
 
 def q_values(params: Params, states: np.ndarray) -> np.ndarray:
@@ -238,9 +264,8 @@ class StackedDQN:
         sizes = [obs_dim, *map(int, config.hidden), n_actions]
         stacked = init_params(seeds, sizes)
         self._shapes = [tuple(p.shape[1:]) for p in stacked]
-        self.flat = torch.cat([p.flatten(1) for p in stacked], 1).requires_grad_()
-        """Every row's online weights, (rows, P)."""
-        self.target_flat = self.flat.detach().clone()
+        self.flat = torch.cat([p.flatten(1) for p in stacked], 1)
+        self.target_flat = self.flat.clone()
         self.adam_m = torch.zeros_like(self.target_flat)
         self.adam_v = torch.zeros_like(self.target_flat)
         self.adam_step = 0
@@ -261,9 +286,19 @@ class StackedDQN:
         return out
 
     @property
+    def flat(self) -> torch.Tensor:
+        """Every row's online weights, (rows, P)."""
+        return self._flat
+
+    @flat.setter
+    def flat(self, flat: torch.Tensor) -> None:
+        self._flat, self._params = flat, self._views(flat)
+
+    @property
     def params(self) -> Params:
-        """The online weights, per layer (views of `flat`)."""
-        return self._views(self.flat)
+        """The online weights, per layer (views of `flat`, made once per `flat`: the acting
+        step reads them at every env step)."""
+        return self._params
 
     @property
     def target(self) -> Params:
@@ -282,8 +317,7 @@ class StackedDQN:
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
         """Epsilon-greedy actions (N,) on each seed's own network and stream (0 where inactive)."""
         with torch.no_grad():
-            q_now = forward(self._views(self.flat.detach()),
-                            torch.as_tensor(obs[self._slot_seed])[:, None, :])[:, 0]
+            q_now = forward(self.params, torch.as_tensor(obs[self._slot_seed])[:, None, :])[:, 0]
         greedy = np.zeros(self.n, dtype=np.int64)
         greedy[self._slot_seed] = q_now.argmax(-1).numpy()
         u = self._act_uniforms.draw()
@@ -308,7 +342,7 @@ class StackedDQN:
         if not 0 < len(keep) <= 0.75 * len(self._slot_seed):
             return
         rows = torch.as_tensor(keep)
-        self.flat = self.flat.detach()[rows].clone().requires_grad_()
+        self.flat = self.flat[rows].clone()
         self.target_flat = self.target_flat[rows].clone()
         self.adam_m = self.adam_m[rows].clone()
         self.adam_v = self.adam_v[rows].clone()
@@ -318,7 +352,7 @@ class StackedDQN:
     def seed_params(self, i: int) -> Params:
         """A copy of seed `i`'s current weights (leading axis 1)."""
         j = int(np.flatnonzero(self._slot_seed == i)[0])
-        return [p[j:j + 1].clone() for p in self._views(self.flat.detach())]
+        return [p[j:j + 1].clone() for p in self.params]
 
     def learn(self, active: np.ndarray) -> None:
         """After every `train_freq` steps past `learning_starts`, `gradient_steps` updates of
@@ -360,24 +394,36 @@ class StackedDQN:
 
     def update(self, batch: tuple[torch.Tensor, ...], mask: torch.Tensor) -> None:
         """One gradient step of every row on its own batch (obs, next_obs, action, reward,
-        terminated; each with a leading row axis); rows where `mask` is 0 learn nothing."""
+        terminated; each with a leading row axis); rows where `mask` is 0 learn nothing.
+
+        The loss of row i is ``mask_i * mean_b smooth_l1(q_ib, y_ib)``; its gradient is taken by
+        `backward`, the kernels autograd would run for it (the loss's own: a mean's and a
+        mask's gradient, then ``smooth_l1_loss_backward`` and the gather's scatter)."""
         c = self.config
         b_obs, b_next, b_act, b_rew, b_term = batch
         y = self.targets(b_next, b_rew, b_term)
         layers = self.params
-        q = forward(layers, b_obs).gather(-1, b_act[..., None])[..., 0]
-        per_seed = torch.nn.functional.smooth_l1_loss(q, y, reduction="none").mean(-1)
-        grads = torch.autograd.grad((per_seed * mask).sum(), layers)
-        grad = torch.cat([g.flatten(1) for g in grads], 1)
-        # per-seed gradient-norm clipping (SB3: clip_grad_norm_ of each model), one row each
-        norms = grad.pow(2).sum(1, keepdim=True).sqrt_()
-        scale = torch.clamp(c.max_grad_norm / (norms + 1e-6), max=1.0)
-        self._adam(grad.mul_(scale))
+        with torch.no_grad():
+            z, inputs = forward_saved(layers, b_obs)
+            index = b_act[..., None]
+            q = z.gather(-1, index)[..., 0]
+            grad_loss = mask[:, None].expand(q.shape) / q.shape[-1]
+            grad_q = torch.ops.aten.smooth_l1_loss_backward(grad_loss, q, y, 0, 1.0)
+            grad_z = torch.zeros_like(z).scatter_add_(-1, index, grad_q[..., None])
+            grad = torch.cat([g.flatten(1) for g in backward(layers, inputs, grad_z)], 1)
+            # per-seed gradient-norm clipping (SB3: clip_grad_norm_ of each model), one row each
+            norms = grad.pow(2).sum(1, keepdim=True).sqrt_()
+            scale = torch.clamp(c.max_grad_norm / (norms + 1e-6), max=1.0)
+        self._adam(grad, scale)
 
-    def _adam(self, grad: torch.Tensor) -> None:
-        """One Adam update of `flat` by `grad` (rows, P) (torch's algorithm, betas 0.9 / 0.999,
-        no weight decay) written with one IEEE operation per kernel: every seed's rows then
-        round as they would alone.
+    def _adam(self, grad: torch.Tensor, scale: torch.Tensor | None = None) -> None:
+        """One Adam update of `flat` by ``grad * scale`` (rows, P; `scale` (rows, 1) the clipping
+        factors, None: 1) (torch's algorithm, betas 0.9 / 0.999, no weight decay) written with
+        one IEEE operation at a time: every seed's rows then round as they would alone. The
+        elementwise work is two fused passes (`replication.kernels`) around torch's square root;
+        they do exactly the operations of the torch kernels ``g = grad * scale``,
+        ``m.mul_(b1).add_(g * (1 - b1))``, ``v.mul_(b2).add_((g * g).mul_(1 - b2))``,
+        ``denom = v.sqrt().div_(rc).add_(eps)``, ``flat.sub_((m / denom).mul_(step))``.
 
         Why not ``torch.optim``'s fused or foreach Adam: their kernels contract several
         operations (fused multiply-adds) in the vectorized loop but not in the scalar loop that
@@ -390,9 +436,10 @@ class StackedDQN:
         self.adam_step += 1
         step_size = c.lr(self.t) / (1 - b1 ** self.adam_step)
         root_correction = math.sqrt(1 - b2 ** self.adam_step)
-        m, v = self.adam_m, self.adam_v
-        with torch.no_grad():
-            m.mul_(b1).add_(grad * (1 - b1))
-            v.mul_(b2).add_((grad * grad).mul_(1 - b2))
-            denom = v.sqrt().div_(root_correction).add_(c.adam_eps)
-            self.flat.sub_((m / denom).mul_(step_size))
+        f32 = np.float32
+        scale = np.ones(len(grad), f32) if scale is None else scale.numpy()[:, 0]
+        m, v, v_nonzero = self.adam_m.numpy(), self.adam_v.numpy(), torch.empty_like(self.adam_v)
+        adam_moments(grad.numpy(), scale, m, v, v_nonzero.numpy(), f32(b1), f32(1 - b1), f32(b2),
+                     f32(1 - b2))
+        adam_step(self.flat.numpy(), m, v, v_nonzero.sqrt_().numpy(), f32(root_correction),
+                  f32(c.adam_eps), f32(step_size))

@@ -240,3 +240,61 @@ def test_zoo_preset_reads_the_zoo_recipe():
     assert (zoo.hidden, zoo.learning_rate, zoo.train_freq, zoo.gradient_steps) == (
         (256, 256), 2.3e-3, 256, 128)
     assert zoo.exploration_steps == 0.16 * ZOO_CARTPOLE_STEPS and zoo.target_update_interval == 10
+
+
+def _autograd_update(learner, batch, mask):
+    """The update as it was written before `replication.dqn.backward` and the fused Adam
+    kernels: autograd for the gradient, one torch kernel per Adam operation."""
+    import math
+
+    from replication.dqn import forward
+
+    c = learner.config
+    b_obs, b_next, b_act, b_rew, b_term = batch
+    y = learner.targets(b_next, b_rew, b_term)
+    flat = learner.flat.clone().requires_grad_()
+    layers = learner._views(flat)
+    q = forward(layers, b_obs).gather(-1, b_act[..., None])[..., 0]
+    per_seed = torch.nn.functional.smooth_l1_loss(q, y, reduction="none").mean(-1)
+    grads = torch.autograd.grad((per_seed * mask).sum(), layers)
+    grad = torch.cat([g.flatten(1) for g in grads], 1)
+    norms = grad.pow(2).sum(1, keepdim=True).sqrt_()
+    grad.mul_(torch.clamp(c.max_grad_norm / (norms + 1e-6), max=1.0))
+    b1, b2, step = 0.9, 0.999, learner.adam_step + 1
+    step_size = c.lr(learner.t) / (1 - b1 ** step)
+    root_correction = math.sqrt(1 - b2 ** step)
+    m, v, flat = learner.adam_m.clone(), learner.adam_v.clone(), flat.detach()
+    m.mul_(b1).add_(grad * (1 - b1))
+    v.mul_(b2).add_((grad * grad).mul_(1 - b2))
+    denom = v.sqrt().div_(root_correction).add_(c.adam_eps)
+    flat.sub_((m / denom).mul_(step_size))
+    return flat, m, v
+
+
+@pytest.mark.parametrize("variant", [{}, {"double_q": True, "hidden": (17, 5)},
+                                     {"max_grad_norm": 0.05, "hidden": (33,)},
+                                     {"learning_rate_final": 1e-4, "learning_rate_steps": 50}])
+def test_hand_written_backward_and_fused_adam_equal_autograd_and_torch_kernels_bitwise(variant):
+    """300 updates of 3 seeds (one masked out half the time), each compared bit for bit with the
+    autograd + torch-kernel update from the same state: gradients, clipping, moments, weights."""
+    from replication.dqn import StackedDQN
+
+    config = DQNConfig(**variant)
+    learner = StackedDQN([0, 1, 2], 4, 2, config)
+    g = torch.Generator().manual_seed(2)
+    zeros = 0  # second moments of exactly 0 take their own path (`kernels.adam_moments`)
+    for step in range(300):
+        learner.t = 10 + step
+        batch = (3 * torch.randn(3, 64, 4, generator=g) - 2, 3 * torch.randn(3, 64, 4, generator=g),
+                 torch.randint(0, 2, (3, 64), generator=g), torch.randn(3, 64, generator=g),
+                 (torch.rand(3, 64, generator=g) < 0.3).float())
+        mask = torch.tensor([1.0, float(step % 2), 1.0])
+        expected = _autograd_update(learner, batch, mask)
+        learner.update(batch, mask)
+        for ours, theirs in zip((learner.flat, learner.adam_m, learner.adam_v), expected):
+            assert torch.equal(ours, theirs), step
+        zeros += int((learner.adam_v == 0).sum())
+        if step % 25 == 0:
+            learner.target_flat = learner.flat.clone()
+    assert not torch.equal(learner.flat[1], learner.flat[0])
+    assert zeros > 0
