@@ -37,6 +37,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 CODE = {
     "training": ("adapters", "config", "dessca_starts", "dqn", "engine", "greedy", "highway",
+                 "kernels",
                  "lockstep",
                  "methods",
                  "provenance", "seeding", "starts", "store", "tasks", "validation"),

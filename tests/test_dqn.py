@@ -298,3 +298,19 @@ def test_hand_written_backward_and_fused_adam_equal_autograd_and_torch_kernels_b
             learner.target_flat = learner.flat.clone()
     assert not torch.equal(learner.flat[1], learner.flat[0])
     assert zeros > 0
+
+
+def test_replay_batch_rows_are_each_seeds_own_uniform_draws():
+    from replication.dqn import StackedDQN
+
+    learner = StackedDQN([0, 1, 2], 4, 2, DQNConfig(buffer_size=100, batch_size=8))
+    learner.buffer = torch.randn(learner.buffer.shape, generator=torch.Generator().manual_seed(0))
+    learner.t = 70
+    u = np.random.default_rng(0).random((3, 8))
+    learner._replay_uniforms.draw = lambda: u
+    learner.keep(np.array([True, False, True]))  # rows are slots 0 and 2 now
+    obs, nxt, act, rew, term = learner._replay_batch()
+    index = (u[[0, 2]] * 70).astype(np.int64)
+    expected = learner.buffer[torch.arange(2)[:, None], torch.as_tensor(index)]
+    assert torch.equal(obs, expected[..., :4]) and torch.equal(nxt, expected[..., 4:8])
+    assert torch.equal(act, expected[..., 8].long()) and torch.equal(term, expected[..., 10])
