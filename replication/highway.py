@@ -82,6 +82,47 @@ def _lanes_offsets(road: Any, lane: Any, lane_index: tuple) -> list:
     return lanes_offsets
 
 
+def _memo_lane_class():
+    from highway_env.road.lane import StraightLane
+
+    class MemoStraightLane(StraightLane):
+        """highway-env's ``StraightLane`` whose ``local_coordinates`` remembers its answers by
+        position (the exact float64 bytes) until `IndexedRoad` steps the vehicles. One
+        simulation step asks it the same questions many times: every vehicle's closest lane
+        (``Vehicle.on_state_update``, all lanes), the neighbour tables, steering and
+        ``lane_distance_to`` all ask for the same vehicle positions, which only move in
+        ``Road.step``; the function took 28 % of the step after the other fixes. A remembered
+        answer is the value computed for those same bytes, so nothing changes."""
+
+        _memo: dict
+
+        def local_coordinates(self, position: Any) -> tuple[float, float]:
+            if type(position) is not np.ndarray or position.dtype != np.float64:
+                return super().local_coordinates(position)
+            key = position.tobytes()
+            found = self._memo.get(key)
+            if found is None:
+                found = self._memo[key] = super().local_coordinates(position)
+            return found
+
+    return StraightLane, MemoStraightLane
+
+
+_STRAIGHT_LANE, MemoStraightLane = _memo_lane_class()
+
+
+def _memo_lanes(network: Any) -> list:
+    """Every ``StraightLane`` of `network` made a `MemoStraightLane` (the same object)."""
+    lanes = []
+    for to_dict in network.graph.values():
+        for lane_list in to_dict.values():
+            for lane in lane_list:
+                if type(lane) is _STRAIGHT_LANE:
+                    lane.__class__, lane._memo = MemoStraightLane, {}
+                    lanes.append(lane)
+    return lanes
+
+
 def _indexed_road_class():
     from highway_env.road.road import Road
     from highway_env.vehicle.objects import Landmark
@@ -96,8 +137,13 @@ def _indexed_road_class():
         lane a vehicle is on). Tables are dropped whenever positions change (``step``) or the
         vehicles do (keyed by their counts)."""
 
+        memo_lanes: list = []
+        """The network's `MemoStraightLane` objects, whose answers `step` drops."""
+
         def step(self, dt: float) -> None:
             super().step(dt)
+            for lane in self.memo_lanes:  # positions moved: old answers only take memory
+                lane._memo.clear()
             self._tables = {}
 
         def _candidates(self) -> tuple[list, dict]:
@@ -216,6 +262,88 @@ def _fast_kinematics_class():
 FastKinematicObservation = _fast_kinematics_class()
 
 
+def _clip(x: Any, low: float, high: float) -> Any:
+    """``np.clip`` of one scalar (``low <= high``), without its array machinery: the same value,
+    NaN included (every comparison with NaN is false, and ``np.clip`` returns the NaN too)."""
+    return float(low) if x < low else float(high) if x > high else x
+
+
+def _fast_vehicle_classes() -> dict:
+    """Subclasses of highway-env's ``IDMVehicle`` and ``MDPVehicle`` whose ``act``,
+    ``acceleration`` and ``steering_control`` are highway-env 1.12.1's own code (copied from
+    ``highway_env/vehicle/behavior.py`` and ``controller.py``) with every scalar ``np.clip``
+    replaced by `_clip`: numpy's clip of a Python float took 19 % of ``highway-fast-v0``'s step
+    (py-spy, 600 steps), called some ten times per vehicle and simulation step. Nothing else
+    changes (``np.arcsin``, ``np.power`` and the rest stay numpy's, so every float is the same;
+    `tests/test_highway_exact.py`). Keyed by the class each replaces."""
+    from highway_env import utils
+    from highway_env.vehicle.behavior import IDMVehicle
+    from highway_env.vehicle.controller import MDPVehicle
+    from highway_env.vehicle.kinematics import Vehicle
+
+    def _steering_control(self, target_lane_index: Any) -> float:
+        target_lane = self.road.network.get_lane(target_lane_index)
+        lane_coords = target_lane.local_coordinates(self.position)
+        lane_next_coords = lane_coords[0] + self.speed * self.TAU_PURSUIT
+        lane_future_heading = target_lane.heading_at(lane_next_coords)
+        lateral_speed_command = -self.KP_LATERAL * lane_coords[1]
+        heading_command = np.arcsin(_clip(lateral_speed_command / utils.not_zero(self.speed), -1, 1))
+        heading_ref = lane_future_heading + _clip(heading_command, -np.pi / 4, np.pi / 4)
+        heading_rate_command = self.KP_HEADING * utils.wrap_to_pi(heading_ref - self.heading)
+        slip_angle = np.arcsin(_clip(
+            self.LENGTH / 2 / utils.not_zero(self.speed) * heading_rate_command, -1, 1))
+        steering_angle = np.arctan(2 * np.tan(slip_angle))
+        steering_angle = _clip(steering_angle, -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
+        return float(steering_angle)
+
+    class FastIDMVehicle(IDMVehicle):
+        def act(self, action: Any = None) -> None:
+            if self.crashed:
+                return
+            action = {}
+            self.follow_road()
+            if self.enable_lane_change:
+                self.change_lane_policy()
+            action["steering"] = _clip(self.steering_control(self.target_lane_index),
+                                       -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
+            front_vehicle, rear_vehicle = self.road.neighbour_vehicles(self, self.lane_index)
+            action["acceleration"] = self.acceleration(
+                ego_vehicle=self, front_vehicle=front_vehicle, rear_vehicle=rear_vehicle)
+            if self.lane_index != self.target_lane_index:
+                front_vehicle, rear_vehicle = self.road.neighbour_vehicles(
+                    self, self.target_lane_index)
+                target_idm_acceleration = self.acceleration(
+                    ego_vehicle=self, front_vehicle=front_vehicle, rear_vehicle=rear_vehicle)
+                action["acceleration"] = min(action["acceleration"], target_idm_acceleration)
+            action["acceleration"] = _clip(action["acceleration"], -self.ACC_MAX, self.ACC_MAX)
+            Vehicle.act(self, action)
+
+        def acceleration(self, ego_vehicle: Any, front_vehicle: Any = None,
+                         rear_vehicle: Any = None) -> float:
+            if not ego_vehicle or not isinstance(ego_vehicle, Vehicle):
+                return 0
+            ego_target_speed = getattr(ego_vehicle, "target_speed", 0)
+            if ego_vehicle.lane and ego_vehicle.lane.speed_limit is not None:
+                ego_target_speed = _clip(ego_target_speed, 0, ego_vehicle.lane.speed_limit)
+            acceleration = self.COMFORT_ACC_MAX * (1 - np.power(
+                max(ego_vehicle.speed, 0) / abs(utils.not_zero(ego_target_speed)), self.DELTA))
+            if front_vehicle:
+                d = ego_vehicle.lane_distance_to(front_vehicle)
+                acceleration -= self.COMFORT_ACC_MAX * np.power(
+                    self.desired_gap(ego_vehicle, front_vehicle) / utils.not_zero(d), 2)
+            return acceleration
+
+        steering_control = _steering_control
+
+    class FastMDPVehicle(MDPVehicle):
+        steering_control = _steering_control
+
+    return {IDMVehicle: FastIDMVehicle, MDPVehicle: FastMDPVehicle}
+
+
+FAST_VEHICLES = _fast_vehicle_classes()
+
+
 class _PlacedStartMixin:
     """Adds ``reset(options={"start_state": s})`` to a highway-env ``HighwayEnv``."""
 
@@ -254,10 +382,19 @@ class _PlacedStartMixin:
                                 road_objects=road.objects, np_random=road.np_random,
                                 record_history=road.record_history,
                                 neighbour_vehicles_connected_lanes=road.neighbour_vehicles_connected_lanes)
+        self.road.memo_lanes = _memo_lanes(road.network)
 
     def _create_vehicles(self) -> None:
+        """highway-env's vehicles, or the placed start's; then every vehicle of a class in
+        `FAST_VEHICLES` becomes its fast subclass (the same object, state and generator)."""
         if self._start_request is None:
-            return super()._create_vehicles()
+            super()._create_vehicles()
+        else:
+            self._create_placed_vehicles()
+        for vehicle in self.road.vehicles:
+            vehicle.__class__ = FAST_VEHICLES.get(type(vehicle), type(vehicle))
+
+    def _create_placed_vehicles(self) -> None:
         from highway_env import utils
         from highway_env.envs.highway_env import HighwayEnvFast
         from highway_env.vehicle.kinematics import Vehicle

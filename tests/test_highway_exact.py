@@ -1,13 +1,13 @@
-"""The fast highway subclasses (`IndexedRoad`, `FastKinematicObservation`) change no trajectory:
-same seed and same actions give the same observations, rewards and terminations as highway-env's
-own ``highway-fast-v0`` and ``highway-v0``."""
+"""The fast highway subclasses (`IndexedRoad`, `FastKinematicObservation`, `FAST_VEHICLES`) change
+no trajectory: same seed and same actions give the same observations, rewards and terminations as
+highway-env's own ``highway-fast-v0`` and ``highway-v0``."""
 
 import gymnasium as gym
 import highway_env  # noqa: F401  (registers highway-env's ids)
 import numpy as np
 import pytest
 
-from replication.highway import FastKinematicObservation, IndexedRoad, make_highway
+from replication.highway import FAST_VEHICLES, FastKinematicObservation, IndexedRoad, make_highway
 
 
 def _same_trajectories(env_id: str, episodes: int, config: dict) -> int:
@@ -29,6 +29,8 @@ def _same_trajectories(env_id: str, episodes: int, config: dict) -> int:
             assert (t[1], t[2], t[3]) == (o[1], o[2], o[3]), (episode, steps)
             done = t[2] or t[3]
     assert isinstance(ours.unwrapped.road, IndexedRoad)
+    fast = set(FAST_VEHICLES.values())
+    assert all(type(v) in fast for v in ours.unwrapped.road.vehicles)
     assert type(ours.unwrapped.observation_type) is FastKinematicObservation
     return steps
 
