@@ -53,10 +53,16 @@ class _LaneTable:
 
     def __init__(self, lane: Any, candidates: list) -> None:
         self.s, self.on = [], []
+        straight = type(lane) is MemoStraightLane
+        if straight:  # ``AbstractLane.on_lane`` with margin 1 for a straight lane, inlined
+            half, low, high = lane.width / 2 + 1, -lane.VEHICLE_LENGTH, lane.length + lane.VEHICLE_LENGTH
         for v in candidates:
             s, lateral = lane.local_coordinates(v.position)
             self.s.append(s)
-            self.on.append(lane.on_lane(v.position, s, lateral, margin=1))
+            if straight:
+                self.on.append(abs(lateral) <= half and low <= s < high)
+            else:
+                self.on.append(lane.on_lane(v.position, s, lateral, margin=1))
 
 
 def _lanes_offsets(road: Any, lane: Any, lane_index: tuple) -> list:
@@ -111,6 +117,38 @@ def _memo_lane_class():
 _STRAIGHT_LANE, MemoStraightLane = _memo_lane_class()
 
 
+def _fast_network_class():
+    from highway_env.road.road import RoadNetwork
+
+    class FastRoadNetwork(RoadNetwork):
+        """highway-env's ``RoadNetwork`` whose ``get_closest_lane_index`` (every vehicle, every
+        simulation step, over every lane) computes ``AbstractLane.distance_with_heading`` inline
+        and takes the first smallest distance in Python instead of ``np.argmin`` of a list (the
+        same index: numpy's argmin is the first minimum too; with a NaN among the distances it
+        falls back to numpy's rule, the first NaN)."""
+
+        def get_closest_lane_index(self, position: Any, heading: float | None = None) -> tuple:
+            if heading is None:
+                return super().get_closest_lane_index(position, heading)
+            best_index, best = None, None
+            for _from, to_dict in self.graph.items():
+                for _to, lanes in to_dict.items():
+                    for _id, lane in enumerate(lanes):
+                        s, r = lane.local_coordinates(position)
+                        angle = abs(lane.local_angle(heading, s))
+                        d = abs(r) + max(s - lane.length, 0) + max(0 - s, 0) + 1.0 * angle
+                        if d != d:
+                            return super().get_closest_lane_index(position, heading)
+                        if best is None or d < best:
+                            best_index, best = (_from, _to, _id), d
+            return best_index
+
+    return RoadNetwork, FastRoadNetwork
+
+
+_ROAD_NETWORK, FastRoadNetwork = _fast_network_class()
+
+
 def _memo_lanes(network: Any) -> list:
     """Every ``StraightLane`` of `network` made a `MemoStraightLane` (the same object)."""
     lanes = []
@@ -121,6 +159,41 @@ def _memo_lanes(network: Any) -> list:
                     lane.__class__, lane._memo = MemoStraightLane, {}
                     lanes.append(lane)
     return lanes
+
+
+def _collision_rules() -> tuple:
+    from highway_env.vehicle.objects import RoadObject
+
+    return RoadObject.handle_collisions, RoadObject._is_colliding
+
+
+_HANDLE, _IS_COLLIDING = _collision_rules()
+
+
+def _near_pairs(vehicles: list, dt: float) -> list[list[int]]:
+    """For each vehicle i, the later vehicles j (ascending) that ``RoadObject._is_colliding``'s
+    spherical pre-check might not rule out: ``|p_j - p_i| > (d_i + d_j) / 2 + v_i dt`` makes
+    ``handle_collisions(i, j)`` return without effect. Here the distances are computed for all
+    pairs at once, in plain float64 (numpy's ``norm`` of one pair rounds differently, by an ulp
+    or two), and a pair is dropped only when it is farther than the bound by a relative margin
+    of 1e-9, so every pair the exact check could keep is kept (and checked by highway-env's own
+    code). The O(n^2) Python loop of pre-checks was 45 % of ``highway-v0``'s step."""
+    n = len(vehicles)
+    if not all(type(v).handle_collisions is _HANDLE and type(v)._is_colliding is _IS_COLLIDING
+               for v in vehicles):  # a vehicle class with its own collision rule: check all
+        return [list(range(i + 1, n)) for i in range(n)]
+    position = np.array([v.position for v in vehicles], dtype=np.float64)
+    diagonal = np.array([v.diagonal for v in vehicles], dtype=np.float64)
+    speed = np.array([v.speed for v in vehicles], dtype=np.float64)
+    delta = position[None, :, :] - position[:, None, :]
+    distance = np.sqrt((delta * delta).sum(-1))
+    bound = (diagonal[:, None] + diagonal[None, :]) / 2 + speed[:, None] * dt
+    far = distance > bound * (1 + 1e-9) + 1e-9  # NaN compares false: kept
+    rows, cols = np.nonzero(np.triu(~far, 1))
+    near: list[list[int]] = [[] for _ in range(n)]
+    for i, j in zip(rows.tolist(), cols.tolist()):
+        near[i].append(j)
+    return near
 
 
 def _indexed_road_class():
@@ -141,7 +214,16 @@ def _indexed_road_class():
         """The network's `MemoStraightLane` objects, whose answers `step` drops."""
 
         def step(self, dt: float) -> None:
-            super().step(dt)
+            """``Road.step``: every vehicle steps, then every pair and object is checked for a
+            collision in ``Road.step``'s order, except the pairs `_near_pairs` proves apart."""
+            for vehicle in self.vehicles:
+                vehicle.step(dt)
+            near = _near_pairs(self.vehicles, dt)
+            for i, vehicle in enumerate(self.vehicles):
+                for j in near[i]:
+                    vehicle.handle_collisions(self.vehicles[j], dt)
+                for other in self.objects:
+                    vehicle.handle_collisions(other, dt)
             for lane in self.memo_lanes:  # positions moved: old answers only take memory
                 lane._memo.clear()
             self._tables = {}
@@ -383,6 +465,8 @@ class _PlacedStartMixin:
                                 record_history=road.record_history,
                                 neighbour_vehicles_connected_lanes=road.neighbour_vehicles_connected_lanes)
         self.road.memo_lanes = _memo_lanes(road.network)
+        if type(road.network) is _ROAD_NETWORK:
+            road.network.__class__ = FastRoadNetwork
 
     def _create_vehicles(self) -> None:
         """highway-env's vehicles, or the placed start's; then every vehicle of a class in

@@ -47,3 +47,27 @@ def test_other_observation_features_fall_back_to_highway_envs_code():
     config = {"duration": 3, "observation": {"type": "Kinematics",
                                              "features": ["presence", "x", "y", "cos_h", "sin_h"]}}
     assert _same_trajectories("highway-fast-v0", 5, config) > 0
+
+
+def test_collision_pre_check_keeps_every_pair_the_exact_check_could_keep():
+    """`_near_pairs` drops a pair only where highway-env's own spherical pre-check returns
+    "apart": pairs placed at the bound itself, an ulp inside and outside, are all kept."""
+    from highway_env.vehicle.kinematics import Vehicle
+
+    from replication.highway import _near_pairs
+
+    env, _ = make_highway("highway-fast-v0")
+    env.reset(seed=0)
+    road = env.unwrapped.road
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        a = Vehicle(road, rng.normal(size=2) * 50, speed=float(rng.uniform(0, 30)))
+        bound = (a.diagonal + a.diagonal) / 2 + a.speed * 0.1
+        angle = rng.uniform(0, 2 * np.pi)
+        for scale in (np.nextafter(1, 0), 1.0, np.nextafter(1, 2), 1.5):
+            b = Vehicle(road, a.position + scale * bound * np.array([np.cos(angle), np.sin(angle)]))
+            apart = np.linalg.norm(b.position - a.position) > bound  # highway-env's own test
+            near = _near_pairs([a, b], 0.1)
+            assert near[0] == [1] or apart, (scale, near)
+            if scale == 1.5:
+                assert near[0] == []
