@@ -352,11 +352,14 @@ def _clip(x: Any, low: float, high: float) -> Any:
 
 def _fast_vehicle_classes() -> dict:
     """Subclasses of highway-env's ``IDMVehicle`` and ``MDPVehicle`` whose ``act``,
-    ``acceleration`` and ``steering_control`` are highway-env 1.12.1's own code (copied from
-    ``highway_env/vehicle/behavior.py`` and ``controller.py``) with every scalar ``np.clip``
-    replaced by `_clip`: numpy's clip of a Python float took 19 % of ``highway-fast-v0``'s step
-    (py-spy, 600 steps), called some ten times per vehicle and simulation step. Nothing else
-    changes (``np.arcsin``, ``np.power`` and the rest stay numpy's, so every float is the same;
+    ``acceleration``, ``desired_gap`` and ``steering_control`` are highway-env 1.12.1's own code
+    (copied from ``highway_env/vehicle/behavior.py`` and ``controller.py``) with every scalar
+    ``np.clip`` replaced by `_clip` (numpy's clip of a Python float took 19 % of
+    ``highway-fast-v0``'s step, py-spy over 600 steps: some ten calls per vehicle and simulation
+    step) and the constant ``np.sqrt(ab)`` of the IDM gap remembered; their ``direction`` and
+    ``velocity`` are cached while heading and speed are unchanged. Nothing else changes
+    (``np.arcsin``, ``np.power``, ``np.dot`` stay numpy's, so every float is the same: numpy's
+    power and dot differ from Python's ``**`` and a plain sum of products in some inputs;
     `tests/test_highway_exact.py`). Keyed by the class each replaces."""
     from highway_env import utils
     from highway_env.vehicle.behavior import IDMVehicle
@@ -378,7 +381,45 @@ def _fast_vehicle_classes() -> dict:
         steering_angle = _clip(steering_angle, -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
         return float(steering_angle)
 
+    def _direction(self) -> np.ndarray:
+        heading = self.heading
+        if getattr(self, "_direction_of", None) is not heading:
+            d = np.array([np.cos(heading), np.sin(heading)])
+            d.flags.writeable = False
+            self._direction_cache, self._direction_of = d, heading
+        return self._direction_cache
+
+    def _velocity(self) -> np.ndarray:
+        speed, heading = self.speed, self.heading
+        of = getattr(self, "_velocity_of", None)
+        if of is None or of[0] is not speed or of[1] is not heading:
+            v = speed * self.direction
+            v.flags.writeable = False
+            self._velocity_cache, self._velocity_of = v, (speed, heading)
+        return self._velocity_cache
+
+    # highway-env recomputes [cos h, sin h] and its product with the speed at every read (several
+    # per vehicle and step); these keep them while the heading and speed objects stay the same
+    # ones, as read-only arrays (a caller writing into one fails loudly)
+    cached_direction, cached_velocity = property(_direction), property(_velocity)
+
+    sqrt_of: dict = {}
+
     class FastIDMVehicle(IDMVehicle):
+        direction, velocity = cached_direction, cached_velocity
+
+        def desired_gap(self, ego_vehicle: Any, front_vehicle: Any = None,
+                        projected: bool = True) -> float:
+            d0 = self.DISTANCE_WANTED
+            tau = self.TIME_WANTED
+            ab = -self.COMFORT_ACC_MAX * self.COMFORT_ACC_MIN
+            dv = (np.dot(ego_vehicle.velocity - front_vehicle.velocity, ego_vehicle.direction)
+                  if projected else ego_vehicle.speed - front_vehicle.speed)
+            root = sqrt_of.get(ab)
+            if root is None:
+                root = sqrt_of[ab] = np.sqrt(ab)
+            return d0 + ego_vehicle.speed * tau + ego_vehicle.speed * dv / (2 * root)
+
         def act(self, action: Any = None) -> None:
             if self.crashed:
                 return
@@ -418,6 +459,7 @@ def _fast_vehicle_classes() -> dict:
         steering_control = _steering_control
 
     class FastMDPVehicle(MDPVehicle):
+        direction, velocity = cached_direction, cached_velocity
         steering_control = _steering_control
 
     return {IDMVehicle: FastIDMVehicle, MDPVehicle: FastMDPVehicle}

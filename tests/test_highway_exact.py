@@ -71,3 +71,17 @@ def test_collision_pre_check_keeps_every_pair_the_exact_check_could_keep():
             assert near[0] == [1] or apart, (scale, near)
             if scale == 1.5:
                 assert near[0] == []
+
+
+def test_cached_direction_and_velocity_follow_heading_and_speed_and_are_read_only():
+    env, _ = make_highway("highway-fast-v0")
+    env.reset(seed=0)
+    vehicle = env.unwrapped.road.vehicles[1]
+    for heading, speed in ((0.1, 20.0), (0.1, 25.0), (-0.0, 25.0), (0.3, 0.0)):
+        vehicle.heading, vehicle.speed = heading, speed
+        direction = np.array([np.cos(heading), np.sin(heading)])
+        assert np.array_equal(vehicle.direction, direction)
+        assert np.signbit(vehicle.direction[1]) == np.signbit(direction[1])
+        assert np.array_equal(vehicle.velocity, speed * direction)
+    with pytest.raises(ValueError):
+        vehicle.velocity[0] = 1.0
