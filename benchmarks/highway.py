@@ -55,10 +55,14 @@ def main() -> None:
         theirs, ours = compare(env_id, steps)
         print(f"| `{env_id}` ({steps} steps) | {theirs:.1f} | {ours:.1f} | **{ours / theirs:.2f}x** | yes |")
     print(f"\nRandom actions, default configs, one process, both envs stepped alternately "
-          f"(`benchmarks/highway.py`). Goal: >= {TARGET:.0f}x. Ours: `IndexedRoad` (neighbour "
-          "search from per-lane tables computed once per simulation step) and "
-          "`FastKinematicObservation` (numpy instead of pandas); the rest of the step is "
-          "highway-env's IDM/MOBIL behaviour, steering control and lane geometry, unchanged.")
+          f"(`benchmarks/highway.py`). Goal: >= {TARGET:.0f}x. Ours (`replication/highway.py`): "
+          "`IndexedRoad` (neighbour search from per-lane tables computed once per simulation "
+          "step; collision pre-checks of all pairs at once, only pairs provably apart skipped), "
+          "`MemoStraightLane` (lane coordinates remembered by position within a step), "
+          "`FastRoadNetwork` (closest lane without np.argmin of a list), `FAST_VEHICLES` "
+          "(highway-env's IDM/MOBIL and steering code with scalar clips, cached direction and "
+          "velocity) and `FastKinematicObservation` (numpy instead of pandas); every float is "
+          "highway-env's, and every step above was checked equal.")
 
 
 if __name__ == "__main__":

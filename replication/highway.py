@@ -171,9 +171,10 @@ _HANDLE, _IS_COLLIDING = _collision_rules()
 
 
 def _near_pairs(vehicles: list, dt: float) -> list[list[int]]:
-    """For each vehicle i, the later vehicles j (ascending) that ``RoadObject._is_colliding``'s
-    spherical pre-check might not rule out: ``|p_j - p_i| > (d_i + d_j) / 2 + v_i dt`` makes
-    ``handle_collisions(i, j)`` return without effect. Here the distances are computed for all
+    """For each vehicle i, the later vehicles j (ascending) for which ``handle_collisions(i, j)``
+    might have an effect. It has none unless one of the two checks collisions and both are
+    collidable, or when ``RoadObject._is_colliding``'s spherical pre-check
+    ``|p_j - p_i| > (d_i + d_j) / 2 + v_i dt`` holds. Here the distances are computed for all
     pairs at once, in plain float64 (numpy's ``norm`` of one pair rounds differently, by an ulp
     or two), and a pair is dropped only when it is farther than the bound by a relative margin
     of 1e-9, so every pair the exact check could keep is kept (and checked by highway-env's own
@@ -182,6 +183,10 @@ def _near_pairs(vehicles: list, dt: float) -> list[list[int]]:
     if not all(type(v).handle_collisions is _HANDLE and type(v)._is_colliding is _IS_COLLIDING
                for v in vehicles):  # a vehicle class with its own collision rule: check all
         return [list(range(i + 1, n)) for i in range(n)]
+    checks = np.array([bool(v.check_collisions) for v in vehicles])
+    collidable = np.array([bool(v.collidable) for v in vehicles])
+    if not checks.any() or not collidable.any():  # every pair returns at its first test
+        return [[] for _ in range(n)]
     position = np.array([v.position for v in vehicles], dtype=np.float64)
     diagonal = np.array([v.diagonal for v in vehicles], dtype=np.float64)
     speed = np.array([v.speed for v in vehicles], dtype=np.float64)
@@ -189,7 +194,10 @@ def _near_pairs(vehicles: list, dt: float) -> list[list[int]]:
     distance = np.sqrt((delta * delta).sum(-1))
     bound = (diagonal[:, None] + diagonal[None, :]) / 2 + speed[:, None] * dt
     far = distance > bound * (1 + 1e-9) + 1e-9  # NaN compares false: kept
-    rows, cols = np.nonzero(np.triu(~far, 1))
+    # handle_collisions returns at once unless one of the two checks collisions and both are
+    # collidable
+    tested = (checks[:, None] | checks[None, :]) & collidable[:, None] & collidable[None, :]
+    rows, cols = np.nonzero(np.triu(tested & ~far, 1))
     near: list[list[int]] = [[] for _ in range(n)]
     for i, j in zip(rows.tolist(), cols.tolist()):
         near[i].append(j)
