@@ -130,6 +130,35 @@ class SelectorStarts:
         self.selectors[i].report(start, score)
 
 
+class _VisitedStates:
+    """Each seed's visited states since its last batch, rows of one growing (N, capacity, d)
+    array: a step writes every active seed's row in one vectorized assignment, where a list per
+    seed took a Python append per seed and step (3 % of a 50-seed CartPole run)."""
+
+    def __init__(self, n: int) -> None:
+        self.count = np.zeros(n, dtype=np.int64)
+        self._rows: np.ndarray | None = None
+
+    def append(self, obs: np.ndarray, seeds: np.ndarray) -> None:
+        if self._rows is None:
+            self._rows = np.zeros((len(self.count), 256, obs.shape[1]), dtype=obs.dtype)
+        at = self.count[seeds]
+        if len(at) and at.max() >= self._rows.shape[1]:
+            grown = np.zeros((len(self.count), 2 * self._rows.shape[1], self._rows.shape[2]),
+                             dtype=self._rows.dtype)
+            grown[:, :self._rows.shape[1]] = self._rows
+            self._rows = grown
+        self._rows[seeds, at] = obs[seeds]
+        self.count[seeds] += 1
+
+    def take(self, i: int) -> np.ndarray:
+        """Seed `i`'s states (float64, in visiting order); it starts afresh."""
+        n, self.count[i] = self.count[i], 0
+        if self._rows is None or n == 0:
+            return np.zeros((0, 0 if self._rows is None else self._rows.shape[2]))
+        return self._rows[i, :n].astype(np.float64)
+
+
 class StateRecorder:
     """Every `k` episodes (and at a run's last episode), each seed keeps a seeded subsample of
     at most `states_per_batch` of the states it visited in them, with Q(s, first action) under its
@@ -146,21 +175,20 @@ class StateRecorder:
                  q_values: Callable[[Any, np.ndarray], np.ndarray], k_steps: int = 0) -> None:
         self.seeds, self.k, self.episodes, self.k_steps = list(seeds), k, episodes, k_steps
         self.states_per_batch, self._q_values = states_per_batch, q_values
-        self._visited: list[list[np.ndarray]] = [[] for _ in seeds]
+        self._visited = _VisitedStates(len(seeds))
         self._closed = [0] * len(seeds)  # states of seed i's finished, unflushed episodes
         self._last = [0] * len(seeds)  # seed i's last flushed episode
         self._flushed = [False] * len(seeds)
         self.batches: list[dict] = []
 
     def on_step(self, obs: np.ndarray, active: np.ndarray) -> None:
-        for i in np.flatnonzero(active):
-            self._visited[i].append(obs[i].copy())
+        self._visited.append(obs, np.flatnonzero(active))
 
     def on_episode_end(self, i: int, episode: int, learner: Learner) -> None:
-        self._closed[i] = len(self._visited[i])
+        self._closed[i] = int(self._visited.count[i])
         if not self.k_steps and (episode % self.k == 0 or episode == self.episodes):
             self._flush(i, episode, learner)
-        elif self.k_steps and episode == self.episodes and self._visited[i]:
+        elif self.k_steps and episode == self.episodes and self._visited.count[i]:
             self._flush(i, episode, learner)  # the episode budget ended it between batches
 
     def on_learned(self, learner: Learner, active: np.ndarray, done: np.ndarray) -> None:
@@ -173,7 +201,7 @@ class StateRecorder:
         steps: the states since the last batch, if an episode finished in them; the states of
         the cut episode alone are dropped, as that episode is)."""
         if not self.k_steps or episodes == self._last[i]:
-            del self._visited[i][self._closed[i]:]
+            self._visited.count[i] = self._closed[i]
         if episodes > self._last[i]:
             self._flush(i, episodes, learner)
 
@@ -183,8 +211,8 @@ class StateRecorder:
                              f"since its last batch (episode {episode}); batches are labelled by "
                              "episode, so k_steps must exceed the longest episode")
         self._flushed[i] = True
-        states = np.asarray(self._visited[i], dtype=np.float64)
-        self._visited[i], self._closed[i], self._last[i] = [], 0, episode
+        states = self._visited.take(i)
+        self._closed[i], self._last[i] = 0, episode
         if len(states) > self.states_per_batch:
             pick = rng(self.seeds[i], "dqn/states", episode).choice(
                 len(states), size=self.states_per_batch, replace=False)

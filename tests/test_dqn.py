@@ -314,3 +314,20 @@ def test_replay_batch_rows_are_each_seeds_own_uniform_draws():
     expected = learner.buffer[torch.arange(2)[:, None], torch.as_tensor(index)]
     assert torch.equal(obs, expected[..., :4]) and torch.equal(nxt, expected[..., 4:8])
     assert torch.equal(act, expected[..., 8].long()) and torch.equal(term, expected[..., 10])
+
+
+def test_visited_states_keep_each_seeds_rows_in_order_across_growth():
+    from replication.lockstep import _VisitedStates
+
+    visited = _VisitedStates(3)
+    obs = np.arange(3 * 2, dtype=np.float32).reshape(3, 2)
+    expected = {0: [], 2: []}
+    for step in range(600):  # past the first capacity (256) twice
+        seeds = np.array([0, 2]) if step % 3 else np.array([2])
+        visited.append(obs + step, seeds)
+        for i in seeds:
+            expected[int(i)].append(obs[i] + step)
+    assert visited.count.tolist() == [400, 0, 600]
+    states = visited.take(2)
+    assert states.dtype == np.float64 and np.array_equal(states, np.array(expected[2]))
+    assert visited.count[2] == 0 and np.array_equal(visited.take(0), np.array(expected[0]))
