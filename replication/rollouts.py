@@ -14,6 +14,20 @@ from replication.wrappers import StartStateWrapper
 __all__ = ["random_rollout_states", "random_policy_episodes", "random_policy_returns"]
 
 
+def _seeded_actions(env: gym.Env, seed: int, name: str) -> gym.Space:
+    """A private copy of `env`'s action space, seeded from `seed`'s stream `name`, to sample the
+    random policy from. Not the env's own: highway-env builds a new, unseeded action space at
+    every ``reset``, so seeding ``env.action_space`` once made every episode after the first
+    draw unseeded actions (measured: two reference samples with the same seed differed, in one
+    process and across processes). For envs that keep their space (gymnasium's classic
+    control) the samples are the same as from the seeded own space."""
+    import copy
+
+    space = copy.deepcopy(env.action_space)
+    space.seed(int_seed(seed, name))
+    return space
+
+
 def random_rollout_states(
     env: gym.Env, adapter: StartStateAdapter | None, n_states: int, seed: int
 ) -> np.ndarray:
@@ -25,12 +39,12 @@ def random_rollout_states(
         selector = UniformStartSelector(adapter.low, adapter.high,
                                         seed=int_seed(seed, "reference/starts"))
         wrapped = StartStateWrapper(env, selector, adapter)
-    wrapped.action_space.seed(int_seed(seed, "reference/actions"))
+    actions = _seeded_actions(wrapped, seed, "reference/actions")
     out = []
     obs, _ = wrapped.reset(seed=int_seed(seed, "reference/env"))
     while len(out) < n_states:
         out.append(np.asarray(obs, dtype=np.float64).ravel())
-        obs, _, terminated, truncated, _ = wrapped.step(wrapped.action_space.sample())
+        obs, _, terminated, truncated, _ = wrapped.step(actions.sample())
         if terminated or truncated:
             obs, _ = wrapped.reset()
     return np.asarray(out)
@@ -40,12 +54,12 @@ def random_policy_episodes(env: gym.Env, episodes: int, seed: int) -> list[np.nd
     """Observations of `episodes` random-policy episodes of `env` (wrapped or not), one array
     (T_i, obs_dim) per episode; the env is reset with a seed drawn from `seed`'s streams."""
     check_int(episodes, "episodes", minimum=1)
-    env.action_space.seed(int_seed(seed, "random-policy/actions"))
+    actions = _seeded_actions(env, seed, "random-policy/actions")
     out, current = [], []
     obs, _ = env.reset(seed=int_seed(seed, "random-policy/env"))
     while len(out) < episodes:
         current.append(np.asarray(obs, dtype=np.float64).ravel())
-        obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        obs, _, terminated, truncated, _ = env.step(actions.sample())
         if terminated or truncated:
             out.append(np.asarray(current))
             current = []
@@ -58,11 +72,11 @@ def random_policy_returns(env: gym.Env, episodes: int, seed: int) -> np.ndarray:
     """Returns (episodes,) of the uniform random policy from the env's own starts: the floor a
     learner must clear to have learned anything."""
     check_int(episodes, "episodes", minimum=1)
-    env.action_space.seed(int_seed(seed, "random-policy/actions"))
+    actions = _seeded_actions(env, seed, "random-policy/actions")
     out, total = [], 0.0
     env.reset(seed=int_seed(seed, "random-policy/env"))
     while len(out) < episodes:
-        _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+        _, reward, terminated, truncated, _ = env.step(actions.sample())
         total += float(reward)
         if terminated or truncated:
             out.append(total)

@@ -304,3 +304,31 @@ def test_highway_frames_are_drawn_and_differ():
     assert default.shape == placed.shape and default.shape[2] == 3
     assert default.std() > 5 and placed.std() > 5  # not blank
     assert np.abs(default.astype(int) - placed).sum() > 0
+
+
+def test_highway_random_rollouts_repeat_with_the_same_seed_although_its_action_space_is_rebuilt():
+    env, adapter = make_highway("highway-fast-v0", {"duration": 3})
+    space = env.action_space
+    env.reset(seed=0)
+    assert env.action_space is not space  # highway-env builds a new, unseeded one at every reset
+    for box in (None, adapter):
+        a = random_rollout_states(env, box, 60, seed=1)  # several episodes of at most 3 steps
+        b = random_rollout_states(env, box, 60, seed=1)
+        assert np.array_equal(a, b)
+
+
+def test_cartpole_random_rollouts_are_those_of_its_own_seeded_action_space():
+    """For an env that keeps its action space, sampling a private seeded copy draws the actions
+    the env's own seeded space drew, so CartPole's reference samples are unchanged."""
+    from replication.seeding import int_seed
+
+    env, _ = make_cartpole()
+    new = random_rollout_states(env, None, 400, seed=3)
+    env.action_space.seed(int_seed(3, "reference/actions"))
+    old, (obs, _) = [], env.reset(seed=int_seed(3, "reference/env"))
+    while len(old) < 400:
+        old.append(np.asarray(obs, dtype=np.float64).ravel())
+        obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            obs, _ = env.reset()
+    assert np.array_equal(new, np.asarray(old))
