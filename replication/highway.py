@@ -14,6 +14,8 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from highway_env import utils as highway_utils
+from highway_env.vehicle.kinematics import Vehicle as HighwayVehicle
 
 from replication.adapters import HIGHWAY_IDS, HighwayAdapter, check_start, highway_box
 
@@ -358,6 +360,111 @@ def _clip(x: Any, low: float, high: float) -> Any:
     return float(low) if x < low else float(high) if x > high else x
 
 
+def _steering_control(self, target_lane_index: Any) -> float:
+    """``ControlledVehicle.steering_control`` with scalar clips."""
+    utils = highway_utils
+    target_lane = self.road.network.get_lane(target_lane_index)
+    lane_coords = target_lane.local_coordinates(self.position)
+    lane_next_coords = lane_coords[0] + self.speed * self.TAU_PURSUIT
+    lane_future_heading = target_lane.heading_at(lane_next_coords)
+    lateral_speed_command = -self.KP_LATERAL * lane_coords[1]
+    heading_command = np.arcsin(_clip(lateral_speed_command / utils.not_zero(self.speed), -1, 1))
+    heading_ref = lane_future_heading + _clip(heading_command, -np.pi / 4, np.pi / 4)
+    heading_rate_command = self.KP_HEADING * utils.wrap_to_pi(heading_ref - self.heading)
+    slip_angle = np.arcsin(_clip(
+        self.LENGTH / 2 / utils.not_zero(self.speed) * heading_rate_command, -1, 1))
+    steering_angle = np.arctan(2 * np.tan(slip_angle))
+    steering_angle = _clip(steering_angle, -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
+    return float(steering_angle)
+
+
+def _idm_act(self, action: Any = None) -> None:
+    """``IDMVehicle.act`` with scalar clips."""
+    if self.crashed:
+        return
+    action = {}
+    self.follow_road()
+    if self.enable_lane_change:
+        self.change_lane_policy()
+    action["steering"] = _clip(self.steering_control(self.target_lane_index),
+                               -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
+    front_vehicle, rear_vehicle = self.road.neighbour_vehicles(self, self.lane_index)
+    action["acceleration"] = self.acceleration(
+        ego_vehicle=self, front_vehicle=front_vehicle, rear_vehicle=rear_vehicle)
+    if self.lane_index != self.target_lane_index:
+        front_vehicle, rear_vehicle = self.road.neighbour_vehicles(self, self.target_lane_index)
+        target_idm_acceleration = self.acceleration(
+            ego_vehicle=self, front_vehicle=front_vehicle, rear_vehicle=rear_vehicle)
+        action["acceleration"] = min(action["acceleration"], target_idm_acceleration)
+    action["acceleration"] = _clip(action["acceleration"], -self.ACC_MAX, self.ACC_MAX)
+    HighwayVehicle.act(self, action)
+
+
+def _idm_acceleration(self, ego_vehicle: Any, front_vehicle: Any = None,
+                      rear_vehicle: Any = None) -> float:
+    """``IDMVehicle.acceleration`` with a scalar clip."""
+    utils = highway_utils
+    if not ego_vehicle or not isinstance(ego_vehicle, HighwayVehicle):
+        return 0
+    ego_target_speed = getattr(ego_vehicle, "target_speed", 0)
+    if ego_vehicle.lane and ego_vehicle.lane.speed_limit is not None:
+        ego_target_speed = _clip(ego_target_speed, 0, ego_vehicle.lane.speed_limit)
+    acceleration = self.COMFORT_ACC_MAX * (1 - np.power(
+        max(ego_vehicle.speed, 0) / abs(utils.not_zero(ego_target_speed)), self.DELTA))
+    if front_vehicle:
+        d = ego_vehicle.lane_distance_to(front_vehicle)
+        acceleration -= self.COMFORT_ACC_MAX * np.power(
+            self.desired_gap(ego_vehicle, front_vehicle) / utils.not_zero(d), 2)
+    return acceleration
+
+
+_ROOT_OF: dict = {}
+"""``np.sqrt(ab)`` of the IDM gap by ``ab`` (a constant of the class)."""
+
+
+def _idm_desired_gap(self, ego_vehicle: Any, front_vehicle: Any = None,
+                     projected: bool = True) -> float:
+    """``IDMVehicle.desired_gap`` with its constant square root remembered."""
+    d0 = self.DISTANCE_WANTED
+    tau = self.TIME_WANTED
+    ab = -self.COMFORT_ACC_MAX * self.COMFORT_ACC_MIN
+    dv = (np.dot(ego_vehicle.velocity - front_vehicle.velocity, ego_vehicle.direction)
+          if projected else ego_vehicle.speed - front_vehicle.speed)
+    root = _ROOT_OF.get(ab)
+    if root is None:
+        root = _ROOT_OF[ab] = np.sqrt(ab)
+    return d0 + ego_vehicle.speed * tau + ego_vehicle.speed * dv / (2 * root)
+
+
+def _cached_direction(self) -> np.ndarray:
+    heading = self.heading
+    if self._direction_of is not heading:
+        d = np.array([np.cos(heading), np.sin(heading)])
+        d.flags.writeable = False
+        self._direction_cache, self._direction_of = d, heading
+    return self._direction_cache
+
+
+def _cached_velocity(self) -> np.ndarray:
+    speed, heading = self.speed, self.heading
+    of = self._velocity_of
+    if of is None or of[0] is not speed or of[1] is not heading:
+        v = speed * self.direction
+        v.flags.writeable = False
+        self._velocity_cache, self._velocity_of = v, (speed, heading)
+    return self._velocity_cache
+
+
+class _CachedKinematics:
+    """The class attributes of the fast vehicles' ``direction`` and ``velocity``: highway-env
+    recomputes ``[cos h, sin h]`` and its product with the speed at every read (several per
+    vehicle and step); these keep them while the heading and speed objects stay the same ones, as
+    read-only arrays (a caller writing into one fails loudly)."""
+
+    direction, velocity = property(_cached_direction), property(_cached_velocity)
+    _direction_of = _velocity_of = None
+
+
 def _fast_vehicle_classes() -> dict:
     """Subclasses of highway-env's ``IDMVehicle`` and ``MDPVehicle`` whose ``act``,
     ``acceleration``, ``desired_gap`` and ``steering_control`` are highway-env 1.12.1's own code
@@ -365,112 +472,23 @@ def _fast_vehicle_classes() -> dict:
     ``np.clip`` replaced by `_clip` (numpy's clip of a Python float took 19 % of
     ``highway-fast-v0``'s step, py-spy over 600 steps: some ten calls per vehicle and simulation
     step) and the constant ``np.sqrt(ab)`` of the IDM gap remembered; their ``direction`` and
-    ``velocity`` are cached while heading and speed are unchanged. Nothing else changes
-    (``np.arcsin``, ``np.power``, ``np.dot`` stay numpy's, so every float is the same: numpy's
-    power and dot differ from Python's ``**`` and a plain sum of products in some inputs;
-    `tests/test_highway_exact.py`). Keyed by the class each replaces."""
-    from highway_env import utils
+    ``velocity`` are cached while heading and speed are unchanged (`_CachedKinematics`). Nothing
+    else changes (``np.arcsin``, ``np.power``, ``np.dot`` stay numpy's, so every float is the
+    same: numpy's power and dot differ from Python's ``**`` and a plain sum of products in some
+    inputs; `tests/test_highway_exact.py`). Keyed by the class each replaces. The attributes are
+    copied into each class body, not inherited from a mixin, so that ``__class__`` can be swapped
+    on highway-env's instances (a mixin base changes the layout Python checks)."""
     from highway_env.vehicle.behavior import IDMVehicle
     from highway_env.vehicle.controller import MDPVehicle
-    from highway_env.vehicle.kinematics import Vehicle
 
-    def _steering_control(self, target_lane_index: Any) -> float:
-        target_lane = self.road.network.get_lane(target_lane_index)
-        lane_coords = target_lane.local_coordinates(self.position)
-        lane_next_coords = lane_coords[0] + self.speed * self.TAU_PURSUIT
-        lane_future_heading = target_lane.heading_at(lane_next_coords)
-        lateral_speed_command = -self.KP_LATERAL * lane_coords[1]
-        heading_command = np.arcsin(_clip(lateral_speed_command / utils.not_zero(self.speed), -1, 1))
-        heading_ref = lane_future_heading + _clip(heading_command, -np.pi / 4, np.pi / 4)
-        heading_rate_command = self.KP_HEADING * utils.wrap_to_pi(heading_ref - self.heading)
-        slip_angle = np.arcsin(_clip(
-            self.LENGTH / 2 / utils.not_zero(self.speed) * heading_rate_command, -1, 1))
-        steering_angle = np.arctan(2 * np.tan(slip_angle))
-        steering_angle = _clip(steering_angle, -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
-        return float(steering_angle)
-
-    def _direction(self) -> np.ndarray:
-        heading = self.heading
-        if getattr(self, "_direction_of", None) is not heading:
-            d = np.array([np.cos(heading), np.sin(heading)])
-            d.flags.writeable = False
-            self._direction_cache, self._direction_of = d, heading
-        return self._direction_cache
-
-    def _velocity(self) -> np.ndarray:
-        speed, heading = self.speed, self.heading
-        of = getattr(self, "_velocity_of", None)
-        if of is None or of[0] is not speed or of[1] is not heading:
-            v = speed * self.direction
-            v.flags.writeable = False
-            self._velocity_cache, self._velocity_of = v, (speed, heading)
-        return self._velocity_cache
-
-    # highway-env recomputes [cos h, sin h] and its product with the speed at every read (several
-    # per vehicle and step); these keep them while the heading and speed objects stay the same
-    # ones, as read-only arrays (a caller writing into one fails loudly)
-    cached_direction, cached_velocity = property(_direction), property(_velocity)
-
-    sqrt_of: dict = {}
-
-    class FastIDMVehicle(IDMVehicle):
-        direction, velocity = cached_direction, cached_velocity
-
-        def desired_gap(self, ego_vehicle: Any, front_vehicle: Any = None,
-                        projected: bool = True) -> float:
-            d0 = self.DISTANCE_WANTED
-            tau = self.TIME_WANTED
-            ab = -self.COMFORT_ACC_MAX * self.COMFORT_ACC_MIN
-            dv = (np.dot(ego_vehicle.velocity - front_vehicle.velocity, ego_vehicle.direction)
-                  if projected else ego_vehicle.speed - front_vehicle.speed)
-            root = sqrt_of.get(ab)
-            if root is None:
-                root = sqrt_of[ab] = np.sqrt(ab)
-            return d0 + ego_vehicle.speed * tau + ego_vehicle.speed * dv / (2 * root)
-
-        def act(self, action: Any = None) -> None:
-            if self.crashed:
-                return
-            action = {}
-            self.follow_road()
-            if self.enable_lane_change:
-                self.change_lane_policy()
-            action["steering"] = _clip(self.steering_control(self.target_lane_index),
-                                       -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
-            front_vehicle, rear_vehicle = self.road.neighbour_vehicles(self, self.lane_index)
-            action["acceleration"] = self.acceleration(
-                ego_vehicle=self, front_vehicle=front_vehicle, rear_vehicle=rear_vehicle)
-            if self.lane_index != self.target_lane_index:
-                front_vehicle, rear_vehicle = self.road.neighbour_vehicles(
-                    self, self.target_lane_index)
-                target_idm_acceleration = self.acceleration(
-                    ego_vehicle=self, front_vehicle=front_vehicle, rear_vehicle=rear_vehicle)
-                action["acceleration"] = min(action["acceleration"], target_idm_acceleration)
-            action["acceleration"] = _clip(action["acceleration"], -self.ACC_MAX, self.ACC_MAX)
-            Vehicle.act(self, action)
-
-        def acceleration(self, ego_vehicle: Any, front_vehicle: Any = None,
-                         rear_vehicle: Any = None) -> float:
-            if not ego_vehicle or not isinstance(ego_vehicle, Vehicle):
-                return 0
-            ego_target_speed = getattr(ego_vehicle, "target_speed", 0)
-            if ego_vehicle.lane and ego_vehicle.lane.speed_limit is not None:
-                ego_target_speed = _clip(ego_target_speed, 0, ego_vehicle.lane.speed_limit)
-            acceleration = self.COMFORT_ACC_MAX * (1 - np.power(
-                max(ego_vehicle.speed, 0) / abs(utils.not_zero(ego_target_speed)), self.DELTA))
-            if front_vehicle:
-                d = ego_vehicle.lane_distance_to(front_vehicle)
-                acceleration -= self.COMFORT_ACC_MAX * np.power(
-                    self.desired_gap(ego_vehicle, front_vehicle) / utils.not_zero(d), 2)
-            return acceleration
-
-        steering_control = _steering_control
-
-    class FastMDPVehicle(MDPVehicle):
-        direction, velocity = cached_direction, cached_velocity
-        steering_control = _steering_control
-
-    return {IDMVehicle: FastIDMVehicle, MDPVehicle: FastMDPVehicle}
+    kinematics = {name: _CachedKinematics.__dict__[name]
+                  for name in ("direction", "velocity", "_direction_of", "_velocity_of")}
+    fast_idm = type("FastIDMVehicle", (IDMVehicle,), {
+        **kinematics, "__module__": __name__, "act": _idm_act, "acceleration": _idm_acceleration,
+        "desired_gap": _idm_desired_gap, "steering_control": _steering_control})
+    fast_mdp = type("FastMDPVehicle", (MDPVehicle,), {
+        **kinematics, "__module__": __name__, "steering_control": _steering_control})
+    return {IDMVehicle: fast_idm, MDPVehicle: fast_mdp}
 
 
 FAST_VEHICLES = _fast_vehicle_classes()

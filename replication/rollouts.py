@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import gymnasium as gym
 import numpy as np
 
@@ -21,8 +23,6 @@ def _seeded_actions(env: gym.Env, seed: int, name: str) -> gym.Space:
     draw unseeded actions (measured: two reference samples with the same seed differed, in one
     process and across processes). For envs that keep their space (gymnasium's classic
     control) the samples are the same as from the seeded own space."""
-    import copy
-
     space = copy.deepcopy(env.action_space)
     space.seed(int_seed(seed, name))
     return space
