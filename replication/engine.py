@@ -193,16 +193,28 @@ def _job(parts: list[Part], root: str, progress: bool, coverage: CoverageConfig 
 
 
 def _split(pairs: list[tuple[TrainConfig, int]], size: int) -> list[list[Part]]:
-    """Consecutive pieces of at most `size` (config, seed) pairs, as parts per config."""
+    """Pieces of at most `size` (config, seed) pairs, as parts per config, each config's seeds
+    spread evenly over the pieces: the pairs are ordered by their position within their config
+    (the seed's rank over the config's count) before they are cut, so that with 2 workers each
+    chunk holds half of every method's seeds. Methods differ in cost per run (DESSCA's buffer,
+    coverage's episode lengths), and consecutive pieces gave one worker the costly methods."""
+    rank: dict[int, int] = {}
+    count: dict[int, int] = {}
+    order = {}
+    for config, _ in pairs:
+        count[id(config)] = count.get(id(config), 0) + 1
+        order.setdefault(id(config), len(order))
+    keyed = []
+    for config, seed in pairs:
+        r = rank[id(config)] = rank.get(id(config), -1) + 1
+        keyed.append(((2 * r + 1) / (2 * count[id(config)]), order[id(config)], config, seed))
+    keyed.sort(key=lambda item: item[:2])
     jobs = []
-    for start in range(0, len(pairs), size):
-        parts: list[Part] = []
-        for config, seed in pairs[start:start + size]:
-            if parts and parts[-1][0] is config:
-                parts[-1][1].append(seed)
-            else:
-                parts.append((config, [seed]))
-        jobs.append(parts)
+    for start in range(0, len(keyed), size):
+        parts: dict[int, Part] = {}
+        for _, o, config, seed in sorted(keyed[start:start + size], key=lambda item: item[1]):
+            parts.setdefault(o, (config, []))[1].append(seed)
+        jobs.append(list(parts.values()))
     return jobs
 
 

@@ -236,8 +236,11 @@ def fit_size_sensitivity(root: str | Path, configs: dict[str, TrainConfig], seed
         return read_parquet(path)
     jobs = [(str(root), c, s, n, j, cell_size) for c in configs.values() for s in seeds
             for n in sorted(sizes) for j in range(tsne_seeds)]
+    # the largest fits first, so that no worker is left with a 2000-state run at the end
+    order = sorted(range(len(jobs)), key=lambda i: -jobs[i][3])
     with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-        rows = list(pool.map(_fit_size_run, *zip(*jobs)))
+        done = list(pool.map(_fit_size_run, *zip(*[jobs[i] for i in order])))
+    rows = [row for _, row in sorted(zip(order, done), key=lambda pair: pair[0])]
     frame = pd.DataFrame(rows)
     write_parquet(path, frame)
     return frame

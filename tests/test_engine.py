@@ -282,3 +282,25 @@ def test_unknown_reference_is_refused():
         CoverageConfig(reference="mine")
     with pytest.raises(ValueError, match="pooled_methods"):
         CoverageConfig(reference="pooled", pooled_methods=("nope",))
+
+
+@pytest.mark.parametrize("size", [1, 4, 7, 100])
+def test_split_gives_every_chunk_its_share_of_every_method(size):
+    configs = [tiny(m) for m in ("baseline", "coverage", "uniform", "dessca")]
+    pairs = [(c, s) for c in configs for s in range(10)]
+    jobs = engine._split(pairs, size)
+    got = [(c.method, s) for parts in jobs for c, seeds in parts for s in seeds]
+    assert sorted(got) == sorted((c.method, s) for c, s in pairs)  # each pair once
+    assert all(sum(len(seeds) for _, seeds in parts) <= size for parts in jobs)
+    for parts in jobs:  # parts keep the configs' order, seeds sorted
+        assert [c.method for c, _ in parts] == [m for m in ("baseline", "coverage", "uniform", "dessca")
+                                                if m in {c.method for c, _ in parts}]
+        assert all(seeds == sorted(seeds) for _, seeds in parts)
+
+
+def test_split_in_two_halves_every_method():
+    configs = [tiny(m) for m in ("baseline", "coverage", "uniform", "dessca")]
+    jobs = engine._split([(c, s) for c in configs for s in range(50)], 100)
+    assert [[(c.method, seeds) for c, seeds in parts] for parts in jobs] == [
+        [(c.method, list(range(25))) for c in configs],
+        [(c.method, list(range(25, 50))) for c in configs]]
