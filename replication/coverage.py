@@ -366,11 +366,23 @@ class ReferenceMap:
         distance, _ = self._tree.query((states - self.mean) / self.scale, k=1)
         return float(np.mean(distance > self._outside_radius))
 
+    def _median_placement(self, x: np.ndarray, k: int) -> np.ndarray:
+        """openTSNE's ``prepare_partial(x, initialization="median", k=k)`` without the affinities
+        of the new points to the map, which the median never reads (43 % of a 2000-state
+        placement): the same neighbour query (three times the perplexity, as ``to_new`` asks)
+        and the same median, so the same positions (tested bitwise against ``prepare_partial``)."""
+        from openTSNE import initialization
+
+        affinities = self._tsne.affinities
+        neighbors, _ = affinities.knn_index.query(
+            x, min(affinities.n_samples, int(3 * affinities.perplexity)))
+        return initialization.median(self._tsne, neighbors[:, :k])
+
     def place(self, states: Any, n_iter: int = 0) -> np.ndarray:
         """2-D positions (n, 2) of new `states` (n, d) in this map.
 
         Each point starts at the median position of its 25 nearest reference states
-        (openTSNE ``prepare_partial``); with ``n_iter > 0`` openTSNE's ``transform`` then optimizes
+        (openTSNE ``prepare_partial``'s median initialization, `_median_placement`); with ``n_iter > 0`` openTSNE's ``transform`` then optimizes
         it for that many iterations against the fixed reference points.
         """
         states = _check_states(states, "states", n_features=self.n_features)
@@ -378,7 +390,7 @@ class ReferenceMap:
         x = (states - self.mean) / self.scale
         k = min(25, len(self.states))
         if n_iter == 0:
-            placed = self._tsne.prepare_partial(x, initialization="median", k=k)
+            placed = self._median_placement(x, k)
         else:
             placed = self._tsne.transform(x, initialization="median", k=k, n_iter=int(n_iter))
         return np.array(placed, dtype=np.float64)

@@ -188,6 +188,20 @@ def test_reference_map_rebuilt_from_arrays_places_identically():
     assert np.allclose(fitted.place(new, n_iter=5), rebuilt.place(new, n_iter=5))
 
 
+@pytest.mark.parametrize("n_reference", [20, 60, 400])
+def test_median_placement_equals_opentsne_prepare_partial(n_reference):
+    # 20 and 60 states: the map's perplexity is lowered and the neighbour query is capped by the
+    # map's size; duplicated states make ties, which must resolve as openTSNE resolves them
+    reference = blobs(n_reference, 0)
+    fitted = ReferenceMap.fit(np.concatenate([reference, reference[:5]]), seed=1)
+    new = np.concatenate([blobs(200, 4), reference[:10]])
+    for m in (fitted, ReferenceMap.from_arrays(**fitted.to_arrays())):
+        x = (new - m.mean) / m.scale
+        k = min(25, len(m.states))
+        expected = np.array(m._tsne.prepare_partial(x, initialization="median", k=k), dtype=np.float64)
+        assert np.array_equal(m.place(new), expected)
+
+
 def test_standardization_uses_reference_statistics():
     reference = blobs(300, 0) * np.array([1, 1, 100, 0.01])
     m = ReferenceMap.fit(reference, seed=0)
