@@ -1,4 +1,5 @@
-"""Run every notebook through papermill: ``python -m replication.reproduce [--quick] [--only NAME]``.
+"""Run every notebook through papermill: ``python -m replication.reproduce [--quick] [--only NAME]
+[--tables]``.
 
 Notebooks run in name order from ``notebooks/``. Each executed copy is saved in
 ``data/executed/<notebook>.ipynb``, never over the committed notebook. ``--quick`` passes the
@@ -9,7 +10,8 @@ cell; results already written stay as they are (every write is atomic).
 
 Wall times are recorded per notebook in ``<data>/reproduce.json`` (with the commit and whether
 the tree was dirty) and, at paper scale, as the table ``figures/reproduce_times.md`` that the
-README includes. A paper-scale run on a dirty tree says so loudly: its figures would come from
+README includes, with the cells that took at least `MIN_CELL_SECONDS` (``--tables`` rewrites that
+table without running anything). A paper-scale run on a dirty tree says so loudly: its figures would come from
 code that is in no commit.
 """
 
@@ -52,8 +54,30 @@ def execute_notebook(notebook: Path, parameters: dict, output: Path, kernel: str
     )
 
 
+MIN_CELL_SECONDS = 20
+"""Cells at least this long are listed in the table of where each notebook's time goes."""
+
+
+def cell_times(executed: Path, minimum: float | None = None) -> list[dict]:
+    """The code cells of an executed notebook that took at least `minimum` seconds (default
+    `MIN_CELL_SECONDS`; papermill's own per-cell durations): index, first source line, seconds."""
+    import nbformat
+
+    minimum = MIN_CELL_SECONDS if minimum is None else minimum
+    if not executed.exists():
+        return []
+    cells = []
+    for index, cell in enumerate(nbformat.read(executed, as_version=4).cells):
+        seconds = cell.get("metadata", {}).get("papermill", {}).get("duration")
+        if cell.cell_type == "code" and seconds is not None and seconds >= minimum:
+            first = next((line.strip() for line in cell.source.splitlines() if line.strip()), "")
+            cells.append({"cell": index, "source": first[:100], "seconds": float(seconds)})
+    return cells
+
+
 def _times_markdown(record: dict[str, dict]) -> str:
-    """The latest recorded wall time of every notebook, with the commit and date of its run."""
+    """The latest recorded wall time of every notebook, with the commit and date of its run, then
+    the cells that took most of it."""
     lines = ["| notebook | wall time | measured at commit | on |", "|---|---|---|---|"]
     for name, r in sorted(record.items()):
         lines.append(f"| `{name}` | {r['seconds'] / 60:.1f} min ({r['seconds']:.0f} s) | "
@@ -63,12 +87,21 @@ def _times_markdown(record: dict[str, dict]) -> str:
     lines.append(f"| **all** | **{total / 60:.1f} min** | "
                  + ("one run" if len(commits) == 1 else "sum over the runs above") + " | |")
     cores = {r["cores"] for r in record.values()}
-    return "\n".join(lines) + (
+    text = "\n".join(lines) + (
         f"\n\nMeasured by `make reproduce` (`replication.reproduce`), {', '.join(map(str, sorted(cores)))} "
         "cores, notebooks in sequence; each notebook's latest run (`--only` runs update their rows). "
         "A run reuses whatever the store already holds (results of the same config and code), so "
         "these are the times of those runs; on an empty store every run is trained and measured "
         "first.\n")
+    cells = [(name, c) for name, r in sorted(record.items()) for c in r.get("cells", [])]
+    if cells:
+        rows = ["| notebook | cell | its first line | wall time |", "|---|---|---|---|"]
+        rows += [f"| `{name}` | {c['cell']} | `{c['source'].replace('|', '/')}` | "
+                 f"{c['seconds'] / 60:.1f} min ({c['seconds']:.0f} s) |" for name, c in cells]
+        text += (f"\nWhere the time goes: the cells of at least {MIN_CELL_SECONDS} s (papermill's "
+                 "per-cell durations in the executed copies, `data/executed/`).\n\n"
+                 + "\n".join(rows) + "\n")
+    return text
 
 
 def _record_times(times: dict[str, float], quick: bool, report: dict) -> None:
@@ -82,7 +115,8 @@ def _record_times(times: dict[str, float], quick: bool, report: dict) -> None:
     previous = json.loads(path.read_text()).get("notebooks", {}) if path.exists() else {}
     today = datetime.date.today().isoformat()
     record = {**previous, **{name: {"seconds": seconds, "git_commit": commit, "date": today,
-                                    "cores": os.cpu_count(), "git_dirty": git_dirty()}
+                                    "cores": os.cpu_count(), "git_dirty": git_dirty(),
+                                    "cells": cell_times(executed_path(data, name))}
                              for name, seconds in times.items()}}
     record = {name: r for name, r in record.items() if name in {p.stem for p in notebooks()}}
     write_json(path, {"seconds": times, "total_seconds": sum(times.values()),
@@ -90,6 +124,19 @@ def _record_times(times: dict[str, float], quick: bool, report: dict) -> None:
                       "quick": quick, "reproduction": report, "notebooks": record})
     if not quick:
         (FIGURES / "reproduce_times.md").write_text(_times_markdown(record))
+
+
+def _rewrite_tables() -> int:
+    path = DATA / "reproduce.json"
+    if not path.exists():
+        print(f"{path} is missing: run `make reproduce` first", file=sys.stderr)
+        return 1
+    record = json.loads(path.read_text()).get("notebooks", {})
+    for name, r in record.items():
+        r.setdefault("cells", cell_times(executed_path(DATA, name)))
+    (FIGURES / "reproduce_times.md").write_text(_times_markdown(record))
+    print("[reproduce] figures/reproduce_times.md rewritten from data/reproduce.json")
+    return 0
 
 
 HEADLINES = ("cartpole", "highway")
@@ -144,7 +191,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smoke-scale parameters")
     parser.add_argument("--only", nargs="+", metavar="NAME", help="run only these notebooks")
+    parser.add_argument("--tables", action="store_true",
+                        help="run nothing: rewrite figures/reproduce_times.md from data/reproduce.json, "
+                             "taking missing per-cell times from the executed copies")
     args = parser.parse_args(argv)
+    if args.tables:
+        return _rewrite_tables()
     from jupyter_client.kernelspec import NoSuchKernel
     from papermill.exceptions import PapermillExecutionError
 

@@ -48,6 +48,36 @@ def test_reproduce_records_wall_times(tmp_path, monkeypatch):
     assert "`90_ok`" in table and "**all**" in table
 
 
+def test_reproduce_lists_the_cells_that_take_the_time(tmp_path, monkeypatch):
+    import json
+
+    notebooks = tmp_path / "notebooks"
+    notebooks.mkdir()
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("x = 1"),
+                                         nbformat.v4.new_code_cell("# the slow one\nimport time\ntime.sleep(0.5)")])
+    nb.metadata["kernelspec"] = {"name": reproduce.KERNEL, "display_name": "k", "language": "python"}
+    nbformat.write(nb, notebooks / "90_ok.ipynb")
+    monkeypatch.setattr(reproduce, "NOTEBOOKS", notebooks)
+    monkeypatch.setattr(reproduce, "DATA", tmp_path / "data")
+    monkeypatch.setattr(reproduce, "FIGURES", tmp_path / "figures")
+    monkeypatch.setattr(reproduce, "MIN_CELL_SECONDS", 0.4)
+    (tmp_path / "figures").mkdir()
+    assert reproduce.main([]) == 0
+    path = tmp_path / "data" / "reproduce.json"
+    record = json.loads(path.read_text())
+    cells = record["notebooks"]["90_ok"]["cells"]
+    assert [(c["cell"], c["source"]) for c in cells] == [(1, "# the slow one")]
+    assert 0.4 <= cells[0]["seconds"] < 30
+    table = (tmp_path / "figures" / "reproduce_times.md").read_text()
+    assert "| `90_ok` | 1 | `# the slow one` |" in table
+    # --tables rebuilds the table, taking cells missing from the record from the executed copy
+    del record["notebooks"]["90_ok"]["cells"]
+    path.write_text(json.dumps(record))
+    (tmp_path / "figures" / "reproduce_times.md").unlink()
+    assert reproduce.main(["--tables"]) == 0
+    assert (tmp_path / "figures" / "reproduce_times.md").read_text() == table
+
+
 def test_unknown_notebook_is_refused(monkeypatch):
     import pytest
 
