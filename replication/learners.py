@@ -17,7 +17,10 @@ It rewards a learner that gets good *and stays good*. The reported comparison th
 
 from __future__ import annotations
 
+import math
+import os
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -26,7 +29,8 @@ from replication.config import NO_EPISODE_LIMIT, TrainConfig
 from replication.dqn import ZOO_CARTPOLE_STEPS, DQNConfig
 
 __all__ = ["TUNING_SEEDS", "STEP_BUDGET", "candidates", "grid", "late_greedy", "search_table",
-           "Study", "study_plan", "NO_EPISODE_LIMIT"]
+           "Study", "study_plan", "learner_chunk_size", "train_learners", "train_studies",
+           "NO_EPISODE_LIMIT"]
 
 TUNING_SEEDS = tuple(range(1000, 1010))
 """Seeds of the search (never reported): disjoint from the reported seeds 0-49."""
@@ -129,3 +133,44 @@ def study_plan(stable: str, *, paper_runs: int, main_runs: int, grid_runs: int,
     plan.append(Study("zoo preset", DQNConfig.zoo_cartpole(), zoo_steps, grid_runs))
     plan += [Study(name, dqn, step_budget, grid_runs) for name, dqn in grid().items()]
     return plan
+
+
+def learner_chunk_size(learners: int, runs_per_learner: int, workers: int | None = None) -> int:
+    """Runs per chunk when `learners` lockstep groups of `runs_per_learner` runs each share
+    `workers` processes (default: the machine's cores): one chunk per learner when there are at
+    least as many learners as workers, else each learner's runs split evenly over the workers.
+    Larger lockstep batches train faster per run: in ``03_learners`` on 2 cores, chunks of 5 seeds
+    ran about 10k env steps/s per core, chunks of 30 about 30k. Chunking never changes a result."""
+    for value, name in ((learners, "learners"), (runs_per_learner, "runs_per_learner")):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be a positive int, got {value!r}")
+    workers = workers or os.cpu_count() or 1
+    if learners >= workers:
+        return runs_per_learner
+    return math.ceil(runs_per_learner / math.ceil(workers / learners))
+
+
+def train_learners(configs: dict[str, dict[str, TrainConfig]], seeds: list[int], root: str | Path,
+                   workers: int | None = None) -> None:
+    """Train every learner's configs (learner -> method -> `TrainConfig`) on `seeds` in one
+    `run_sweep` (no APC), chunked by `learner_chunk_size`: the pool starts the next learner's
+    chunk as soon as a worker is free instead of waiting at each learner's end."""
+    from replication.engine import run_sweep
+
+    per_learner = {len(by_method) for by_method in configs.values()}
+    if len(per_learner) != 1:
+        raise ValueError(f"every learner needs the same methods, got counts {sorted(per_learner)}")
+    size = learner_chunk_size(len(configs), per_learner.pop() * len(seeds), workers)
+    run_sweep([c for by_method in configs.values() for c in by_method.values()], seeds,
+              coverage=None, root=root, workers=workers, chunk_size=size)
+
+
+def train_studies(plan: list[Study], configs: dict[str, dict[str, TrainConfig]], root: str | Path,
+                  workers: int | None = None) -> None:
+    """Train every study of `plan` (`configs`: study label -> method -> `TrainConfig`): studies
+    with the same seeds and budget train together (`train_learners`), the others apart."""
+    groups: dict[tuple, list[Study]] = {}
+    for study in plan:
+        groups.setdefault((study.runs, study.env_steps), []).append(study)
+    for (runs, _), studies in groups.items():
+        train_learners({s.label: configs[s.label] for s in studies}, list(range(runs)), root, workers)
