@@ -66,12 +66,17 @@ def cell_times(executed: Path, minimum: float | None = None) -> list[dict]:
     minimum = MIN_CELL_SECONDS if minimum is None else minimum
     if not executed.exists():
         return []
-    cells = []
+    cells, section = [], ""
     for index, cell in enumerate(nbformat.read(executed, as_version=4).cells):
+        if cell.cell_type == "markdown":
+            headings = [line.lstrip("#").strip() for line in cell.source.splitlines()
+                        if line.startswith("#")]
+            section = headings[-1] if headings else section
         seconds = cell.get("metadata", {}).get("papermill", {}).get("duration")
         if cell.cell_type == "code" and seconds is not None and seconds >= minimum:
             first = next((line.strip() for line in cell.source.splitlines() if line.strip()), "")
-            cells.append({"cell": index, "source": first[:100], "seconds": float(seconds)})
+            cells.append({"cell": index, "section": section[:80], "source": first[:80],
+                          "seconds": float(seconds)})
     return cells
 
 
@@ -95,8 +100,10 @@ def _times_markdown(record: dict[str, dict]) -> str:
         "first.\n")
     cells = [(name, c) for name, r in sorted(record.items()) for c in r.get("cells", [])]
     if cells:
-        rows = ["| notebook | cell | its first line | wall time |", "|---|---|---|---|"]
-        rows += [f"| `{name}` | {c['cell']} | `{c['source'].replace('|', '/')}` | "
+        rows = ["| notebook | cell | under the heading | its first line | wall time |",
+                "|---|---|---|---|---|"]
+        rows += [f"| `{name}` | {c['cell']} | {c.get('section', '').replace('|', '/')} | "
+                 f"`{c['source'].replace('|', '/')}` | "
                  f"{c['seconds'] / 60:.1f} min ({c['seconds']:.0f} s) |" for name, c in cells]
         text += (f"\nWhere the time goes: the cells of at least {MIN_CELL_SECONDS} s (papermill's "
                  "per-cell durations in the executed copies, `data/executed/`).\n\n"

@@ -53,7 +53,8 @@ def test_reproduce_lists_the_cells_that_take_the_time(tmp_path, monkeypatch):
 
     notebooks = tmp_path / "notebooks"
     notebooks.mkdir()
-    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("x = 1"),
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_markdown_cell("# Title\n\n## Training"),
+                                         nbformat.v4.new_code_cell("x = 1"),
                                          nbformat.v4.new_code_cell("# the slow one\nimport time\ntime.sleep(0.5)")])
     nb.metadata["kernelspec"] = {"name": reproduce.KERNEL, "display_name": "k", "language": "python"}
     nbformat.write(nb, notebooks / "90_ok.ipynb")
@@ -66,10 +67,10 @@ def test_reproduce_lists_the_cells_that_take_the_time(tmp_path, monkeypatch):
     path = tmp_path / "data" / "reproduce.json"
     record = json.loads(path.read_text())
     cells = record["notebooks"]["90_ok"]["cells"]
-    assert [(c["cell"], c["source"]) for c in cells] == [(1, "# the slow one")]
+    assert [(c["cell"], c["section"], c["source"]) for c in cells] == [(2, "Training", "# the slow one")]
     assert 0.4 <= cells[0]["seconds"] < 30
     table = (tmp_path / "figures" / "reproduce_times.md").read_text()
-    assert "| `90_ok` | 1 | `# the slow one` |" in table
+    assert "| `90_ok` | 2 | Training | `# the slow one` |" in table
     # --tables rebuilds the table, taking cells missing from the record from the executed copy
     del record["notebooks"]["90_ok"]["cells"]
     path.write_text(json.dumps(record))
