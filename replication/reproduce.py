@@ -126,6 +126,8 @@ def _record_times(times: dict[str, float], quick: bool, report: dict) -> None:
                                     "cells": cell_times(executed_path(data, name))}
                              for name, seconds in times.items()}}
     record = {name: r for name, r in record.items() if name in {p.stem for p in notebooks()}}
+    for name, r in record.items():  # runs recorded before the cells were
+        r.setdefault("cells", cell_times(executed_path(data, name)))
     write_json(path, {"seconds": times, "total_seconds": sum(times.values()),
                       "git_commit": commit, "git_dirty": git_dirty(), "cores": os.cpu_count(),
                       "quick": quick, "reproduction": report, "notebooks": record})
@@ -139,7 +141,7 @@ def _rewrite_tables() -> int:
         print(f"{path} is missing: run `make reproduce` first", file=sys.stderr)
         return 1
     record = json.loads(path.read_text()).get("notebooks", {})
-    for name, r in record.items():
+    for name, r in record.items():  # runs recorded before the cells were
         r.setdefault("cells", cell_times(executed_path(DATA, name)))
     (FIGURES / "reproduce_times.md").write_text(_times_markdown(record))
     print("[reproduce] figures/reproduce_times.md rewritten from data/reproduce.json")
