@@ -61,7 +61,7 @@ perplexity ``min(perplexity, (n - 1) / 3)`` (openTSNE needs ``3 * perplexity`` n
 
 DEFAULT_MAX_EMBEDDED = {"reference": 5000, "per-batch": 2000}
 """Points embedded per batch when ``max_embedded`` is None (chosen from ``benchmarks/apc.py``:
-placing 5k points costs about 0.2 s, while a per-batch fit of 2k points costs about 3 s and one of
+placing 5k points costs about 0.1 s, while a per-batch fit of 2k points costs about 3 s and one of
 5k about 10 s on a 2-core machine)."""
 
 DEFAULT_TSNE: Mapping[str, Any] = {
