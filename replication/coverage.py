@@ -381,9 +381,10 @@ class ReferenceMap:
     def place(self, states: Any, n_iter: int = 0) -> np.ndarray:
         """2-D positions (n, 2) of new `states` (n, d) in this map.
 
-        Each point starts at the median position of its 25 nearest reference states
-        (openTSNE ``prepare_partial``'s median initialization, `_median_placement`); with ``n_iter > 0`` openTSNE's ``transform`` then optimizes
-        it for that many iterations against the fixed reference points.
+        Each point starts at the median position of its 25 nearest reference states (openTSNE
+        ``prepare_partial``'s median initialization, `_median_placement`); with ``n_iter > 0``
+        openTSNE's ``transform`` then optimizes it for that many iterations against the fixed
+        reference points.
         """
         states = _check_states(states, "states", n_features=self.n_features)
         check_int(n_iter, "n_iter", minimum=0)

@@ -192,30 +192,26 @@ def _job(parts: list[Part], root: str, progress: bool, coverage: CoverageConfig 
 # ----------------------------------------------------------------------------- sweeps
 
 
+def _parts(pairs: Iterable[tuple[TrainConfig, int]]) -> list[Part]:
+    """(config, seed) pairs as parts per config, configs in their first-appearance order."""
+    parts: dict[int, Part] = {}
+    for config, seed in pairs:
+        parts.setdefault(id(config), (config, []))[1].append(seed)
+    return list(parts.values())
+
+
 def _split(pairs: list[tuple[TrainConfig, int]], size: int) -> list[list[Part]]:
     """Pieces of at most `size` (config, seed) pairs, as parts per config, each config's seeds
     spread evenly over the pieces: the pairs are ordered by their position within their config
     (the seed's rank over the config's count) before they are cut, so that with 2 workers each
     chunk holds half of every method's seeds. Methods differ in cost per run (DESSCA's buffer,
     coverage's episode lengths), and consecutive pieces gave one worker the costly methods."""
-    rank: dict[int, int] = {}
-    count: dict[int, int] = {}
-    order = {}
-    for config, _ in pairs:
-        count[id(config)] = count.get(id(config), 0) + 1
-        order.setdefault(id(config), len(order))
-    keyed = []
-    for config, seed in pairs:
-        r = rank[id(config)] = rank.get(id(config), -1) + 1
-        keyed.append(((2 * r + 1) / (2 * count[id(config)]), order[id(config)], config, seed))
-    keyed.sort(key=lambda item: item[:2])
-    jobs = []
-    for start in range(0, len(keyed), size):
-        parts: dict[int, Part] = {}
-        for _, o, config, seed in sorted(keyed[start:start + size], key=lambda item: item[1]):
-            parts.setdefault(o, (config, []))[1].append(seed)
-        jobs.append(list(parts.values()))
-    return jobs
+    keyed = sorted((((2 * rank + 1) / (2 * len(seeds)), order, config, seed)
+                    for order, (config, seeds) in enumerate(_parts(pairs))
+                    for rank, seed in enumerate(seeds)), key=lambda item: item[:2])
+    return [_parts((config, seed) for _, _, config, seed in
+                   sorted(keyed[start:start + size], key=lambda item: item[1]))
+            for start in range(0, len(keyed), size)]
 
 
 def _plan_training(configs: list[TrainConfig], seeds: list[int], root: str,

@@ -239,8 +239,10 @@ def fit_size_sensitivity(root: str | Path, configs: dict[str, TrainConfig], seed
     # the largest fits first, so that no worker is left with a 2000-state run at the end
     order = sorted(range(len(jobs)), key=lambda i: -jobs[i][3])
     with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-        done = list(pool.map(_fit_size_run, *zip(*[jobs[i] for i in order])))
-    rows = [row for _, row in sorted(zip(order, done), key=lambda pair: pair[0])]
+        done = pool.map(_fit_size_run, *zip(*[jobs[i] for i in order]))
+        rows: list = [None] * len(jobs)
+        for i, row in zip(order, done):
+            rows[i] = row
     frame = pd.DataFrame(rows)
     write_parquet(path, frame)
     return frame

@@ -111,6 +111,14 @@ def _times_markdown(record: dict[str, dict]) -> str:
     return text
 
 
+def _with_cells(record: dict[str, dict], data: Path) -> dict[str, dict]:
+    """`record` with the per-cell times of every run that lacks them (a run just recorded, or one
+    recorded before cells were) read from its executed copy under `data`; the others kept."""
+    for name, r in record.items():
+        r.setdefault("cells", cell_times(executed_path(data, name)))
+    return record
+
+
 def _record_times(times: dict[str, float], quick: bool, report: dict) -> None:
     import datetime
 
@@ -122,12 +130,10 @@ def _record_times(times: dict[str, float], quick: bool, report: dict) -> None:
     previous = json.loads(path.read_text()).get("notebooks", {}) if path.exists() else {}
     today = datetime.date.today().isoformat()
     record = {**previous, **{name: {"seconds": seconds, "git_commit": commit, "date": today,
-                                    "cores": os.cpu_count(), "git_dirty": git_dirty(),
-                                    "cells": cell_times(executed_path(data, name))}
+                                    "cores": os.cpu_count(), "git_dirty": git_dirty()}
                              for name, seconds in times.items()}}
-    record = {name: r for name, r in record.items() if name in {p.stem for p in notebooks()}}
-    for name, r in record.items():  # runs recorded before the cells were
-        r.setdefault("cells", cell_times(executed_path(data, name)))
+    record = _with_cells({name: r for name, r in record.items()
+                          if name in {p.stem for p in notebooks()}}, data)
     write_json(path, {"seconds": times, "total_seconds": sum(times.values()),
                       "git_commit": commit, "git_dirty": git_dirty(), "cores": os.cpu_count(),
                       "quick": quick, "reproduction": report, "notebooks": record})
@@ -140,9 +146,7 @@ def _rewrite_tables() -> int:
     if not path.exists():
         print(f"{path} is missing: run `make reproduce` first", file=sys.stderr)
         return 1
-    record = json.loads(path.read_text()).get("notebooks", {})
-    for name, r in record.items():  # runs recorded before the cells were
-        r.setdefault("cells", cell_times(executed_path(DATA, name)))
+    record = _with_cells(json.loads(path.read_text()).get("notebooks", {}), DATA)
     (FIGURES / "reproduce_times.md").write_text(_times_markdown(record))
     print("[reproduce] figures/reproduce_times.md rewritten from data/reproduce.json")
     return 0
