@@ -5,7 +5,9 @@ What is compared: **N seeds trained together by one process (ours) against one s
 (SB3)**, in env steps per second per seed-step. Everything runs in this process's child
 processes one after another, each pinned to the same single core (``os.sched_setaffinity``) with
 one torch thread and denormals flushed (ours sets that in `train_dqn`; SB3 gets the same), so no
-two trainings ever compete for a core.
+two timed trainings ever compete for a core. The one exception is untimed: the SB3 seeds of the
+parity test, whose returns alone are used, train one per core at once (a seed's returns do not
+depend on its speed).
 
 1. **Throughput**, `--reps` repetitions (median reported): ours trains `--seeds` seeds batched for
    `--throughput-episodes` episodes; SB3 trains one seed for as many episodes.
@@ -39,7 +41,7 @@ CORE = sorted(os.sched_getaffinity(0))[0]
 def _pin() -> None:
     import torch
 
-    os.sched_setaffinity(0, {CORE})
+    os.sched_setaffinity(0, {CORE})  # this process's core (`_init_core` sets it in parity workers)
     torch.set_num_threads(1)
     torch.set_flush_denormal(True)
 
@@ -103,6 +105,26 @@ def _child(function, *args):
         return pool.submit(function, *args).result()
 
 
+def _init_core(cores) -> None:
+    """A parity worker takes a core of its own from the queue `cores` (`_pin` then pins to it)."""
+    global CORE
+    CORE = cores.get()
+
+
+def _learning_runs(function, calls: list[tuple]) -> list:
+    """`function(*call)` for each call, for runs whose returns (not their times) are used: one
+    worker process per core, each pinned to its own core. A run's returns do not depend on its
+    speed or on the other runs (same seed, same returns), so this only saves time."""
+    context = get_context("spawn")
+    cores = context.Manager().Queue()
+    available = sorted(os.sched_getaffinity(0))
+    for core in available:
+        cores.put(core)
+    with ProcessPoolExecutor(max_workers=len(available), mp_context=context,
+                             initializer=_init_core, initargs=(cores,)) as pool:
+        return list(pool.map(function, *zip(*calls)))
+
+
 def throughput(args: argparse.Namespace, config: DQNConfig, episodes: int | None,
                steps: int | None, seeds: int, sb3_seeds: int) -> tuple[list[float], list[float]]:
     ours, sb3 = [], []
@@ -156,8 +178,8 @@ def parity(args: argparse.Namespace, config: DQNConfig) -> None:
     seeds = list(range(args.parity_seeds))
     returns, _, _ = _child(ours_run, seeds, args.episodes, None, config)
     ours = np.array([np.mean(returns[s][-last:]) for s in seeds])
-    sb3 = np.array([np.mean(_child(sb3_run, s, args.episodes, None, config)[0][-last:])
-                    for s in seeds])
+    runs = _learning_runs(sb3_run, [(s, args.episodes, None, config) for s in seeds])
+    sb3 = np.array([np.mean(run[0][-last:]) for run in runs])
     diff = lambda a, b, axis=-1: a.mean(axis=axis) - b.mean(axis=axis)  # noqa: E731
     ci = bootstrap((ours, sb3), diff, vectorized=True, n_resamples=10_000, confidence_level=0.95,
                    method="percentile", random_state=0).confidence_interval
