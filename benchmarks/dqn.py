@@ -11,11 +11,12 @@ depend on its speed).
 
 1. **Throughput**, `--reps` repetitions (median reported): ours trains `--seeds` seeds batched for
    `--throughput-episodes` episodes; SB3 trains one seed for as many episodes.
-2. **Learning parity**, decided by a margin fixed before any run (`--margin`, return points): the
-   mean return of episodes 901-1000 of `--parity-seeds` seeds of each, and the 95 % bootstrap
-   interval (scipy.stats.bootstrap, independent samples) of the difference ours - SB3. Parity is
-   shown when the whole interval lies inside [-margin, +margin]; "not shown" otherwise (a wide
-   interval is not a difference either).
+2. **Learning parity**, decided by a margin fixed before any run (`--margin`, return points), on
+   two per-seed measures of `--parity-seeds` seeds of each (`PARITY_METRICS`: the mean return of
+   episodes 901-1000, and the mean over all 1000 episodes), each with the 95 % bootstrap interval
+   (scipy.stats.bootstrap, independent samples) of the difference ours - SB3. Parity is shown when
+   the whole interval lies inside [-margin, +margin]; "not shown" otherwise (a wide interval is not
+   a difference either).
 3. **The zoo preset** (`DQNConfig.zoo_cartpole`: 256x256, 128 gradient steps every 256 env steps)
    on its 5e4-step budget: ours `--zoo-seeds` batched against SB3 one seed at a time
    (`--zoo-sb3-seeds`), the throughput ratio where the compute per step is larger.
@@ -173,22 +174,46 @@ def main() -> None:
           f"**{np.median(z_ours) / np.median(z_sb3):.1f}x**")
 
 
+PARITY_METRICS = {
+    "last": "mean return of episodes {first}-{n}",
+    "all": "mean return of episodes 1-{n} (the area under the training curve, per episode)",
+}
+"""The two parity tests, each on per-seed values, both with the margin `--margin`:
+
+- ``last`` was the only test in this file's first versions. At 20 seeds it could not decide:
+  its interval was [-52.9, +87.2] (the collapses of CartPole DQN make the last 100 episodes vary
+  from seed to seed: their standard deviation over seeds is 118 in `01_cartpole`'s 50 baseline
+  runs), so it would need about 120 seeds of each to show parity within +-30 even if the two were
+  equal.
+- ``all`` was added later, before any run of it, for that reason: the same runs' mean over all
+  episodes varies far less (standard deviation 37 over the same 50 runs), and it is the measure the
+  learners study (`03_learners`) uses for a learner as a whole. Both are printed; neither replaces
+  the other."""
+
+
+def _parity_line(metric: str, ours: np.ndarray, sb3: np.ndarray, margin: float, label: str) -> str:
+    diff = lambda a, b, axis=-1: a.mean(axis=axis) - b.mean(axis=axis)  # noqa: E731
+    ci = bootstrap((ours, sb3), diff, vectorized=True, n_resamples=10_000, confidence_level=0.95,
+                   method="percentile", random_state=0).confidence_interval
+    shown = -margin <= ci.low and ci.high <= margin
+    return (f"- {label} (`{metric}`), {len(ours)} seeds each: ours "
+            f"{ours.mean():.1f}, SB3 {sb3.mean():.1f}; difference {diff(ours, sb3):+.1f} "
+            f"[{ci.low:+.1f}, {ci.high:+.1f}] (95 % percentile bootstrap, independent samples): "
+            f"parity {'**shown**' if shown else '**not shown**'}")
+
+
 def parity(args: argparse.Namespace, config: DQNConfig) -> None:
     last = min(100, args.episodes)
     seeds = list(range(args.parity_seeds))
     returns, _, _ = _child(ours_run, seeds, args.episodes, None, config)
-    ours = np.array([np.mean(returns[s][-last:]) for s in seeds])
     runs = _learning_runs(sb3_run, [(s, args.episodes, None, config) for s in seeds])
-    sb3 = np.array([np.mean(run[0][-last:]) for run in runs])
-    diff = lambda a, b, axis=-1: a.mean(axis=axis) - b.mean(axis=axis)  # noqa: E731
-    ci = bootstrap((ours, sb3), diff, vectorized=True, n_resamples=10_000, confidence_level=0.95,
-                   method="percentile", random_state=0).confidence_interval
-    shown = -args.margin <= ci.low and ci.high <= args.margin
-    print(f"learning parity, mean return of episodes {args.episodes - last + 1}-{args.episodes}, "
-          f"{len(seeds)} seeds each: ours {ours.mean():.1f}, SB3 {sb3.mean():.1f}; difference "
-          f"{diff(ours, sb3):+.1f} [{ci.low:+.1f}, {ci.high:+.1f}] (95 % percentile bootstrap, "
-          f"independent samples); margin +-{args.margin:.0f} fixed beforehand: parity "
-          f"{'**shown**' if shown else '**not shown**'}")
+    per_seed = {"ours": [returns[s] for s in seeds], "sb3": [run[0] for run in runs]}
+    print(f"learning parity over {args.episodes} episodes, margin +-{args.margin:.0f} return "
+          "points fixed beforehand (`PARITY_METRICS` says when each test was added and why):")
+    for metric, window in (("last", slice(-last, None)), ("all", slice(None))):
+        ours, sb3 = (np.array([np.mean(r[window]) for r in per_seed[who]]) for who in ("ours", "sb3"))
+        label = PARITY_METRICS[metric].format(first=args.episodes - last + 1, n=args.episodes)
+        print(_parity_line(metric, ours, sb3, args.margin, label))
 
 
 if __name__ == "__main__":
