@@ -21,6 +21,7 @@ import math
 import os
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import pandas as pd
@@ -118,20 +119,25 @@ class Study:
 
 
 def study_plan(stable: str, *, paper_runs: int, main_runs: int, grid_runs: int,
-               step_budget: int = STEP_BUDGET, zoo_steps: int = ZOO_CARTPOLE_STEPS) -> list[Study]:
+               step_budget: int = STEP_BUDGET, zoo_steps: int = ZOO_CARTPOLE_STEPS,
+               grid_points: Sequence[str] | None = None) -> list[Study]:
     """The study: the classic DQN on the paper's episodes (the runs of ``01_cartpole``), the
     classic and the `stable` candidate on `step_budget` env steps (`main_runs` seeds each), the
-    zoo preset on its own budget (`zoo_steps`, the zoo's 5e4) and the `grid` on `step_budget`
-    (`grid_runs` each)."""
-    options = candidates()
+    zoo preset on its own budget (`zoo_steps`, the zoo's 5e4) and the points `grid_points` of the
+    `grid` (default: all of them) on `step_budget` (`grid_runs` each)."""
+    options, points = candidates(), grid()
     if stable not in options:
         raise ValueError(f"unknown candidate {stable!r}: choose one of {sorted(options)}")
+    chosen = list(points) if grid_points is None else list(grid_points)
+    unknown = [name for name in chosen if name not in points]
+    if unknown or len(set(chosen)) != len(chosen):
+        raise ValueError(f"grid_points must be distinct names among {list(points)}, got {chosen}")
     plan = [Study("classic, paper episodes", DQNConfig(), None, paper_runs),
             Study("classic", DQNConfig(), step_budget, main_runs)]
     if stable != "classic":
         plan.append(Study(f"stable: {stable}", options[stable], step_budget, main_runs))
     plan.append(Study("zoo preset", DQNConfig.zoo_cartpole(), zoo_steps, grid_runs))
-    plan += [Study(name, dqn, step_budget, grid_runs) for name, dqn in grid().items()]
+    plan += [Study(name, points[name], step_budget, grid_runs) for name in chosen]
     return plan
 
 

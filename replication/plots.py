@@ -141,18 +141,22 @@ def plot_return_curves(ax: Any, episodes_by_method: dict, window: int = 1,
 
 def figure_apc_reward(runs: dict, cell_size: float, window: int = 1,
                       batch_steps: int | None = None):
-    """The paper's Figure 3 / Figure 5: APC in both modes and the reward, per method.
-    `runs`: method -> `replication.engine.RunTables` (with coverage); `batch_steps`: step-batched
-    runs (`TrainConfig.k_steps`), plotted over env steps."""
+    """The paper's Figure 3 / Figure 5: APC in each mode the runs were measured in (reference,
+    per-batch) and the reward, per method. `runs`: method -> `replication.engine.RunTables` (with
+    coverage); `batch_steps`: step-batched runs (`TrainConfig.k_steps`), plotted over env steps."""
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
     coverage = {m: t.coverage for m, t in runs.items()}
-    for ax, mode, letter in zip(axes[:2], ("reference", "per-batch"), "ab"):
+    modes = [mode for mode in ("reference", "per-batch")
+             if any((c["mode"] == mode).any() for c in coverage.values())]
+    if not modes:
+        raise ValueError("figure_apc_reward needs runs measured in at least one APC mode")
+    fig, axes = plt.subplots(1, len(modes) + 1, figsize=(5 * (len(modes) + 1), 4))
+    for ax, mode, letter in zip(axes, modes, "abc"):
         plot_apc_curves(ax, coverage, mode, cell_size, batch_steps)
         ax.set_title(f"({letter}) " + ax.get_title(), fontsize=10)
-    plot_return_curves(axes[2], {m: t.episodes for m, t in runs.items()}, window, batch_steps)
-    axes[2].set_title("(c) " + axes[2].get_title(), fontsize=10)
+    plot_return_curves(axes[-1], {m: t.episodes for m, t in runs.items()}, window, batch_steps)
+    axes[-1].set_title(f"({'abc'[len(modes)]}) " + axes[-1].get_title(), fontsize=10)
     fig.tight_layout()
     return fig
 

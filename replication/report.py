@@ -183,18 +183,22 @@ def _keyed(tables: dict[str, list[dict]]) -> dict[tuple, dict]:
     return out
 
 
-def compare_headlines(committed: dict[str, list[dict]], fresh: dict[str, list[dict]]) -> list[dict]:
+def compare_headlines(committed: dict[str, list[dict]], fresh: dict[str, list[dict]],
+                      same_definition: bool = True) -> list[dict]:
     """Each freshly measured headline number beside the committed one (rows of `headline` per
     mode); ``agrees`` is False when either estimate lies outside the other's interval (None:
-    nothing committed to compare with)."""
+    nothing committed to compare with, or, with ``same_definition=False``, numbers committed
+    under another definition -- other runs, episodes or env -- that a rerun is not expected to
+    reproduce; ``other_definition`` then says so)."""
     old = _keyed(committed)
     out = []
     for key, r in _keyed(fresh).items():
         c = old.get(key)
-        agrees = None if c is None else bool(c["low"] <= r["estimate"] <= c["high"]
-                                             and r["low"] <= c["estimate"] <= r["high"])
-        out.append({"comparison": key[0], "metric": key[1], "mode": key[2],
-                    "fresh": r, "committed": c, "agrees": agrees})
+        agrees = None if c is None or not same_definition else bool(
+            c["low"] <= r["estimate"] <= c["high"] and r["low"] <= c["estimate"] <= r["high"])
+        out.append({"comparison": key[0], "metric": key[1], "mode": key[2], "fresh": r,
+                    "committed": c, "agrees": agrees,
+                    "other_definition": c is not None and not same_definition})
     return out
 
 
@@ -203,13 +207,16 @@ def reproduction_markdown(comparisons: dict[str, list[dict]], commit: str) -> st
     fmt = lambda r: f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}]"  # noqa: E731
     lines = [f"Reproduction report of `make reproduce` at commit `{commit[:12]}`: each headline "
              "number measured now beside the one committed before this run. **DIFFERS**: one "
-             "estimate lies outside the other's 95 % interval.", ""]
+             "estimate lies outside the other's 95 % interval. *other definition*: the committed "
+             "number was measured under other parameters (its table's definition line differs), "
+             "so the two are shown, not compared.", ""]
     for experiment, rows in comparisons.items():
         lines += [f"**{experiment}**", "", "| comparison | metric | APC mode | committed | now | |",
                   "|---|---|---|---|---|---|"]
         for r in rows:
             committed = fmt(r["committed"]) if r["committed"] else "—"
-            verdict = {True: "agrees", False: "**DIFFERS**", None: "new"}[r["agrees"]]
+            verdict = ("*other definition*" if r.get("other_definition") else
+                       {True: "agrees", False: "**DIFFERS**", None: "new"}[r["agrees"]])
             lines.append(f"| {r['comparison']} | {r['metric']} | {r['mode']} | {committed} | "
                          f"{fmt(r['fresh'])} | {verdict} |")
         lines.append("")

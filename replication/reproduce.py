@@ -157,7 +157,8 @@ HEADLINES = ("cartpole", "highway")
 
 
 def _committed_headlines() -> dict[str, dict]:
-    """name -> the headline rows committed at HEAD (before this run rewrites them)."""
+    """name -> the headline committed at HEAD (before this run rewrites it): its rows and its
+    definition line."""
     import subprocess
 
     out = {}
@@ -165,7 +166,7 @@ def _committed_headlines() -> dict[str, dict]:
         shown = subprocess.run(["git", "show", f"HEAD:figures/{name}_headline.json"], cwd=REPO,
                                capture_output=True, text=True)
         if shown.returncode == 0:
-            out[name] = json.loads(shown.stdout)["rows"]
+            out[name] = json.loads(shown.stdout)
     return out
 
 
@@ -178,15 +179,18 @@ def _report(committed: dict[str, dict]) -> dict:
     for name in HEADLINES:
         path = FIGURES / f"{name}_headline.json"
         if path.exists():
-            comparisons[name] = compare_headlines(committed.get(name, {}),
-                                                  json.loads(path.read_text())["rows"])
+            fresh, before = json.loads(path.read_text()), committed.get(name, {})
+            comparisons[name] = compare_headlines(
+                before.get("rows", {}), fresh["rows"],
+                same_definition=before.get("definition") == fresh.get("definition"))
     (FIGURES / "reproduction_report.md").write_text(
         reproduction_markdown(comparisons, git_commit()))
     differs = [f"{n}: {r['comparison']} {r['metric']} {r['mode']}"
                for n, rows in comparisons.items() for r in rows if r["agrees"] is False]
     print("[reproduce] reproduction report: figures/reproduction_report.md; " +
           (f"{len(differs)} number(s) outside the committed interval: {differs}" if differs
-           else "every number agrees with the committed one (or is new)"))
+           else "every number agrees with the committed one (or is new, or was committed under "
+                "another definition)"))
     return {"differs": differs}
 
 

@@ -46,3 +46,19 @@ def test_train_learners_needs_the_same_methods_for_every_learner(tmp_path):
                b.label: {m: b.train_config(m, **shape) for m in ("baseline", "coverage")}}
     with pytest.raises(ValueError, match="same methods"):
         learners.train_learners(configs, [0, 1], tmp_path, workers=2)
+
+
+def test_study_plan_keeps_the_chosen_grid_points_in_their_order():
+    plan = learners.study_plan("double", paper_runs=2, main_runs=2, grid_runs=2,
+                               grid_points=["target 2000", "lr 5e-4"])
+    grid = learners.grid()
+    assert [s.label for s in plan[-2:]] == ["target 2000", "lr 5e-4"]
+    assert plan[-2].dqn == grid["target 2000"] and plan[-1].dqn == grid["lr 5e-4"]
+    full = learners.study_plan("double", paper_runs=2, main_runs=2, grid_runs=2)
+    assert [s.label for s in full[-4:]] == list(grid)
+
+
+@pytest.mark.parametrize("points", [["lr 1e-3"], ["lr 5e-4", "lr 5e-4"]])
+def test_study_plan_refuses_unknown_or_repeated_grid_points(points):
+    with pytest.raises(ValueError, match="grid_points must be distinct names"):
+        learners.study_plan("double", paper_runs=2, main_runs=2, grid_runs=2, grid_points=points)

@@ -73,3 +73,14 @@ def test_start_drift_reports_the_shortening_of_episodes_and_where_the_starts_wen
         start_drift({"coverage": run}, ("x",), fraction=0.9)
     with pytest.raises(ValueError, match="angles"):
         start_drift({"coverage": run}, ("x",), angles=("a",))
+
+
+def test_numbers_committed_under_another_definition_are_shown_not_compared():
+    committed = {"reference": [row("coverage", "apc", 10, 5, 15)]}
+    fresh = {"reference": [row("coverage", "apc", 40, 35, 45)]}
+    assert compare_headlines(committed, fresh)[0]["agrees"] is False
+    rows = compare_headlines(committed, fresh, same_definition=False)
+    assert rows[0]["agrees"] is None and rows[0]["other_definition"]
+    text = reproduction_markdown({"highway": rows}, "0" * 40)
+    assert "| +10.0 % [+5.0, +15.0] | +40.0 % [+35.0, +45.0] | *other definition* |" in text
+    assert text.count("**DIFFERS**") == 1  # the legend only

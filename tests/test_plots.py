@@ -1,0 +1,42 @@
+"""Figure functions: panels follow the data they are given."""
+
+from dataclasses import replace
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from replication import plots
+from replication.engine import RunTables
+
+
+def _runs(modes):
+    seeds, batches = range(3), (10, 20)
+    coverage = pd.DataFrame([{"mode": mode, "cell_size": 2.0, "seed": s, "episode": e,
+                              "apc": 0.1 * s + 0.01 * e} for mode in modes for s in seeds for e in batches])
+    episodes = pd.DataFrame([{"seed": s, "episode": e, "return": float(s + e), "steps": 10 * e}
+                             for s in seeds for e in range(1, 21)])
+    return {m: RunTables(episodes=episodes, states=pd.DataFrame(), coverage=coverage)
+            for m in ("baseline", "coverage")}
+
+
+@pytest.mark.parametrize("modes, titles", [
+    (("reference", "per-batch"), ["(a) APC, reference", "(b) APC, per-batch", "(c) reward"]),
+    (("reference",), ["(a) APC, reference", "(b) reward"]),
+])
+def test_figure_apc_reward_has_a_panel_per_measured_mode_then_the_reward(modes, titles):
+    fig = plots.figure_apc_reward(_runs(modes), cell_size=2.0)
+    assert [ax.get_title()[:len(t)] for ax, t in zip(fig.axes, titles)] == titles
+    assert len(fig.axes) == len(titles)
+    lines = fig.axes[0].get_lines()
+    assert lines and np.isfinite(lines[0].get_ydata()).all()
+
+
+def test_figure_apc_reward_refuses_runs_without_apc():
+    runs = {m: replace(t, coverage=t.coverage.iloc[0:0]) for m, t in _runs(("reference",)).items()}
+    with pytest.raises(ValueError, match="at least one APC mode"):
+        plots.figure_apc_reward(runs, cell_size=2.0)
