@@ -1,5 +1,5 @@
 """Run every notebook through papermill: ``python -m replication.reproduce [--quick] [--only NAME]
-[--tables]``.
+[--tables] [--report]``.
 
 Notebooks run in name order from ``notebooks/``. Each executed copy is saved in
 ``data/executed/<notebook>.ipynb``, never over the committed notebook. ``--quick`` passes the
@@ -11,7 +11,9 @@ cell; results already written stay as they are (every write is atomic).
 Wall times are recorded per notebook in ``<data>/reproduce.json`` (with the commit and whether
 the tree was dirty) and, at paper scale, as the table ``figures/reproduce_times.md`` that the
 README includes, with the cells that took at least `MIN_CELL_SECONDS` (``--tables`` rewrites that
-table without running anything). A paper-scale run on a dirty tree says so loudly: its figures would come from
+table without running anything). A full run ends with the reproduction report
+(``figures/reproduction_report.md``); ``--only`` runs skip it, and ``--report`` writes it without
+running anything. A paper-scale run on a dirty tree says so loudly: its figures would come from
 code that is in no commit.
 """
 
@@ -211,9 +213,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--tables", action="store_true",
                         help="run nothing: rewrite figures/reproduce_times.md from data/reproduce.json, "
                              "taking missing per-cell times from the executed copies")
+    parser.add_argument("--report", action="store_true",
+                        help="run nothing: rewrite figures/reproduction_report.md, the headlines now in "
+                             "figures/ beside those committed at HEAD (after --only runs, which skip it)")
     args = parser.parse_args(argv)
     if args.tables:
         return _rewrite_tables()
+    if args.report:
+        _report(_committed_headlines())
+        return 0
     from jupyter_client.kernelspec import NoSuchKernel
     from papermill.exceptions import PapermillExecutionError
 

@@ -104,3 +104,24 @@ def test_rewritten_outputs_do_not_make_the_tree_dirty(tmp_path, monkeypatch):
     assert provenance.git_dirty() is False and not provenance.git_commit().endswith("-dirty")
     (tmp_path / "replication/x.py").write_text("2")
     assert provenance.git_dirty() is True and provenance.git_commit().endswith("-dirty")
+
+
+def test_report_alone_compares_the_headlines_in_figures_with_the_committed_ones(tmp_path, monkeypatch):
+    import json
+
+    def headline(definition, estimate):
+        row = {"method": "coverage", "metric": "apc", "estimate": estimate, "low": estimate - 1,
+               "high": estimate + 1}
+        return {"definition": definition, "rows": {"reference": [row]}}
+
+    figures = tmp_path / "figures"
+    figures.mkdir()
+    (figures / "cartpole_headline.json").write_text(json.dumps(headline("50 runs", 10.0)))
+    (figures / "highway_headline.json").write_text(json.dumps(headline("300 episodes", 30.0)))
+    committed = {"cartpole": headline("50 runs", 20.0), "highway": headline("400 episodes", 5.0)}
+    monkeypatch.setattr(reproduce, "FIGURES", figures)
+    monkeypatch.setattr(reproduce, "_committed_headlines", lambda: committed)
+    assert reproduce.main(["--report"]) == 0
+    text = (figures / "reproduction_report.md").read_text()
+    assert "| +20.0 % [+19.0, +21.0] | +10.0 % [+9.0, +11.0] | **DIFFERS** |" in text
+    assert "| +5.0 % [+4.0, +6.0] | +30.0 % [+29.0, +31.0] | *other definition* |" in text
