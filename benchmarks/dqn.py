@@ -116,9 +116,8 @@ def _learning_runs(function, calls: list[tuple]) -> list:
     """`function(*call)` for each call, for runs whose returns (not their times) are used: one
     worker process per core, each pinned to its own core. A run's returns do not depend on its
     speed or on the other runs (same seed, same returns), so this only saves time."""
-    context = get_context("spawn")
-    cores = context.Manager().Queue()
-    available = sorted(os.sched_getaffinity(0))
+    context, available = get_context("spawn"), sorted(os.sched_getaffinity(0))
+    cores = context.SimpleQueue()  # handed to each worker at its start (no manager process)
     for core in available:
         cores.put(core)
     with ProcessPoolExecutor(max_workers=len(available), mp_context=context,
