@@ -355,28 +355,61 @@ class ReferenceMap:
         states, so a state far from all of them still lands inside the map: it is not clamped
         visibly, it is placed beside its nearest (distant) neighbours. This share says how often
         that happened."""
+        states = _check_states(states, "states", n_features=self.n_features)
+        tree = self._reference_tree()
+        if getattr(self, "_outside_radius", None) is None:
+            own, _ = tree.query(tree.data, k=2)
+            self._outside_radius = float(np.quantile(own[:, 1], self.OUTSIDE_QUANTILE))
+        distance, _ = tree.query((states - self.mean) / self.scale, k=1)
+        return float(np.mean(distance > self._outside_radius))
+
+    def _reference_tree(self):
+        """A scipy k-d tree of the standardized reference states (built once)."""
         from scipy.spatial import cKDTree
 
-        states = _check_states(states, "states", n_features=self.n_features)
         if getattr(self, "_tree", None) is None:
-            reference = (self.states - self.mean) / self.scale
-            self._tree = cKDTree(reference)
-            own, _ = self._tree.query(reference, k=2)
-            self._outside_radius = float(np.quantile(own[:, 1], self.OUTSIDE_QUANTILE))
-        distance, _ = self._tree.query((states - self.mean) / self.scale, k=1)
-        return float(np.mean(distance > self._outside_radius))
+            self._tree = cKDTree((self.states - self.mean) / self.scale)
+        return self._tree
+
+    TIE_TOLERANCE = 1e-9
+    """Relative gap between a point's k-th and (k+1)-th nearest reference distances below which
+    `_nearest` asks openTSNE's own index which of them is in (about 10^7 times the rounding error
+    of either distance)."""
+
+    def _nearest(self, x: np.ndarray, k: int) -> np.ndarray:
+        """Indices (n, k) of each row's `k` nearest reference states: the set openTSNE's exact
+        index gives as the first `k` of its query for three times the perplexity (``to_new``'s).
+
+        Why not that query alone: it finds 90 neighbours of which the median reads 25; on
+        CartPole's 4-D map (sklearn's k-d tree) it took 52 ms per 2000 states, and scipy's k-d
+        tree finds k + 1 in 13 ms. The median reads the set, not its order, and a set of k
+        nearest is unique unless the k-th and (k+1)-th distances tie; both trees compute each
+        distance directly (no expanded dot products), within a few units of rounding, so a gap
+        above `TIE_TOLERANCE` makes both sets the true one. Rows with a smaller gap, and maps
+        whose index is not a tree (sklearn's brute force for more than 15 features, whose
+        distances expand), are answered by openTSNE's query itself. Tested bitwise against
+        ``prepare_partial``, ties included."""
+        affinities = self._tsne.affinities
+        query_k = min(affinities.n_samples, int(3 * affinities.perplexity))
+        index = getattr(affinities.knn_index, "index", None)
+        if k >= min(query_k, len(self.states)) or getattr(index, "_fit_method", None) not in (
+                "kd_tree", "ball_tree"):
+            return affinities.knn_index.query(x, query_k)[0][:, :k]
+        distance, nearest = self._reference_tree().query(x, k=k + 1)
+        neighbors = nearest[:, :k]
+        ambiguous = distance[:, k] - distance[:, k - 1] <= self.TIE_TOLERANCE * distance[:, k]
+        if ambiguous.any():
+            neighbors[ambiguous] = affinities.knn_index.query(x[ambiguous], query_k)[0][:, :k]
+        return neighbors
 
     def _median_placement(self, x: np.ndarray, k: int) -> np.ndarray:
         """openTSNE's ``prepare_partial(x, initialization="median", k=k)`` without the affinities
         of the new points to the map, which the median never reads (43 % of a 2000-state
-        placement): the same neighbour query (three times the perplexity, as ``to_new`` asks)
-        and the same median, so the same positions (tested bitwise against ``prepare_partial``)."""
+        placement): the same neighbours (`_nearest`) and the same median, so the same positions
+        (tested bitwise against ``prepare_partial``)."""
         from openTSNE import initialization
 
-        affinities = self._tsne.affinities
-        neighbors, _ = affinities.knn_index.query(
-            x, min(affinities.n_samples, int(3 * affinities.perplexity)))
-        return initialization.median(self._tsne, neighbors[:, :k])
+        return initialization.median(self._tsne, self._nearest(x, k))
 
     def place(self, states: Any, n_iter: int = 0) -> np.ndarray:
         """2-D positions (n, 2) of new `states` (n, d) in this map.

@@ -202,6 +202,38 @@ def test_median_placement_equals_opentsne_prepare_partial(n_reference):
         assert np.array_equal(m.place(new), expected)
 
 
+def _spy_on_opentsne_query(m, monkeypatch):
+    index, asked = m._tsne.affinities.knn_index, []
+    query = index.query
+    monkeypatch.setattr(index, "query", lambda x, k: asked.append(len(x)) or query(x, k))
+    return asked
+
+
+def test_median_placement_finds_neighbours_with_scipy_and_ties_with_opentsne(monkeypatch):
+    # 30 copies of one state: a new state near it may have copies as its 25th and 26th nearest,
+    # at the same distance, a tie that only openTSNE's own query may break (the state itself:
+    # at distance 0); the other rows take scipy's tree
+    reference = blobs(400, 0)
+    fitted = ReferenceMap.fit(np.concatenate([reference, np.repeat(reference[:1], 30, 0)]), seed=1)
+    new = np.concatenate([blobs(300, 4), reference[:1], reference[1:3]])
+    expected = np.array(fitted._tsne.prepare_partial((new - fitted.mean) / fitted.scale,
+                                                     initialization="median", k=25))
+    asked = _spy_on_opentsne_query(fitted, monkeypatch)
+    assert np.array_equal(fitted.place(new), expected)
+    assert len(asked) == 1 and 1 <= asked[0] < len(new) / 2
+
+
+def test_median_placement_of_a_brute_force_index_is_openTSNE_query(monkeypatch):
+    # more than 15 features: sklearn searches by brute force, whose distances are expanded dot
+    # products, so nothing is taken from scipy's tree
+    fitted = ReferenceMap.fit(blobs(300, 0, dims=20), seed=0)
+    new = blobs(50, 1, dims=20)
+    expected = np.array(fitted._tsne.prepare_partial((new - fitted.mean) / fitted.scale,
+                                                     initialization="median", k=25))
+    asked = _spy_on_opentsne_query(fitted, monkeypatch)
+    assert np.array_equal(fitted.place(new), expected) and asked == [50]
+
+
 def test_standardization_uses_reference_statistics():
     reference = blobs(300, 0) * np.array([1, 1, 100, 0.01])
     m = ReferenceMap.fit(reference, seed=0)
