@@ -332,3 +332,52 @@ def test_cartpole_random_rollouts_are_those_of_its_own_seeded_action_space():
         if terminated or truncated:
             obs, _ = env.reset()
     assert np.array_equal(new, np.asarray(old))
+
+
+def _twin_cartpoles(n, seed):
+    from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
+
+    envs = [CartPoleVectorEnv(num_envs=n, max_episode_steps=60) for _ in range(2)]
+    for env in envs:
+        env.reset(seed=seed)
+    return envs
+
+
+def _assert_same_cartpoles(ours, theirs):
+    assert np.array_equal(ours.state, theirs.state) and ours.state.dtype == theirs.state.dtype
+    assert np.array_equal(ours.steps, theirs.steps) and ours.steps.dtype == theirs.steps.dtype
+    assert np.array_equal(ours.prev_done, theirs.prev_done)
+
+
+def test_cartpole_vector_step_is_gymnasiums_bit_for_bit():
+    # 64 envs x 3000 steps from starts spread over the whole box (near every threshold), some
+    # envs reset by hand as the trainer does, the others left to gymnasium's auto-reset
+    from replication.tasks import cartpole_vector_step
+
+    ours, theirs = _twin_cartpoles(64, 3)
+    r = np.random.default_rng(0)
+    for t in range(3000):
+        if t % 7 == 0:
+            rows = r.choice(64, size=8, replace=False)
+            start = r.uniform([-2.4, -3, -0.21, -3], [2.4, 3, 0.21, 3], size=(8, 4)).T
+            for env in (ours, theirs):
+                env.state[:, rows], env.steps[rows], env.prev_done[rows] = start, 0, False
+        action = r.integers(0, 2, size=64)
+        got, want = cartpole_vector_step(ours, action), theirs.step(action)
+        for a, b in zip(got[:4], want[:4]):
+            assert a.dtype == b.dtype and np.array_equal(a, b)
+        _assert_same_cartpoles(ours, theirs)
+    assert theirs.np_random.random() == ours.np_random.random()  # the same auto-reset draws
+
+
+def test_cartpole_vector_step_rejects_what_gymnasium_would():
+    from replication.tasks import cartpole_vector_step
+
+    ours, _ = _twin_cartpoles(4, 0)
+    with pytest.raises(ValueError, match="zeros and ones"):
+        cartpole_vector_step(ours, np.array([0, 1, 2, 0]))
+    with pytest.raises(ValueError, match="4 zeros and ones"):
+        cartpole_vector_step(ours, np.array([0, 1]))
+    ours.kinematics_integrator = "semi-implicit euler"
+    with pytest.raises(ValueError, match="Euler"):
+        cartpole_vector_step(ours, np.zeros(4, dtype=np.int64))
