@@ -271,8 +271,11 @@ class StackedDQN:
         self.adam_step = 0
         """Adam updates so far (shared: active seeds update together)."""
         # replay rows: [obs, next_obs, action, reward, terminated]; active seeds step together,
-        # so they fill the same position at every step
+        # so they fill the same position at every step. Row i is seed i's for the whole run
+        # (`keep` drops slots, never buffer rows: copying the buffer is what made dropping
+        # costly, 165 MB at 75 CartPole seeds)
         self.buffer = torch.zeros((self.n, config.buffer_size, 2 * obs_dim + 3))
+        self._slot_rows = torch.arange(self.n)  # the buffer row of every slot
         self._act_uniforms = _Uniforms(seeds, "dqn/act", 2)
         self._replay_uniforms = _Uniforms(seeds, "dqn/replay", config.batch_size, block=64)
 
@@ -332,22 +335,27 @@ class StackedDQN:
         step."""
         row = np.concatenate([obs, next_obs, actions[:, None], rewards[:, None],
                               terminated[:, None]], axis=1)
-        self.buffer[:, self.t % self.config.buffer_size] = torch.as_tensor(
-            row[self._slot_seed], dtype=torch.float32)
+        self.buffer[:, self.t % self.config.buffer_size] = torch.as_tensor(row,
+                                                                       dtype=torch.float32)
         self.t += 1
 
     def keep(self, active: np.ndarray) -> None:
-        """Drop the rows of inactive seeds once a quarter of the rows are idle."""
+        """Drop the rows (slots) of seeds that have become inactive: every batched kernel then
+        computes only active seeds. Dropping copies the weights, target, Adam moments (4 x 1.4
+        MB at 75 CartPole seeds) but not the replay buffer, so it is done as soon as one seed
+        stops (with a copied buffer it waited until a quarter of the rows were idle, and in the
+        tail of a 1000-episode run the kernels computed up to a third more rows than needed:
+        about 5 % of its time)."""
         keep = np.flatnonzero(active[self._slot_seed])
-        if not 0 < len(keep) <= 0.75 * len(self._slot_seed):
+        if not 0 < len(keep) < len(self._slot_seed):
             return
         rows = torch.as_tensor(keep)
         self.flat = self.flat[rows].clone()
         self.target_flat = self.target_flat[rows].clone()
         self.adam_m = self.adam_m[rows].clone()
         self.adam_v = self.adam_v[rows].clone()
-        self.buffer = self.buffer[rows].clone()
         self._slot_seed = self._slot_seed[keep]
+        self._slot_rows = torch.as_tensor(self._slot_seed)
 
     def seed_params(self, i: int) -> Params:
         """A copy of seed `i`'s current weights (leading axis 1)."""
@@ -373,8 +381,10 @@ class StackedDQN:
     def _replay_batch(self) -> tuple[torch.Tensor, ...]:
         d, size = self.obs_dim, min(self.t, self.config.buffer_size)
         u = self._replay_uniforms.draw()[self._slot_seed]
-        rows, capacity, width = self.buffer.shape
-        index = torch.as_tensor((u * size).astype(np.int64)) + torch.arange(rows)[:, None] * capacity
+        _, capacity, width = self.buffer.shape
+        rows = len(self._slot_seed)
+        index = (torch.as_tensor((u * size).astype(np.int64))
+                 + self._slot_rows[:, None] * capacity)
         # one index_select of the flattened buffer: the same rows as buffer[row, index], in half
         # the time of advanced indexing
         batch = self.buffer.view(-1, width).index_select(0, index.view(-1)).view(rows, -1, width)

@@ -308,10 +308,11 @@ def test_replay_batch_rows_are_each_seeds_own_uniform_draws():
     learner.t = 70
     u = np.random.default_rng(0).random((3, 8))
     learner._replay_uniforms.draw = lambda: u
-    learner.keep(np.array([True, False, True]))  # rows are slots 0 and 2 now
+    buffers = learner.buffer.clone()
+    learner.keep(np.array([True, False, True]))  # the slots are seeds 0 and 2 now
     obs, nxt, act, rew, term = learner._replay_batch()
     index = (u[[0, 2]] * 70).astype(np.int64)
-    expected = learner.buffer[torch.arange(2)[:, None], torch.as_tensor(index)]
+    expected = buffers[torch.tensor([[0], [2]]), torch.as_tensor(index)]
     assert torch.equal(obs, expected[..., :4]) and torch.equal(nxt, expected[..., 4:8])
     assert torch.equal(act, expected[..., 8].long()) and torch.equal(term, expected[..., 10])
 
