@@ -110,7 +110,7 @@ def cartpole_vector_step(env: Any, action: np.ndarray) -> tuple:
     if env.kinematics_integrator != "euler" or env._sutton_barto_reward:
         raise ValueError("cartpole_vector_step replays the Euler integrator and default reward")
     action = np.asarray(action)
-    if action.shape != (env.num_envs,) or not np.isin(action, (0, 1)).all():
+    if action.shape != (env.num_envs,) or not ((action == 0) | (action == 1)).all():
         raise ValueError(f"CartPole actions must be {env.num_envs} zeros and ones, got {action!r}")
     state, n = env.state, env.num_envs
     terminated = np.empty(n, dtype=bool)
