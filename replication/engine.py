@@ -19,7 +19,8 @@ from __future__ import annotations
 import contextlib
 import math
 import os
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import (FIRST_COMPLETED, Executor, ProcessPoolExecutor, as_completed,
+                                wait)
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
@@ -229,24 +230,59 @@ def _plan_training(configs: list[TrainConfig], seeds: list[int], root: str,
     return to_train
 
 
+def _write_coverage_config(config: TrainConfig, seeds: list[int], coverage: CoverageConfig,
+                           root: str) -> None:
+    from replication.measure import coverage_id
+
+    store, cid = RunStore.of(root, config), coverage_id(root, config, coverage, seeds)
+    write_json(store.coverage_dir(cid) / "config.json",
+               {"coverage": as_dict(coverage), "hash": coverage.hash, "id": cid,
+                "code": code_fingerprint("coverage")})
+
+
+def _unmeasured(config: TrainConfig, seeds: list[int], coverage: CoverageConfig, root: str,
+                reuse_stale: bool, pool_seeds: list[int]) -> list[tuple[TrainConfig, int]]:
+    """The (config, seed) pairs of trained `seeds` that have no valid APC under `coverage`
+    (`pool_seeds`: the sweep's seeds, which a pooled reference pools)."""
+    from replication.measure import coverage_id
+
+    store = RunStore.of(root, config)
+    measured = store.finished_coverage(coverage_id(root, config, coverage, pool_seeds),
+                                       code_fingerprint("coverage"), store.seed_digests(),
+                                       reuse_stale)
+    return [(config, s) for s in seeds if s not in measured]
+
+
 def _plan_measuring(configs: list[TrainConfig], seeds: list[int], coverage: CoverageConfig,
                     root: str, reuse_stale: bool) -> list[tuple[TrainConfig, int]]:
     """The (config, seed) pairs still to measure under `coverage` (every env's reference map is
     fitted here, once, before the workers need it)."""
-    from replication.measure import coverage_id, ensure_reference_map
+    from replication.measure import ensure_reference_map
 
     to_measure = []
     for config in configs:
         if "reference" in coverage.modes:
             ensure_reference_map(root, config, coverage, seeds)
-        store, cid = RunStore.of(root, config), coverage_id(root, config, coverage, seeds)
-        write_json(store.coverage_dir(cid) / "config.json",
-                   {"coverage": as_dict(coverage), "hash": coverage.hash, "id": cid,
-                    "code": code_fingerprint("coverage")})
-        measured = store.finished_coverage(cid, code_fingerprint("coverage"),
-                                           store.seed_digests(), reuse_stale)
-        to_measure += [(config, s) for s in seeds if s not in measured]
+        _write_coverage_config(config, seeds, coverage, root)
+        to_measure += _unmeasured(config, seeds, coverage, root, reuse_stale, seeds)
     return to_measure
+
+
+def _reference_fits(configs: list[TrainConfig], coverage: CoverageConfig,
+                    root: str) -> list[TrainConfig]:
+    """One config per distinct reference map that `coverage` needs and the cache lacks (none for
+    per-batch APC alone)."""
+    from replication.measure import reference_identity
+    from replication.store import ReferenceCache
+
+    if "reference" not in coverage.modes:
+        return []
+    fits: dict[str, TrainConfig] = {}
+    for config in configs:
+        key = config_hash(reference_identity(root, config, coverage))
+        if key not in fits and ReferenceCache(root, config.env, key).load() is None:
+            fits[key] = config
+    return list(fits.values())
 
 
 def _execute(jobs: list[list[Part]], root: str, executor: Executor | None, workers: int,
@@ -313,15 +349,113 @@ def run_sweep(
     jobs = []
     for pairs in _plan_training(configs, seeds, root, reuse_stale).values():
         jobs += _split(pairs, chunk_size or max(1, math.ceil(len(pairs) / workers)))
+    if coverage is not None and coverage.reference != "pooled" and (executor or workers > 1):
+        _pipeline(jobs, configs, seeds, coverage, root, executor, workers, chunk_size, progress,
+                  reuse_stale)
+        return {config.hash: RunStore.of(root, config).dir for config in configs}
     _execute(jobs, root, executor, workers, progress)
-    for config in configs:
-        RunStore.of(root, config).merge(code_fingerprint("training"), reuse_stale)
+    _merge_training(configs, root, reuse_stale)
     if coverage is not None:
         pairs = _plan_measuring(configs, seeds, coverage, root, reuse_stale)
         jobs = _split(pairs, chunk_size or max(1, math.ceil(len(pairs) / workers)))
         _execute(jobs, root, executor, workers, progress, coverage=coverage, pool_seeds=seeds)
         _merge_coverage(configs, seeds, coverage, root, reuse_stale)
     return {config.hash: RunStore.of(root, config).dir for config in configs}
+
+
+def _merge_training(configs: list[TrainConfig], root: str, reuse_stale: bool) -> None:
+    for config in configs:
+        RunStore.of(root, config).merge(code_fingerprint("training"), reuse_stale)
+
+
+def _pipeline(jobs: list[list[Part]], configs: list[TrainConfig], seeds: list[int],
+              coverage: CoverageConfig, root: str, executor: Executor | None, workers: int,
+              chunk_size: int | None, progress: bool, reuse_stale: bool) -> None:
+    """Training and APC on one pool, with no core left idle between them: the reference maps,
+    which need no trained run, are fitted beside the training, and the runs of each training
+    chunk are measured as soon as it is written (their states are read from the chunk), while
+    this process merges what is done. Same jobs as one phase after the other, so the same bytes
+    (`tests/test_engine.py`); the sequential order remains for a pooled reference, which needs
+    every member trained. Measured on the CartPole sweep: the half-idle 26 s between the phases
+    (the last training chunk's tail, the reference fit, the merges) is gone."""
+    from replication.measure import ensure_reference_map
+
+    for config in configs:
+        _write_coverage_config(config, seeds, coverage, root)
+    pool = executor or ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
+    fits = [pool.submit(ensure_reference_map, root, c, coverage)
+            for c in _reference_fits(configs, coverage, root)]
+    training = {pool.submit(_job, parts, root, False): parts for parts in jobs}
+    being_trained = {(id(c), s) for parts in jobs for c, part in parts for s in part}
+    ready = [pair for config in configs for pair in _unmeasured(
+        config, [s for s in seeds if (id(config), s) not in being_trained], coverage, root,
+        reuse_stale, seeds)]
+    bars = _Bars(progress, sum(len(s) for parts in jobs for _, s in parts))
+    running: set = set(fits) | set(training)
+    try:
+        while True:
+            if not training and bars.merging():
+                _merge_training(configs, root, reuse_stale)
+            if ready and all(f.done() for f in fits):
+                size = chunk_size or max(1, math.ceil(len(ready) / workers))
+                for parts in _split(ready, size):
+                    running.add(bars.measuring(pool.submit(_job, parts, root, False, coverage,
+                                                           seeds), parts))
+                ready = []
+            if not running:
+                break
+            done, running = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
+                future.result()
+                for config, part in training.pop(future, []):
+                    bars.trained(len(part))
+                    ready += _unmeasured(config, part, coverage, root, reuse_stale, seeds)
+                bars.measured(future)
+    finally:
+        if executor is None:
+            pool.shutdown()
+        bars.close()
+    _merge_coverage(configs, seeds, coverage, root, reuse_stale)
+
+
+class _Bars:
+    """`_pipeline`'s progress: a bar of trained runs and one of measured runs."""
+
+    def __init__(self, progress: bool, to_train: int) -> None:
+        self._measure: dict = {}
+        self._merged = False
+        self.train = self.measure = None
+        if progress:
+            from tqdm.auto import tqdm
+
+            self.train = tqdm(total=to_train, unit="run", desc="train", position=0)
+            self.measure = tqdm(total=0, unit="run", desc="measure", position=1)
+
+    def trained(self, n: int) -> None:
+        if self.train is not None:
+            self.train.update(n)
+
+    def measuring(self, future: Any, parts: list[Part]) -> Any:
+        self._measure[future] = sum(len(s) for _, s in parts)
+        if self.measure is not None:
+            self.measure.total += self._measure[future]
+            self.measure.refresh()
+        return future
+
+    def measured(self, future: Any) -> None:
+        n = self._measure.pop(future, 0)
+        if n and self.measure is not None:
+            self.measure.update(n)
+
+    def merging(self) -> bool:
+        """True once: when training is over, the time to merge it."""
+        first, self._merged = not self._merged, True
+        return first
+
+    def close(self) -> None:
+        for bar in (self.train, self.measure):
+            if bar is not None:
+                bar.close()
 
 
 def _merge_coverage(configs: list[TrainConfig], seeds: list[int], coverage: CoverageConfig,

@@ -304,3 +304,41 @@ def test_split_in_two_halves_every_method():
     assert [[(c.method, seeds) for c, seeds in parts] for parts in jobs] == [
         [(c.method, list(range(25))) for c in configs],
         [(c.method, list(range(25, 50))) for c in configs]]
+
+
+def merged(run_dir):
+    """The merged tables of a run and of its APC (not the chunks, whose names follow the
+    chunking)."""
+    paths = [*run_dir.glob("*.parquet"), *run_dir.glob("coverage/*/*.parquet")]
+    return {p.relative_to(run_dir): p.read_bytes() for p in sorted(paths)}
+
+
+@pytest.fixture(scope="module")
+def one_phase_after_the_other(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sequential")
+    configs = [tiny("baseline"), tiny("coverage")]
+    dirs = engine.run_sweep(configs, [0, 1, 2], coverage=COVERAGE, root=root, workers=1,
+                            progress=False)
+    return configs, {h: merged(d) for h, d in dirs.items()}
+
+
+def test_pipelined_sweep_stores_the_bytes_of_one_phase_after_the_other(
+        one_phase_after_the_other, tmp_path):
+    # seed 0 trained beforehand: the pipeline measures stored runs and fresh chunks alike
+    configs, expected = one_phase_after_the_other
+    engine.run_sweep(configs, [0], coverage=None, root=tmp_path, workers=1, progress=False)
+    with ThreadPoolExecutor(2) as pool:
+        dirs = engine.run_sweep(configs, [0, 1, 2], coverage=COVERAGE, root=tmp_path,
+                                executor=pool, chunk_size=1, progress=False)
+    assert {h: merged(d) for h, d in dirs.items()} == expected
+    assert all(any(p.parts[0] == "coverage" for p in expected[c.hash]) for c in configs)
+
+
+def test_pipelined_sweep_on_a_process_pool(one_phase_after_the_other, tmp_path, monkeypatch):
+    configs, expected = one_phase_after_the_other
+    dirs = engine.run_sweep(configs, [0, 1, 2], coverage=COVERAGE, root=tmp_path, workers=2,
+                            progress=False)
+    assert {h: merged(d) for h, d in dirs.items()} == expected
+    monkeypatch.setattr(engine, "_job", lambda *a, **k: pytest.fail("recomputed"))
+    engine.run_sweep(configs, [0, 1, 2], coverage=COVERAGE, root=tmp_path, workers=2,
+                     progress=False)  # everything stored: nothing is submitted
