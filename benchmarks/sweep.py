@@ -5,8 +5,9 @@ Trains baseline, coverage and uniform for every seed (the paper: 50 runs x 2 met
 uniform control; DESSCA is left out so the number stays comparable with the first wave's 150 runs)
 with the common greedy evaluation every 50 episodes (`TrainConfig`'s default) and APC every
 k = 100 episodes in both embedding modes on the box reference map, into a fresh temporary store, on
-all cores, and prints the wall time against the 8-minute target (the speed issue's; the first
-wave's was 15).
+all cores, in one `run_sweep` call as the notebooks make it (training and APC pipelined on one
+pool: `replication.engine._pipeline`), and prints the wall time against the 8-minute target (the
+speed issue's; the first wave's was 15).
 """
 
 from __future__ import annotations
@@ -31,14 +32,12 @@ def main() -> None:
     configs = [TrainConfig(method=m, episodes=args.episodes) for m in METHODS]
     with tempfile.TemporaryDirectory() as root:
         start = time.perf_counter()
-        run_sweep(configs, list(range(args.seeds)), coverage=None, root=root)
-        trained = time.perf_counter() - start  # then the APC pass over the stored runs
         run_sweep(configs, list(range(args.seeds)), coverage=CoverageConfig(), root=root)
         wall = time.perf_counter() - start
     runs = len(configs) * args.seeds
     print(f"\nCartPole sweep: {runs} runs x {args.episodes} episodes, APC every 100 episodes in "
-          f"both modes, greedy evaluation every 50, {os.cpu_count()} cores: {wall:.0f} s = {wall / 60:.1f} min "
-          f"(training {trained:.0f} s, APC {wall - trained:.0f} s) "
+          f"both modes, greedy evaluation every 50, {os.cpu_count()} cores, training and APC "
+          f"pipelined: {wall:.0f} s = {wall / 60:.1f} min "
           f"(target {TARGET_S / 60:.0f} min: {'met' if wall <= TARGET_S else 'missed'}; "
           f"ratio target/ours {TARGET_S / wall:.2f})")
 

@@ -5,8 +5,9 @@ result yet, on a local process pool by default or on any ``concurrent.futures.Ex
 cluster's ``Client.get_executor()`` included), then runs the APC pass (`replication.measure`)
 under a `CoverageConfig` and merges everything into the store (`replication.store`). A rerun
 reuses complete chunks made by the same code, so an interrupted sweep redoes only unfinished
-ones; a changed config gets a new hash and never overwrites. Training comes first, then the
-APC pass (a pooled reference map needs every pooled method's states).
+ones; a changed config gets a new hash and never overwrites. On a pool the APC pass of a chunk
+starts as soon as it is trained (`_pipeline`); with a pooled reference map, which needs every
+pooled method's states, training comes first, then the APC pass.
 
 **Same seed, same numbers.** A seed's results do not depend on the seeds it trains beside: every
 seed has its own streams, and every batched operation of the learner computes each seed's rows
