@@ -398,7 +398,9 @@ def _pipeline(jobs: list[list[Part]], configs: list[TrainConfig], seeds: list[in
             if not training and bars.merging():
                 _merge_training(configs, root, reuse_stale)
             if ready and all(f.done() for f in fits):
-                size = chunk_size or max(1, math.ceil(len(ready) / workers))
+                # four measuring jobs per worker and wave: the last one to finish leaves the
+                # other cores idle for less (one per worker left 17 s of one core idle)
+                size = chunk_size or max(1, math.ceil(len(ready) / (4 * workers)))
                 for parts in _split(ready, size):
                     running.add(bars.measuring(pool.submit(_job, parts, root, False, coverage,
                                                            seeds), parts))

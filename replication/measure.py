@@ -106,6 +106,12 @@ def _fit_reference(root: str | Path, train: TrainConfig, coverage: CoverageConfi
     return fitted
 
 
+_LOADED: dict[tuple[str, str], ReferenceMap] = {}
+"""Reference maps this process has loaded, by cache file and its record (which holds the file's
+digest): a pool's worker measures chunk after chunk against the same map, and rebuilding one
+(its exact-neighbour affinities) costs 0.24 s for 5000 states."""
+
+
 def reference_map(root: str | Path, train: TrainConfig, coverage: CoverageConfig,
                   seeds: list[int] | None = None) -> ReferenceMap:
     """The reference t-SNE map of `coverage` (see `CoverageConfig.reference`) for `train`'s env,
@@ -113,10 +119,14 @@ def reference_map(root: str | Path, train: TrainConfig, coverage: CoverageConfig
     key = reference_identity(root, train, coverage, seeds)
     cache = ReferenceCache(root, train.env, config_hash(key))
     arrays = cache.load()
-    if arrays is not None:
-        return ReferenceMap.from_arrays(arrays["states"], arrays["embedding"], mean=arrays["mean"],
-                                        scale=arrays["scale"], perplexity=arrays["perplexity"])
-    return _fit_reference(root, train, coverage, seeds, key, cache)
+    if arrays is None:
+        return _fit_reference(root, train, coverage, seeds, key, cache)
+    loaded = (str(cache.table.resolve()), cache.info.read_text())
+    if loaded not in _LOADED:
+        _LOADED[loaded] = ReferenceMap.from_arrays(
+            arrays["states"], arrays["embedding"], mean=arrays["mean"], scale=arrays["scale"],
+            perplexity=arrays["perplexity"])
+    return _LOADED[loaded]
 
 
 def ensure_reference_map(root: str | Path, train: TrainConfig, coverage: CoverageConfig,

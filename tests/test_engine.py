@@ -139,6 +139,24 @@ def test_reference_map_is_shared_and_cached(tmp_path):
     again = reference_map(tmp_path, tiny("baseline"), COVERAGE)
     assert np.array_equal(first.embedding, again.embedding)
     assert len(list(tmp_path.rglob("map.parquet"))) == 1
+    assert reference_map(tmp_path, tiny(), COVERAGE) is again  # loaded once per process
+
+
+def test_a_changed_reference_map_file_is_loaded_anew(tmp_path):
+    import json
+
+    from replication.store import ReferenceCache
+
+    reference_map(tmp_path, tiny(), COVERAGE)  # fitted and saved
+    first = reference_map(tmp_path, tiny(), COVERAGE)  # loaded
+    assert reference_map(tmp_path, tiny(), COVERAGE) is first
+    info = next(tmp_path.rglob("map.json"))
+    cache = ReferenceCache(tmp_path, "cartpole", info.parent.name)
+    arrays = {**first.to_arrays(), "embedding": first.embedding + 1.0}
+    cache.save(arrays, {k: v for k, v in json.loads(info.read_text()).items()
+                        if k not in ("mean", "scale", "perplexity", "table")})
+    changed = reference_map(tmp_path, tiny(), COVERAGE)
+    assert changed is not first and np.array_equal(changed.embedding, first.embedding + 1.0)
 
 
 def test_any_executor_runs_the_sweep(tmp_path):
