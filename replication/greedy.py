@@ -38,8 +38,11 @@ def _stack(taken: list[dict]) -> list[torch.Tensor]:
 def cartpole_play(params: list[torch.Tensor], starts: np.ndarray, n: int,
                    max_steps: int = 500) -> np.ndarray:
     """Returns (S * n,) of greedy episodes: snapshot ``s`` plays rows ``s * n ... s * n + n - 1``
-    of `starts` (full states, (S * n, 4)) in gymnasium's `CartPoleVectorEnv`."""
+    of `starts` (full states, (S * n, 4)) in gymnasium's `CartPoleVectorEnv`, stepped by
+    `replication.tasks.cartpole_vector_step` (its step, bit for bit)."""
     from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
+
+    from replication.tasks import cartpole_vector_step
 
     m = len(starts)
     env = CartPoleVectorEnv(num_envs=m, max_episode_steps=max_steps)
@@ -51,7 +54,7 @@ def cartpole_play(params: list[torch.Tensor], starts: np.ndarray, n: int,
         for _ in range(max_steps):
             q = forward(params, torch.as_tensor(obs).reshape(-1, n, obs.shape[1]))
             actions = q.argmax(-1).reshape(m).numpy().astype(np.int64)
-            obs, reward, terminated, truncated, _ = env.step(actions)
+            obs, reward, terminated, truncated, _ = cartpole_vector_step(env, actions)
             total += np.where(alive, reward, 0.0)
             alive &= ~(terminated | truncated)
             if not alive.any():
