@@ -360,3 +360,15 @@ def test_pipelined_sweep_on_a_process_pool(one_phase_after_the_other, tmp_path, 
     monkeypatch.setattr(engine, "_job", lambda *a, **k: pytest.fail("recomputed"))
     engine.run_sweep(configs, [0, 1, 2], coverage=COVERAGE, root=tmp_path, workers=2,
                      progress=False)  # everything stored: nothing is submitted
+
+
+def test_pipelined_sweep_on_a_dask_cluster(one_phase_after_the_other, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    configs, expected = one_phase_after_the_other
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            dirs = engine.run_sweep(configs, [0, 1, 2], coverage=COVERAGE, root=tmp_path,
+                                    executor=client.get_executor(), chunk_size=2,
+                                    progress=False)
+    assert {h: merged(d) for h, d in dirs.items()} == expected
