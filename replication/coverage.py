@@ -392,8 +392,7 @@ class ReferenceMap:
         affinities = self._tsne.affinities
         query_k = min(affinities.n_samples, int(3 * affinities.perplexity))
         index = getattr(affinities.knn_index, "index", None)
-        if k >= min(query_k, len(self.states)) or getattr(index, "_fit_method", None) not in (
-                "kd_tree", "ball_tree"):
+        if k >= query_k or getattr(index, "_fit_method", None) not in ("kd_tree", "ball_tree"):
             return affinities.knn_index.query(x, query_k)[0][:, :k]
         distance, nearest = self._reference_tree().query(x, k=k + 1)
         neighbors = nearest[:, :k]

@@ -393,10 +393,12 @@ def _pipeline(jobs: list[list[Part]], configs: list[TrainConfig], seeds: list[in
         reuse_stale, seeds)]
     bars = _Bars(progress, sum(len(s) for parts in jobs for _, s in parts))
     running: set = set(fits) | set(training)
+    merged = False
     try:
         while True:
-            if not training and bars.merging():
+            if not training and not merged:  # training is over: merge it while workers measure
                 _merge_training(configs, root, reuse_stale)
+                merged = True
             if ready and all(f.done() for f in fits):
                 # four measuring jobs per worker and wave: the last one to finish leaves the
                 # other cores idle for less (one per worker left 17 s of one core idle)
@@ -426,7 +428,6 @@ class _Bars:
 
     def __init__(self, progress: bool, to_train: int) -> None:
         self._measure: dict = {}
-        self._merged = False
         self.train = self.measure = None
         if progress:
             from tqdm.auto import tqdm
@@ -449,11 +450,6 @@ class _Bars:
         n = self._measure.pop(future, 0)
         if n and self.measure is not None:
             self.measure.update(n)
-
-    def merging(self) -> bool:
-        """True once: when training is over, the time to merge it."""
-        first, self._merged = not self._merged, True
-        return first
 
     def close(self) -> None:
         for bar in (self.train, self.measure):

@@ -66,7 +66,7 @@ def adam_step(weights: np.ndarray, m: np.ndarray, v: np.ndarray, root_v: np.ndar
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def cartpole_euler(state: np.ndarray, action: np.ndarray, costheta: np.ndarray,
                    sintheta: np.ndarray, steps: np.ndarray, terminated: np.ndarray,
-                   constants: np.ndarray, max_steps: int) -> None:
+                   constants: np.ndarray) -> None:
     """In place, one Euler step of every CartPole of `state` (4, n) under `action` (n,), given
     ``cos`` and ``sin`` of its angle (numpy's: its vectorized sine may round otherwise than
     libm's), with gymnasium's ``CartPoleVectorEnv.step`` arithmetic in its order: `constants`

@@ -118,7 +118,7 @@ def cartpole_vector_step(env: Any, action: np.ndarray) -> tuple:
                           env.polemass_length, env.force_mag, env.tau, env.x_threshold,
                           env.theta_threshold_radians])
     cartpole_euler(state, action.astype(np.int64), np.cos(state[2]), np.sin(state[2]),
-                   env.steps, terminated, constants, env.max_episode_steps)
+                   env.steps, terminated, constants)
     truncated = env.steps >= env.max_episode_steps
     reward = np.ones(n, dtype=np.float32)
     done = env.prev_done
