@@ -234,8 +234,11 @@ def _affinities(x: np.ndarray, perplexity: float, n_jobs: int):
 
 
 def _fit_tsne(x: np.ndarray, perplexity: float, seed: int, tsne_kwargs: Mapping | None):
-    """A 2-D openTSNE fit of standardized `x` (n, d); returns (embedding (n, 2), affinities)."""
-    import openTSNE
+    """A 2-D openTSNE fit of standardized `x` (n, d); returns (embedding (n, 2), affinities).
+
+    openTSNE's ``TSNE.fit`` with its Barnes-Hut loop compiled (`replication.tsne_descent`: the
+    same embedding bit for bit, in about half the time at the sweep's 300 points)."""
+    from replication.tsne_descent import TSNE
 
     settings = {**DEFAULT_TSNE, **(tsne_kwargs or {})}
     settings.pop("perplexity", None)
@@ -245,7 +248,7 @@ def _fit_tsne(x: np.ndarray, perplexity: float, seed: int, tsne_kwargs: Mapping 
     affinities = None
     if settings.get("neighbors") == "exact":
         affinities = _affinities(x, perplexity, n_jobs)
-    tsne = openTSNE.TSNE(perplexity=perplexity, random_state=seed, **settings)
+    tsne = TSNE(perplexity=perplexity, random_state=seed, **settings)
     embedding = tsne.fit(x, affinities=affinities)
     return np.asarray(embedding, dtype=np.float64), embedding.affinities
 
@@ -480,7 +483,8 @@ class CoverageTracker:
     placement_iters:
         ``"reference"`` mode: optimization iterations after the median placement (0: none).
     tsne_kwargs:
-        Overrides of `DEFAULT_TSNE` passed to ``openTSNE.TSNE``.
+        Overrides of `DEFAULT_TSNE` passed to ``openTSNE.TSNE`` (through
+        `replication.tsne_descent.TSNE`, which gives the same maps).
     """
 
     def __init__(

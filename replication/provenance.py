@@ -42,7 +42,8 @@ CODE = {
                  "methods",
                  "provenance", "seeding", "starts", "store", "tasks", "validation"),
     "coverage": ("adapters", "config", "coverage", "highway", "measure", "provenance",
-                 "rollouts", "seeding", "starts", "store", "validation", "wrappers"),
+                 "rollouts", "seeding", "starts", "store", "tsne_descent", "validation",
+                 "wrappers"),
     "evaluation": ("adapters", "dqn", "evaluation", "greedy", "seeding", "store"),
 }
 """The modules of `replication` whose source decides each kind of stored result. A result is

@@ -1,0 +1,325 @@
+"""openTSNE's Barnes-Hut gradient descent for 2-D embeddings, compiled whole with numba, giving
+the same embedding bit for bit.
+
+Why: the per-batch APC mode fits one t-SNE map per batch, 1500 fits of 300 states in the CartPole
+sweep (``benchmarks/sweep.py``), a third of that sweep's CPU. At n = 300 an openTSNE iteration
+costs ~0.74 ms, of which the Barnes-Hut tree and its traversal (Cython) are ~0.45 ms and the rest
+is Python and NumPy overhead on (300, 2) arrays (the gains and momentum update, a fresh quad tree
+allocated node by node with ``PyMem_Malloc``). Here the whole iteration loop runs in one compiled
+call with the tree in preallocated flat arrays.
+
+Exact, not an approximation: every value goes through the same IEEE float64 operations in the
+same order as the openTSNE 1.0.4 wheel we pin (``environment.txt``). That wheel is compiled with
+fused multiply-adds and reciprocals where its C source has ``a * b + c`` and ``/ s`` in a loop, so
+this module fuses exactly there (``_fma``, an LLVM ``llvm.fma`` call, correctly rounded on any CPU)
+and multiplies by the same reciprocals; the rest (NumPy's part of the update) is unfused, as NumPy
+computes it. Which operations the wheel fuses was read from its machine code and is checked by
+``tests/test_tsne_descent.py``: full fits, bitwise against ``openTSNE.TSNE.fit``, on inputs
+where a single differing rounding would grow into a visible difference within a few iterations.
+
+Used by `replication.coverage` through `TSNE` (an ``openTSNE.TSNE`` whose embeddings carry a
+`BarnesHutDescent` optimizer); `BarnesHutDescent` hands every case it does not cover (other
+gradient methods, degrees of freedom, callbacks, gradient clipping, transforms against a reference
+embedding, 1-D or 3-D maps) to openTSNE's own ``gradient_descent``.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import openTSNE
+from numba import types
+from numba.extending import intrinsic
+from openTSNE.tsne import gradient_descent, kl_divergence_bh
+
+__all__ = ["BarnesHutDescent", "TSNE"]
+
+EPSILON = float(np.finfo(np.float64).eps)
+"""openTSNE's ``EPSILON``: added to every squared distance, to the normalizing sum, and the
+tolerance under which a leaf counts as the point itself."""
+
+DUPLICATE_EPS = 1e-6
+"""openTSNE's quad tree merges a point into a node whose centre of mass lies within this distance
+in every coordinate (``is_duplicate``)."""
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """``a * b + c`` with one rounding (LLVM's ``llvm.fma.f64``)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+
+    return sig, codegen
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _add_mass(com, count, node, p0, p1):
+    """openTSNE's ``update_center_of_mass``: ``(com * n + p) * (1 / (n + 1))``, fused."""
+    n = count[node]
+    inverse = 1.0 / (n + 1)
+    com[node, 0] = _fma(com[node, 0], float(n), p0) * inverse
+    com[node, 1] = _fma(com[node, 1], float(n), p1) * inverse
+    count[node] = n + 1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _split(node, used, ctr, com, length, count, leaf, child):
+    """Make `node` internal with four empty children at ``used``; openTSNE's ``split_node``."""
+    half = length[node] * 0.5
+    quarter = half * 0.5
+    leaf[node] = False
+    child[node] = used
+    for k in range(4):
+        m = used + k
+        ctr[m, 0] = ctr[node, 0] + quarter if k & 1 else ctr[node, 0] - quarter
+        ctr[m, 1] = ctr[node, 1] + quarter if k & 2 else ctr[node, 1] - quarter
+        com[m, 0] = 0.0
+        com[m, 1] = 0.0
+        length[m] = half
+        count[m] = 0
+        leaf[m] = True
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _child_for(ctr, child, node, p0, p1):
+    return child[node] + (1 if p0 > ctr[node, 0] else 0) + (2 if p1 > ctr[node, 1] else 0)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _build_tree(y, ctr, com, length, count, leaf, child):
+    """openTSNE's ``QuadTree(y)`` in flat arrays (node 0 the root, a node's children at
+    ``child[node] + 0..3``); returns the number of nodes, or -1 when the arrays are too small."""
+    lo0 = hi0 = y[0, 0]
+    lo1 = hi1 = y[0, 1]
+    for i in range(1, y.shape[0]):
+        lo0 = min(lo0, y[i, 0])
+        hi0 = max(hi0, y[i, 0])
+        lo1 = min(lo1, y[i, 1])
+        hi1 = max(hi1, y[i, 1])
+    ctr[0, 0] = (hi0 + lo0) / 2
+    ctr[0, 1] = (hi1 + lo1) / 2
+    side = 0.0
+    if hi0 - lo0 > side:
+        side = hi0 - lo0
+    if hi1 - lo1 > side:
+        side = hi1 - lo1
+    com[0, 0] = com[0, 1] = 0.0
+    length[0], count[0], leaf[0] = side, 0, True
+    used = 1
+    for i in range(y.shape[0]):
+        p0, p1 = y[i, 0], y[i, 1]
+        node = 0
+        while True:
+            duplicate = (abs(com[node, 0] - p0) < DUPLICATE_EPS
+                         and abs(com[node, 1] - p1) < DUPLICATE_EPS)
+            if (leaf[node] and count[node] == 0) or duplicate:
+                _add_mass(com, count, node, p0, p1)
+                break
+            if leaf[node]:
+                if used + 4 > com.shape[0]:
+                    return -1
+                _split(node, used, ctr, com, length, count, leaf, child)
+                used += 4
+                q0, q1 = com[node, 0], com[node, 1]
+                _add_mass(com, count, _child_for(ctr, child, node, q0, q1), q0, q1)
+            _add_mass(com, count, node, p0, p1)
+            node = _child_for(ctr, child, node, p0, p1)
+    return used
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _repulsion(y, i, com, length, count, leaf, child, theta, stack, gradient):
+    """Point i's unnormalized repulsive gradient into ``gradient[i]``; returns its sum of q.
+
+    openTSNE's ``_estimate_negative_gradient_single`` (depth first, children in order 0..3, so
+    the sums accumulate in the same order), with the wheel's fusions: ``sum_q += q * n`` and
+    ``g += (q * q * n) * (com - y)`` each round once."""
+    p0, p1 = y[i, 0], y[i, 1]
+    g0 = g1 = sum_q = 0.0
+    top = 0 if count[0] != 0 else -1
+    stack[0] = 0
+    while top >= 0:
+        node = stack[top]
+        top -= 1
+        d0 = com[node, 0] - p0
+        d1 = com[node, 1] - p1
+        if leaf[node] and abs(d0) < EPSILON and abs(d1) < EPSILON:
+            continue
+        distance = EPSILON + d0 * d0
+        distance = distance + d1 * d1
+        if leaf[node] or length[node] / np.sqrt(distance) < theta:
+            q = 1.0 / (distance + 1.0)
+            n = float(count[node])
+            sum_q = _fma(q, n, sum_q)
+            coefficient = (q * q) * n
+            g0 = _fma(coefficient, d0, g0)
+            g1 = _fma(coefficient, d1, g1)
+        else:
+            for k in range(3, -1, -1):
+                if count[child[node] + k] != 0:
+                    top += 1
+                    stack[top] = child[node] + k
+    gradient[i, 0] = g0
+    gradient[i, 1] = g1
+    return sum_q
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _attraction(y, indptr, indices, p, gradient):
+    """openTSNE's ``estimate_positive_gradient_nn`` (no error): ``g_i += (q p) (y_i - y_j)``
+    fused, over row i's neighbours in CSR order."""
+    for i in range(y.shape[0]):
+        g0, g1 = gradient[i, 0], gradient[i, 1]
+        for k in range(indptr[i], indptr[i + 1]):
+            j = indices[k]
+            d0 = y[i, 0] - y[j, 0]
+            d1 = y[i, 1] - y[j, 1]
+            distance = 0.0 + d0 * d0
+            distance = distance + d1 * d1
+            qp = (1.0 / (distance + 1.0)) * p[k]
+            g0 = _fma(qp, d0, g0)
+            g1 = _fma(qp, d1, g1)
+        gradient[i, 0] = g0
+        gradient[i, 1] = g1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _gradient(y, indptr, indices, p, theta, tree, stack, gradient):
+    """openTSNE's ``kl_divergence_bh`` gradient; False when the tree arrays are too small."""
+    ctr, com, length, count, leaf, child = tree
+    if _build_tree(y, ctr, com, length, count, leaf, child) < 0:
+        return False
+    sum_q = 0.0
+    for i in range(y.shape[0]):
+        sum_q += _repulsion(y, i, com, length, count, leaf, child, theta, stack, gradient)
+    inverse = 1.0 / (sum_q + EPSILON)
+    for i in range(y.shape[0]):
+        gradient[i, 0] = gradient[i, 0] * inverse
+        gradient[i, 1] = gradient[i, 1] * inverse
+    _attraction(y, indptr, indices, p, gradient)
+    return True
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _step(y, gradient, gains, update, learning_rate, momentum, min_gain, max_step_norm,
+          recenter):
+    """openTSNE's update after the gradient, as its NumPy lines compute it (nothing fused):
+    gains, momentum step, step-norm clipping, and zero-mean recentring."""
+    n = y.shape[0]
+    for i in range(n):
+        for d in range(2):
+            if np.sign(update[i, d]) != np.sign(gradient[i, d]):
+                gains[i, d] = gains[i, d] + 0.2
+            else:
+                gains[i, d] = gains[i, d] * 0.8 + min_gain
+            update[i, d] = momentum * update[i, d] - (learning_rate * gains[i, d]) * gradient[i, d]
+        norm = np.sqrt(update[i, 0] * update[i, 0] + update[i, 1] * update[i, 1])
+        if norm > max_step_norm:
+            for d in range(2):
+                update[i, d] = (update[i, d] / norm) * max_step_norm
+        for d in range(2):
+            y[i, d] = y[i, d] + update[i, d]
+    if recenter:
+        for d in range(2):
+            total = 0.0
+            for i in range(n):
+                total += y[i, d]
+            mean = total / n
+            for i in range(n):
+                y[i, d] = y[i, d] - mean
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _descend(y, indptr, indices, p, gains, update, start, n_iter, learning_rate, momentum,
+             min_gain, max_step_norm, theta, tree, stack):
+    """Iterations ``start .. n_iter - 1`` in place; returns the iteration whose tree did not fit
+    (nothing of it done yet), or `n_iter` when all ran."""
+    gradient = np.zeros_like(y)
+    for iteration in range(start, n_iter):
+        if not _gradient(y, indptr, indices, p, theta, tree, stack, gradient):
+            return iteration
+        _step(y, gradient, gains, update, learning_rate, momentum, min_gain, max_step_norm,
+              True)
+    return n_iter
+
+
+def _capacity(n: int) -> int:
+    """Nodes first allocated for a tree of `n` points (it grows x2 when a tree needs more). A
+    BH tree of 300 t-SNE points has ~900 nodes (four per split)."""
+    return 16 * n + 64
+
+
+def _tree_arrays(capacity: int) -> tuple:
+    """Empty quad tree arrays for `capacity` nodes (centres, centres of mass, side lengths,
+    point counts, leaf flags, first-child indices)."""
+    return (np.zeros((capacity, 2)), np.zeros((capacity, 2)), np.zeros(capacity),
+            np.zeros(capacity, np.int64), np.zeros(capacity, np.bool_),
+            np.zeros(capacity, np.int64))
+
+
+def _covered(embedding, objective_function, dof, reference_embedding, use_callbacks,
+             max_grad_norm, verbose) -> bool:
+    """Whether `BarnesHutDescent` computes this call itself (else openTSNE's loop does)."""
+    return (objective_function is kl_divergence_bh and dof == 1 and reference_embedding is None
+            and not use_callbacks and max_grad_norm is None and not verbose
+            and isinstance(embedding, np.ndarray) and embedding.dtype == np.float64
+            and embedding.ndim == 2 and embedding.shape[1] == 2 and embedding.shape[0] > 0
+            and embedding.flags.c_contiguous)
+
+
+class BarnesHutDescent(gradient_descent):
+    """openTSNE's ``gradient_descent`` whose Barnes-Hut loop on a 2-D self-embedding runs as one
+    compiled call (same results bit for bit); every other case is openTSNE's own."""
+
+    def __call__(self, embedding, P, n_iter, objective_function, learning_rate="auto",
+                 momentum=0.8, exaggeration=None, dof=1, min_gain=0.01, max_grad_norm=None,
+                 max_step_norm=5, theta=0.5, reference_embedding=None, n_jobs=1,
+                 use_callbacks=False, verbose=False, **kwargs):
+        forwarded = dict(learning_rate=learning_rate, momentum=momentum,
+                         exaggeration=exaggeration, dof=dof, min_gain=min_gain,
+                         max_grad_norm=max_grad_norm, max_step_norm=max_step_norm, theta=theta,
+                         reference_embedding=reference_embedding, n_jobs=n_jobs,
+                         use_callbacks=use_callbacks, verbose=verbose, **kwargs)
+        if not _covered(embedding, objective_function, dof, reference_embedding, use_callbacks,
+                        max_grad_norm, verbose):
+            return super().__call__(embedding, P, n_iter, objective_function, **forwarded)
+        if self.update is None:
+            self.update = np.zeros_like(embedding).view(np.ndarray)
+        if self.gains is None:
+            self.gains = np.ones_like(embedding).view(np.ndarray)
+        exaggeration = 1 if exaggeration is None else exaggeration
+        if exaggeration != 1:
+            P *= exaggeration
+        self._descend(embedding.view(np.ndarray), P, int(n_iter), float(learning_rate),
+                      float(momentum), float(min_gain),
+                      np.inf if max_step_norm is None else float(max_step_norm), float(theta))
+        if exaggeration != 1:
+            P /= exaggeration
+        error, _ = objective_function(embedding, P, dof=dof, bh_params={"theta": theta},
+                                      reference_embedding=None, n_jobs=n_jobs,
+                                      should_eval_error=True)
+        return error, embedding
+
+    def _descend(self, y, P, n_iter, learning_rate, momentum, min_gain, max_step_norm, theta):
+        """`_descend` with tree arrays that grow (x2) until every iteration's tree fits."""
+        for name in ("gains", "update"):
+            if not getattr(self, name).flags.c_contiguous:
+                setattr(self, name, np.ascontiguousarray(getattr(self, name)))
+        capacity, done = _capacity(len(y)), 0
+        while done < n_iter:
+            tree, stack = _tree_arrays(capacity), np.zeros(capacity, np.int64)
+            done = _descend(y, P.indptr, P.indices, P.data, self.gains, self.update, done,
+                            n_iter, learning_rate, momentum, min_gain, max_step_norm, theta,
+                            tree, stack)
+            capacity *= 2
+
+
+class TSNE(openTSNE.TSNE):
+    """``openTSNE.TSNE`` whose embeddings optimize with `BarnesHutDescent` (same results)."""
+
+    def prepare_initial(self, X=None, affinities=None, initialization=None):
+        embedding = super().prepare_initial(X, affinities, initialization)
+        embedding.optimizer = BarnesHutDescent()
+        return embedding

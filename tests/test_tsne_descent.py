@@ -1,0 +1,80 @@
+"""replication.tsne_descent gives openTSNE's maps bit for bit (it is a speed-up, not a variant)."""
+
+import numpy as np
+import openTSNE
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from replication import tsne_descent
+from replication.coverage import DEFAULT_TSNE, _affinities, _effective_perplexity
+
+
+def _states(n: int, seed: int, duplicates: bool = False) -> np.ndarray:
+    """Standardized 4-D states in a few clusters (like CartPole batches), optionally with exact
+    duplicates and a pair 1e-7 apart (below the quad tree's duplicate tolerance)."""
+    r = np.random.default_rng(seed)
+    centres = r.normal(scale=3.0, size=(4, 4))
+    x = centres[r.integers(0, 4, n)] + r.normal(size=(n, 4))
+    if duplicates:
+        x[r.integers(0, n, n // 5)] = x[0]
+        x[1] = x[2] + 1e-7
+    return (x - x.mean(0)) / x.std(0)
+
+
+def _fit(cls, x: np.ndarray, seed: int, **overrides):
+    """A fit as `replication.coverage` makes it, with openTSNE's class or ours."""
+    perplexity = _effective_perplexity(len(x), 30.0)
+    settings_ = {**DEFAULT_TSNE, **overrides}
+    embedding = cls(perplexity=perplexity, random_state=seed, **settings_).fit(
+        x, affinities=_affinities(x, perplexity, 1))
+    return np.asarray(embedding).copy(), embedding.kl_divergence
+
+
+def _assert_same(x: np.ndarray, seed: int, **overrides) -> None:
+    theirs = _fit(openTSNE.TSNE, x, seed, **overrides)
+    ours = _fit(tsne_descent.TSNE, x, seed, **overrides)
+    assert ours[0].tobytes() == theirs[0].tobytes()
+    assert ours[1] == theirs[1]
+
+
+@pytest.mark.parametrize("n, seed, duplicates", [
+    (300, 0, False), (300, 1, True), (300, 2, False), (300, 3, True), (300, 4, False),
+    (150, 5, True), (47, 6, False), (12, 7, True), (500, 8, False),
+])
+def test_fit_is_bitwise_openTSNEs_over_all_375_iterations(n, seed, duplicates):
+    _assert_same(_states(n, seed, duplicates), seed)
+
+
+@settings(max_examples=12, deadline=None)
+@given(n=st.integers(10, 120), seed=st.integers(0, 2**16), duplicates=st.booleans())
+def test_fit_is_bitwise_openTSNEs_for_any_small_batch(n, seed, duplicates):
+    _assert_same(_states(n, seed, duplicates), seed)
+
+
+def test_one_ulp_in_the_data_changes_the_map_so_the_comparisons_can_fail():
+    """A single rounding anywhere changes the result visibly: bitwise agreement above is not
+    agreement by tolerance."""
+    x = _states(300, 0)
+    nudged = x.copy()
+    nudged[5, 1] = np.nextafter(nudged[5, 1], np.inf)
+    assert _fit(tsne_descent.TSNE, x, 0)[0].tobytes() != _fit(tsne_descent.TSNE, nudged, 0)[0].tobytes()
+
+
+def test_tree_arrays_that_start_too_small_grow_and_resume_mid_descent(monkeypatch):
+    monkeypatch.setattr(tsne_descent, "_capacity", lambda n: 8)
+    _assert_same(_states(200, 9, duplicates=True), 9)
+
+
+@pytest.mark.parametrize("overrides", [
+    {"negative_gradient_method": "fft"}, {"dof": 0.7}, {"max_grad_norm": 1.0},
+    {"n_components": 1},
+])
+def test_cases_it_does_not_compile_are_openTSNEs_own(overrides):
+    _assert_same(_states(60, 10), 10, **overrides)
+
+
+def test_identical_states_everywhere_do_not_hang_or_differ():
+    x = np.zeros((30, 4))
+    x[15:] = 1.0
+    _assert_same(x, 11)
