@@ -49,6 +49,7 @@ benchmarks: $(STAMP)
 	$(PY) benchmarks/sweep.py | tail -1 | tee benchmarks/.sweep.tmp && mv benchmarks/.sweep.tmp benchmarks/sweep_result.md
 	$(PY) benchmarks/rrt_step.py | tee benchmarks/.rrt.tmp && mv benchmarks/.rrt.tmp benchmarks/rrt_step_result.md
 	$(PY) benchmarks/highway.py | tee benchmarks/.highway.tmp && mv benchmarks/.highway.tmp benchmarks/highway_result.md
+	$(PY) benchmarks/tsne_descent.py | tee benchmarks/.tsne.tmp && mv benchmarks/.tsne.tmp benchmarks/tsne_descent_result.md
 	$(PY) -m replication.readme
 
 clean-results:

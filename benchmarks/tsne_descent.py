@@ -1,0 +1,70 @@
+"""openTSNE's own fit against ours (`replication.tsne_descent`): ``python benchmarks/tsne_descent.py``.
+
+Same states, same settings (`replication.coverage.DEFAULT_TSNE`, exact neighbours, 125 + 250
+iterations, one thread), same precomputed affinities; the only difference is who runs the
+Barnes-Hut gradient descent: openTSNE's ``gradient_descent`` (Python loop over Cython kernels) or
+ours (the loop compiled whole with numba). Prints, per map size, the median wall time of each
+over several fits in this one run, the ratio, and whether every fit gave the same bytes. 300
+states is the sweep's per-batch fit, 2000 `CoverageTracker`'s default, 5000 a reference map.
+"""
+
+from __future__ import annotations
+
+import time
+
+import gymnasium as gym
+import numpy as np
+import openTSNE
+
+from replication import tsne_descent
+from replication.coverage import DEFAULT_TSNE, _affinities, _effective_perplexity
+
+SIZES = {300: 9, 2000: 3, 5000: 3}
+"""Map size: fits timed per implementation (alternating, so drifts of the host hit both)."""
+
+
+def cartpole_states(n: int, seed: int) -> np.ndarray:
+    """`n` standardized states of random-action CartPole episodes."""
+    env = gym.make("CartPole-v1")
+    rng = np.random.default_rng(seed)
+    states, (obs, _) = [], env.reset(seed=seed)
+    while len(states) < n:
+        states.append(obs)
+        obs, _, terminated, truncated, _ = env.step(int(rng.integers(2)))
+        if terminated or truncated:
+            obs, _ = env.reset()
+    x = np.asarray(states, dtype=np.float64)
+    return (x - x.mean(0)) / x.std(0)
+
+
+def timed_fit(cls, x: np.ndarray, seed: int) -> tuple[float, bytes]:
+    perplexity = _effective_perplexity(len(x), 30.0)
+    affinities = _affinities(x, perplexity, 1)
+    start = time.perf_counter()
+    embedding = cls(perplexity=perplexity, random_state=seed, **DEFAULT_TSNE).fit(
+        x, affinities=affinities)
+    return time.perf_counter() - start, np.asarray(embedding).tobytes()
+
+
+def main() -> None:
+    timed_fit(tsne_descent.TSNE, cartpole_states(50, 0), 0)  # compile (or load numba's cache)
+    print(f"openTSNE {openTSNE.__version__}, settings {dict(DEFAULT_TSNE)}\n")
+    print("| states | fits | openTSNE's loop (s) | ours (s) | ratio | same bytes |")
+    print("|---|---|---|---|---|---|")
+    for n, fits in SIZES.items():
+        theirs, ours, same = [], [], True
+        for seed in range(fits):
+            x = cartpole_states(n, seed)
+            t_theirs, b_theirs = timed_fit(openTSNE.TSNE, x, seed)
+            t_ours, b_ours = timed_fit(tsne_descent.TSNE, x, seed)
+            theirs.append(t_theirs)
+            ours.append(t_ours)
+            same &= b_theirs == b_ours
+        a, b = np.median(theirs), np.median(ours)
+        print(f"| {n} | {fits} | {a:.3f} | {b:.3f} | **{a / b:.2f}x** | {'yes' if same else 'NO'} |")
+    print("\nMedian seconds per fit (affinities excluded, initialization and both optimization "
+          "phases included), one process, one thread.")
+
+
+if __name__ == "__main__":
+    main()
