@@ -28,6 +28,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 import openTSNE
+import scipy.sparse as sp
 from numba import types
 from numba.extending import intrinsic
 from openTSNE.tsne import gradient_descent, kl_divergence_bh
@@ -259,10 +260,11 @@ def _tree_arrays(capacity: int) -> tuple:
             np.zeros(capacity, np.int64))
 
 
-def _covered(embedding, objective_function, dof, reference_embedding, use_callbacks,
+def _covered(embedding, P, objective_function, dof, reference_embedding, use_callbacks,
              max_grad_norm, verbose) -> bool:
     """Whether `BarnesHutDescent` computes this call itself (else openTSNE's loop does)."""
     return (objective_function is kl_divergence_bh and dof == 1 and reference_embedding is None
+            and sp.issparse(P) and P.format == "csr"
             and not use_callbacks and max_grad_norm is None and not verbose
             and isinstance(embedding, np.ndarray) and embedding.dtype == np.float64
             and embedding.ndim == 2 and embedding.shape[1] == 2 and embedding.shape[0] > 0
@@ -282,8 +284,8 @@ class BarnesHutDescent(gradient_descent):
                          max_grad_norm=max_grad_norm, max_step_norm=max_step_norm, theta=theta,
                          reference_embedding=reference_embedding, n_jobs=n_jobs,
                          use_callbacks=use_callbacks, verbose=verbose, **kwargs)
-        if not _covered(embedding, objective_function, dof, reference_embedding, use_callbacks,
-                        max_grad_norm, verbose):
+        if not _covered(embedding, P, objective_function, dof, reference_embedding,
+                        use_callbacks, max_grad_norm, verbose):
             return super().__call__(embedding, P, n_iter, objective_function, **forwarded)
         if self.update is None:
             self.update = np.zeros_like(embedding).view(np.ndarray)

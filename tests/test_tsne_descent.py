@@ -78,3 +78,15 @@ def test_identical_states_everywhere_do_not_hang_or_differ():
     x = np.zeros((30, 4))
     x[15:] = 1.0
     _assert_same(x, 11)
+
+
+def test_only_csr_affinities_take_the_compiled_loop():
+    from openTSNE.tsne import kl_divergence_bh
+    import scipy.sparse as sp
+
+    y = np.zeros((5, 2))
+    P = sp.random(5, 5, density=0.5, format="csr", random_state=0)
+    args = (kl_divergence_bh, 1, None, False, None, False)
+    assert tsne_descent._covered(y, P, *args)
+    assert not tsne_descent._covered(y, P.tocsc(), *args)
+    assert not tsne_descent._covered(y, P.toarray(), *args)
