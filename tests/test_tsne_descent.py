@@ -3,8 +3,10 @@
 import numpy as np
 import openTSNE
 import pytest
+import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from openTSNE.tsne import kl_divergence_bh
 
 from replication import tsne_descent
 from replication.coverage import DEFAULT_TSNE, _affinities, _effective_perplexity
@@ -81,9 +83,6 @@ def test_identical_states_everywhere_do_not_hang_or_differ():
 
 
 def test_only_csr_affinities_take_the_compiled_loop():
-    from openTSNE.tsne import kl_divergence_bh
-    import scipy.sparse as sp
-
     y = np.zeros((5, 2))
     P = sp.random(5, 5, density=0.5, format="csr", random_state=0)
     args = (kl_divergence_bh, 1, None, False, None, False)
