@@ -2,18 +2,21 @@
 the same embedding bit for bit.
 
 Why: the per-batch APC mode fits one t-SNE map per batch, 1500 fits of 300 states in the CartPole
-sweep (``benchmarks/sweep.py``), a third of that sweep's CPU. At n = 300 an openTSNE iteration
-costs ~0.74 ms, of which the Barnes-Hut tree and its traversal (Cython) are ~0.45 ms and the rest
-is Python and NumPy overhead on (300, 2) arrays (the gains and momentum update, a fresh quad tree
-allocated node by node with ``PyMem_Malloc``). Here the whole iteration loop runs in one compiled
-call with the tree in preallocated flat arrays.
+sweep (``benchmarks/sweep.py``), a third of that sweep's CPU. Measured on a converged 300-point
+map, one openTSNE gradient (``kl_divergence_bh``) costs ~0.60 ms: 0.10 ms to build the quad tree
+(a Python constructor and a ``PyMem_Malloc`` per node), 0.34 ms for the repulsion's recursive
+traversal, 0.14 ms for the attraction; the gains and momentum update then adds some twenty NumPy
+calls on (300, 2) arrays. Here the whole iteration loop runs in one compiled call, the tree in
+preallocated flat arrays: 12 us to build it, 184 us for the repulsion (iterative, empty children
+never visited), 75 us for the attraction, 5 us for the update.
 
 Exact, not an approximation: every value goes through the same IEEE float64 operations in the
 same order as the openTSNE 1.0.4 wheel we pin (``environment.txt``). That wheel is compiled with
 fused multiply-adds and reciprocals where its C source has ``a * b + c`` and ``/ s`` in a loop, so
 this module fuses exactly there (``_fma``, an LLVM ``llvm.fma`` call, correctly rounded on any CPU)
 and multiplies by the same reciprocals; the rest (NumPy's part of the update) is unfused, as NumPy
-computes it. Which operations the wheel fuses was read from its machine code and is checked by
+computes it. The wheel targets x86-64 with AVX2 and FMA and has no runtime dispatch, so openTSNE
+itself fuses on every machine it runs on. Which operations the wheel fuses was read from its machine code and is checked by
 ``tests/test_tsne_descent.py``: full fits, bitwise against ``openTSNE.TSNE.fit``, on inputs
 where a single differing rounding would grow into a visible difference within a few iterations.
 
