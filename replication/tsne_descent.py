@@ -10,15 +10,16 @@ calls on (300, 2) arrays. Here the whole iteration loop runs in one compiled cal
 preallocated flat arrays: 12 us to build it, 184 us for the repulsion (iterative, empty children
 never visited), 75 us for the attraction, 5 us for the update.
 
-Exact, not an approximation: every value goes through the same IEEE float64 operations in the
-same order as the openTSNE 1.0.4 wheel we pin (``environment.txt``). That wheel is compiled with
-fused multiply-adds and reciprocals where its C source has ``a * b + c`` and ``/ s`` in a loop, so
-this module fuses exactly there (``_fma``, an LLVM ``llvm.fma`` call, correctly rounded on any CPU)
-and multiplies by the same reciprocals; the rest (NumPy's part of the update) is unfused, as NumPy
+Exact, not an approximation: every value goes through the same IEEE float64 operations in the same
+order as the openTSNE 1.0.4 wheel we pin (``environment.txt``). That wheel is compiled with fused
+multiply-adds and reciprocals where its C source has ``a * b + c`` and ``/ s`` in a loop, so this
+module fuses exactly there (``_fma``, an LLVM ``llvm.fma`` call, correctly rounded on any CPU) and
+multiplies by the same reciprocals; the rest (NumPy's part of the update) is unfused, as NumPy
 computes it. The wheel targets x86-64 with AVX2 and FMA and has no runtime dispatch, so openTSNE
-itself fuses on every machine it runs on. Which operations the wheel fuses was read from its machine code and is checked by
-``tests/test_tsne_descent.py``: full fits, bitwise against ``openTSNE.TSNE.fit``, on inputs
-where a single differing rounding would grow into a visible difference within a few iterations.
+itself fuses on every machine it runs on. Which operations the wheel fuses was read from its
+machine code and is checked by ``tests/test_tsne_descent.py``: full fits, bitwise against
+``openTSNE.TSNE.fit``, on inputs where a single differing rounding would grow into a visible
+difference within a few iterations.
 
 Used by `replication.coverage` through `TSNE` (an ``openTSNE.TSNE`` whose embeddings carry a
 `BarnesHutDescent` optimizer); `BarnesHutDescent` hands every case it does not cover (other
