@@ -17,24 +17,20 @@ import numpy as np
 import openTSNE
 
 from replication import tsne_descent
-from replication.coverage import DEFAULT_TSNE, _affinities, _effective_perplexity
+from replication.coverage import (DEFAULT_TSNE, _affinities, _effective_perplexity,
+                                  _standardizer)
+from replication.rollouts import random_rollout_states
 
 SIZES = {300: 9, 2000: 3, 5000: 3}
 """Map size: fits timed per implementation (alternating, so drifts of the host hit both)."""
 
 
 def cartpole_states(n: int, seed: int) -> np.ndarray:
-    """`n` standardized states of random-action CartPole episodes."""
-    env = gym.make("CartPole-v1")
-    rng = np.random.default_rng(seed)
-    states, (obs, _) = [], env.reset(seed=seed)
-    while len(states) < n:
-        states.append(obs)
-        obs, _, terminated, truncated, _ = env.step(int(rng.integers(2)))
-        if terminated or truncated:
-            obs, _ = env.reset()
-    x = np.asarray(states, dtype=np.float64)
-    return (x - x.mean(0)) / x.std(0)
+    """`n` random-policy CartPole states from the env's own starts, standardized as
+    `replication.coverage` standardizes a per-batch fit's states."""
+    states = random_rollout_states(gym.make("CartPole-v1"), None, n, seed)
+    mean, scale = _standardizer(states, True)
+    return (states - mean) / scale
 
 
 def timed_fit(cls, x: np.ndarray, seed: int) -> tuple[float, bytes]:

@@ -29,6 +29,8 @@ embedding, 1-D or 3-D maps) to openTSNE's own ``gradient_descent``.
 
 from __future__ import annotations
 
+import inspect
+
 import numba
 import numpy as np
 import openTSNE
@@ -208,8 +210,7 @@ def _gradient(y, indptr, indices, p, theta, tree, stack, gradient):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _step(y, gradient, gains, update, learning_rate, momentum, min_gain, max_step_norm,
-          recenter):
+def _step(y, gradient, gains, update, learning_rate, momentum, min_gain, max_step_norm):
     """openTSNE's update after the gradient, as its NumPy lines compute it (nothing fused):
     gains, momentum step, step-norm clipping, and zero-mean recentring."""
     n = y.shape[0]
@@ -226,14 +227,13 @@ def _step(y, gradient, gains, update, learning_rate, momentum, min_gain, max_ste
                 update[i, d] = (update[i, d] / norm) * max_step_norm
         for d in range(2):
             y[i, d] = y[i, d] + update[i, d]
-    if recenter:
-        for d in range(2):
-            total = 0.0
-            for i in range(n):
-                total += y[i, d]
-            mean = total / n
-            for i in range(n):
-                y[i, d] = y[i, d] - mean
+    for d in range(2):  # a self-embedding (the only kind compiled) is recentred every step
+        total = 0.0
+        for i in range(n):
+            total += y[i, d]
+        mean = total / n
+        for i in range(n):
+            y[i, d] = y[i, d] - mean
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -245,8 +245,7 @@ def _descend(y, indptr, indices, p, gains, update, start, n_iter, learning_rate,
     for iteration in range(start, n_iter):
         if not _gradient(y, indptr, indices, p, theta, tree, stack, gradient):
             return iteration
-        _step(y, gradient, gains, update, learning_rate, momentum, min_gain, max_step_norm,
-              True)
+        _step(y, gradient, gains, update, learning_rate, momentum, min_gain, max_step_norm)
     return n_iter
 
 
@@ -275,44 +274,41 @@ def _covered(embedding, P, objective_function, dof, reference_embedding, use_cal
             and embedding.flags.c_contiguous)
 
 
+_OPENTSNE_CALL = inspect.signature(gradient_descent.__call__)
+"""openTSNE's ``gradient_descent.__call__`` signature: its parameters and their defaults."""
+
+
 class BarnesHutDescent(gradient_descent):
     """openTSNE's ``gradient_descent`` whose Barnes-Hut loop on a 2-D self-embedding runs as one
     compiled call (same results bit for bit); every other case is openTSNE's own."""
 
-    def __call__(self, embedding, P, n_iter, objective_function, learning_rate="auto",
-                 momentum=0.8, exaggeration=None, dof=1, min_gain=0.01, max_grad_norm=None,
-                 max_step_norm=5, theta=0.5, reference_embedding=None, n_jobs=1,
-                 use_callbacks=False, verbose=False, **kwargs):
-        forwarded = dict(learning_rate=learning_rate, momentum=momentum,
-                         exaggeration=exaggeration, dof=dof, min_gain=min_gain,
-                         max_grad_norm=max_grad_norm, max_step_norm=max_step_norm, theta=theta,
-                         reference_embedding=reference_embedding, n_jobs=n_jobs,
-                         use_callbacks=use_callbacks, verbose=verbose, **kwargs)
-        if not _covered(embedding, P, objective_function, dof, reference_embedding,
-                        use_callbacks, max_grad_norm, verbose):
-            return super().__call__(embedding, P, n_iter, objective_function, **forwarded)
+    def __call__(self, embedding, P, n_iter, objective_function, **params):
+        bound = _OPENTSNE_CALL.bind(self, embedding, P, n_iter, objective_function, **params)
+        bound.apply_defaults()  # openTSNE's own defaults, so both loops see the same values
+        a = bound.arguments
+        if not _covered(embedding, P, objective_function, a["dof"], a["reference_embedding"],
+                        a["use_callbacks"], a["max_grad_norm"], a["verbose"]):
+            return super().__call__(embedding, P, n_iter, objective_function, **params)
         if self.update is None:
             self.update = np.zeros_like(embedding).view(np.ndarray)
         if self.gains is None:
             self.gains = np.ones_like(embedding).view(np.ndarray)
-        exaggeration = 1 if exaggeration is None else exaggeration
+        exaggeration = 1 if a["exaggeration"] is None else a["exaggeration"]
         if exaggeration != 1:
             P *= exaggeration
-        self._descend(embedding.view(np.ndarray), P, int(n_iter), float(learning_rate),
-                      float(momentum), float(min_gain),
-                      np.inf if max_step_norm is None else float(max_step_norm), float(theta))
+        max_step_norm = np.inf if a["max_step_norm"] is None else float(a["max_step_norm"])
+        self._descend(embedding.view(np.ndarray), P, int(n_iter), float(a["learning_rate"]),
+                      float(a["momentum"]), float(a["min_gain"]), max_step_norm,
+                      float(a["theta"]))
         if exaggeration != 1:
             P /= exaggeration
-        error, _ = objective_function(embedding, P, dof=dof, bh_params={"theta": theta},
-                                      reference_embedding=None, n_jobs=n_jobs,
+        error, _ = objective_function(embedding, P, dof=a["dof"], bh_params={"theta": a["theta"]},
+                                      reference_embedding=None, n_jobs=a["n_jobs"],
                                       should_eval_error=True)
         return error, embedding
 
     def _descend(self, y, P, n_iter, learning_rate, momentum, min_gain, max_step_norm, theta):
         """`_descend` with tree arrays that grow (x2) until every iteration's tree fits."""
-        for name in ("gains", "update"):
-            if not getattr(self, name).flags.c_contiguous:
-                setattr(self, name, np.ascontiguousarray(getattr(self, name)))
         capacity, done = _capacity(len(y)), 0
         while done < n_iter:
             tree, stack = _tree_arrays(capacity), np.zeros(capacity, np.int64)
