@@ -63,7 +63,7 @@ DEFAULT_MAX_EMBEDDED = {"reference": 5000, "per-batch": 2000}
 """Points embedded per batch when ``max_embedded`` is None (chosen from ``benchmarks/apc.py``:
 placing 5k points costs about 0.1 s, while a per-batch fit of 2k points cost about 3 s and one of
 5k about 10 s on a 2-core machine; the compiled descent of `replication.tsne_descent` later cut
-the optimization part of those fits by 1.7x and 1.55x, ``benchmarks/tsne_descent.py``)."""
+the optimization part of those fits by about 1.7x and 1.6x, ``benchmarks/tsne_descent.py``)."""
 
 DEFAULT_TSNE: Mapping[str, Any] = {
     "neighbors": "exact",
