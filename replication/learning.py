@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from replication.report import interval_cell
-from replication.stats import paired_percent_increase, paired_probability_of_improvement
+from replication.report import interval_cell, judgement, number_cell, paired_runs, pairs_note
+from replication.stats import paired_effect
 
 __all__ = ["SOLVED", "METRICS", "GREEDY_AXES", "METRIC_NAMES", "seed_metrics", "greedy_curve",
            "learning_effects", "solved_table", "effect_verdict", "effects_markdown",
@@ -102,24 +102,21 @@ def learning_effects(metrics: dict[str, pd.DataFrame], comparisons: tuple,
                      names: tuple[str, ...] = METRICS) -> list[dict[str, Any]]:
     """For each (treatment, control) of `comparisons` present in `metrics` (method ->
     `seed_metrics` frame) and each metric: the paired percent increase of the means
-    (`paired_percent_increase`: paired bootstrap from 10 seeds, the range below) and the paired
-    probability of improvement. The methods must share their seeds."""
+    (a paired bootstrap from 10 seeds, the range below) and the paired probability of
+    improvement, on the seeds both methods measured
+    (`replication.stats.paired_effect`); a metric neither measured is left out."""
     rows = []
     for method, control in comparisons:
         if method not in metrics or control not in metrics:
             continue
         t_frame, c_frame = metrics[method].set_index("seed"), metrics[control].set_index("seed")
-        if set(t_frame.index) != set(c_frame.index):
-            raise ValueError(f"{method} and {control} do not share their seeds")
         for name in names:
-            t = t_frame[name].to_numpy()
-            c = c_frame.loc[t_frame.index, name].to_numpy()
-            if not (np.isfinite(t).all() and np.isfinite(c).all()):
-                continue
+            t, c = t_frame[name].replace([np.inf, -np.inf], np.nan), c_frame[name].replace(
+                [np.inf, -np.inf], np.nan)
+            if t.isna().all() and c.isna().all():
+                continue  # not measured for these runs (e.g. no greedy evaluation)
             rows.append({"method": method, "control": control, "metric": name,
-                         **paired_percent_increase(t, c), "treatment_mean": float(t.mean()),
-                         "control_mean": float(c.mean()),
-                         "probability_of_improvement": paired_probability_of_improvement(t, c)})
+                         **paired_effect(t, c)})
     return rows
 
 
@@ -148,13 +145,12 @@ METRIC_NAMES = {"reward": "reward per episode (last 100 training episodes)",
 def effect_verdict(r: dict) -> str:
     """One sentence for an effect row, carried by its interval."""
     what = f"{r['learner']}: {r['method']} vs {r['control']}, {METRIC_NAMES[r['metric']]}"
-    if r["interval"] == "range":
-        return f"{what}: {r['estimate']:+.1f} % from {r['n_treatment']} paired runs, too few for an interval; no verdict."
-    if r["low"] > 0:
-        return f"{what}: higher, {interval_cell(r)}."
-    if r["high"] < 0:
-        return f"{what}: lower, {interval_cell(r)}."
-    return f"{what}: no difference established, {interval_cell(r)}."
+    said = judgement(r)
+    if said == "too few runs":
+        number = "no number" if r["interval"] == "none" else f"{r['estimate']:+.1f} %"
+        return (f"{what}: {number} from {paired_runs(r['n_treatment'])}, too few for an "
+                f"interval; no verdict.{pairs_note(r)}")
+    return f"{what}: {said}, {interval_cell(r)}."
 
 
 def effects_markdown(rows: list[dict], note: str) -> str:
@@ -166,8 +162,9 @@ def effects_markdown(rows: list[dict], note: str) -> str:
     for r in rows:
         lines.append("| " + " | ".join([
             r["learner"], f"{r['method']} vs {r['control']}", METRIC_NAMES[r["metric"]], interval_cell(r),
-            f"{r['probability_of_improvement']:.2f}",
-            f"{r['treatment_mean']:.4g} / {r['control_mean']:.4g}", str(r["n_treatment"])]) + " |")
+            number_cell(r["probability_of_improvement"], "{:.2f}"),
+            f"{number_cell(r['treatment_mean'], '{:.4g}')} / "
+            f"{number_cell(r['control_mean'], '{:.4g}')}", str(r["n_treatment"])]) + " |")
     method = ("Intervals: paired percentile bootstrap over seeds (5000 resamples; every method of "
               "a learner trains the same seeds); † fewer than 10 runs: the range over seeds of the "
               "per-seed increase, not a confidence interval. P(improvement): share of seeds whose "
@@ -188,13 +185,11 @@ def claim_summary(rows: list[dict]) -> str:
                 == ("coverage", "baseline", metric)]
         groups = {"higher": [], "lower": [], "no difference established": [], "too few runs": []}
         for r in part:
-            key = ("too few runs" if r["interval"] == "range" else "higher" if r["low"] > 0
-                   else "lower" if r["high"] < 0 else "no difference established")
-            groups[key].append(f"{r['learner']} ({interval_cell(r)})")
+            groups[judgement(r)].append(f"{r['learner']} ({interval_cell(r)})")
         said = "; ".join(f"**{k}** under {', '.join(v)}" for k, v in groups.items() if v)
         lines.append(f"- Coverage vs baseline, {METRIC_NAMES[metric]}: {said}.")
     judged = [r for r in rows if (r["method"], r["control"], r["metric"]) ==
-              ("coverage", "baseline", "reward") and r["interval"] != "range"]
+              ("coverage", "baseline", "reward") and judgement(r) != "too few runs"]
     holds = [r["learner"] for r in judged if r["low"] > 0]
     head = ("Too few runs per learner for a verdict on the paper's reward claim." if not judged else
             f"The paper's reward claim holds (a paired 95 % interval above zero) under: "

@@ -19,9 +19,11 @@ from __future__ import annotations
 import ast
 import json
 import os
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Callable
 
-__all__ = ["check_parameters", "QUICK_ENV", "quick_parameters"]
+__all__ = ["check_parameters", "QUICK_ENV", "quick_parameters", "Rule", "rules", "check_rules",
+           "smallest"]
 
 INJECTED_HEADER = "# Parameters"
 QUICK_ENV = "COVERAGE_DRL_QUICK"
@@ -97,6 +99,132 @@ def _compatible(default: Any, value: Any) -> bool:
     return isinstance(value, type(default))
 
 
+@dataclass(frozen=True)
+class Rule:
+    """The range of one notebook parameter, checked by `check_rules` before anything runs.
+
+    A bound (``minimum``, ``maximum``) is a number, another parameter's name, or a function of
+    all parameters; ``choices`` are the allowed values (for a list, its allowed items);
+    ``first`` a list's required first item; ``multiple_of`` another parameter's name."""
+
+    minimum: Any = None
+    """The smallest allowed value."""
+    maximum: Any = None
+    """The largest allowed value."""
+    choices: tuple | None = None
+    """The allowed values, or a list parameter's allowed items (then non-empty, no repeats)."""
+    first: Any = None
+    """A list parameter's required first item."""
+    contains: Any = None
+    """An item a list parameter must hold."""
+    multiple_of: str | None = None
+    """The parameter whose multiple this one must be."""
+    why: str = ""
+    """Why the rule holds, said with a refusal."""
+
+
+def _bound(bound: Any, params: dict) -> Any:
+    if callable(bound):
+        return bound(params)
+    return params[bound] if isinstance(bound, str) else bound
+
+
+def _violation(name: str, rule: Rule, params: dict) -> str | None:
+    value = params[name]
+    low, high = _bound(rule.minimum, params), _bound(rule.maximum, params)
+    if low is not None and value < low:
+        return f"{name}={value!r} is below its minimum {low}"
+    if high is not None and value > high:
+        return f"{name}={value!r} is above its maximum {high}"
+    if rule.multiple_of and value % params[rule.multiple_of]:
+        return f"{name}={value!r} is not a multiple of {rule.multiple_of}={params[rule.multiple_of]}"
+    if rule.choices is not None and isinstance(value, list):
+        if not value or set(value) - set(rule.choices) or len(set(value)) != len(value):
+            return f"{name}={value!r} must be distinct items among {list(rule.choices)}"
+    elif rule.choices is not None and value not in rule.choices:
+        return f"{name}={value!r} must be one of {list(rule.choices)}"
+    if rule.first is not None and value[:1] != [rule.first]:
+        return f"{name}={value!r} must start with {rule.first!r}"
+    if rule.contains is not None and rule.contains not in value:
+        return f"{name}={value!r} must hold {rule.contains!r}"
+    return None
+
+
+def check_rules(params: dict, notebook: str) -> None:
+    """Refuse `params` that break one of the notebook's `rules`, naming the parameter, the value,
+    the bound and why, before anything is trained."""
+    for name, rule in rules(notebook).items():
+        problem = _violation(name, rule, params)
+        if problem:
+            raise ValueError(problem + (f": {rule.why}" if rule.why else ""))
+
+
+def _longest(tasks: list[str]) -> int:
+    from replication.config import _longest_episode
+
+    return max(_longest_episode(t) for t in tasks) + 1
+
+
+def rules(notebook: str) -> dict[str, Rule]:
+    """Each notebook's parameter ranges: the one place they are declared (the guard applies
+    them; the notebook tests run every notebook at the smallest values they allow)."""
+    from replication.adapters import CLASSIC_IDS, HIGHWAY_IDS
+    from replication.config import METHODS, REFERENCES
+    from replication.coverage import MODES
+
+    runs = Rule(minimum=2, why="intervals over runs need at least 2 runs per method")
+    batch = {"k": Rule(minimum=1), "episodes": Rule(minimum="k", why="a run needs one batch of "
+                                                   "k episodes for APC")}
+    refs = Rule(choices=REFERENCES, first="box", why="the figures use the box map")
+    methods = Rule(choices=METHODS, first="baseline", why="the baseline is the control")
+    known: dict[str, dict[str, Rule]] = {
+        "00_apc": {"k": Rule(minimum=1), "episodes": Rule(minimum="k", multiple_of="k",
+                                                          why="batches of k episodes"),
+                   "max_embedded": Rule(minimum=10), "reference_states": Rule(minimum=10)},
+        "01_cartpole": {"runs": runs, **batch, "references": refs, "mode": Rule(choices=MODES),
+                        "figure_seed": Rule(minimum="seed", maximum=lambda p: p["seed"] + p["runs"] - 1,
+                                            why="the figures show one of the runs' seeds"),
+                        "fit_size_methods": methods, "fit_size_seeds": Rule(minimum=2),
+                        "fit_tsne_seeds": Rule(minimum=1), "eval_episodes": Rule(minimum=1),
+                        "eval_grid": Rule(minimum=1)},
+        "02_highway": {"runs": runs, **batch, "references": refs, "mode": Rule(choices=MODES),
+                       "env_id": Rule(choices=tuple(sorted(HIGHWAY_IDS)))},
+        "03_learners": {**{name: runs for name in ("paper_runs", "main_runs", "grid_runs",
+                                                   "tuning_runs")},
+                        "methods": methods, "episodes": Rule(minimum=1),
+                        "eval_every": Rule(minimum=1), "step_eval_every": Rule(minimum=1),
+                        **{name: Rule(minimum=lambda p: _longest(["cartpole"]) - 1,
+                                      why="a run must have room for CartPole's longest episode")
+                           for name in ("step_budget", "zoo_steps")}},
+        "04_beyond": {"runs": runs, "tasks": Rule(choices=tuple(CLASSIC_IDS)), "methods": methods,
+                      "k_steps": Rule(minimum=lambda p: _longest(p["tasks"]),
+                                      why="a batch must outlast the tasks' longest episode"),
+                      "env_steps": Rule(minimum=lambda p: p["k_steps"] if p["env_steps"] else 0,
+                                        why="0 (the zoo's budget) or at least one batch"),
+                      "eval_every_steps": Rule(minimum=1),
+                      "eval_episodes": Rule(minimum=1),
+                      "apc_modes": Rule(choices=MODES, contains="reference",
+                                        why="the tables use the pooled map")},
+    }
+    return known[notebook]
+
+
+SCALE = ("runs", "paper_runs", "main_runs", "grid_runs", "tuning_runs", "episodes", "k",
+         "env_steps", "k_steps", "step_budget", "zoo_steps")
+"""The parameters that set a notebook's scale (how many runs, how long, how often measured)."""
+
+
+def smallest(notebook: str, params: dict) -> dict[str, Any]:
+    """`params` (over the notebook's defaults) with each `SCALE` parameter at its minimum,
+    bounds that name other parameters resolved in declaration order (``k`` before
+    ``episodes``): the smallest scale the guard accepts."""
+    out = {**_literal_defaults(_parameters_cell(notebook)), **params}
+    for name, rule in rules(notebook).items():
+        if name in SCALE and rule.minimum is not None:
+            out[name] = _bound(rule.minimum, out)
+    return {name: out[name] for name in {**params, **{n: 0 for n in rules(notebook) if n in SCALE}}}
+
+
 def check_parameters(namespace: dict, history: list[str] | None = None,
                      notebook: str | None = None) -> dict[str, Any]:
     """The notebook's parameters (name -> value) after papermill's injection, or a ValueError.
@@ -134,4 +262,7 @@ def check_parameters(namespace: dict, history: list[str] | None = None,
                 f"parameter {name}={namespace[name]!r} has type {type(namespace[name]).__name__}, "
                 f"expected {type(defaults[name]).__name__} like its default {defaults[name]!r}"
             )
-    return {name: namespace[name] for name in known}
+    params = {name: namespace[name] for name in known}
+    if notebook is not None:
+        check_rules(params, notebook)
+    return params

@@ -57,7 +57,9 @@ def plot_band(ax: Any, x: Any, values: Any, label: str, color: str | None = None
 
 def plot_effects(ax: Any, rows: list[dict], x: str, estimate: str, label: Any) -> Any:
     """One line with brackets ``[low, high]`` per method of `rows` (effect rows of
-    `replication.report`), against ``row[x]`` on a log axis; ``label(row)`` names each line."""
+    `replication.report`), against ``row[x]`` on a log axis; ``label(row)`` names each line.
+    Rows without a number (``interval: "none"``) are not drawn."""
+    rows = [r for r in rows if r.get("interval") != "none"]
     for method in dict.fromkeys(r["method"] for r in rows):
         part = sorted((r for r in rows if r["method"] == method), key=lambda r: r[x])
         xs = np.array([r[x] for r in part], dtype=float)
@@ -299,7 +301,9 @@ def figure_fit_size(rows: list[dict]):
 def plot_forest(ax: Any, rows: list[dict], labels: list[str]) -> Any:
     """A forest plot: per label (top to bottom) and method, the effect ``estimate`` with its
     ``[low, high]`` bracket (rows carry ``learner``, ``method``, ``control``, ``interval``);
-    a dagger marks a range bracket (fewer than 10 runs), not a confidence interval."""
+    a dagger marks a range bracket (fewer than 10 runs), not a confidence interval. Rows without
+    a number (``interval: "none"``) are not drawn."""
+    rows = [r for r in rows if r.get("interval") != "none"]
     methods = list(dict.fromkeys(r["method"] for r in rows))
     offsets = np.linspace(-0.15, 0.15, len(methods)) if len(methods) > 1 else [0.0]
     for method, offset in zip(methods, offsets):

@@ -12,11 +12,11 @@ import numpy as np
 import pandas as pd
 
 from replication.coverage import MODES
-from replication.stats import (MIN_BOOTSTRAP_RUNS, paired_percent_increase,
-                               paired_probability_of_improvement)
+from replication.stats import MIN_BOOTSTRAP_RUNS, paired_effect, paired_percent_increase
 
 __all__ = ["PAPER_CARTPOLE", "COMPARISONS", "final_values", "headline", "verdict", "headline_tables", "headline_markdown",
-           "sensitivity_table", "reference_tables", "outside_table", "flag_outside", "fit_size_table", "compare_headlines",
+           "sensitivity_table", "reference_tables", "outside_table", "flag_outside", "fit_size_table", "compare_headlines", "judgement", "interval_cell",
+           "number_cell",
            "reproduction_markdown", "markdown_table", "task_verdicts", "start_drift"]
 
 PAPER_CARTPOLE = {"apc": 19.5, "reward": 42.3}
@@ -26,8 +26,9 @@ PAPER_CARTPOLE = {"apc": 19.5, "reward": 42.3}
 def final_values(episodes: pd.DataFrame, coverage: pd.DataFrame, mode: str,
                  cell_size: float, last: int = 100) -> pd.DataFrame:
     """Per seed: the final APC (`mode`, `cell_size`: its last batch) and the mean return of its
-    last `last` episodes. Columns seed, apc, reward. A run whose APC is undefined (no batch was large enough
-    to embed) is left out."""
+    last `last` episodes. Columns seed, apc, reward; a run whose APC is undefined (no batch was
+    large enough to embed) has NaN there, and the comparisons leave it out of that metric's pairs
+    (`LEFT_OUT_WHY`)."""
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}: choose one of {MODES}")
     ordered = episodes.sort_values(["seed", "episode"], kind="stable")
@@ -36,7 +37,7 @@ def final_values(episodes: pd.DataFrame, coverage: pd.DataFrame, mode: str,
     # each run's last batch (step-budget runs end at different episodes)
     final = cov.sort_values(["seed", "episode"], kind="stable").groupby("seed")["apc"].agg(
         lambda a: a.iloc[-1])
-    out = pd.DataFrame({"apc": final, "reward": reward}).dropna()
+    out = pd.DataFrame({"apc": final, "reward": reward}).dropna(how="all")
     return out.rename_axis("seed").reset_index()
 
 
@@ -46,31 +47,25 @@ COMPARISONS = (("coverage", "baseline"), ("uniform", "baseline"), ("dessca", "ba
 "any spread of starts helps"; coverage vs dessca compares it with the peer method."""
 
 
-def _paired(frame: pd.DataFrame, base: pd.DataFrame, metric: str) -> tuple[np.ndarray, np.ndarray]:
-    """Per-seed values of both methods on the seeds they share, or a ValueError."""
-    if set(frame["seed"]) != set(base["seed"]):
-        raise ValueError("paired comparison refused: the methods' seeds differ "
-                         f"({sorted(set(frame['seed']) ^ set(base['seed']))} in one only)")
-    joined = frame.set_index("seed")[metric].to_frame("t").join(base.set_index("seed")[metric])
-    return joined["t"].to_numpy(), joined[metric].to_numpy()
+LEFT_OUT_WHY = {"apc": "APC undefined: no batch large enough to embed",
+                "reward": "no training episodes"}
+"""Why a seed can lack a metric in `final_values` (named in the rows' notes)."""
 
 
 def headline(finals: dict[str, pd.DataFrame],
              comparisons: tuple = COMPARISONS) -> list[dict[str, Any]]:
     """Increase of APC and reward of each (treatment, control) pair of `comparisons` present in
-    `finals` (method -> `final_values` frame), in percent, paired by seed (`paired_percent_increase`:
-    a paired bootstrap from 10 runs on, the runs' range below), with the paired probability of
-    improvement."""
+    `finals` (method -> `final_values` frame), in percent, paired by seed on the seeds both
+    measured (`replication.stats.paired_effect`: a paired bootstrap from 10 pairs, the pairs'
+    range below, no number without a pair), with the paired probability of improvement."""
     rows = []
     for method, control in comparisons:
         if method not in finals or control not in finals:
             continue
+        t_frame, c_frame = finals[method].set_index("seed"), finals[control].set_index("seed")
         for metric in ("apc", "reward"):
-            t, c = _paired(finals[method], finals[control], metric)
             rows.append({"method": method, "control": control, "metric": metric,
-                         **paired_percent_increase(t, c), "treatment_mean": float(t.mean()),
-                         "control_mean": float(c.mean()),
-                         "probability_of_improvement": paired_probability_of_improvement(t, c)})
+                         **paired_effect(t_frame[metric], c_frame[metric])})
     return rows
 
 
@@ -86,7 +81,7 @@ def sensitivity_table(runs: dict, cell_sizes: list[float], last: int) -> list[di
     rows = []
     for size in cell_sizes:
         for r in headline_tables(runs, ("reference",), size, last)["reference"]:
-            if r["metric"] == "apc" and r["control"] == "baseline":
+            if r["metric"] == "apc" and r["control"] == "baseline" and r["interval"] != "none":
                 rows.append({"cell size": float(size), "method": r["method"],
                              "APC increase %": r["estimate"], "low": r["low"], "high": r["high"]})
     return rows
@@ -114,9 +109,34 @@ def flag_outside(tables: dict[str, list[dict]], outside: list[dict]) -> dict[str
 
 
 def interval_cell(r: dict) -> str:
-    """An effect row as ``+x.x % [low, high]``, † when the bracket is a range (too few runs)."""
+    """An effect row as ``+x.x % [low, high]``, † when the bracket is a range (too few runs),
+    or why there is no number."""
+    if r.get("interval") == "none":
+        return f"no number ({r.get('why', 'no paired runs')})"
     mark = " †" if r.get("interval") == "range" else ""
     return f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}]{mark}"
+
+
+def judgement(r: dict) -> str:
+    """What an effect row's interval says: ``too few runs`` (a range or no number),
+    ``higher`` / ``lower`` (the interval excludes 0) or ``no difference established``."""
+    if r.get("interval") in ("range", "none"):
+        return "too few runs"
+    return "higher" if r["low"] > 0 else "lower" if r["high"] < 0 else "no difference established"
+
+
+def paired_runs(n: int) -> str:
+    return f"{n} paired run" + ("" if n == 1 else "s")
+
+
+def pairs_note(r: dict) -> str:
+    """`` (n pairs; seeds ... left out: ...)`` when a comparison could not pair every seed."""
+    if not r.get("left_out"):
+        return ""
+    seeds = ", ".join(f"{r['method'] if role == 'treatment' else r['control']} lacks "
+                      f"{', '.join(map(str, s))}" for role, s in r["left_out"].items())
+    why = LEFT_OUT_WHY.get(r["metric"], "not measured")
+    return f" (seeds left out, {why}: {seeds})"
 
 
 def verdict(r: dict) -> str:
@@ -124,17 +144,22 @@ def verdict(r: dict) -> str:
     what = (f"{r['method']} vs {r.get('control', 'baseline')}, "
             + ("APC" if r["metric"] == "apc" else "reward per episode")
             + (f" ({r['mode']})" if r["metric"] == "apc" and "mode" in r else ""))
-    if r.get("interval") == "range":
-        return f"{what}: {r['estimate']:+.1f} % from {r['n_treatment']} paired runs, too few for an interval; no verdict."
+    said = judgement(r)
+    if said == "too few runs":
+        number = ("no number" if r.get("interval") == "none" else f"{r['estimate']:+.1f} %")
+        return (f"{what}: {number} from {paired_runs(r['n_treatment'])}, too few for an "
+                f"interval; no verdict.{pairs_note(r)}")
     if r.get("outside", 0.0) > OUTSIDE_LIMIT:
         return (f"{what}: not interpretable, {interval_cell(r)}: {100 * r['outside']:.0f} % of a "
                 "compared method's stored states lie outside this reference map, and median "
                 "placement puts them beside their nearest reference states instead.")
-    if r["low"] > 0:
-        return f"{what}: higher, {interval_cell(r)} (the interval excludes 0)."
-    if r["high"] < 0:
-        return f"{what}: lower, {interval_cell(r)} (the interval excludes 0)."
-    return f"{what}: no difference established, {interval_cell(r)} (the interval includes 0)."
+    bracket = "includes" if said == "no difference established" else "excludes"
+    return f"{what}: {said}, {interval_cell(r)} (the interval {bracket} 0).{pairs_note(r)}"
+
+
+def number_cell(value: float | None, fmt: str) -> str:
+    """`value` through `fmt`, or a dash for a number that does not exist."""
+    return "—" if value is None else fmt.format(value)
 
 
 def headline_markdown(tables: dict[str, list[dict[str, Any]]], note: str,
@@ -150,13 +175,14 @@ def headline_markdown(tables: dict[str, list[dict[str, Any]]], note: str,
         for r in rows:
             if r["metric"] == "reward" and position > 0:
                 continue  # the reward does not depend on the APC mode: listed once
-            few |= r.get("interval") == "range"
+            few |= r.get("interval") in ("range", "none")
             control = r.get("control", "baseline")
             cells = [f"{r['method']} vs {control}",
                      "APC" if r["metric"] == "apc" else "reward per episode",
                      mode if r["metric"] == "apc" else "—", interval_cell(r),
-                     f"{r['probability_of_improvement']:.2f}",
-                     f"{r['treatment_mean']:.4g} / {r['control_mean']:.4g}",
+                     number_cell(r["probability_of_improvement"], "{:.2f}"),
+                     f"{number_cell(r['treatment_mean'], '{:.4g}')} / "
+                     f"{number_cell(r['control_mean'], '{:.4g}')}",
                      f"{r['n_treatment']} / {r['n_control']}"]
             if paper:
                 cells.append(f"+{paper[r['metric']]:.1f} %"
@@ -169,6 +195,9 @@ def headline_markdown(tables: dict[str, list[dict[str, Any]]], note: str,
     if few:
         method += (f" † fewer than {MIN_BOOTSTRAP_RUNS} runs: the bracket is the range over seeds "
                    "of the per-seed increase, not a confidence interval.")
+    if any(r.get("left_out") for rows in tables.values() for r in rows):
+        method += (" Runs: the seeds paired (a seed one method did not measure is left out of "
+                   "that row, and its verdict names it).")
     return ("\n".join(lines) + "\n\n" + note + " " + method + "\n\n**Verdicts** (written by code "
             "from the intervals above):\n\n" + "\n".join(sentences) + "\n")
 
@@ -194,7 +223,8 @@ def compare_headlines(committed: dict[str, list[dict]], fresh: dict[str, list[di
     out = []
     for key, r in _keyed(fresh).items():
         c = old.get(key)
-        agrees = None if c is None or not same_definition else bool(
+        agrees = None if c is None or not same_definition or None in (
+            c["estimate"], r["estimate"]) else bool(
             c["low"] <= r["estimate"] <= c["high"] and r["low"] <= c["estimate"] <= r["high"])
         out.append({"comparison": key[0], "metric": key[1], "mode": key[2], "fresh": r,
                     "committed": c, "agrees": agrees,
@@ -204,7 +234,8 @@ def compare_headlines(committed: dict[str, list[dict]], fresh: dict[str, list[di
 
 def reproduction_markdown(comparisons: dict[str, list[dict]], commit: str) -> str:
     """A table per experiment of `compare_headlines` rows, disagreements flagged."""
-    fmt = lambda r: f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}]"  # noqa: E731
+    fmt = lambda r: (interval_cell(r) if r.get("interval") == "none" else  # noqa: E731
+                     f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}]")
     lines = [f"Reproduction report of `make reproduce` at commit `{commit[:12]}`: each headline "
              "number measured now beside the one committed before this run. **DIFFERS**: one "
              "estimate lies outside the other's 95 % interval. *other definition*: the committed "

@@ -8,7 +8,8 @@ import numpy as np
 from scipy.stats import bootstrap
 
 __all__ = ["mean_band", "percent_increase", "probability_of_improvement",
-           "paired_percent_increase", "paired_probability_of_improvement", "MIN_BOOTSTRAP_RUNS"]
+           "paired_percent_increase", "paired_probability_of_improvement", "paired_effect",
+           "MIN_BOOTSTRAP_RUNS"]
 
 N_RESAMPLES = 5000
 
@@ -86,14 +87,17 @@ def paired_percent_increase(treatment: Any, control: Any, confidence: float = 0.
     whatever the control's sign (see `percent_increase`).
 
     With at least `MIN_BOOTSTRAP_RUNS` pairs the interval is a percentile bootstrap that resamples
-    seeds jointly (``interval: "paired bootstrap"``); with fewer it is the range over seeds of the
-    per-seed increase ``100 (t_i - c_i) / mean(c)`` (``interval: "range"``), which claims no
-    coverage probability.
+    seeds jointly (``interval: "paired bootstrap"``); with fewer (down to one pair) it is the range
+    over seeds of the per-seed increase ``100 (t_i - c_i) / mean(c)`` (``interval: "range"``),
+    which claims no coverage probability.
     """
-    treatment = _check_runs(treatment, "treatment", 1)
-    control = _check_runs(control, "control", 1)
-    if treatment.shape != control.shape:
-        raise ValueError(f"paired runs need equal counts, got {len(treatment)} and {len(control)}")
+    treatment = np.asarray(treatment, dtype=np.float64)
+    control = np.asarray(control, dtype=np.float64)
+    if treatment.ndim != 1 or treatment.shape != control.shape or treatment.size == 0:
+        raise ValueError(f"paired runs need equal, non-zero counts (runs,), got shapes "
+                         f"{treatment.shape} and {control.shape}")
+    if not (np.isfinite(treatment).all() and np.isfinite(control).all()):
+        raise ValueError("paired runs hold non-finite values")
     if control.mean() == 0:
         raise ValueError("the control's mean is 0: a percentage increase is undefined")
 
@@ -111,7 +115,10 @@ def paired_percent_increase(treatment: Any, control: Any, confidence: float = 0.
             low = high = estimate
     else:
         per_seed = 100 * (treatment - control) / abs(control.mean())
-        low, high, method = float(per_seed.min()), float(per_seed.max()), "range"
+        # the estimate is the per-seed increases' mean, so it lies in their range; min/max
+        # keep that true when the two roundings differ in the last bit
+        low = min(float(per_seed.min()), estimate)
+        high, method = max(float(per_seed.max()), estimate), "range"
     return {"estimate": estimate, "low": low, "high": high, "n_treatment": n, "n_control": n,
             "interval": method, "pairing": "paired"}
 
@@ -123,3 +130,32 @@ def paired_probability_of_improvement(treatment: Any, control: Any) -> float:
     if treatment.shape != control.shape or treatment.size == 0:
         raise ValueError("paired runs need equal, non-zero counts")
     return float(np.mean((treatment > control) + 0.5 * (treatment == control)))
+
+
+NO_PAIRS = {"estimate": None, "low": None, "high": None, "interval": "none", "pairing": "paired",
+            "n_treatment": 0, "n_control": 0}
+"""The effect fields of a comparison that has no seed measured by both methods."""
+
+
+def paired_effect(treatment: Any, control: Any) -> dict[str, Any]:
+    """The paired effect of two methods' per-seed values (pandas Series indexed by seed; NaN:
+    not measured) on the seeds both measured: `paired_percent_increase` with the paired
+    probability of improvement and both means, plus ``pairs`` (how many seeds were paired) and
+    ``left_out`` (method role -> the seeds only the other role measured). With no shared seed,
+    or a control whose mean is 0 (a percentage is then undefined), the estimate and interval
+    are None and ``interval`` is ``"none"``: never a number."""
+    t, c = treatment.dropna(), control.dropna()
+    shared = t.index.intersection(c.index).sort_values()
+    left_out = {role: sorted(int(s) for s in other.index.difference(own.index))
+                for role, own, other in (("treatment", t, c), ("control", c, t))}
+    info = {"pairs": int(len(shared)), "left_out": {k: v for k, v in left_out.items() if v}}
+    t, c = t.loc[shared].to_numpy(np.float64), c.loc[shared].to_numpy(np.float64)
+    if len(shared) == 0 or c.mean() == 0:
+        why = "no seed measured by both" if len(shared) == 0 else "the control's mean is 0"
+        return {**NO_PAIRS, "n_treatment": len(shared), "n_control": len(shared), "why": why,
+                "treatment_mean": float(t.mean()) if len(t) else None,
+                "control_mean": float(c.mean()) if len(c) else None,
+                "probability_of_improvement": None, **info}
+    return {**paired_percent_increase(t, c), "treatment_mean": float(t.mean()),
+            "control_mean": float(c.mean()),
+            "probability_of_improvement": paired_probability_of_improvement(t, c), **info}

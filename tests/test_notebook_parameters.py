@@ -42,3 +42,32 @@ def test_misplaced_guard_is_reported():
         check_parameters({}, history=["check"])
     with pytest.raises(ValueError, match="assigns no parameters"):
         check_parameters({}, history=["print(1)", "check"])
+
+
+def test_a_rule_names_the_parameter_its_bound_and_why():
+    from replication.notebook import check_rules
+
+    base = {"runs": 2, "episodes": 10, "k": 5, "references": ["box"], "mode": "reference",
+            "env_id": "highway-fast-v0"}
+    check_rules(base, "02_highway")
+    with pytest.raises(ValueError, match=r"runs=1 is below its minimum 2: intervals"):
+        check_rules({**base, "runs": 1}, "02_highway")
+    with pytest.raises(ValueError, match=r"episodes=4 is below its minimum 5"):
+        check_rules({**base, "episodes": 4}, "02_highway")
+    with pytest.raises(ValueError, match=r"references=\['pooled'\] must start with 'box'"):
+        check_rules({**base, "references": ["pooled"]}, "02_highway")
+    with pytest.raises(ValueError, match=r"references=\['box', 'box'\] must be distinct"):
+        check_rules({**base, "references": ["box", "box"]}, "02_highway")
+    with pytest.raises(ValueError, match=r"mode='tsne' must be one of"):
+        check_rules({**base, "mode": "tsne"}, "02_highway")
+
+
+def test_bounds_may_name_other_parameters_or_compute_from_them():
+    from replication.notebook import check_rules, smallest
+
+    base = {"episodes": 30, "k": 10, "max_embedded": 10, "reference_states": 10}
+    with pytest.raises(ValueError, match="episodes=25 is not a multiple of k=10"):
+        check_rules({**base, "episodes": 25}, "00_apc")
+    low = smallest("04_beyond", {"tasks": ["mountaincar"], "env_steps": 900})
+    assert low["k_steps"] == 201 and low["env_steps"] == 201 and low["runs"] == 2
+    assert smallest("04_beyond", {"tasks": ["acrobot"]})["k_steps"] == 501

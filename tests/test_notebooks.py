@@ -8,7 +8,7 @@ import papermill
 import pytest
 from papermill.exceptions import PapermillExecutionError
 
-from replication.notebook import quick_parameters
+from replication.notebook import SCALE, quick_parameters, rules, smallest
 from replication.paths import NOTEBOOKS, REPO
 from replication.reproduce import KERNEL, notebooks
 
@@ -113,6 +113,26 @@ def test_notebook_runs_and_writes_only_into_its_folders(notebook, tmp_path):
         assert {(r["method"], r["control"]) for r in rows} >= {("coverage", "uniform")}
         assert all(r["pairing"] == "paired" for r in rows)
     assert {name: snapshot(REPO / name) for name in ("figures", "data")} == committed
+
+
+@pytest.mark.parametrize("notebook", ALL, ids=[p.stem for p in ALL])
+def test_notebook_runs_to_the_end_at_the_smallest_scale_its_guard_accepts(notebook, tmp_path):
+    """Every scale parameter (runs, episodes, k, step budgets, k_steps) at the minimum its rule
+    declares; the rest at the tiny values."""
+    name = notebook.stem
+    scale = smallest(name, {**quick_parameters().get(name, {}), **TINY[name]})
+    assert set(scale) & set(SCALE), "the notebook declares no scale parameter"
+    execute(notebook, tmp_path, **scale)
+
+
+@pytest.mark.parametrize("notebook", ALL, ids=[p.stem for p in ALL])
+def test_a_scale_below_its_minimum_is_refused_before_anything_runs(notebook, tmp_path):
+    stem = notebook.stem
+    name, rule = next((n, r) for n, r in rules(stem).items() if n in SCALE and isinstance(r.minimum, int))
+    low = smallest(stem, {**quick_parameters().get(stem, {}), **TINY[stem]})
+    with pytest.raises(PapermillExecutionError, match=f"{name}=.* below its minimum"):
+        execute(notebook, tmp_path, **{**low, name: rule.minimum - 1})
+    assert not (tmp_path / "data" / "runs").exists()
 
 
 @pytest.mark.parametrize("notebook", ALL, ids=[p.stem for p in ALL])

@@ -69,15 +69,17 @@ def test_few_runs_get_their_range_not_a_bootstrap_interval():
     assert (out["low"], out["high"]) == pytest.approx((10.0, 30.0))
 
 
-def test_pairing_is_refused_when_seeds_differ():
+def test_pairing_uses_only_the_seeds_both_methods_have():
     import pandas as pd
 
     from replication.report import headline
 
     a = pd.DataFrame({"seed": [0, 1, 2], "apc": [0.1, 0.2, 0.3], "reward": [1.0, 2.0, 3.0]})
     b = pd.DataFrame({"seed": [0, 1, 5], "apc": [0.1, 0.2, 0.3], "reward": [1.0, 2.0, 3.0]})
-    with pytest.raises(ValueError, match="paired comparison refused"):
-        headline({"baseline": a, "coverage": b})
+    mixed = headline({"baseline": a, "coverage": b})
+    assert all(r["pairs"] == 2 and r["left_out"] == {"treatment": [2], "control": [5]}
+               for r in mixed)
+    assert mixed[0]["estimate"] == pytest.approx(0.0)
     rows = headline({"baseline": a, "coverage": a, "uniform": a})
     assert {(r["method"], r["control"]) for r in rows} == {
         ("coverage", "baseline"), ("uniform", "baseline"), ("coverage", "uniform")}
