@@ -11,6 +11,15 @@ STAMP  := $(VENV)/.installed
 KERNEL := coverage-drl
 QUICK  ?= 0
 
+# One numerical code path on every x86-64 CPU with AVX2 (replication.codepaths.PINNED; a test
+# checks these are its values). `?=`: a value the environment already sets is kept, and
+# replication warns that results may then differ from the committed ones.
+export MKL_CBWR ?= AVX2
+export ATEN_CPU_CAPABILITY ?= avx2
+export ONEDNN_MAX_CPU_ISA ?= AVX2
+export OPENBLAS_CORETYPE ?= Haswell
+export NUMBA_CPU_NAME ?= haswell
+
 .PHONY: all env reproduce readme test lab benchmarks clean-results
 
 all: test
@@ -50,6 +59,7 @@ benchmarks: $(STAMP)
 	$(PY) benchmarks/rrt_step.py | tee benchmarks/.rrt.tmp && mv benchmarks/.rrt.tmp benchmarks/rrt_step_result.md
 	$(PY) benchmarks/highway.py | tee benchmarks/.highway.tmp && mv benchmarks/.highway.tmp benchmarks/highway_result.md
 	$(PY) benchmarks/tsne_descent.py | tee benchmarks/.tsne.tmp && mv benchmarks/.tsne.tmp benchmarks/tsne_descent_result.md
+	$(PY) benchmarks/codepaths.py | tee benchmarks/.codepaths.tmp && mv benchmarks/.codepaths.tmp benchmarks/codepaths_result.md
 	$(PY) -m replication.readme
 
 clean-results:

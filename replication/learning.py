@@ -23,11 +23,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from replication.report import interval_cell, judgement, number_cell, paired_runs, pairs_note
+from replication.report import (interval_cell, judgement, number_cell, paired_runs, pairs_note,
+                                verdict)
 from replication.stats import paired_effect
 
 __all__ = ["SOLVED", "METRICS", "GREEDY_AXES", "METRIC_NAMES", "seed_metrics", "greedy_curve",
-           "learning_effects", "solved_table", "effect_verdict", "effects_markdown",
+           "learning_effects", "solved_table", "effect_verdict", "effects_markdown", "task_verdicts",
            "claim_summary", "solved_markdown", "learned_table"]
 
 SOLVED = 475.0
@@ -228,3 +229,18 @@ def learned_table(metrics: dict[str, pd.DataFrame], random_returns: Any) -> list
                      "95 % CI low": low, "95 % CI high": high, "random policy": floor,
                      "learned": bool(low > floor)})
     return rows
+
+
+def task_verdicts(task: str, tables: dict[str, list[dict]], greedy_rows: list[dict]) -> str:
+    """The verdicts of one task: APC and reward rows of `tables` (`reference_tables` output) and
+    the final-greedy rows of `replication.learning.learning_effects`, for every comparison
+    involving coverage, each carried by its interval."""
+    lines = [f"**{task}**", ""]
+    for label, rows in tables.items():
+        for r in rows:
+            if "coverage" in (r["method"], r["control"]) and (r["metric"] == "apc" or
+                                                               label == next(iter(tables))):
+                lines.append(f"- {verdict({**r, 'mode': label})}")
+    lines += [f"- {effect_verdict({**r, 'learner': task})}" for r in greedy_rows
+              if "coverage" in (r["method"], r["control"])]
+    return "\n".join(lines) + "\n"

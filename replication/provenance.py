@@ -36,15 +36,15 @@ PACKAGES = (
 REPO = Path(__file__).resolve().parent.parent
 
 CODE = {
-    "training": ("adapters", "config", "dessca_starts", "dqn", "engine", "greedy", "highway",
+    "training": ("adapters", "codepaths", "config", "dessca_starts", "dqn", "engine", "greedy", "highway",
                  "kernels",
                  "lockstep",
                  "methods",
                  "provenance", "seeding", "starts", "store", "tasks", "validation"),
-    "coverage": ("adapters", "config", "coverage", "highway", "measure", "provenance",
+    "coverage": ("adapters", "codepaths", "config", "coverage", "highway", "measure", "provenance",
                  "rollouts", "seeding", "starts", "store", "tsne_descent", "validation",
                  "wrappers"),
-    "evaluation": ("adapters", "dqn", "evaluation", "greedy", "seeding", "store"),
+    "evaluation": ("adapters", "codepaths", "dqn", "evaluation", "greedy", "seeding", "store"),
 }
 """The modules of `replication` whose source decides each kind of stored result. A result is
 reused only while the fingerprint of its kind's modules is unchanged."""
@@ -142,7 +142,10 @@ def write_json(path: str | os.PathLike, obj: Any) -> Path:
 
 def save_figure(fig: Any, name: str, figures_dir: str | os.PathLike, sidecar: dict) -> list[Path]:
     """Save a matplotlib figure as ``name.png`` and ``name.pdf`` plus ``name.json`` holding
-    `sidecar` (config, seeds, config hashes...), the git commit and package versions."""
+    `sidecar` (config, seeds, config hashes...), the git commit, package versions and the
+    machine (`replication.codepaths.machine`: CPU, kernels, pinned code paths, threads)."""
+    from replication.codepaths import machine
+
     figures_dir = Path(figures_dir)
     paths = []
     # no creation dates in the files: the same figure gives the same bytes
@@ -152,6 +155,6 @@ def save_figure(fig: Any, name: str, figures_dir: str | os.PathLike, sidecar: di
                                                                      bbox_inches="tight", **k))
         paths.append(target)
     meta = {"figure": name, **sidecar, "git_commit": git_commit().removesuffix("-dirty"),
-            "git_dirty": git_dirty(), "versions": package_versions()}
+            "git_dirty": git_dirty(), "versions": package_versions(), "machine": machine()}
     paths.append(write_json(figures_dir / f"{name}.json", meta))
     return paths

@@ -6,6 +6,7 @@ reward per episode as the mean return of the last `last` episodes (901-1000) of 
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -15,9 +16,9 @@ from replication.coverage import MODES
 from replication.stats import MIN_BOOTSTRAP_RUNS, paired_effect, paired_percent_increase
 
 __all__ = ["PAPER_CARTPOLE", "COMPARISONS", "final_values", "headline", "verdict", "headline_tables", "headline_markdown",
-           "sensitivity_table", "reference_tables", "outside_table", "flag_outside", "fit_size_table", "compare_headlines", "judgement", "interval_cell",
+           "sensitivity_table", "reference_tables", "outside_table", "flag_outside", "fit_size_table", "compare_headlines", "judgement", "interval_cell", "publish_headline",
            "number_cell",
-           "reproduction_markdown", "markdown_table", "task_verdicts", "start_drift"]
+           "reproduction_markdown", "markdown_table", "start_drift"]
 
 PAPER_CARTPOLE = {"apc": 19.5, "reward": 42.3}
 """The paper's reported increases (coverage vs original) at episode 1000, in percent."""
@@ -202,6 +203,26 @@ def headline_markdown(tables: dict[str, list[dict[str, Any]]], note: str,
             "from the intervals above):\n\n" + "\n".join(sentences) + "\n")
 
 
+def publish_headline(rows: dict[str, list[dict]], note: str, name: str, summaries: Path,
+                     figures_dir: Path, provenance: dict, paper: dict[str, float] | None = None,
+                     **extra: Any) -> str:
+    """Write a headline (`reference_tables` rows per APC mode) where the pipeline reads it:
+    ``summaries/headline.json`` (with `provenance` and `extra`), ``figures/<name>_headline.md``
+    and ``figures/<name>_headline.json`` (the rows, their definition and the machine that
+    computed them, which the reproduction report compares); return the markdown."""
+    from replication.codepaths import machine
+    from replication.provenance import atomic_write, write_json
+
+    markdown = headline_markdown(rows, note, paper=paper)
+    write_json(summaries / "headline.json", {**provenance, "rows": rows, "definition": note,
+                                              **({"paper": paper} if paper else {}), **extra})
+    atomic_write(figures_dir / f"{name}_headline.md",
+                 lambda tmp: Path(tmp).write_text(markdown))
+    write_json(figures_dir / f"{name}_headline.json",
+               {"rows": rows, "definition": note, "machine": machine()})
+    return markdown
+
+
 def _keyed(tables: dict[str, list[dict]]) -> dict[tuple, dict]:
     """(comparison, metric, mode) -> row; the reward, the same in every mode's table, once."""
     out = {}
@@ -215,38 +236,60 @@ def _keyed(tables: dict[str, list[dict]]) -> dict[tuple, dict]:
 def compare_headlines(committed: dict[str, list[dict]], fresh: dict[str, list[dict]],
                       same_definition: bool = True) -> list[dict]:
     """Each freshly measured headline number beside the committed one (rows of `headline` per
-    mode); ``agrees`` is False when either estimate lies outside the other's interval (None:
-    nothing committed to compare with, or, with ``same_definition=False``, numbers committed
-    under another definition -- other runs, episodes or env -- that a rerun is not expected to
+    mode); ``identical`` when estimate and interval are the same floats; ``agrees`` is False
+    when either estimate lies outside the other's interval (None: nothing committed to compare
+    with, no number on one side, or, with ``same_definition=False``, numbers committed under
+    another definition -- other runs, episodes or env -- that a rerun is not expected to
     reproduce; ``other_definition`` then says so)."""
     old = _keyed(committed)
     out = []
     for key, r in _keyed(fresh).items():
         c = old.get(key)
-        agrees = None if c is None or not same_definition or None in (
-            c["estimate"], r["estimate"]) else bool(
+        comparable = c is not None and same_definition and None not in (c["estimate"],
+                                                                          r["estimate"])
+        agrees = None if not comparable else bool(
             c["low"] <= r["estimate"] <= c["high"] and r["low"] <= c["estimate"] <= r["high"])
+        identical = comparable and all(c[f] == r[f] for f in ("estimate", "low", "high"))
         out.append({"comparison": key[0], "metric": key[1], "mode": key[2], "fresh": r,
-                    "committed": c, "agrees": agrees,
+                    "committed": c, "agrees": agrees, "identical": identical,
                     "other_definition": c is not None and not same_definition})
     return out
 
 
-def reproduction_markdown(comparisons: dict[str, list[dict]], commit: str) -> str:
-    """A table per experiment of `compare_headlines` rows, disagreements flagged."""
+def _machine_line(machine: dict | None) -> str:
+    if not machine:
+        return "not recorded"
+    pinned = ", ".join(f"{k}={v}" for k, v in machine["pinned"].items() if v) or "none pinned"
+    kernels = ", ".join(f"{b['internal_api']} {b.get('architecture') or ''}".strip()
+                        for b in machine["blas"])
+    return (f"{machine['cpu']} ({machine['cores']} cores; torch kernels "
+            f"{machine['torch_cpu_capability']}; {kernels}; {pinned})")
+
+
+def reproduction_markdown(comparisons: dict[str, list[dict]], commit: str,
+                          machines: dict[str, dict] | None = None) -> str:
+    """A table per experiment of `compare_headlines` rows, disagreements flagged; `machines`
+    (``committed`` / ``now`` -> `replication.codepaths.machine` records) are named above it."""
     fmt = lambda r: (interval_cell(r) if r.get("interval") == "none" else  # noqa: E731
                      f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}]")
     lines = [f"Reproduction report of `make reproduce` at commit `{commit[:12]}`: each headline "
-             "number measured now beside the one committed before this run. **DIFFERS**: one "
+             "number measured now beside the one committed before this run. **identical**: the "
+             "same estimate and interval to the last bit. **DIFFERS**: one "
              "estimate lies outside the other's 95 % interval. *other definition*: the committed "
              "number was measured under other parameters (its table's definition line differs), "
              "so the two are shown, not compared.", ""]
+    if machines:
+        same = machines.get("committed") == machines.get("now")
+        lines += [f"- committed numbers computed on: {_machine_line(machines.get('committed'))}",
+                  "- numbers now computed on: " + ("the same machine" if same else
+                                                  _machine_line(machines.get("now"))), ""]
     for experiment, rows in comparisons.items():
         lines += [f"**{experiment}**", "", "| comparison | metric | APC mode | committed | now | |",
                   "|---|---|---|---|---|---|"]
         for r in rows:
             committed = fmt(r["committed"]) if r["committed"] else "—"
             verdict = ("*other definition*" if r.get("other_definition") else
+                       "**identical**" if r.get("identical") else
                        {True: "agrees", False: "**DIFFERS**", None: "new"}[r["agrees"]])
             lines.append(f"| {r['comparison']} | {r['metric']} | {r['mode']} | {committed} | "
                          f"{fmt(r['fresh'])} | {verdict} |")
@@ -340,20 +383,3 @@ def start_drift(episodes_by_method: dict[str, pd.DataFrame], names: tuple[str, .
                      **{(f"abs start {c}" if c in angles else f"start {c}") + f", last {share}":
                         float(v) for c, v in zip(names, means[4:])}})
     return rows
-
-
-def task_verdicts(task: str, tables: dict[str, list[dict]], greedy_rows: list[dict]) -> str:
-    """The verdicts of one task: APC and reward rows of `tables` (`reference_tables` output) and
-    the final-greedy rows of `replication.learning.learning_effects`, for every comparison
-    involving coverage, each carried by its interval."""
-    from replication.learning import effect_verdict
-
-    lines = [f"**{task}**", ""]
-    for label, rows in tables.items():
-        for r in rows:
-            if "coverage" in (r["method"], r["control"]) and (r["metric"] == "apc" or
-                                                               label == next(iter(tables))):
-                lines.append(f"- {verdict({**r, 'mode': label})}")
-    lines += [f"- {effect_verdict({**r, 'learner': task})}" for r in greedy_rows
-              if "coverage" in (r["method"], r["control"])]
-    return "\n".join(lines) + "\n"

@@ -136,9 +136,12 @@ def _record_times(times: dict[str, float], quick: bool, report: dict) -> None:
                              for name, seconds in times.items()}}
     record = _with_cells({name: r for name, r in record.items()
                           if name in {p.stem for p in notebooks()}}, data)
+    from replication.codepaths import machine
+
     write_json(path, {"seconds": times, "total_seconds": sum(times.values()),
                       "git_commit": commit, "git_dirty": git_dirty(), "cores": os.cpu_count(),
-                      "quick": quick, "reproduction": report, "notebooks": record})
+                      "machine": machine(), "quick": quick, "reproduction": report,
+                      "notebooks": record})
     if not quick:
         (FIGURES / "reproduce_times.md").write_text(_times_markdown(record))
 
@@ -174,10 +177,10 @@ def _committed_headlines() -> dict[str, dict]:
 
 def _report(committed: dict[str, dict]) -> dict:
     """Fresh headline numbers beside the committed ones: ``figures/reproduction_report.md``."""
-    from replication.provenance import git_commit
+    from replication.provenance import atomic_write, git_commit
     from replication.report import compare_headlines, reproduction_markdown
 
-    comparisons = {}
+    comparisons, machines = {}, {}
     for name in HEADLINES:
         path = FIGURES / f"{name}_headline.json"
         if path.exists():
@@ -185,8 +188,10 @@ def _report(committed: dict[str, dict]) -> dict:
             comparisons[name] = compare_headlines(
                 before.get("rows", {}), fresh["rows"],
                 same_definition=before.get("definition") == fresh.get("definition"))
-    (FIGURES / "reproduction_report.md").write_text(
-        reproduction_markdown(comparisons, git_commit()))
+            machines.setdefault("committed", before.get("machine"))
+            machines.setdefault("now", fresh.get("machine"))
+    atomic_write(FIGURES / "reproduction_report.md", lambda tmp: Path(tmp).write_text(
+        reproduction_markdown(comparisons, git_commit(), machines)))
     differs = [f"{n}: {r['comparison']} {r['metric']} {r['mode']}"
                for n, rows in comparisons.items() for r in rows if r["agrees"] is False]
     print("[reproduce] reproduction report: figures/reproduction_report.md; " +

@@ -206,8 +206,6 @@ class ClassicTask:
 
 def make_task(env: str, seeds: list[int], **kwargs: Any) -> Task:
     """The task of `env` (one of `replication.config.ENVS`) for `seeds`."""
-    from replication.config import ENVS
-
     if env in CLASSIC_IDS:
         if kwargs:
             raise ValueError(f"{env} takes no env options, got {sorted(kwargs)}")
@@ -218,4 +216,4 @@ def make_task(env: str, seeds: list[int], **kwargs: Any) -> Task:
         return CartPoleTask(seeds)
     if env == "highway":
         return HighwayTask(seeds, **kwargs)
-    raise ValueError(f"unknown env {env!r}: choose one of {ENVS}")
+    raise ValueError(f"unknown env {env!r}: choose one of {('cartpole', 'highway', *CLASSIC_IDS)}")

@@ -1,0 +1,106 @@
+"""The cross-machine check: the reference computation (`replication.digests`) gives the digests
+committed from the developers' machine, and the pinned code paths are what hold them."""
+
+import json
+import os
+import re
+import subprocess
+import sys
+import warnings
+
+import pytest
+
+from replication import codepaths
+from replication.digests import REFERENCE, compute, first_difference
+from replication.paths import REPO
+
+COMMITTED = json.loads(REFERENCE.read_text())
+FAST = ("mountaincar/baseline", "highway/coverage")
+
+# Another value of each pinned variable that every x86-64 CPU allows, and whether changing it
+# changes a stored byte of the fast parts, as measured on the developers' machine: MKL computes
+# the DQN's products (Q values, then states and their maps), OpenBLAS highway-env's geometry and
+# t-SNE's initialization; ATen's, numba's and oneDNN's kernels reach no stored number here (all
+# the ops they run are exact in any vector width), and are pinned so that none can start to.
+OTHER = {"MKL_CBWR": ("COMPATIBLE", True), "OPENBLAS_CORETYPE": ("Prescott", True),
+         "ATEN_CPU_CAPABILITY": ("default", False), "NUMBA_CPU_NAME": ("generic", False),
+         "ONEDNN_MAX_CPU_ISA": ("SSE41", False)}
+
+
+def _fast_digests(**env):
+    out = subprocess.run([sys.executable, "-W", "ignore", "-m", "replication.digests",
+                          *[a for p in FAST for a in ("--only", p)]], cwd=REPO, check=True,
+                         capture_output=True, text=True, env={**os.environ, **env})
+    return json.loads(out.stdout)
+
+
+def test_the_reference_computation_gives_the_committed_digests(tmp_path):
+    got = compute(root=tmp_path)
+    differs = first_difference(COMMITTED["digests"], got)
+    assert differs is None, (
+        f"{differs} differs from the committed digest: this machine does not reproduce the "
+        f"developers' bytes.\n  committed on: {COMMITTED['machine']}\n  this machine: "
+        f"{codepaths.machine()}")
+
+
+def test_every_pinned_variable_is_covered_and_set():
+    assert set(OTHER) == set(codepaths.PINNED)
+    if codepaths.supported():
+        assert {k: os.environ.get(k) for k in codepaths.PINNED} == codepaths.PINNED
+
+
+@pytest.mark.parametrize("name", sorted(OTHER))
+def test_changing_a_pinned_variable_by_hand_changes_the_digests_it_holds(name):
+    value, holds = OTHER[name]
+    got = _fast_digests(**{name: value})
+    changed = [k for k in got if got[k] != COMMITTED["digests"][k]]
+    assert bool(changed) == holds, (name, value, changed)
+
+
+def test_the_makefile_exports_the_pinned_values():
+    text = (REPO / "Makefile").read_text()
+    exported = dict(re.findall(r"^export (\w+) \?= (\S+)$", text, re.M))
+    assert exported == codepaths.PINNED
+
+
+def _import_after(first: str, **env) -> str:
+    clean = {k: v for k, v in os.environ.items() if k not in codepaths.PINNED}
+    out = subprocess.run([sys.executable, "-c", f"import {first}; import replication"], cwd=REPO,
+                         capture_output=True, text=True, env={**clean, **env})
+    return out.stderr
+
+
+def test_a_library_imported_first_is_named_with_what_to_do():
+    said = _import_after("numpy")
+    assert "CodePathWarning" in said and "OPENBLAS_CORETYPE=Haswell cannot take effect" in said
+    assert "import replication first" in said
+
+
+def test_another_value_in_the_environment_is_kept_and_named():
+    said = _import_after("os", MKL_CBWR="COMPATIBLE")
+    assert "MKL_CBWR=COMPATIBLE is set in the environment (pinned: AVX2)" in said
+
+
+def test_pinning_sets_what_is_unset_and_warns_once(monkeypatch):
+    for name in codepaths.PINNED:
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setattr(codepaths, "supported", lambda: True)
+    monkeypatch.setattr(codepaths.pin, "_warned", False, raising=False)
+    monkeypatch.setattr(codepaths, "LOADS", {k: "no_such_module" for k in codepaths.PINNED})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert codepaths.pin() == []
+    assert {k: os.environ[k] for k in codepaths.PINNED} == codepaths.PINNED
+
+
+def test_a_cpu_without_avx2_pins_nothing_and_says_so(monkeypatch):
+    for name in codepaths.PINNED:
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setattr(codepaths, "supported", lambda: False)
+    monkeypatch.setattr(codepaths.pin, "_warned", False, raising=False)
+    with pytest.warns(codepaths.CodePathWarning, match="no code path is pinned"):
+        problems = codepaths.pin()
+    assert problems and not any(k in os.environ for k in codepaths.PINNED)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        codepaths.pin()  # once only

@@ -1,0 +1,54 @@
+"""The package's import graph has no cycle (deferred imports inside functions count too)."""
+
+import ast
+from pathlib import Path
+
+from replication.paths import REPO
+
+
+def imports() -> dict[str, set[str]]:
+    """module -> the `replication` modules it imports, anywhere in its source."""
+    out = {}
+    for path in sorted((REPO / "replication").rglob("*.py")):
+        name = ".".join(path.relative_to(REPO).with_suffix("").parts).removesuffix(".__init__")
+        deps = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                deps.add(node.module)
+                deps.update(f"{node.module}.{a.name}" for a in node.names)
+            elif isinstance(node, ast.Import):
+                deps.update(a.name for a in node.names)
+        out[name] = deps
+    return {m: {d for d in deps if d in out and d != m} for m, deps in out.items()}
+
+
+def cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One cycle of `graph`, or None (depth-first search, colours white/grey/black)."""
+    state: dict[str, int] = {}
+
+    def visit(node: str, stack: list[str]) -> list[str] | None:
+        state[node] = 1
+        for dep in sorted(graph[node]):
+            if state.get(dep) == 1:
+                return stack[stack.index(dep):] + [dep]
+            if dep not in state and (found := visit(dep, stack + [dep])):
+                return found
+        state[node] = 2
+        return None
+
+    for node in sorted(graph):
+        if node not in state and (found := visit(node, [node])):
+            return found
+    return None
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    assert cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert cycle({"a": {"b"}, "b": set()}) is None
+
+
+def test_the_package_has_no_import_cycle():
+    # the package's __init__ only re-exports its core; an import of a submodule goes through it
+    graph = {m: deps - {"replication"} for m, deps in imports().items() if m != "replication"}
+    found = cycle(graph)
+    assert found is None, " -> ".join(found)
