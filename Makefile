@@ -11,7 +11,7 @@ STAMP  := $(VENV)/.installed
 KERNEL := coverage-drl
 QUICK  ?= 0
 
-# One numerical code path on every x86-64 CPU with AVX2 (replication.codepaths.PINNED; a test
+# One numerical code path on every x86-64 CPU with AVX2 (replication.experiment.codepaths.PINNED; a test
 # checks these are its values). `?=`: a value the environment already sets is kept, and
 # replication warns that results may then differ from the committed ones.
 export MKL_CBWR ?= AVX2
@@ -35,11 +35,11 @@ $(STAMP): environment.txt pyproject.toml
 env: $(STAMP)
 
 reproduce: $(STAMP)
-	$(PY) -m replication.reproduce $(if $(filter 1,$(QUICK)),--quick,)
-	$(if $(filter 1,$(QUICK)),,$(PY) -m replication.readme)
+	$(PY) -m replication.tools.reproduce $(if $(filter 1,$(QUICK)),--quick,)
+	$(if $(filter 1,$(QUICK)),,$(PY) -m replication.tools.readme)
 
 readme: $(STAMP)
-	$(PY) -m replication.readme
+	$(PY) -m replication.tools.readme
 
 # The suite, then every notebook as its users run it: nbval at smoke scale (COVERAGE_DRL_QUICK=1,
 # outputs into data/quick and figures/quick).
@@ -60,7 +60,7 @@ benchmarks: $(STAMP)
 	$(PY) benchmarks/highway.py | tee benchmarks/.highway.tmp && mv benchmarks/.highway.tmp benchmarks/highway_result.md
 	$(PY) benchmarks/tsne_descent.py | tee benchmarks/.tsne.tmp && mv benchmarks/.tsne.tmp benchmarks/tsne_descent_result.md
 	$(PY) benchmarks/codepaths.py | tee benchmarks/.codepaths.tmp && mv benchmarks/.codepaths.tmp benchmarks/codepaths_result.md
-	$(PY) -m replication.readme
+	$(PY) -m replication.tools.readme
 
 clean-results:
 	rm -rf data/* figures/*

@@ -32,8 +32,8 @@ CELL = 2.0
 def cartpole_states(n: int, seed: int) -> np.ndarray:
     """Random-policy CartPole states with starts uniform over the adapter's box (the procedure of
     the engine's reference sample)."""
-    from replication.adapters import make_cartpole
-    from replication.rollouts import random_rollout_states
+    from replication.envs.adapters import make_cartpole
+    from replication.envs.rollouts import random_rollout_states
 
     env, adapter = make_cartpole()
     return random_rollout_states(env, adapter, n, seed)

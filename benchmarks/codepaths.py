@@ -3,7 +3,7 @@
 Our lockstep DQN (50 CartPole seeds batched, 300 episodes, `DQNConfig` defaults) and SB3's DQN
 (one seed, as many episodes) each train in a fresh process pinned to one core with one torch
 thread (`benchmarks/dqn.py`'s runners), alternately with the pinned code paths
-(`replication.codepaths.PINNED`) and with every library on the path it picks for this CPU
+(`replication.experiment.codepaths.PINNED`) and with every library on the path it picks for this CPU
 (``COVERAGE_DRL_UNPINNED=1``, the pinned variables removed). Printed: env steps per second per
 seed-step, median of `--reps`, and the ratio pinned / unpinned.
 """
@@ -27,7 +27,7 @@ def _child(which: str) -> None:
     sys.path.insert(0, str(HERE))
     from dqn import ours_run, sb3_run
 
-    from replication.codepaths import machine
+    from replication.experiment.codepaths import machine
     from replication.dqn import DQNConfig
 
     config = DQNConfig()
@@ -40,7 +40,7 @@ def _child(which: str) -> None:
 
 
 def _run(which: str, pinned: bool) -> dict:
-    from replication.codepaths import PINNED, UNPINNED_ENV
+    from replication.experiment.codepaths import PINNED, UNPINNED_ENV
 
     env = {k: v for k, v in BASE.items() if k not in PINNED and k != UNPINNED_ENV}
     env.update(PINNED if pinned else {UNPINNED_ENV: "1"})

@@ -88,9 +88,9 @@ def ours_run(seeds: list[int], episodes: int | None, steps: int | None,
              config: DQNConfig) -> tuple[dict[int, list[float]], int, float]:
     """Our batched DQN on `seeds`: (returns per seed, env steps of all seeds, seconds)."""
     _pin()
-    from replication.config import NO_EPISODE_LIMIT
-    from replication.engine import train_dqn
-    from replication.tasks import CartPoleTask
+    from replication.experiment.config import NO_EPISODE_LIMIT
+    from replication.experiment.engine import train_dqn
+    from replication.envs.tasks import CartPoleTask
 
     start = time.perf_counter()
     result, _, _ = train_dqn(CartPoleTask(seeds), seeds, episodes or NO_EPISODE_LIMIT, config,

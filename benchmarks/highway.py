@@ -17,7 +17,7 @@ import gymnasium as gym
 import highway_env  # noqa: F401
 import numpy as np
 
-from replication.highway import make_highway
+from replication.envs.highway import make_highway
 
 TARGET = 3.0
 
@@ -55,7 +55,7 @@ def main() -> None:
         theirs, ours = compare(env_id, steps)
         print(f"| `{env_id}` ({steps} steps) | {theirs:.1f} | {ours:.1f} | **{ours / theirs:.2f}x** | yes |")
     print(f"\nRandom actions, default configs, one process, both envs stepped alternately "
-          f"(`benchmarks/highway.py`). Goal: >= {TARGET:.0f}x. Ours (`replication/highway.py`): "
+          f"(`benchmarks/highway.py`). Goal: >= {TARGET:.0f}x. Ours (`replication/envs/highway.py`): "
           "`IndexedRoad` (neighbour search from per-lane tables computed once per simulation "
           "step; collision pre-checks of all pairs at once, only pairs provably apart skipped), "
           "`MemoStraightLane` (lane coordinates remembered by position within a step), "

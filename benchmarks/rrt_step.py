@@ -5,7 +5,7 @@ about 430 of 1000 episodes explore. For each candidate step (box-normalized) thi
 from the env's root, 5 times with different seeds, and measures the **dispersion**: the mean
 distance (normalized units) from 20,000 uniform probe points of the box to their nearest node —
 lower is better spread. Also: the share of probes within 0.25 of a node. Each env's default
-(`replication.config`) is the **smallest step whose mean dispersion is within 1 % of the lowest**
+(`replication.experiment.config`) is the **smallest step whose mean dispersion is within 1 % of the lowest**
 (a longer step than needed only coarsens the tree near the root); the output is kept in
 `benchmarks/rrt_step_result.md`.
 """
@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from replication.adapters import CartPoleAdapter, HighwayAdapter
+from replication.envs.adapters import CartPoleAdapter, HighwayAdapter
 from replication.starts import RRT
 
 STEPS = (0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 1.0)

@@ -1,4 +1,4 @@
-"""openTSNE's own fit against ours (`replication.tsne_descent`): ``python benchmarks/tsne_descent.py``.
+"""openTSNE's own fit against ours (`replication.fast.tsne_descent`): ``python benchmarks/tsne_descent.py``.
 
 Same states, same settings (`replication.coverage.DEFAULT_TSNE`, exact neighbours, 125 + 250
 iterations, one thread), same precomputed affinities; the only difference is who runs the
@@ -16,10 +16,10 @@ import gymnasium as gym
 import numpy as np
 import openTSNE
 
-from replication import tsne_descent
+from replication.fast import tsne_descent
 from replication.coverage import (DEFAULT_TSNE, _affinities, _effective_perplexity,
                                   _standardizer)
-from replication.rollouts import random_rollout_states
+from replication.envs.rollouts import random_rollout_states
 
 SIZES = {300: 9, 2000: 3, 5000: 3}
 """Map size: fits timed per implementation (alternating, so drifts of the host hit both)."""

@@ -1,15 +1,18 @@
 """coverage-drl: a replication of Kusari, *Assessing and Accelerating Coverage in Deep
 Reinforcement Learning* (arXiv 2012.00724).
 
-The numerical core (`replication.coverage`, `replication.starts`) imports no environment;
-`replication.adapters` owns each environment's start-state rules and `replication.highway` the
-start-placing highway-env subclasses. See the README's map for every module.
+The paper's algorithms sit at the top: APC (`replication.coverage`, Algorithm 1), the RRT /
+perturbation start selector (`replication.starts`, Algorithm 2) and the DQN (`replication.dqn`);
+the numerical core imports no environment. Everything else lives in a subpackage by concern:
+`methods` (start methods by name), `envs` (environments), `experiment` (config, engine, store),
+`fast` (exact rewrites of other libraries' code), `analysis` (statistics, reports, plots) and
+`tools` (CLI, reproduce, notebook guard). The README's map lists every module.
 
 Importing the package first pins every numerical library to one code path
-(`replication.codepaths`), so the same seed gives the same bytes on any x86-64 CPU with AVX2.
+(`replication.experiment.codepaths`), so the same seed gives the same bytes on any x86-64 CPU with AVX2.
 """
 
-from replication.codepaths import pin as _pin
+from replication.experiment.codepaths import pin as _pin
 
 _pin()
 

@@ -1,5 +1,5 @@
 import sys
 
-from replication.cli import main
+from replication.tools.cli import main
 
 sys.exit(main())

@@ -62,7 +62,7 @@ perplexity ``min(perplexity, (n - 1) / 3)`` (openTSNE needs ``3 * perplexity`` n
 DEFAULT_MAX_EMBEDDED = {"reference": 5000, "per-batch": 2000}
 """Points embedded per batch when ``max_embedded`` is None (chosen from ``benchmarks/apc.py``:
 placing 5k points costs about 0.1 s, while a per-batch fit of 2k points cost about 3 s and one of
-5k about 10 s on a 2-core machine; the compiled descent of `replication.tsne_descent` later cut
+5k about 10 s on a 2-core machine; the compiled descent of `replication.fast.tsne_descent` later cut
 the optimization part of those fits by about 1.7x and 1.6x, ``benchmarks/tsne_descent.py``)."""
 
 DEFAULT_TSNE: Mapping[str, Any] = {
@@ -237,9 +237,9 @@ def _affinities(x: np.ndarray, perplexity: float, n_jobs: int):
 def _fit_tsne(x: np.ndarray, perplexity: float, seed: int, tsne_kwargs: Mapping | None):
     """A 2-D openTSNE fit of standardized `x` (n, d); returns (embedding (n, 2), affinities).
 
-    openTSNE's ``TSNE.fit`` with its Barnes-Hut loop compiled (`replication.tsne_descent`: the
+    openTSNE's ``TSNE.fit`` with its Barnes-Hut loop compiled (`replication.fast.tsne_descent`: the
     same embedding bit for bit, in about half the time at the sweep's 300 points)."""
-    from replication.tsne_descent import TSNE
+    from replication.fast.tsne_descent import TSNE
 
     settings = {**DEFAULT_TSNE, **(tsne_kwargs or {})}
     settings.pop("perplexity", None)
@@ -485,7 +485,7 @@ class CoverageTracker:
         ``"reference"`` mode: optimization iterations after the median placement (0: none).
     tsne_kwargs:
         Overrides of `DEFAULT_TSNE` passed to ``openTSNE.TSNE`` (through
-        `replication.tsne_descent.TSNE`, which gives the same maps).
+        `replication.fast.tsne_descent.TSNE`, which gives the same maps).
     """
 
     def __init__(

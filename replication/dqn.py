@@ -11,7 +11,7 @@ streams, never from a shared generator.
 alone (one torch thread; see `StackedDQN._adam` for the one place that needed care), so a seed's
 trajectory is bitwise the same whatever other seeds share its batch and whenever they finish.
 
-The learner knows nothing of start states, coverage or environments: `replication.lockstep`
+The learner knows nothing of start states, coverage or environments: `replication.experiment.lockstep`
 drives it. Active seeds step together, so they share the step counter ``t``: learning starts,
 training frequency, target updates and the exploration schedule are the same function of ``t``
 as for a single seed.
@@ -30,7 +30,7 @@ import math
 import numpy as np
 import torch
 
-from replication.kernels import adam_moments, adam_step
+from replication.fast.kernels import adam_moments, adam_step
 from replication.seeding import rng
 
 __all__ = ["DQNConfig", "ZOO_CARTPOLE_STEPS", "ZOO_MOUNTAINCAR_STEPS", "ZOO_ACROBOT_STEPS", "StackedDQN", "Params", "forward", "q_values", "init_params"]
@@ -433,7 +433,7 @@ class StackedDQN:
         """One Adam update of `flat` by ``grad * scale`` (rows, P; `scale` (rows, 1) the clipping
         factors, None: 1) (torch's algorithm, betas 0.9 / 0.999, no weight decay) written with
         one IEEE operation at a time: every seed's rows then round as they would alone. The
-        elementwise work is two fused passes (`replication.kernels`) around torch's square root;
+        elementwise work is two fused passes (`replication.fast.kernels`) around torch's square root;
         they do exactly the operations of the torch kernels ``g = grad * scale``,
         ``m.mul_(b1).add_(g * (1 - b1))``, ``v.mul_(b2).add_((g * g).mul_(1 - b2))``,
         ``denom = v.sqrt().div_(rc).add_(eps)``, ``flat.sub_((m / denom).mul_(step))``.

@@ -47,7 +47,7 @@ class StartSelector(Protocol):
     ``propose()`` returns the next episode's start (d,) inside ``[low, high]``; ``report(start,
     score)`` feeds back the return of the episode that began there; ``history`` lists one
     `Proposal` per call of ``propose`` (where, whether it explored, the epsilon then, its score).
-    The training loop, `replication.wrappers.StartStateWrapper` and the engine use only this.
+    The training loop, `replication.envs.wrappers.StartStateWrapper` and the engine use only this.
     """
 
     low: np.ndarray

@@ -4,10 +4,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from replication.adapters import CLASSIC_IDS, classic_adapter, make_classic
-from replication.config import TrainConfig
-from replication.engine import load, run_config
-from replication.tasks import ClassicTask, make_task
+from replication.envs.adapters import CLASSIC_IDS, classic_adapter, make_classic
+from replication.experiment.config import TrainConfig
+from replication.experiment.engine import load, run_config
+from replication.envs.tasks import ClassicTask, make_task
 
 STARTS = {"mountaincar": np.array([-1.0, 0.03]), "acrobot": np.array([2.0, -1.5])}
 

@@ -10,8 +10,8 @@ import pytest
 if importlib.util.find_spec("dessca") is None:
     pytest.skip("the dessca package is not installed", allow_module_level=True)
 
-from replication.adapters import CartPoleAdapter, HighwayAdapter  # noqa: E402
-from replication.dessca_starts import DesscaStartSelector  # noqa: E402
+from replication.envs.adapters import CartPoleAdapter, HighwayAdapter  # noqa: E402
+from replication.methods.dessca import DesscaStartSelector  # noqa: E402
 
 BOX = CartPoleAdapter()
 
@@ -64,10 +64,10 @@ def test_it_prefers_regions_not_yet_visited():
 
 def test_visited_states_and_scores_reach_it_in_training():
     from replication.dqn import DQNConfig
-    from replication.engine import train_dqn
+    from replication.experiment.engine import train_dqn
     from replication.methods import make_selectors
-    from replication.config import TrainConfig
-    from replication.tasks import CartPoleTask
+    from replication.experiment.config import TrainConfig
+    from replication.envs.tasks import CartPoleTask
 
     task = CartPoleTask([0, 1])
     selectors = make_selectors(TrainConfig(method="dessca"), task.adapter, [0, 1])

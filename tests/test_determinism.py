@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-import replication.engine as engine
-from replication.config import TrainConfig
+import replication.experiment.engine as engine
+from replication.experiment.config import TrainConfig
 from replication.dqn import DQNConfig
 
 EPISODES = 300
@@ -91,7 +91,7 @@ def test_flushing_denormals_changes_no_byte(reference, tmp_path, monkeypatch):
     cleared again right after `train_dqn` set it) stores the same bytes."""
     import torch
 
-    from replication import engine as eng
+    from replication.experiment import engine as eng
 
     original = torch.set_flush_denormal
     monkeypatch.setattr(torch, "set_flush_denormal", lambda on: original(False))
@@ -104,8 +104,8 @@ def test_flushing_denormals_changes_no_byte(reference, tmp_path, monkeypatch):
 def test_training_leaves_the_denormal_mode_as_it_found_it():
     import numpy as np
 
-    from replication.engine import _flushing, train_dqn
-    from replication.tasks import CartPoleTask
+    from replication.experiment.engine import _flushing, train_dqn
+    from replication.envs.tasks import CartPoleTask
 
     assert not _flushing()
     train_dqn(CartPoleTask([0]), [0], 2, DQN, k=1, states_per_batch=10)

@@ -1,4 +1,4 @@
-"""The cross-machine check: the reference computation (`replication.digests`) gives the digests
+"""The cross-machine check: the reference computation (`replication.tools.digests`) gives the digests
 committed from the developers' machine, and the pinned code paths are what hold them."""
 
 import json
@@ -10,9 +10,9 @@ import warnings
 
 import pytest
 
-from replication import codepaths
-from replication.digests import REFERENCE, compute, first_difference
-from replication.paths import REPO
+from replication.experiment import codepaths
+from replication.tools.digests import REFERENCE, compute, first_difference
+from replication.experiment.paths import REPO
 
 COMMITTED = json.loads(REFERENCE.read_text())
 FAST = ("mountaincar/baseline", "highway/coverage")
@@ -28,7 +28,7 @@ OTHER = {"MKL_CBWR": ("COMPATIBLE", True), "OPENBLAS_CORETYPE": ("Prescott", Tru
 
 
 def _fast_digests(**env):
-    out = subprocess.run([sys.executable, "-W", "ignore", "-m", "replication.digests",
+    out = subprocess.run([sys.executable, "-W", "ignore", "-m", "replication.tools.digests",
                           *[a for p in FAST for a in ("--only", p)]], cwd=REPO, check=True,
                          capture_output=True, text=True, env={**os.environ, **env})
     return json.loads(out.stdout)

@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from replication.dqn import DQNConfig, q_values
-from replication.engine import train_dqn
-from replication.tasks import CartPoleTask, make_task
+from replication.experiment.engine import train_dqn
+from replication.envs.tasks import CartPoleTask, make_task
 
 FAST = DQNConfig(learning_starts=100, exploration_steps=1_000, buffer_size=5_000,
                  target_update_interval=100)
@@ -205,7 +205,7 @@ def test_polyak_target_update_moves_the_target_by_tau():
 
 def test_truncated_transitions_bootstrap_and_terminated_ones_do_not():
     from replication.dqn import StackedDQN
-    from replication.lockstep import run_lockstep
+    from replication.experiment.lockstep import run_lockstep
 
     class Corridor:
         """Sub-env 0 always truncates after 3 steps, sub-env 1 terminates after 3 steps."""
@@ -318,7 +318,7 @@ def test_replay_batch_rows_are_each_seeds_own_uniform_draws():
 
 
 def test_visited_states_keep_each_seeds_rows_in_order_across_growth():
-    from replication.lockstep import _VisitedStates
+    from replication.experiment.lockstep import _VisitedStates
 
     visited = _VisitedStates(3)
     obs = np.arange(3 * 2, dtype=np.float32).reshape(3, 2)

@@ -8,13 +8,13 @@ import pandas as pd
 import pytest
 import torch
 
-import replication.engine as engine
-from replication.cli import main as cli
-from replication.config import CoverageConfig, TrainConfig, apply_overrides, parse_seeds
+import replication.experiment.engine as engine
+from replication.tools.cli import main as cli
+from replication.experiment.config import CoverageConfig, TrainConfig, apply_overrides, parse_seeds
 from replication.dqn import DQNConfig
-from replication.measure import reference_map
-from replication.provenance import code_fingerprint
-from replication.store import RunStore
+from replication.experiment.measure import reference_map
+from replication.experiment.provenance import code_fingerprint
+from replication.experiment.store import RunStore
 
 TINY_DQN = DQNConfig(learning_starts=50, exploration_steps=300, buffer_size=1_000,
                      target_update_interval=50)
@@ -145,7 +145,7 @@ def test_reference_map_is_shared_and_cached(tmp_path):
 def test_a_changed_reference_map_file_is_loaded_anew(tmp_path):
     import json
 
-    from replication.store import ReferenceCache
+    from replication.experiment.store import ReferenceCache
 
     reference_map(tmp_path, tiny(), COVERAGE)  # fitted and saved
     first = reference_map(tmp_path, tiny(), COVERAGE)  # loaded
@@ -261,7 +261,7 @@ def test_methods_sharing_a_lockstep_run_match_separate_runs(tmp_path):
 
 
 def test_pooled_reference_depends_on_its_members_and_is_never_reused(tmp_path):
-    from replication.measure import coverage_id, reference_identity
+    from replication.experiment.measure import coverage_id, reference_identity
 
     configs = [tiny("baseline"), tiny("coverage"), tiny("uniform")]
     engine.run_sweep(configs, [0, 1], coverage=None, root=tmp_path, workers=1, progress=False)
@@ -285,7 +285,7 @@ def test_pooled_reference_depends_on_its_members_and_is_never_reused(tmp_path):
 
 
 def test_default_reference_is_fitted_on_the_envs_own_starts(tmp_path):
-    from replication.measure import reference_map
+    from replication.experiment.measure import reference_map
 
     box = reference_map(tmp_path, tiny(), CoverageConfig(reference_states=300))
     default = reference_map(tmp_path, tiny(), CoverageConfig(reference="default",

@@ -8,10 +8,10 @@ from gymnasium.utils.env_checker import check_env
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from replication.adapters import CartPoleAdapter, HighwayAdapter, make_cartpole
-from replication.highway import make_highway, repair_spacing
-from replication.rollouts import random_rollout_states
-from replication.wrappers import StartStateWrapper
+from replication.envs.adapters import CartPoleAdapter, HighwayAdapter, make_cartpole
+from replication.envs.highway import make_highway, repair_spacing
+from replication.envs.rollouts import random_rollout_states
+from replication.envs.wrappers import StartStateWrapper
 from replication.starts import StartStateSelector, UniformStartSelector
 
 
@@ -294,7 +294,7 @@ def test_random_rollout_states_are_seeded(cartpole):
 
 
 def test_highway_frames_are_drawn_and_differ():
-    from replication.highway import render_highway_start
+    from replication.envs.highway import render_highway_start
 
     _, adapter = make_highway()
     default = render_highway_start(seed=0)
@@ -352,7 +352,7 @@ def _assert_same_cartpoles(ours, theirs):
 def test_cartpole_vector_step_is_gymnasiums_bit_for_bit():
     # 64 envs x 3000 steps from starts spread over the whole box (near every threshold), some
     # envs reset by hand as the trainer does, the others left to gymnasium's auto-reset
-    from replication.tasks import cartpole_vector_step
+    from replication.envs.tasks import cartpole_vector_step
 
     ours, theirs = _twin_cartpoles(64, 3)
     r = np.random.default_rng(0)
@@ -371,7 +371,7 @@ def test_cartpole_vector_step_is_gymnasiums_bit_for_bit():
 
 
 def test_cartpole_vector_step_rejects_what_gymnasium_would():
-    from replication.tasks import cartpole_vector_step
+    from replication.envs.tasks import cartpole_vector_step
 
     ours, _ = _twin_cartpoles(4, 0)
     with pytest.raises(ValueError, match="zeros and ones"):

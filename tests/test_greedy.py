@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 import torch
 
-from replication.adapters import CartPoleAdapter
-from replication.config import TrainConfig
+from replication.envs.adapters import CartPoleAdapter
+from replication.experiment.config import TrainConfig
 from replication.dqn import DQNConfig
-from replication.engine import train_dqn
-from replication.evaluation import greedy_returns
-from replication.greedy import _stream, evaluate_snapshots
+from replication.experiment.engine import train_dqn
+from replication.experiment.evaluation import greedy_returns
+from replication.envs.greedy import _stream, evaluate_snapshots
 from replication.seeding import rng
-from replication.tasks import CartPoleTask
+from replication.envs.tasks import CartPoleTask
 
 FAST = DQNConfig(hidden=(16,), learning_starts=100, exploration_steps=1_000, buffer_size=5_000,
                  target_update_interval=100)
@@ -131,8 +131,8 @@ def test_step_snapshots_pair_by_step_across_methods_whatever_their_episode_count
 
 
 def test_the_step_cadences_leave_the_hash_of_configs_without_them_unchanged():
-    from replication.config import as_dict
-    from replication.provenance import config_hash
+    from replication.experiment.config import as_dict
+    from replication.experiment.provenance import config_hash
 
     data = as_dict(TrainConfig())
     del data["env_id"], data["eval_every_steps"], data["k_steps"]

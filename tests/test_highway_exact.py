@@ -7,7 +7,7 @@ import highway_env  # noqa: F401  (registers highway-env's ids)
 import numpy as np
 import pytest
 
-from replication.highway import FAST_VEHICLES, FastKinematicObservation, IndexedRoad, make_highway
+from replication.envs.highway import FAST_VEHICLES, FastKinematicObservation, IndexedRoad, make_highway
 
 
 def _same_trajectories(env_id: str, episodes: int, config: dict) -> int:
@@ -54,7 +54,7 @@ def test_collision_pre_check_keeps_every_pair_the_exact_check_could_keep():
     "apart": pairs placed at the bound itself, an ulp inside and outside, are all kept."""
     from highway_env.vehicle.kinematics import Vehicle
 
-    from replication.highway import _near_pairs
+    from replication.envs.highway import _near_pairs
 
     env, _ = make_highway("highway-fast-v0")
     env.reset(seed=0)

@@ -3,7 +3,7 @@
 import ast
 from pathlib import Path
 
-from replication.paths import REPO
+from replication.experiment.paths import REPO
 
 
 def imports() -> dict[str, set[str]]:
@@ -52,3 +52,12 @@ def test_the_package_has_no_import_cycle():
     graph = {m: deps - {"replication"} for m, deps in imports().items() if m != "replication"}
     found = cycle(graph)
     assert found is None, " -> ".join(found)
+
+
+def test_the_readme_map_lists_every_module():
+    readme = (REPO / "README.md").read_text()
+    modules = [p.relative_to(REPO).as_posix() for p in (REPO / "replication").rglob("*.py")
+               if p.name not in ("__main__.py",) and not (p.name == "__init__.py"
+                                                          and p.parent.name != "methods")]
+    missing = [m for m in modules if f"`{m}`" not in readme]
+    assert not missing, f"the README's map lacks {missing}"

@@ -1,9 +1,9 @@
-"""The learners study's plan and how its runs are scheduled (`replication.learners`)."""
+"""The learners study's plan and how its runs are scheduled (`replication.analysis.learners`)."""
 
 import pytest
 
-import replication.engine as engine
-from replication import learners
+import replication.experiment.engine as engine
+from replication.analysis import learners
 
 
 @pytest.mark.parametrize("n_learners, runs, workers, expected", [

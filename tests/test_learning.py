@@ -1,10 +1,10 @@
-"""Tests of the per-seed learning metrics (`replication.learning`)."""
+"""Tests of the per-seed learning metrics (`replication.analysis.learning`)."""
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from replication.learning import greedy_curve, seed_metrics
+from replication.analysis.learning import greedy_curve, seed_metrics
 
 
 def _episodes(returns, lengths):

@@ -1,8 +1,8 @@
-"""Tests of replication.notebook.check_parameters (the papermill parameter guard)."""
+"""Tests of replication.tools.notebook.check_parameters (the papermill parameter guard)."""
 
 import pytest
 
-from replication.notebook import check_parameters
+from replication.tools.notebook import check_parameters
 
 OWN = "episodes = 10  # count\nrate = 0.5\nname = 'x'\nflag = True\n"
 
@@ -45,7 +45,7 @@ def test_misplaced_guard_is_reported():
 
 
 def test_a_rule_names_the_parameter_its_bound_and_why():
-    from replication.notebook import check_rules
+    from replication.tools.notebook import check_rules
 
     base = {"runs": 2, "episodes": 10, "k": 5, "references": ["box"], "mode": "reference",
             "env_id": "highway-fast-v0"}
@@ -63,7 +63,7 @@ def test_a_rule_names_the_parameter_its_bound_and_why():
 
 
 def test_bounds_may_name_other_parameters_or_compute_from_them():
-    from replication.notebook import check_rules, smallest
+    from replication.tools.notebook import check_rules, smallest
 
     base = {"episodes": 30, "k": 10, "max_embedded": 10, "reference_states": 10}
     with pytest.raises(ValueError, match="episodes=25 is not a multiple of k=10"):

@@ -8,9 +8,9 @@ import papermill
 import pytest
 from papermill.exceptions import PapermillExecutionError
 
-from replication.notebook import SCALE, quick_parameters, rules, smallest
-from replication.paths import NOTEBOOKS, REPO
-from replication.reproduce import KERNEL, notebooks
+from replication.tools.notebook import SCALE, quick_parameters, rules, smallest
+from replication.experiment.paths import NOTEBOOKS, REPO
+from replication.tools.reproduce import KERNEL, notebooks
 
 ALL = notebooks()
 # Tiny parameters per notebook: the smoke scale of `make reproduce QUICK=1`, or smaller.

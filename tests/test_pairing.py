@@ -7,12 +7,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import replication.engine as engine
-from replication.config import CoverageConfig, TrainConfig
+import replication.experiment.engine as engine
+from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.dqn import DQNConfig
-from replication.learning import effect_verdict, learning_effects
-from replication.report import headline, headline_markdown, headline_tables, verdict
-from replication.stats import paired_effect
+from replication.analysis.learning import effect_verdict, learning_effects
+from replication.analysis.report import headline, headline_markdown, headline_tables, verdict
+from replication.analysis.stats import paired_effect
 
 
 def finals(apc, reward):

@@ -10,8 +10,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from replication import plots
-from replication.engine import RunTables
+from replication.analysis import plots
+from replication.experiment.engine import RunTables
 
 
 def _runs(modes):

@@ -2,7 +2,7 @@
 
 import pytest
 
-from replication.readme import render
+from replication.tools.readme import render
 
 
 def test_generated_block_takes_the_file_content(tmp_path):

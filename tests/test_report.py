@@ -1,6 +1,6 @@
 """The reproduction report compares fresh headline numbers with the committed ones."""
 
-from replication.report import compare_headlines, headline_markdown, reproduction_markdown
+from replication.analysis.report import compare_headlines, headline_markdown, reproduction_markdown
 
 
 def row(method, metric, estimate, low, high):
@@ -36,7 +36,7 @@ def test_headline_markdown_has_a_paper_column_only_when_given():
 
 
 def test_verdicts_follow_the_intervals():
-    from replication.report import verdict
+    from replication.analysis.report import verdict
 
     assert "higher" in verdict(row("coverage", "apc", 5, 1, 9))
     assert "no difference established" in verdict(row("coverage", "reward", 5, -1, 9))
@@ -45,7 +45,7 @@ def test_verdicts_follow_the_intervals():
 
 
 def test_a_map_most_states_fall_outside_of_gives_no_verdict():
-    from replication.report import flag_outside, verdict
+    from replication.analysis.report import flag_outside, verdict
 
     tables = {"reference, default map": [{**row("coverage", "apc", -50, -52, -48), "control": "baseline"}]}
     outside = [{"reference": "default", "method": "coverage", "mean share outside": 0.95},
@@ -60,7 +60,7 @@ def test_start_drift_reports_the_shortening_of_episodes_and_where_the_starts_wen
     import pandas as pd
     import pytest
 
-    from replication.report import start_drift
+    from replication.analysis.report import start_drift
 
     run = pd.DataFrame({"seed": 0, "episode": np.arange(1, 11), "length": [100] * 2 + [50] * 6 + [3, 10],
                         "start_x": [-0.5] * 8 + [0.4, 0.6], "start_a": [0.0] * 8 + [-3.0, 3.0]})

@@ -2,7 +2,7 @@
 
 import nbformat
 
-import replication.reproduce as reproduce
+import replication.tools.reproduce as reproduce
 
 
 def test_failing_notebook_stops_the_run_and_is_named(tmp_path, monkeypatch, capsys):
@@ -89,7 +89,7 @@ def test_unknown_notebook_is_refused(monkeypatch):
 def test_rewritten_outputs_do_not_make_the_tree_dirty(tmp_path, monkeypatch):
     import subprocess
 
-    import replication.provenance as provenance
+    import replication.experiment.provenance as provenance
 
     subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)
     for name in ("figures/a.png", "README.md", "replication/x.py"):

@@ -6,9 +6,9 @@ from stable_baselines3 import DQN
 from stable_baselines3.common.env_util import make_vec_env
 
 from replication.coverage import CoverageTracker
-from replication.adapters import CartPoleAdapter
-from replication.wrappers import StartStateWrapper
-from replication.sb3 import CoverageCallback
+from replication.envs.adapters import CartPoleAdapter
+from replication.envs.wrappers import StartStateWrapper
+from replication.envs.sb3 import CoverageCallback
 from replication.starts import StartStateSelector
 
 

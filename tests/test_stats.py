@@ -1,9 +1,9 @@
-"""Tests of replication.stats."""
+"""Tests of replication.analysis.stats."""
 
 import numpy as np
 import pytest
 
-from replication.stats import mean_band, percent_increase, probability_of_improvement
+from replication.analysis.stats import mean_band, percent_increase, probability_of_improvement
 
 
 def test_mean_band_brackets_the_mean():
@@ -48,7 +48,7 @@ def test_bad_inputs_raise(call):
 
 
 def test_paired_interval_is_much_narrower_when_seeds_share_their_luck():
-    from replication.stats import paired_percent_increase
+    from replication.analysis.stats import paired_percent_increase
 
     r = np.random.default_rng(2)
     seed_effect = r.normal(100, 30, 40)  # large between-seed spread, shared by both methods
@@ -62,7 +62,7 @@ def test_paired_interval_is_much_narrower_when_seeds_share_their_luck():
 
 
 def test_few_runs_get_their_range_not_a_bootstrap_interval():
-    from replication.stats import paired_percent_increase
+    from replication.analysis.stats import paired_percent_increase
 
     out = paired_percent_increase([11.0, 12.0, 13.0], [10.0, 10.0, 10.0])
     assert out["interval"] == "range"
@@ -72,7 +72,7 @@ def test_few_runs_get_their_range_not_a_bootstrap_interval():
 def test_pairing_uses_only_the_seeds_both_methods_have():
     import pandas as pd
 
-    from replication.report import headline
+    from replication.analysis.report import headline
 
     a = pd.DataFrame({"seed": [0, 1, 2], "apc": [0.1, 0.2, 0.3], "reward": [1.0, 2.0, 3.0]})
     b = pd.DataFrame({"seed": [0, 1, 5], "apc": [0.1, 0.2, 0.3], "reward": [1.0, 2.0, 3.0]})
@@ -86,7 +86,7 @@ def test_pairing_uses_only_the_seeds_both_methods_have():
 
 
 def test_percent_increase_is_positive_when_higher_even_below_zero():
-    from replication.stats import paired_percent_increase, percent_increase
+    from replication.analysis.stats import paired_percent_increase, percent_increase
 
     control = np.array([-200.0, -200.0, -190.0, -210.0])
     treatment = control + 50  # higher (less negative) returns

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from replication.paths import REPO
+from replication.experiment.paths import REPO
 
 ARGS = ["--env", "cartpole", "--method", "uniform", "--episodes", "40", "--k", "10",
         "--no-coverage", "--workers", "1", "--chunk-size", "1",
@@ -25,7 +25,7 @@ ARGS = ["--env", "cartpole", "--method", "uniform", "--episodes", "40", "--k", "
 def cli(package_parent: Path, out: Path, seeds: str, **popen) -> list[str]:
     return [sys.executable, "-c",
             f"import sys; sys.path.insert(0, {str(package_parent)!r}); "
-            "from replication.cli import main; sys.exit(main())",
+            "from replication.tools.cli import main; sys.exit(main())",
             "run", "--seeds", seeds, "--out", str(out), *ARGS]
 
 

@@ -1,4 +1,4 @@
-"""replication.tsne_descent gives openTSNE's maps bit for bit (it is a speed-up, not a variant)."""
+"""replication.fast.tsne_descent gives openTSNE's maps bit for bit (it is a speed-up, not a variant)."""
 
 import numpy as np
 import openTSNE
@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from openTSNE.tsne import kl_divergence_bh
 
-from replication import tsne_descent
+from replication.fast import tsne_descent
 from replication.coverage import DEFAULT_TSNE, _affinities, _effective_perplexity
 
 

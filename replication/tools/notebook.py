@@ -31,7 +31,7 @@ QUICK_ENV = "COVERAGE_DRL_QUICK"
 
 def quick_parameters() -> dict[str, dict]:
     """notebook stem -> its smoke-scale parameters (``notebooks/quick.json``)."""
-    from replication.paths import NOTEBOOKS
+    from replication.experiment.paths import NOTEBOOKS
 
     path = NOTEBOOKS / "quick.json"
     return json.loads(path.read_text()) if path.exists() else {}
@@ -39,7 +39,7 @@ def quick_parameters() -> dict[str, dict]:
 
 def _parameters_cell(notebook: str) -> str:
     """The source of the cell tagged ``parameters`` in ``notebooks/<notebook>.ipynb``."""
-    from replication.paths import NOTEBOOKS
+    from replication.experiment.paths import NOTEBOOKS
 
     cells = json.loads((NOTEBOOKS / f"{notebook}.ipynb").read_text())["cells"]
     tagged = [c for c in cells if "parameters" in c.get("metadata", {}).get("tags", [])]
@@ -160,7 +160,7 @@ def check_rules(params: dict, notebook: str) -> None:
 
 
 def _longest(tasks: list[str]) -> int:
-    from replication.config import _longest_episode
+    from replication.experiment.config import _longest_episode
 
     return max(_longest_episode(t) for t in tasks) + 1
 
@@ -168,8 +168,8 @@ def _longest(tasks: list[str]) -> int:
 def rules(notebook: str) -> dict[str, Rule]:
     """Each notebook's parameter ranges: the one place they are declared (the guard applies
     them; the notebook tests run every notebook at the smallest values they allow)."""
-    from replication.adapters import CLASSIC_IDS, HIGHWAY_IDS
-    from replication.config import METHODS, REFERENCES
+    from replication.envs.adapters import CLASSIC_IDS, HIGHWAY_IDS
+    from replication.experiment.config import METHODS, REFERENCES
     from replication.coverage import MODES
 
     runs = Rule(minimum=2, why="intervals over runs need at least 2 runs per method")

@@ -31,7 +31,7 @@ def _dessca(config: Any, adapter: Any, seeds: list[int]) -> list:
     box 3 cells per dimension (3^9 = 19683 in highway's 9-D box, one per lane), because its
     continuous mode cost 0.7 s per proposal there (kalepy KDE + particle swarm, measured) against
     0.05 s."""
-    from replication.dessca_starts import DesscaStartSelector
+    from replication.methods.dessca import DesscaStartSelector
 
     resolution = 20 if len(adapter.low) <= 2 else 3
     return [DesscaStartSelector(adapter.low, adapter.high, seed=stream(seed, "starts"),
@@ -48,7 +48,7 @@ _FACTORIES: dict[str, Callable[[Any, Any, list[int]], list | None]] = {
 METHODS = tuple(_FACTORIES)
 """``baseline`` (the env's own starts), ``coverage`` (the paper's RRT / perturbation selector),
 ``uniform`` (starts uniform over the same box: the control the paper lacks), ``dessca`` (the
-peer method DESSCA from its own package, `replication.dessca_starts`)."""
+peer method DESSCA from its own package, `replication.methods.dessca`)."""
 
 
 def make_selectors(config: Any, adapter: Any, seeds: list[int]) -> list | None:

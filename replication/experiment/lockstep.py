@@ -224,7 +224,7 @@ class StateRecorder:
 
 class Snapshots:
     """Each seed's weights every `every` episodes, or with ``every_steps`` every that many env
-    steps instead, and when it stops (for the greedy evaluation, `replication.greedy`).
+    steps instead, and when it stops (for the greedy evaluation, `replication.envs.greedy`).
     ``taken``: one dict per snapshot (index, seed, episode: the seed's finished episodes then,
     steps, params). Step snapshots are taken after the learner learned from that step, at the
     same step for every active seed (active seeds share ``t``).

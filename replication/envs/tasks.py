@@ -14,7 +14,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from replication.adapters import CLASSIC_IDS, CartPoleAdapter, HighwayAdapter, classic_adapter
+from replication.envs.adapters import CLASSIC_IDS, CartPoleAdapter, HighwayAdapter, classic_adapter
 from replication.seeding import int_seed, rng
 
 __all__ = ["Task", "CartPoleTask", "HighwayTask", "ClassicTask", "make_task", "cartpole_vector_step"]
@@ -100,12 +100,12 @@ def cartpole_vector_step(env: Any, action: np.ndarray) -> tuple:
     time (measured 42 against 5 us for 75 envs; 7 % of a CartPole lockstep run).
 
     The physics is gymnasium's, replayed: the same float64 operations in the same order in one
-    numba loop (`replication.kernels.cartpole_euler`), with numpy's cosine and sine, then
+    numba loop (`replication.fast.kernels.cartpole_euler`), with numpy's cosine and sine, then
     gymnasium's NEXT_STEP auto-reset of the envs done at the previous step (drawn from the env's
     own generator, as it draws them). Where gymnasium spent its time: about 30 numpy calls on
     arrays of n and an ``action_space.contains`` check per step. Tested bitwise against
     ``env.step`` (`tests/test_envs.py`)."""
-    from replication.kernels import cartpole_euler
+    from replication.fast.kernels import cartpole_euler
 
     if env.kinematics_integrator != "euler" or env._sutton_barto_reward:
         raise ValueError("cartpole_vector_step replays the Euler integrator and default reward")
@@ -138,7 +138,7 @@ class HighwayTask:
 
     def __init__(self, seeds: list[int], env_id: str = "highway-fast-v0",
                  config: dict | None = None) -> None:
-        from replication.highway import make_highway
+        from replication.envs.highway import make_highway
 
         self.n = len(seeds)
         pairs = [make_highway(env_id, config) for _ in seeds]
@@ -205,7 +205,7 @@ class ClassicTask:
 
 
 def make_task(env: str, seeds: list[int], **kwargs: Any) -> Task:
-    """The task of `env` (one of `replication.config.ENVS`) for `seeds`."""
+    """The task of `env` (one of `replication.experiment.config.ENVS`) for `seeds`."""
     if env in CLASSIC_IDS:
         if kwargs:
             raise ValueError(f"{env} takes no env options, got {sorted(kwargs)}")

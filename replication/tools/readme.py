@@ -1,4 +1,4 @@
-"""Put generated tables into the README: ``python -m replication.readme`` (``make readme``).
+"""Put generated tables into the README: ``python -m replication.tools.readme`` (``make readme``).
 
 Each block between ``<!-- BEGIN generated: PATH -->`` and ``<!-- END generated -->`` in README.md is
 replaced by the current content of PATH (a file written by a notebook), so no number in the README
@@ -11,7 +11,7 @@ import re
 import sys
 from pathlib import Path
 
-from replication.paths import REPO
+from replication.experiment.paths import REPO
 BLOCK = re.compile(r"(<!-- BEGIN generated: (?P<path>[^ ]+) -->\n)(?P<body>.*?)(<!-- END generated -->)",
                    re.DOTALL)
 

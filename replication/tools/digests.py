@@ -7,7 +7,7 @@ modes: a reference map and per-batch fits), a MountainCar and a highway run of a
 ``tests/test_digests.py`` recomputes them and names the first table that differs, so on any
 other machine it says whether that machine reproduces our bytes.
 
-``python -m replication.digests`` prints the digests (``--write`` rewrites the committed file;
+``python -m replication.tools.digests`` prints the digests (``--write`` rewrites the committed file;
 ``--only NAME`` computes one part, e.g. ``cartpole/baseline``).
 """
 
@@ -24,7 +24,7 @@ from typing import Any
 
 __all__ = ["PARTS", "compute", "first_difference", "REFERENCE"]
 
-REFERENCE = Path(__file__).resolve().parent.parent / "tests" / "reference_digests.json"
+REFERENCE = Path(__file__).resolve().parents[2] / "tests" / "reference_digests.json"
 """The committed digests of the developers' machine."""
 
 SEEDS = (0, 1, 2)
@@ -37,7 +37,7 @@ def _configs() -> dict[str, tuple[Any, Any]]:
     """part -> (TrainConfig, CoverageConfig) of the reference computation."""
     from dataclasses import replace
 
-    from replication.config import METHODS, CoverageConfig, TrainConfig
+    from replication.experiment.config import METHODS, CoverageConfig, TrainConfig
     from replication.dqn import DQNConfig
 
     dqn = DQNConfig(hidden=(64, 64), learning_starts=100, exploration_steps=1_000,
@@ -69,7 +69,7 @@ def compute(parts: tuple[str, ...] = PARTS, root: Path | None = None) -> dict[st
     """``part/table`` -> SHA-256 of each stored table (episodes, states, greedy, coverage,
     embeddings) of the reference computation's `parts`, trained and measured into `root` (a
     temporary folder by default). Runs of one env share one sweep, as the notebooks run them."""
-    from replication.engine import load, run_sweep
+    from replication.experiment.engine import load, run_sweep
 
     configs = _configs()
     unknown = set(parts) - set(configs)
@@ -105,17 +105,17 @@ def first_difference(expected: dict[str, str], got: dict[str, str]) -> str | Non
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m replication.digests", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m replication.tools.digests", description=__doc__)
     parser.add_argument("--write", action="store_true", help=f"rewrite {REFERENCE.name}")
     parser.add_argument("--only", action="append", choices=PARTS, help="compute only this part")
     args = parser.parse_args(argv)
-    from replication.codepaths import machine
+    from replication.experiment.codepaths import machine
 
     digests = compute(tuple(args.only) if args.only else PARTS)
     if args.write:
         if args.only:
             parser.error("--write records every part: drop --only")
-        from replication.provenance import write_json
+        from replication.experiment.provenance import write_json
 
         write_json(REFERENCE, {"machine": machine(), "digests": digests})
     print(json.dumps(digests, indent=1))

@@ -2,7 +2,7 @@
 
 `reference_map` fits (once, cached in the store) the env's reference t-SNE map; `measure_chunk`
 computes APC of every stored batch of some seeds under a `CoverageConfig` and writes it as a
-coverage chunk of the run (`replication.store`), with the 2-D embeddings of the seeds the figures
+coverage chunk of the run (`replication.experiment.store`), with the 2-D embeddings of the seeds the figures
 show.
 """
 
@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from replication.config import CoverageConfig, TrainConfig
+from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.coverage import CoverageTracker, OccupancyGrid, ReferenceMap
-from replication.provenance import code_fingerprint, config_hash, git_commit, package_versions
+from replication.experiment.provenance import code_fingerprint, config_hash, git_commit, package_versions
 from replication.seeding import rng
-from replication.store import ReferenceCache, RunStore, state_columns
+from replication.experiment.store import ReferenceCache, RunStore, state_columns
 
 __all__ = ["reference_map", "ensure_reference_map", "reference_identity", "coverage_id", "measure_chunk",
            "fit_size_sensitivity", "EMBEDDING_COLUMNS"]
@@ -77,18 +77,18 @@ def _reference_states(root: str | Path, train: TrainConfig, coverage: CoverageCo
                 len(states), size=min(share, len(states)), replace=False)
             parts.append(states.to_numpy(np.float64)[np.sort(pick)])
         return np.concatenate(parts)
-    from replication.rollouts import random_rollout_states
+    from replication.envs.rollouts import random_rollout_states
 
     if train.env == "cartpole":
-        from replication.adapters import make_cartpole
+        from replication.envs.adapters import make_cartpole
 
         env, adapter = make_cartpole()
     elif train.env in ("mountaincar", "acrobot"):
-        from replication.adapters import make_classic
+        from replication.envs.adapters import make_classic
 
         env, adapter = make_classic(train.env)
     else:
-        from replication.highway import make_highway
+        from replication.envs.highway import make_highway
 
         env, adapter = make_highway(train.env_id)
     box = adapter if coverage.reference == "box" else None
@@ -236,7 +236,7 @@ def fit_size_sensitivity(root: str | Path, configs: dict[str, TrainConfig], seed
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context
 
-    from replication.store import read_parquet, write_parquet
+    from replication.experiment.store import read_parquet, write_parquet
 
     key = {"sizes": sorted(sizes), "tsne_seeds": tsne_seeds, "seeds": sorted(seeds),
            "cell_size": cell_size, "code": code_fingerprint("coverage"),

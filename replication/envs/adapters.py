@@ -9,7 +9,7 @@ gymnasium's ``CartPole-v1`` and highway driving highway-env's own ``HighwayEnv``
 * `CartPoleAdapter`: (cart position, pole angle) inside the termination bounds read from the env;
   velocities as CartPole draws them (uniform in +-`CARTPOLE_START_HALF_WIDTH`).
 * `HighwayAdapter`: where the V observed vehicles begin (see its docstring); the start-placing
-  highway-env subclasses that apply it live in `replication.highway`.
+  highway-env subclasses that apply it live in `replication.envs.highway`.
 * `ClassicControlAdapter`: gymnasium classic-control tasks whose state is ``env.unwrapped.state``
   after a reset (`CLASSIC_IDS`: MountainCar-v0, Acrobot-v1): some state components set to the
   start, the rest as the env drew them, the observation from the env's own code.
@@ -31,7 +31,7 @@ HIGHWAY_IDS = {
     "highway-fast-v0": "CoverageHighwayFast-v0",
     "highway-v0": "CoverageHighway-v0",
 }
-"""highway-env id -> the id of its start-placing subclass (registered by `replication.highway`):
+"""highway-env id -> the id of its start-placing subclass (registered by `replication.envs.highway`):
 the one list of supported highway ids."""
 
 
@@ -195,7 +195,7 @@ class HighwayAdapter:
       perception distance keeps the placed vehicles the nearest ones, which the observation lists
       first. With ``see_behind`` the lower bound is ``-PERCEPTION_DISTANCE / 2``.
 
-    Placement (`replication.highway`): same-lane vehicles are kept `MIN_GAP_LENGTHS` vehicle
+    Placement (`replication.envs.highway`): same-lane vehicles are kept `MIN_GAP_LENGTHS` vehicle
     lengths apart by `repair_spacing`; speeds and driver behaviour are drawn as highway-env draws
     them; the remaining vehicles come from highway-env's own ``create_random``.
     """

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from replication.coverage import MODES
-from replication.stats import MIN_BOOTSTRAP_RUNS, paired_effect, paired_percent_increase
+from replication.analysis.stats import MIN_BOOTSTRAP_RUNS, paired_effect, paired_percent_increase
 
 __all__ = ["PAPER_CARTPOLE", "COMPARISONS", "final_values", "headline", "verdict", "headline_tables", "headline_markdown",
            "sensitivity_table", "reference_tables", "outside_table", "flag_outside", "fit_size_table", "compare_headlines", "judgement", "interval_cell", "publish_headline",
@@ -57,7 +57,7 @@ def headline(finals: dict[str, pd.DataFrame],
              comparisons: tuple = COMPARISONS) -> list[dict[str, Any]]:
     """Increase of APC and reward of each (treatment, control) pair of `comparisons` present in
     `finals` (method -> `final_values` frame), in percent, paired by seed on the seeds both
-    measured (`replication.stats.paired_effect`: a paired bootstrap from 10 pairs, the pairs'
+    measured (`replication.analysis.stats.paired_effect`: a paired bootstrap from 10 pairs, the pairs'
     range below, no number without a pair), with the paired probability of improvement."""
     rows = []
     for method, control in comparisons:
@@ -72,7 +72,7 @@ def headline(finals: dict[str, pd.DataFrame],
 
 def headline_tables(runs: dict, modes: tuple[str, ...], cell_size: float,
                     last: int) -> dict[str, list[dict]]:
-    """`headline` rows per APC mode; `runs`: method -> `replication.engine.RunTables`."""
+    """`headline` rows per APC mode; `runs`: method -> `replication.experiment.engine.RunTables`."""
     return {mode: headline({m: final_values(t.episodes, t.coverage, mode, cell_size, last=last)
                             for m, t in runs.items()}) for mode in modes}
 
@@ -210,8 +210,8 @@ def publish_headline(rows: dict[str, list[dict]], note: str, name: str, summarie
     ``summaries/headline.json`` (with `provenance` and `extra`), ``figures/<name>_headline.md``
     and ``figures/<name>_headline.json`` (the rows, their definition and the machine that
     computed them, which the reproduction report compares); return the markdown."""
-    from replication.codepaths import machine
-    from replication.provenance import atomic_write, write_json
+    from replication.experiment.codepaths import machine
+    from replication.experiment.provenance import atomic_write, write_json
 
     markdown = headline_markdown(rows, note, paper=paper)
     write_json(summaries / "headline.json", {**provenance, "rows": rows, "definition": note,
@@ -269,7 +269,7 @@ def _machine_line(machine: dict | None) -> str:
 def reproduction_markdown(comparisons: dict[str, list[dict]], commit: str,
                           machines: dict[str, dict] | None = None) -> str:
     """A table per experiment of `compare_headlines` rows, disagreements flagged; `machines`
-    (``committed`` / ``now`` -> `replication.codepaths.machine` records) are named above it."""
+    (``committed`` / ``now`` -> `replication.experiment.codepaths.machine` records) are named above it."""
     fmt = lambda r: (interval_cell(r) if r.get("interval") == "none" else  # noqa: E731
                      f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}]")
     lines = [f"Reproduction report of `make reproduce` at commit `{commit[:12]}`: each headline "

@@ -7,7 +7,7 @@ Layout of one run (an env, a method and a training-config hash)::
         chunks/<chunk>.episodes.parquet  one set of files per trained chunk of seeds
         chunks/<chunk>.states.parquet
         chunks/<chunk>.networks.pt       final weights (a state_dict of tensors)
-        chunks/<chunk>.greedy.parquet    the common greedy evaluation (`replication.greedy`)
+        chunks/<chunk>.greedy.parquet    the common greedy evaluation (`replication.envs.greedy`)
         chunks/<chunk>.json              the chunk's manifest, written last
         episodes.parquet  states.parquet  greedy.parquet
                                          all complete chunks merged, sorted by (seed, episode)
@@ -15,11 +15,11 @@ Layout of one run (an env, a method and a training-config hash)::
             config.json
             chunks/<chunk>.coverage.parquet, <chunk>.embeddings.parquet, <chunk>.json
             coverage.parquet  embeddings.parquet
-        evaluation-<hash>.parquet        held-out evaluation (`replication.evaluation`)
+        evaluation-<hash>.parquet        held-out evaluation (`replication.experiment.evaluation`)
     <root>/<env>/reference/<hash>/map.parquet, map.json   the env's reference t-SNE map
 
 A chunk's name is a function of its seeds alone (`chunk_name`). Its **manifest** lists the seeds,
-the fingerprint of the code that produced it (`replication.provenance.code_fingerprint`) and the
+the fingerprint of the code that produced it (`replication.experiment.provenance.code_fingerprint`) and the
 SHA-256 of each of its files; it is written after them, so a chunk without a valid manifest is
 unfinished work, never merged. A chunk whose files do not match their manifest is named in a
 warning and redone; one made by other code is redone too (or reused, with a warning, when the
@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from replication.provenance import atomic_write, config_hash, write_json
+from replication.experiment.provenance import atomic_write, config_hash, write_json
 
 __all__ = ["RunStore", "write_parquet", "read_parquet", "chunk_name", "episodes_frame",
            "states_frame", "ReferenceCache", "StoreWarning"]

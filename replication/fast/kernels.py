@@ -1,5 +1,5 @@
 """Numba kernels (one thread, no fast-math): the stacked DQN's optimizer step, and CartPole's
-vector step (`cartpole_euler`, for `replication.tasks.cartpole_vector_step`).
+vector step (`cartpole_euler`, for `replication.envs.tasks.cartpole_vector_step`).
 
 `StackedDQN._adam` did the gradient-norm scaling and Adam in eleven torch kernels over (rows, P)
 tensors that do not fit the core's cache together (grad, m, v and the weights: 3.7 MB at 50 seeds

@@ -2,7 +2,7 @@
 
 Layout of a data folder (``data/`` for paper scale, ``data/quick/`` for smoke runs)::
 
-    <data>/runs/            the results store (`replication.store`): trained runs, APC, reference maps
+    <data>/runs/            the results store (`replication.experiment.store`): trained runs, APC, reference maps
     <data>/summaries/<name>/  what a notebook computed from the store (headline.json, heldout.json, ...)
     <data>/executed/<notebook>.ipynb   the executed copy of each notebook (`make reproduce`)
     <data>/reproduce.json   wall times of the latest `make reproduce` and its reproduction report
@@ -17,7 +17,7 @@ from pathlib import Path
 
 __all__ = ["REPO", "DATA", "FIGURES", "NOTEBOOKS", "store_root", "summary_dir", "executed_path"]
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 DATA = REPO / "data"
 FIGURES = REPO / "figures"
 NOTEBOOKS = REPO / "notebooks"

@@ -2,7 +2,7 @@
 
 A method's training returns come from its own starts and its own exploration noise, so they
 cannot compare learners fairly (a method whose starts are hard scores low while learning well).
-Here every `replication.lockstep.Snapshots` snapshot of a seed's network (every
+Here every `replication.experiment.lockstep.Snapshots` snapshot of a seed's network (every
 ``TrainConfig.eval_every`` episodes, or every ``TrainConfig.eval_every_steps`` env steps, and at
 the end) plays ``TrainConfig.eval_episodes`` greedy episodes (argmax Q, no learning) from the
 **environment's own default start distribution**. The start of evaluation episode ``j`` of the
@@ -39,10 +39,10 @@ def cartpole_play(params: list[torch.Tensor], starts: np.ndarray, n: int,
                    max_steps: int = 500) -> np.ndarray:
     """Returns (S * n,) of greedy episodes: snapshot ``s`` plays rows ``s * n ... s * n + n - 1``
     of `starts` (full states, (S * n, 4)) in gymnasium's `CartPoleVectorEnv`, stepped by
-    `replication.tasks.cartpole_vector_step` (its step, bit for bit)."""
+    `replication.envs.tasks.cartpole_vector_step` (its step, bit for bit)."""
     from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
-    from replication.tasks import cartpole_vector_step
+    from replication.envs.tasks import cartpole_vector_step
 
     m = len(starts)
     env = CartPoleVectorEnv(num_envs=m, max_episode_steps=max_steps)
@@ -69,7 +69,7 @@ def _classic_play(name: str, params: list[torch.Tensor], seeds: list[int], n: in
     greedily until it terminates or hits gymnasium's time limit."""
     import gymnasium as gym
 
-    from replication.adapters import CLASSIC_IDS
+    from replication.envs.adapters import CLASSIC_IDS
 
     envs = [gym.make(CLASSIC_IDS[name]) for _ in seeds]
     obs = np.stack([env.reset(seed=seed)[0] for env, seed in zip(envs, seeds)]).astype(np.float32)
@@ -96,7 +96,7 @@ def evaluate_snapshots(env: str, taken: list[dict], n_episodes: int) -> list[dic
     """Greedy returns of every snapshot: one row per (snapshot, evaluation episode) with index
     (the snapshot's position in the lockstep run), seed, episode (the training episode of the snapshot), steps (training env steps then), eval (j)
     and return."""
-    from replication.adapters import CartPoleAdapter
+    from replication.envs.adapters import CartPoleAdapter
 
     if env not in GREEDY_ENVS:
         raise ValueError(f"greedy evaluation is implemented for {GREEDY_ENVS}, got {env!r} "

@@ -13,10 +13,10 @@ import typing
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from replication.adapters import CLASSIC_IDS, HIGHWAY_IDS
+from replication.envs.adapters import CLASSIC_IDS, HIGHWAY_IDS
 from replication.dqn import ZOO_ACROBOT_STEPS, ZOO_MOUNTAINCAR_STEPS, DQNConfig
 from replication.methods import METHODS
-from replication.provenance import config_hash
+from replication.experiment.provenance import config_hash
 from replication.starts import DEFAULT_SIGMA, DEFAULT_STEP
 
 __all__ = ["METHODS", "ENVS", "REFERENCES", "NO_EPISODE_LIMIT", "TrainConfig", "CoverageConfig", "apply_overrides", "as_dict",
@@ -97,7 +97,7 @@ class TrainConfig:
     recorded. For an equal-steps comparison set `episodes` high enough never to bind (methods
     whose episodes are short get fewer updates per episode under an episode budget)."""
     eval_every: int = 50
-    """Training episodes between greedy evaluations (`replication.greedy`; also one at the end);
+    """Training episodes between greedy evaluations (`replication.envs.greedy`; also one at the end);
     0: none (highway's default: there it would cost about a fifth of training)."""
     eval_every_steps: int = 0
     """Env steps between greedy evaluations instead (0: by episodes, `eval_every`); the cadence of
@@ -110,7 +110,7 @@ class TrainConfig:
     k_steps: int = 0
     """Env steps per stored batch instead of `k` episodes (0: by episodes); for step-budget
     runs, so that every method stores as many states per env step however short its episodes
-    (`replication.lockstep.StateRecorder`). Must exceed the env's longest episode."""
+    (`replication.experiment.lockstep.StateRecorder`). Must exceed the env's longest episode."""
     states_per_batch: int = 2000
     """Visited states stored per batch of k episodes and seed, by a seeded subsample."""
     rrt_step: float = DEFAULT_STEP
@@ -144,7 +144,7 @@ class TrainConfig:
         if self.eval_every and self.eval_every_steps:
             raise ValueError(f"eval_every={self.eval_every} and eval_every_steps="
                              f"{self.eval_every_steps}: set one cadence, the other 0")
-        from replication.greedy import GREEDY_ENVS
+        from replication.envs.greedy import GREEDY_ENVS
 
         cadence = self.eval_every or self.eval_every_steps
         if cadence and self.env not in GREEDY_ENVS:

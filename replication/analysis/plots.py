@@ -43,7 +43,7 @@ def plot_embedding(ax: Any, embedding: Any, values: Any, *, vmin: float | None =
 def plot_band(ax: Any, x: Any, values: Any, label: str, color: str | None = None) -> Any:
     """Mean over runs of `values` (runs, T) against `x` (T,): a line, its 95 % bootstrap band
     (shaded) and +-1 standard deviation (dashed); the legend label states n."""
-    from replication.stats import mean_band
+    from replication.analysis.stats import mean_band
 
     values = np.asarray(values, dtype=np.float64)
     band = mean_band(values)
@@ -57,7 +57,7 @@ def plot_band(ax: Any, x: Any, values: Any, label: str, color: str | None = None
 
 def plot_effects(ax: Any, rows: list[dict], x: str, estimate: str, label: Any) -> Any:
     """One line with brackets ``[low, high]`` per method of `rows` (effect rows of
-    `replication.report`), against ``row[x]`` on a log axis; ``label(row)`` names each line.
+    `replication.analysis.report`), against ``row[x]`` on a log axis; ``label(row)`` names each line.
     Rows without a number (``interval: "none"``) are not drawn."""
     rows = [r for r in rows if r.get("interval") != "none"]
     for method in dict.fromkeys(r["method"] for r in rows):
@@ -144,7 +144,7 @@ def plot_return_curves(ax: Any, episodes_by_method: dict, window: int = 1,
 def figure_apc_reward(runs: dict, cell_size: float, window: int = 1,
                       batch_steps: int | None = None):
     """The paper's Figure 3 / Figure 5: APC in each mode the runs were measured in (reference,
-    per-batch) and the reward, per method. `runs`: method -> `replication.engine.RunTables` (with
+    per-batch) and the reward, per method. `runs`: method -> `replication.experiment.engine.RunTables` (with
     coverage); `batch_steps`: step-batched runs (`TrainConfig.k_steps`), plotted over env steps."""
     import matplotlib.pyplot as plt
 
@@ -217,7 +217,7 @@ def figure_heldout(grids: dict, low: Any, high: Any, baseline: str = "baseline")
 
 def figure_sensitivity(rows: list[dict]):
     """APC increase over the baseline against the cell size (rows of
-    `replication.report.sensitivity_table`), one line with intervals per method."""
+    `replication.analysis.report.sensitivity_table`), one line with intervals per method."""
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(5, 3.2))
@@ -286,7 +286,7 @@ def figure_starts(episodes_by_method: dict, names: tuple[str, ...], low: Any, hi
 
 def figure_fit_size(rows: list[dict]):
     """Per-batch APC increase over the control against the fit size (rows of
-    `replication.report.fit_size_table`), with each row's bracket."""
+    `replication.analysis.report.fit_size_table`), with each row's bracket."""
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(5, 3.2))

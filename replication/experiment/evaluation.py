@@ -3,7 +3,7 @@
 What does coverage buy? Each final network is run greedily (no exploration, no learning) from
 (a) CartPole's own start distribution and (b) a grid of (position, angle) starts over the whole
 box, in gymnasium's `CartPoleVectorEnv` (one sub-env per start). Start states come from
-`replication.adapters.CartPoleAdapter`, the one owner of CartPole's start rules.
+`replication.envs.adapters.CartPoleAdapter`, the one owner of CartPole's start rules.
 """
 
 from __future__ import annotations
@@ -14,12 +14,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from replication.adapters import CartPoleAdapter
+from replication.envs.adapters import CartPoleAdapter
 from replication.dqn import Params
 from replication.seeding import rng
 
 if TYPE_CHECKING:
-    from replication.config import TrainConfig
+    from replication.experiment.config import TrainConfig
 
 __all__ = ["greedy_returns", "start_grid", "evaluate_run", "grid_means", "heldout_summary"]
 
@@ -37,7 +37,7 @@ def start_grid(low: np.ndarray, high: np.ndarray, n: int) -> np.ndarray:
 def greedy_returns(params: Params, states: np.ndarray, max_steps: int = 500) -> np.ndarray:
     """Returns (n,) of greedy episodes of one network (leading axis 1) from full start `states`
     (n, 4); an episode ends when CartPole terminates or after `max_steps` steps."""
-    from replication.greedy import cartpole_play
+    from replication.envs.greedy import cartpole_play
 
     states = np.asarray(states, dtype=np.float64)
     if states.ndim != 2 or states.shape[1] != 4:
@@ -65,8 +65,8 @@ def evaluate_run(root: str | Path, config: TrainConfig, seeds: list[int], *,
 
     Columns: seed, kind (``default`` or ``grid``), x, theta, return.
     """
-    from replication.provenance import code_fingerprint, config_hash
-    from replication.store import RunStore, read_parquet, write_parquet
+    from replication.experiment.provenance import code_fingerprint, config_hash
+    from replication.experiment.store import RunStore, read_parquet, write_parquet
 
     if config.env != "cartpole":
         raise ValueError(f"held-out evaluation is implemented for cartpole, got {config.env!r}")
@@ -103,7 +103,7 @@ def grid_means(evaluation: pd.DataFrame, grid: int) -> np.ndarray:
 def heldout_summary(evaluations: dict[str, pd.DataFrame]) -> list[dict]:
     """Per method and kind of start: the mean greedy return over seeds (each seed's mean over its
     starts) with a 95 % percentile-bootstrap interval over seeds."""
-    from replication.stats import mean_band
+    from replication.analysis.stats import mean_band
 
     rows = []
     for method, ev in evaluations.items():

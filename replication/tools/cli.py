@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from replication.config import ENVS, METHODS, CoverageConfig, TrainConfig, apply_overrides, parse_seeds
+from replication.experiment.config import ENVS, METHODS, CoverageConfig, TrainConfig, apply_overrides, parse_seeds
 
 __all__ = ["main"]
 
@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
                 raise ValueError(f"--{name.replace('_', '-')} must be positive, got {value}")
     except (ValueError, TypeError) as err:
         parser.error(str(err))
-    from replication.engine import run_config
+    from replication.experiment.engine import run_config
 
     out = run_config(config, seeds, coverage=coverage, root=args.out, workers=args.workers,
                      chunk_size=args.chunk_size, reuse_stale=args.reuse_stale)

@@ -8,7 +8,7 @@ as *stable* is decided beforehand by `search`, on `TUNING_SEEDS` and the baselin
 by the criterion `late_greedy` -- stated here, before any run:
 
     **criterion**: the mean, over the tuning seeds, of each seed's mean greedy return (common
-    protocol, `replication.greedy`) over the snapshots taken in the second half of its env-step
+    protocol, `replication.envs.greedy`) over the snapshots taken in the second half of its env-step
     budget; the candidate with the highest value wins (ties: the first in `candidates` order).
 
 It rewards a learner that gets good *and stays good*. The reported comparison then uses seeds
@@ -26,7 +26,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from replication.config import NO_EPISODE_LIMIT, TrainConfig
+from replication.experiment.config import NO_EPISODE_LIMIT, TrainConfig
 from replication.dqn import ZOO_CARTPOLE_STEPS, DQNConfig
 
 __all__ = ["TUNING_SEEDS", "STEP_BUDGET", "candidates", "grid", "late_greedy", "search_table",
@@ -161,7 +161,7 @@ def train_learners(configs: dict[str, dict[str, TrainConfig]], seeds: list[int],
     """Train every learner's configs (learner -> method -> `TrainConfig`) on `seeds` in one
     `run_sweep` (no APC), chunked by `learner_chunk_size`: the pool starts the next learner's
     chunk as soon as a worker is free instead of waiting at each learner's end."""
-    from replication.engine import run_sweep
+    from replication.experiment.engine import run_sweep
 
     per_learner = {len(by_method) for by_method in configs.values()}
     if len(per_learner) != 1:

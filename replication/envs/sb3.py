@@ -3,7 +3,7 @@
 ``model.learn(total_timesteps, callback=CoverageCallback(tracker, k=100))`` feeds the states the
 model's environments visited into a `CoverageTracker` every `k` finished episodes (counted over
 all of the VecEnv's sub-environments) and logs ``coverage/apc`` to the SB3 logger. Start states
-are chosen with `replication.wrappers.StartStateWrapper`, which works under SB3's VecEnvs as is.
+are chosen with `replication.envs.wrappers.StartStateWrapper`, which works under SB3's VecEnvs as is.
 """
 
 from __future__ import annotations

@@ -7,11 +7,11 @@ import copy
 import gymnasium as gym
 import numpy as np
 
-from replication.adapters import StartStateAdapter
+from replication.envs.adapters import StartStateAdapter
 from replication.seeding import int_seed
 from replication.starts import UniformStartSelector
 from replication.validation import check_int
-from replication.wrappers import StartStateWrapper
+from replication.envs.wrappers import StartStateWrapper
 
 __all__ = ["random_rollout_states", "random_policy_episodes", "random_policy_returns"]
 

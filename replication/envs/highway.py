@@ -3,7 +3,7 @@
 ``CoverageHighwayFast-v0`` / ``CoverageHighway-v0`` subclass highway-env's ``highway-fast-v0`` /
 ``highway-v0`` and override ``_create_vehicles`` (the extension point highway-env's maintainers
 recommend) so that ``reset(options={"start_state": s})`` places the V observed vehicles as
-`replication.adapters.HighwayAdapter` describes. Without that option they are highway-env
+`replication.envs.adapters.HighwayAdapter` describes. Without that option they are highway-env
 unchanged (tested bitwise).
 """
 
@@ -17,7 +17,7 @@ import numpy as np
 from highway_env import utils as highway_utils
 from highway_env.vehicle.kinematics import Vehicle as HighwayVehicle
 
-from replication.adapters import HIGHWAY_IDS, HighwayAdapter, check_start, highway_box
+from replication.envs.adapters import HIGHWAY_IDS, HighwayAdapter, check_start, highway_box
 
 __all__ = ["HIGHWAY_IDS", "MIN_GAP_LENGTHS", "repair_spacing", "make_highway",
            "render_highway_start"]

@@ -6,7 +6,7 @@ Questions each number answers:
 * ``reward`` -- the paper's definition: mean training return of a run's last 100 episodes (its
   own starts, its own exploration noise);
 * ``greedy_final`` -- how good is the final network on the task as posed? Mean greedy return of
-  the last snapshot from the env's default starts (`replication.greedy`);
+  the last snapshot from the env's default starts (`replication.envs.greedy`);
 * ``auc_train`` / ``auc_greedy`` -- how good over the whole run, wherever a collapse falls? The
   normalized area under the training-return curve (mean return over all episodes) and under the
   greedy curve (trapezoid over the snapshots' training episodes -- or env steps, ``axis="steps"``,
@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from replication.report import (interval_cell, judgement, number_cell, paired_runs, pairs_note,
+from replication.analysis.report import (interval_cell, judgement, number_cell, paired_runs, pairs_note,
                                 verdict)
-from replication.stats import paired_effect
+from replication.analysis.stats import paired_effect
 
 __all__ = ["SOLVED", "METRICS", "GREEDY_AXES", "METRIC_NAMES", "seed_metrics", "greedy_curve",
            "learning_effects", "solved_table", "effect_verdict", "effects_markdown", "task_verdicts",
@@ -105,7 +105,7 @@ def learning_effects(metrics: dict[str, pd.DataFrame], comparisons: tuple,
     `seed_metrics` frame) and each metric: the paired percent increase of the means
     (a paired bootstrap from 10 seeds, the range below) and the paired probability of
     improvement, on the seeds both methods measured
-    (`replication.stats.paired_effect`); a metric neither measured is left out."""
+    (`replication.analysis.stats.paired_effect`); a metric neither measured is left out."""
     rows = []
     for method, control in comparisons:
         if method not in metrics or control not in metrics:
@@ -218,7 +218,7 @@ def learned_table(metrics: dict[str, pd.DataFrame], random_returns: Any) -> list
     """Did each method's learner learn the task at its budget? Per method: the mean final greedy
     return over runs with a 95 % percentile-bootstrap interval over runs, beside the random
     policy's mean return; ``learned`` when the interval lies above it."""
-    from replication.stats import mean_band
+    from replication.analysis.stats import mean_band
 
     floor = float(np.mean(random_returns))
     rows = []
@@ -233,7 +233,7 @@ def learned_table(metrics: dict[str, pd.DataFrame], random_returns: Any) -> list
 
 def task_verdicts(task: str, tables: dict[str, list[dict]], greedy_rows: list[dict]) -> str:
     """The verdicts of one task: APC and reward rows of `tables` (`reference_tables` output) and
-    the final-greedy rows of `replication.learning.learning_effects`, for every comparison
+    the final-greedy rows of `replication.analysis.learning.learning_effects`, for every comparison
     involving coverage, each carried by its interval."""
     lines = [f"**{task}**", ""]
     for label, rows in tables.items():

@@ -33,21 +33,22 @@ PACKAGES = (
     "numpy", "scipy", "pandas", "pyarrow", "torch", "gymnasium", "highway-env",
     "stable-baselines3", "openTSNE", "matplotlib", "papermill",
 )
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 
 CODE = {
-    "training": ("adapters", "codepaths", "config", "dessca_starts", "dqn", "engine", "greedy", "highway",
-                 "kernels",
-                 "lockstep",
-                 "methods",
-                 "provenance", "seeding", "starts", "store", "tasks", "validation"),
-    "coverage": ("adapters", "codepaths", "config", "coverage", "highway", "measure", "provenance",
-                 "rollouts", "seeding", "starts", "store", "tsne_descent", "validation",
-                 "wrappers"),
-    "evaluation": ("adapters", "codepaths", "dqn", "evaluation", "greedy", "seeding", "store"),
+    "training": ("dqn", "envs.adapters", "envs.greedy", "envs.highway", "envs.tasks",
+                  "experiment.codepaths", "experiment.config", "experiment.engine",
+                  "experiment.lockstep", "experiment.provenance", "experiment.store", "fast.kernels",
+                  "methods", "methods.dessca", "seeding", "starts", "validation"),
+    "coverage": ("coverage", "envs.adapters", "envs.highway", "envs.rollouts", "envs.wrappers",
+                  "experiment.codepaths", "experiment.config", "experiment.measure",
+                  "experiment.provenance", "experiment.store", "fast.tsne_descent", "seeding",
+                  "starts", "validation"),
+    "evaluation": ("dqn", "envs.adapters", "envs.greedy", "experiment.codepaths",
+                  "experiment.evaluation", "experiment.store", "seeding"),
 }
-"""The modules of `replication` whose source decides each kind of stored result. A result is
-reused only while the fingerprint of its kind's modules is unchanged."""
+"""The modules of `replication` (dotted, below the package) whose source decides each kind of
+stored result. A result is reused only while the fingerprint of its kind's modules is unchanged."""
 
 
 def _jsonable(value: Any) -> Any:
@@ -70,9 +71,11 @@ def code_fingerprint(kind: str) -> str:
     if kind not in CODE:
         raise ValueError(f"unknown result kind {kind!r}: choose one of {sorted(CODE)}")
     digest = hashlib.sha256()
-    package = Path(__file__).resolve().parent
+    package = Path(__file__).resolve().parent.parent
     for name in sorted(CODE[kind]):
-        digest.update(name.encode() + b"\0" + (package / f"{name}.py").read_bytes() + b"\0")
+        path = package.joinpath(*name.split("."))
+        source = path.with_suffix(".py") if path.with_suffix(".py").exists() else path / "__init__.py"
+        digest.update(name.encode() + b"\0" + source.read_bytes() + b"\0")
     return digest.hexdigest()[:16]
 
 
@@ -143,8 +146,8 @@ def write_json(path: str | os.PathLike, obj: Any) -> Path:
 def save_figure(fig: Any, name: str, figures_dir: str | os.PathLike, sidecar: dict) -> list[Path]:
     """Save a matplotlib figure as ``name.png`` and ``name.pdf`` plus ``name.json`` holding
     `sidecar` (config, seeds, config hashes...), the git commit, package versions and the
-    machine (`replication.codepaths.machine`: CPU, kernels, pinned code paths, threads)."""
-    from replication.codepaths import machine
+    machine (`replication.experiment.codepaths.machine`: CPU, kernels, pinned code paths, threads)."""
+    from replication.experiment.codepaths import machine
 
     figures_dir = Path(figures_dir)
     paths = []

@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from replication.adapters import StartStateAdapter
+from replication.envs.adapters import StartStateAdapter
 
 __all__ = ["StartStateWrapper"]
 

@@ -1,4 +1,4 @@
-"""Run every notebook through papermill: ``python -m replication.reproduce [--quick] [--only NAME]
+"""Run every notebook through papermill: ``python -m replication.tools.reproduce [--quick] [--only NAME]
 [--tables] [--report]``.
 
 Notebooks run in name order from ``notebooks/``. Each executed copy is saved in
@@ -26,8 +26,8 @@ import sys
 import time
 from pathlib import Path
 
-from replication.notebook import quick_parameters
-from replication.paths import DATA, FIGURES, NOTEBOOKS, REPO, executed_path
+from replication.tools.notebook import quick_parameters
+from replication.experiment.paths import DATA, FIGURES, NOTEBOOKS, REPO, executed_path
 
 __all__ = ["notebooks", "quick_parameters", "execute_notebook", "main", "KERNEL"]
 
@@ -95,7 +95,7 @@ def _times_markdown(record: dict[str, dict]) -> str:
                  + ("one run" if len(commits) == 1 else "sum over the runs above") + " | |")
     cores = {r["cores"] for r in record.values()}
     text = "\n".join(lines) + (
-        f"\n\nMeasured by `make reproduce` (`replication.reproduce`), {', '.join(map(str, sorted(cores)))} "
+        f"\n\nMeasured by `make reproduce` (`replication.tools.reproduce`), {', '.join(map(str, sorted(cores)))} "
         "cores, notebooks in sequence; each notebook's latest run (`--only` runs update their rows). "
         "A run reuses whatever the store already holds (results of the same config and code), so "
         "these are the times of those runs; on an empty store every run is trained and measured "
@@ -124,7 +124,7 @@ def _with_cells(record: dict[str, dict], data: Path) -> dict[str, dict]:
 def _record_times(times: dict[str, float], quick: bool, report: dict) -> None:
     import datetime
 
-    from replication.provenance import git_commit, git_dirty, write_json
+    from replication.experiment.provenance import git_commit, git_dirty, write_json
 
     data = DATA / "quick" if quick else DATA
     commit = git_commit().removesuffix("-dirty")
@@ -136,7 +136,7 @@ def _record_times(times: dict[str, float], quick: bool, report: dict) -> None:
                              for name, seconds in times.items()}}
     record = _with_cells({name: r for name, r in record.items()
                           if name in {p.stem for p in notebooks()}}, data)
-    from replication.codepaths import machine
+    from replication.experiment.codepaths import machine
 
     write_json(path, {"seconds": times, "total_seconds": sum(times.values()),
                       "git_commit": commit, "git_dirty": git_dirty(), "cores": os.cpu_count(),
@@ -177,8 +177,8 @@ def _committed_headlines() -> dict[str, dict]:
 
 def _report(committed: dict[str, dict]) -> dict:
     """Fresh headline numbers beside the committed ones: ``figures/reproduction_report.md``."""
-    from replication.provenance import atomic_write, git_commit
-    from replication.report import compare_headlines, reproduction_markdown
+    from replication.experiment.provenance import atomic_write, git_commit
+    from replication.analysis.report import compare_headlines, reproduction_markdown
 
     comparisons, machines = {}, {}
     for name in HEADLINES:
@@ -202,7 +202,7 @@ def _report(committed: dict[str, dict]) -> dict:
 
 
 def _warn_if_dirty(quick: bool) -> None:
-    from replication.provenance import git_dirty
+    from replication.experiment.provenance import git_dirty
 
     if not quick and git_dirty():
         bar = "!" * 78

@@ -2,8 +2,8 @@
 
 ``run_sweep([TrainConfig(...), ...], seeds)`` trains every (config, seed) that has no valid
 result yet, on a local process pool by default or on any ``concurrent.futures.Executor`` (a dask
-cluster's ``Client.get_executor()`` included), then runs the APC pass (`replication.measure`)
-under a `CoverageConfig` and merges everything into the store (`replication.store`). A rerun
+cluster's ``Client.get_executor()`` included), then runs the APC pass (`replication.experiment.measure`)
+under a `CoverageConfig` and merges everything into the store (`replication.experiment.store`). A rerun
 reuses complete chunks made by the same code, so an interrupted sweep redoes only unfinished
 ones; a changed config gets a new hash and never overwrites. On a pool the APC pass of a chunk
 starts as soon as it is trained (`_pipeline`); with a pooled reference map, which needs every
@@ -29,13 +29,13 @@ from typing import Any, Iterable
 
 import pandas as pd
 
-from replication.config import CoverageConfig, TrainConfig, as_dict
-from replication.greedy import evaluate_snapshots, greedy_frame
+from replication.experiment.config import CoverageConfig, TrainConfig, as_dict
+from replication.envs.greedy import evaluate_snapshots, greedy_frame
 from replication.methods import make_selectors
-from replication.paths import store_root
-from replication.provenance import (code_fingerprint, config_hash, git_commit, package_versions,
+from replication.experiment.paths import store_root
+from replication.experiment.provenance import (code_fingerprint, config_hash, git_commit, package_versions,
                                     write_json)
-from replication.store import RunStore, episodes_frame, read_parquet, states_frame
+from replication.experiment.store import RunStore, episodes_frame, read_parquet, states_frame
 
 __all__ = ["run_sweep", "run_config", "train_dqn", "flushed_denormals", "train_chunk", "load", "RunTables",
            "lockstep_key"]
@@ -56,7 +56,7 @@ def lockstep_key(config: TrainConfig) -> str:
 
 
 def _task(config: TrainConfig, seeds: list[int]):
-    from replication.tasks import make_task
+    from replication.envs.tasks import make_task
 
     if config.env == "highway":
         return make_task("highway", seeds, env_id=config.env_id)
@@ -103,7 +103,7 @@ def train_dqn(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: int,
     networks snapshotted every `eval_every` episodes or `eval_every_steps` env steps (both 0:
     never). Returns the `LockstepResult`, the recorded batches and the snapshots."""
     from replication.dqn import StackedDQN, q_values
-    from replication.lockstep import SelectorStarts, Snapshots, StateRecorder, run_lockstep
+    from replication.experiment.lockstep import SelectorStarts, Snapshots, StateRecorder, run_lockstep
 
     learner = StackedDQN(seeds, task.obs_dim, task.n_actions, dqn)
     recorder = StateRecorder(seeds, k, episodes, states_per_batch, q_values, k_steps=k_steps)
@@ -181,7 +181,7 @@ def train_chunk(parts: list[Part], root: str | Path, progress: bool = False) -> 
 def _job(parts: list[Part], root: str, progress: bool, coverage: CoverageConfig | None = None,
          pool_seeds: list[int] | None = None) -> list[Part]:
     """Train the parts (``coverage=None``) or measure them under `coverage`."""
-    from replication.measure import measure_chunk
+    from replication.experiment.measure import measure_chunk
 
     if coverage is None:
         train_chunk(parts, root, progress=progress)
@@ -233,7 +233,7 @@ def _plan_training(configs: list[TrainConfig], seeds: list[int], root: str,
 
 def _write_coverage_config(config: TrainConfig, seeds: list[int], coverage: CoverageConfig,
                            root: str) -> None:
-    from replication.measure import coverage_id
+    from replication.experiment.measure import coverage_id
 
     store, cid = RunStore.of(root, config), coverage_id(root, config, coverage, seeds)
     write_json(store.coverage_dir(cid) / "config.json",
@@ -245,7 +245,7 @@ def _unmeasured(config: TrainConfig, seeds: list[int], coverage: CoverageConfig,
                 reuse_stale: bool, pool_seeds: list[int]) -> list[tuple[TrainConfig, int]]:
     """The (config, seed) pairs of trained `seeds` that have no valid APC under `coverage`
     (`pool_seeds`: the sweep's seeds, which a pooled reference pools)."""
-    from replication.measure import coverage_id
+    from replication.experiment.measure import coverage_id
 
     store = RunStore.of(root, config)
     measured = store.finished_coverage(coverage_id(root, config, coverage, pool_seeds),
@@ -258,7 +258,7 @@ def _plan_measuring(configs: list[TrainConfig], seeds: list[int], coverage: Cove
                     root: str, reuse_stale: bool) -> list[tuple[TrainConfig, int]]:
     """The (config, seed) pairs still to measure under `coverage` (every env's reference map is
     fitted here, once, before the workers need it)."""
-    from replication.measure import ensure_reference_map
+    from replication.experiment.measure import ensure_reference_map
 
     to_measure = []
     for config in configs:
@@ -273,8 +273,8 @@ def _reference_fits(configs: list[TrainConfig], coverage: CoverageConfig,
                     root: str) -> list[TrainConfig]:
     """One config per distinct reference map that `coverage` needs and the cache lacks (none for
     per-batch APC alone)."""
-    from replication.measure import reference_identity
-    from replication.store import ReferenceCache
+    from replication.experiment.measure import reference_identity
+    from replication.experiment.store import ReferenceCache
 
     if "reference" not in coverage.modes:
         return []
@@ -379,7 +379,7 @@ def _pipeline(jobs: list[list[Part]], configs: list[TrainConfig], seeds: list[in
     (`tests/test_engine.py`); the sequential order remains for a pooled reference, which needs
     every member trained. Measured on the CartPole sweep: the half-idle 26 s between the phases
     (the last training chunk's tail, the reference fit, the merges) is gone."""
-    from replication.measure import ensure_reference_map
+    from replication.experiment.measure import ensure_reference_map
 
     for config in configs:
         _write_coverage_config(config, seeds, coverage, root)
@@ -459,7 +459,7 @@ class _Bars:
 
 def _merge_coverage(configs: list[TrainConfig], seeds: list[int], coverage: CoverageConfig,
                     root: str, reuse_stale: bool) -> None:
-    from replication.measure import coverage_id
+    from replication.experiment.measure import coverage_id
 
     for config in configs:
         RunStore.of(root, config).merge_coverage(coverage_id(root, config, coverage, seeds),
@@ -487,7 +487,7 @@ def load(root: str | Path, config: TrainConfig, coverage: CoverageConfig | None 
          seeds: list[int] | None = None) -> RunTables:
     """The merged tables of a stored run, restricted to `seeds` when given (a missing seed is an
     error, never a silently smaller table). A pooled reference needs the `seeds` it pooled."""
-    from replication.measure import coverage_id
+    from replication.experiment.measure import coverage_id
 
     store = RunStore.of(root, config)
     tables: dict[str, pd.DataFrame | None] = {}
