@@ -38,6 +38,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from replication.fast.proven import enabled
 from replication.seeding import int_seed, rng
 from replication.validation import check_int, check_positive
 
@@ -238,8 +239,12 @@ def _fit_tsne(x: np.ndarray, perplexity: float, seed: int, tsne_kwargs: Mapping 
     """A 2-D openTSNE fit of standardized `x` (n, d); returns (embedding (n, 2), affinities).
 
     openTSNE's ``TSNE.fit`` with its Barnes-Hut loop compiled (`replication.fast.tsne_descent`: the
-    same embedding bit for bit, in about half the time at the sweep's 300 points)."""
-    from replication.fast.tsne_descent import TSNE
+    same embedding bit for bit), or openTSNE's own where that rewrite is off
+    (`replication.fast.proven`)."""
+    if enabled("tsne_descent"):
+        from replication.fast.tsne_descent import TSNE
+    else:
+        from openTSNE import TSNE
 
     settings = {**DEFAULT_TSNE, **(tsne_kwargs or {})}
     settings.pop("perplexity", None)
@@ -396,7 +401,8 @@ class ReferenceMap:
         affinities = self._tsne.affinities
         query_k = min(affinities.n_samples, int(3 * affinities.perplexity))
         index = getattr(affinities.knn_index, "index", None)
-        if k >= query_k or getattr(index, "_fit_method", None) not in ("kd_tree", "ball_tree"):
+        if (k >= query_k or not enabled("knn_tree")
+                or getattr(index, "_fit_method", None) not in ("kd_tree", "ball_tree")):
             return affinities.knn_index.query(x, query_k)[0][:, :k]
         distance, nearest = self._reference_tree().query(x, k=k + 1)
         neighbors = nearest[:, :k]

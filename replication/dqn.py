@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 from replication.fast.kernels import adam_moments, adam_step
+from replication.fast.proven import enabled
 from replication.seeding import rng
 
 __all__ = ["DQNConfig", "ZOO_CARTPOLE_STEPS", "ZOO_MOUNTAINCAR_STEPS", "ZOO_ACROBOT_STEPS", "StackedDQN", "Params", "forward", "q_values", "init_params"]
@@ -415,19 +416,34 @@ class StackedDQN:
         c = self.config
         b_obs, b_next, b_act, b_rew, b_term = batch
         y = self.targets(b_next, b_rew, b_term)
-        layers = self.params
+        gradient = self._gradient if enabled("backward") else self._autograd_gradient
+        grad = gradient(b_obs, b_act[..., None], y, mask)
         with torch.no_grad():
-            z, inputs = forward_saved(layers, b_obs)
-            index = b_act[..., None]
-            q = z.gather(-1, index)[..., 0]
-            grad_loss = mask[:, None].expand(q.shape) / q.shape[-1]
-            grad_q = torch.ops.aten.smooth_l1_loss_backward(grad_loss, q, y, 0, 1.0)
-            grad_z = torch.zeros_like(z).scatter_add_(-1, index, grad_q[..., None])
-            grad = torch.cat([g.flatten(1) for g in backward(layers, inputs, grad_z)], 1)
             # per-seed gradient-norm clipping (SB3: clip_grad_norm_ of each model), one row each
             norms = grad.pow(2).sum(1, keepdim=True).sqrt_()
             scale = torch.clamp(c.max_grad_norm / (norms + 1e-6), max=1.0)
         self._adam(grad, scale)
+
+    def _gradient(self, b_obs: torch.Tensor, index: torch.Tensor, y: torch.Tensor,
+                  mask: torch.Tensor) -> torch.Tensor:
+        """The loss's gradient (rows, P) by `backward` and the loss's own backward kernels."""
+        layers = self.params
+        with torch.no_grad():
+            z, inputs = forward_saved(layers, b_obs)
+            q = z.gather(-1, index)[..., 0]
+            grad_loss = mask[:, None].expand(q.shape) / q.shape[-1]
+            grad_q = torch.ops.aten.smooth_l1_loss_backward(grad_loss, q, y, 0, 1.0)
+            grad_z = torch.zeros_like(z).scatter_add_(-1, index, grad_q[..., None])
+            return torch.cat([g.flatten(1) for g in backward(layers, inputs, grad_z)], 1)
+
+    def _autograd_gradient(self, b_obs: torch.Tensor, index: torch.Tensor, y: torch.Tensor,
+                           mask: torch.Tensor) -> torch.Tensor:
+        """The same gradient by torch's autograd (the code `_gradient` replicates)."""
+        layers = self._views(self.flat.detach().clone().requires_grad_())
+        q = forward(layers, b_obs).gather(-1, index)[..., 0]
+        per_seed = torch.nn.functional.smooth_l1_loss(q, y, reduction="none").mean(-1)
+        grads = torch.autograd.grad((per_seed * mask).sum(), layers)
+        return torch.cat([g.flatten(1) for g in grads], 1)
 
     def _adam(self, grad: torch.Tensor, scale: torch.Tensor | None = None) -> None:
         """One Adam update of `flat` by ``grad * scale`` (rows, P; `scale` (rows, 1) the clipping
@@ -449,6 +465,13 @@ class StackedDQN:
         self.adam_step += 1
         step_size = c.lr(self.t) / (1 - b1 ** self.adam_step)
         root_correction = math.sqrt(1 - b2 ** self.adam_step)
+        if not enabled("adam"):  # the torch kernels the numba passes replicate
+            g = grad if scale is None else grad * scale
+            self.adam_m.mul_(b1).add_(g * (1 - b1))
+            self.adam_v.mul_(b2).add_((g * g).mul_(1 - b2))
+            denom = self.adam_v.sqrt().div_(root_correction).add_(c.adam_eps)
+            self.flat.sub_((self.adam_m / denom).mul_(step_size))
+            return
         f32 = np.float32
         scale = np.ones(len(grad), f32) if scale is None else scale.numpy()[:, 0]
         m, v, v_nonzero = self.adam_m.numpy(), self.adam_v.numpy(), torch.empty_like(self.adam_v)

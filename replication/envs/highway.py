@@ -18,6 +18,7 @@ from highway_env import utils as highway_utils
 from highway_env.vehicle.kinematics import Vehicle as HighwayVehicle
 
 from replication.envs.adapters import HIGHWAY_IDS, HighwayAdapter, check_start, highway_box
+from replication.fast.proven import enabled
 
 __all__ = ["HIGHWAY_IDS", "MIN_GAP_LENGTHS", "repair_spacing", "make_highway",
            "render_highway_start"]
@@ -521,12 +522,14 @@ class _PlacedStartMixin:
         super().define_spaces()
         from highway_env.envs.common.observation import KinematicObservation
 
-        if type(self.observation_type) is KinematicObservation:
+        if enabled("highway") and type(self.observation_type) is KinematicObservation:
             self.observation_type.__class__ = FastKinematicObservation
 
     def _create_road(self) -> None:
         """highway-env's road, as an `IndexedRoad` (same network, generator and settings)."""
         super()._create_road()
+        if not enabled("highway"):
+            return
         road = self.road
         self.road = IndexedRoad(network=road.network, vehicles=road.vehicles,
                                 road_objects=road.objects, np_random=road.np_random,
@@ -543,8 +546,9 @@ class _PlacedStartMixin:
             super()._create_vehicles()
         else:
             self._create_placed_vehicles()
-        for vehicle in self.road.vehicles:
-            vehicle.__class__ = FAST_VEHICLES.get(type(vehicle), type(vehicle))
+        if enabled("highway"):
+            for vehicle in self.road.vehicles:
+                vehicle.__class__ = FAST_VEHICLES.get(type(vehicle), type(vehicle))
 
     def _create_placed_vehicles(self) -> None:
         from highway_env import utils

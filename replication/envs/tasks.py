@@ -106,7 +106,10 @@ def cartpole_vector_step(env: Any, action: np.ndarray) -> tuple:
     arrays of n and an ``action_space.contains`` check per step. Tested bitwise against
     ``env.step`` (`tests/test_envs.py`)."""
     from replication.fast.kernels import cartpole_euler
+    from replication.fast.proven import enabled
 
+    if not enabled("cartpole_step"):
+        return env.step(action)
     if env.kinematics_integrator != "euler" or env._sutton_barto_reward:
         raise ValueError("cartpole_vector_step replays the Euler integrator and default reward")
     action = np.asarray(action)

@@ -76,7 +76,9 @@ def enabled(name: str) -> bool:
     if name not in _DECIDED:
         proof = PROVEN[name]
         installed, machine = _installed(proof.package), platform.machine()
-        ok = installed == proof.version and proof.architecture in (None, machine)
+        # a local build label (torch's "+cpu") names the build, not other code
+        public = installed.split("+")[0] if installed else None
+        ok = public == proof.version and proof.architecture in (None, machine)
         if not ok:
             found = f"{proof.package} {installed}" + (f" on {machine}" if proof.architecture
                                                        else "")
