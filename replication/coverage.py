@@ -61,10 +61,9 @@ MIN_FIT_POINTS = 10
 perplexity ``min(perplexity, (n - 1) / 3)`` (openTSNE needs ``3 * perplexity`` neighbours)."""
 
 DEFAULT_MAX_EMBEDDED = {"reference": 5000, "per-batch": 2000}
-"""Points embedded per batch when ``max_embedded`` is None (chosen from ``benchmarks/apc.py``:
-placing 5k points costs about 0.1 s, while a per-batch fit of 2k points cost about 3 s and one of
-5k about 10 s on a 2-core machine; the compiled descent of `replication.fast.tsne_descent` later cut
-the optimization part of those fits by about 1.7x and 1.6x, ``benchmarks/tsne_descent.py``)."""
+"""Points embedded per batch when ``max_embedded`` is None: placement into a reference map is
+cheap enough for 5k points, a per-batch fit costs many times more per point, so it takes 2k
+(the costs per size: ``benchmarks/apc_result.md`` and ``benchmarks/tsne_descent_result.md``)."""
 
 DEFAULT_TSNE: Mapping[str, Any] = {
     "neighbors": "exact",

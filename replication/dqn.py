@@ -341,12 +341,10 @@ class StackedDQN:
         self.t += 1
 
     def keep(self, active: np.ndarray) -> None:
-        """Drop the rows (slots) of seeds that have become inactive: every batched kernel then
-        computes only active seeds. Dropping copies the weights, target, Adam moments (4 x 1.4
-        MB at 75 CartPole seeds) but not the replay buffer, so it is done as soon as one seed
-        stops (with a copied buffer it waited until a quarter of the rows were idle, and in the
-        tail of a 1000-episode run the kernels computed up to a third more rows than needed:
-        about 5 % of its time)."""
+        """Drop the rows (slots) of seeds that have become inactive, so that every batched kernel
+        computes only active seeds. Dropping copies the weights, target and Adam moments but
+        never the replay buffer (row i stays seed i's; the replay index maps slots to rows), so
+        it is cheap enough to do as soon as one seed stops."""
         keep = np.flatnonzero(active[self._slot_seed])
         if not 0 < len(keep) < len(self._slot_seed):
             return

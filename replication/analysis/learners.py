@@ -5,13 +5,7 @@ Does the paper's reward gain depend on the learner? Our classic DQN peaks near e
 then partly collapses, so the verdict "the reward gain does not replicate" could be a property of
 that learner. The study compares the start methods under several learners; which learner counts
 as *stable* is decided beforehand by `search`, on `TUNING_SEEDS` and the baseline method only,
-by the criterion `late_greedy` -- stated here, before any run:
-
-    **criterion**: the mean, over the tuning seeds, of each seed's mean greedy return (common
-    protocol, `replication.envs.greedy`) over the snapshots taken in the second half of its env-step
-    budget; the candidate with the highest value wins (ties: the first in `candidates` order).
-
-It rewards a learner that gets good *and stays good*. The reported comparison then uses seeds
+by the criterion `late_greedy` (`CRITERION`, stated before any run). It rewards a learner that gets good *and stays good*. The reported comparison then uses seeds
 0, 1, ... and never looks at the tuning seeds again.
 """
 
@@ -29,12 +23,31 @@ import pandas as pd
 from replication.experiment.config import NO_EPISODE_LIMIT, TrainConfig
 from replication.dqn import ZOO_CARTPOLE_STEPS, DQNConfig
 
-__all__ = ["TUNING_SEEDS", "STEP_BUDGET", "candidates", "grid", "late_greedy", "search_table",
+__all__ = ["TUNING_SEEDS", "CRITERION", "tuning_seeds", "comparisons", "STEP_BUDGET", "candidates",
+           "grid", "late_greedy", "search_table",
            "Study", "study_plan", "learner_chunk_size", "train_learners", "train_studies",
            "NO_EPISODE_LIMIT"]
 
 TUNING_SEEDS = tuple(range(1000, 1010))
 """Seeds of the search (never reported): disjoint from the reported seeds 0-49."""
+
+CRITERION = ("the mean, over the tuning seeds, of each seed's mean greedy return (common "
+             "protocol, `replication.envs.greedy`) over the snapshots taken in the second half of "
+             "its env-step budget; the candidate with the highest value wins (ties: the first in "
+             "`candidates` order)")
+"""What makes a learner *stable* (`late_greedy`, `search_table`), fixed before any run."""
+
+
+def tuning_seeds(runs: int) -> list[int]:
+    """The first `runs` search seeds: `TUNING_SEEDS` continued past its end when more are asked."""
+    return list(range(TUNING_SEEDS[0], TUNING_SEEDS[0] + runs))
+
+
+def comparisons(methods: Sequence[str]) -> tuple[tuple[str, str], ...]:
+    """The study's (treatment, control) pairs for `methods` (baseline first): each method
+    against the baseline, and coverage against uniform when both are studied."""
+    pairs = [(m, "baseline") for m in methods[1:]]
+    return tuple(pairs + [("coverage", "uniform")] * ("coverage" in methods and "uniform" in methods))
 
 STEP_BUDGET = 100_000
 """Env steps per seed of the step-budget runs: about 60 % of what 1000 episodes of the classic

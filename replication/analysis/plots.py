@@ -359,3 +359,40 @@ def figure_greedy_curves(curves: dict[str, dict[str, tuple]], ncols: int = 3,
         ax.axis("off")
     fig.tight_layout()
     return fig
+
+
+def figure_apc_by_mode(curves: dict[tuple[str, str], Any], episodes: Any,
+                       modes: tuple[str, ...] = ("per-batch", "reference")):
+    """APC after each batch against `episodes`, a panel per embedding mode of `modes`, a line per
+    start distribution: ``curves[(name, mode)]`` holds its values."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(modes), figsize=(4.5 * len(modes), 3.2), sharey=True,
+                             squeeze=False)
+    names = list(dict.fromkeys(name for name, _ in curves))
+    for ax, mode in zip(axes[0], modes):
+        for name in names:
+            ax.plot(episodes, curves[(name, mode)], marker="o", label=name)
+        ax.set_title(f"{mode} mode")
+        ax.set_xlabel("episode")
+    axes[0, 0].set_ylabel("APC")
+    axes[0, -1].legend()
+    fig.tight_layout()
+    return fig
+
+
+def figure_occupancy_maps(maps: dict[str, tuple[OccupancyGrid, Any, Any]],
+                          clim: tuple[float, float] = (-0.21, 0.21)):
+    """A panel per start distribution: its occupancy grid with the embedded states of its last
+    batch coloured by a state value (``maps[name] = (grid, embedding, values)``)."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(maps), figsize=(4.5 * len(maps), 4), sharex=True,
+                             sharey=True, squeeze=False)
+    for ax, (name, (grid, embedding, values)) in zip(axes[0], maps.items()):
+        plot_occupancy(ax, grid)
+        plot_embedding(ax, embedding, values, vmin=clim[0], vmax=clim[1], cmap="coolwarm")
+        ax.set_xlabel(name)
+    fig.tight_layout()
+    return fig
+

@@ -100,8 +100,8 @@ def _memo_lane_class():
         simulation step asks it the same questions many times: every vehicle's closest lane
         (``Vehicle.on_state_update``, all lanes), the neighbour tables, steering and
         ``lane_distance_to`` all ask for the same vehicle positions, which only move in
-        ``Road.step``; the function took 28 % of the step after the other fixes. A remembered
-        answer is the value computed for those same bytes, so nothing changes."""
+        ``Road.step``. A remembered answer is the value computed for those same bytes, so
+        nothing changes."""
 
         _memo: dict
 
@@ -181,7 +181,7 @@ def _near_pairs(vehicles: list, dt: float) -> list[list[int]]:
     pairs at once, in plain float64 (numpy's ``norm`` of one pair rounds differently, by an ulp
     or two), and a pair is dropped only when it is farther than the bound by a relative margin
     of 1e-9, so every pair the exact check could keep is kept (and checked by highway-env's own
-    code). The O(n^2) Python loop of pre-checks was 45 % of ``highway-v0``'s step."""
+    code), instead of highway-env's O(n^2) Python loop of pre-checks."""
     n = len(vehicles)
     if not all(type(v).handle_collisions is _HANDLE and type(v)._is_colliding is _IS_COLLIDING
                for v in vehicles):  # a vehicle class with its own collision rule: check all
@@ -214,8 +214,7 @@ def _indexed_road_class():
     class IndexedRoad(Road):
         """highway-env's ``Road`` whose ``neighbour_vehicles`` reads per-lane tables of every
         vehicle's lane coordinates, computed once per lane and simulation step instead of once per
-        query (highway-env scans all vehicles for every query: 38 % of ``highway-fast-v0``'s step,
-        its issue #36). Exact: the same ``local_coordinates`` and ``on_lane`` calls give the same
+        query (highway-env scans all vehicles for every query, its issue #36). Exact: the same ``local_coordinates`` and ``on_lane`` calls give the same
         floats, and the selection keeps ``Road.neighbour_vehicles``'s rules (the nearest vehicle
         at or ahead of s, the last of equals; the nearest behind, the first of equals; the first
         lane a vehicle is on). Tables are dropped whenever positions change (``step``) or the
@@ -470,9 +469,8 @@ def _fast_vehicle_classes() -> dict:
     """Subclasses of highway-env's ``IDMVehicle`` and ``MDPVehicle`` whose ``act``,
     ``acceleration``, ``desired_gap`` and ``steering_control`` are highway-env 1.12.1's own code
     (copied from ``highway_env/vehicle/behavior.py`` and ``controller.py``) with every scalar
-    ``np.clip`` replaced by `_clip` (numpy's clip of a Python float took 19 % of
-    ``highway-fast-v0``'s step, py-spy over 600 steps: some ten calls per vehicle and simulation
-    step) and the constant ``np.sqrt(ab)`` of the IDM gap remembered; their ``direction`` and
+    ``np.clip`` replaced by `_clip` (numpy's clip of a Python float is slow, and the step makes
+    some ten such calls per vehicle) and the constant ``np.sqrt(ab)`` of the IDM gap remembered; their ``direction`` and
     ``velocity`` are cached while heading and speed are unchanged (`_CachedKinematics`). Nothing
     else changes (``np.arcsin``, ``np.power``, ``np.dot`` stay numpy's, so every float is the
     same: numpy's power and dot differ from Python's ``**`` and a plain sum of products in some

@@ -53,13 +53,11 @@ def _classic_defaults(env: str) -> dict[str, Any]:
     """MountainCar and Acrobot: the zoo's recipe and budget (`DQNConfig.zoo_mountaincar`,
     `DQNConfig.zoo_acrobot`), with a 64x64 network instead of 256x256 (and, for Acrobot, one
     gradient step every 4 env steps instead of 4) so that 10 seeds per method of 4 methods fit
-    the time budget: measured, a 256x256 update of 20 seeds x 128 transitions costs about 10x a
-    64x64 one, and the zoo's Acrobot recipe makes 1e5 of them per seed. ``04_beyond`` shows
-    whether the smaller learner still learns at the zoo's budget. Greedy evaluation every 10,000
-    env steps (12 and 10 snapshots, plus the end), 10 episodes each: by steps, not episodes,
-    because coverage's exploitation moves MountainCar's starts next to the flag, its episodes
-    shorten from about 180 to about 2 steps (it starts at the flag), and snapshots every 50
-    episodes would multiply. States are stored every 5,000 env steps (24 and 20 batches) rather
+    the time budget (a 256x256 update costs many times a 64x64 one, and the zoo's Acrobot recipe
+    makes 1e5 of them per seed). ``04_beyond`` shows whether the smaller learner still learns at
+    the zoo's budget. Greedy evaluation every 10,000 env steps, 10 episodes each: by steps, not
+    episodes, because coverage's exploitation can move MountainCar's starts next to the flag,
+    where its episodes last a few steps, and snapshots by episodes would multiply. States are stored every 5,000 env steps (24 and 20 batches) rather
     than every k episodes, for the same reason: by episodes that method would keep all its
     states and the others a subsample, and APC would favour it by sample size alone."""
     if env == "mountaincar":
@@ -183,7 +181,7 @@ class TrainConfig:
             data.pop("env_id")  # irrelevant, so not part of the identity
         for name in ("eval_every_steps", "k_steps"):
             if not getattr(self, name):
-                data.pop(name)  # the default: configs from before it keep their hash
+                data.pop(name)  # at its default it is left out of the identity
         return config_hash(data)
 
 
@@ -196,8 +194,8 @@ class CoverageConfig:
     modes: tuple[str, ...] = ("reference", "per-batch")
     """Embedding modes to compute (see `replication.coverage`)."""
     per_batch_fit_states: int = 300
-    """States of a batch embedded by a per-batch t-SNE fit (a fit costs about 0.2 s at 300, 0.4 s
-    at 500: with 500 the APC pass of the 150-run CartPole sweep took 6 of its 16 minutes)."""
+    """States of a batch embedded by a per-batch t-SNE fit; a fit's cost grows with it
+    (``benchmarks/apc_result.md``), and ``01_cartpole``'s fit-size study shows what it changes."""
     reference_states: int = 5000
     """Random-policy states (starts uniform over the box) the reference map is fitted on."""
     reference_seed: int = 0
@@ -243,6 +241,17 @@ class CoverageConfig:
     @property
     def hash(self) -> str:
         return config_hash(as_dict(self))
+
+    def per_reference(self, references: typing.Sequence[str]) -> dict[str, "CoverageConfig"]:
+        """reference map name -> the config that measures under it: this one for ``box`` (the
+        figures' map: every mode, embeddings and extra cell sizes), reference mode alone under
+        every other map (``default``, ``pooled``)."""
+        unknown = set(references) - set(REFERENCES)
+        if unknown:
+            raise ValueError(f"unknown reference map(s) {sorted(unknown)}: choose among {REFERENCES}")
+        return {name: self if name == "box" else replace(
+                    self, reference=name, modes=("reference",), extra_cell_sizes=(),
+                    embedding_seeds=()) for name in references}
 
     def reference_key(self, train: TrainConfig) -> dict:
         """What identifies the env's reference map (a pooled map adds its members)."""

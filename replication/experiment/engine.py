@@ -377,8 +377,8 @@ def _pipeline(jobs: list[list[Part]], configs: list[TrainConfig], seeds: list[in
     chunk are measured as soon as it is written (their states are read from the chunk), while
     this process merges what is done. Same jobs as one phase after the other, so the same bytes
     (`tests/test_engine.py`); the sequential order remains for a pooled reference, which needs
-    every member trained. Measured on the CartPole sweep: the half-idle 26 s between the phases
-    (the last training chunk's tail, the reference fit, the merges) is gone."""
+    every member trained. Nothing waits between the phases: the last training chunk's tail, the
+    reference fit and the merges overlap with measuring."""
     from replication.experiment.measure import ensure_reference_map
 
     for config in configs:
@@ -401,7 +401,7 @@ def _pipeline(jobs: list[list[Part]], configs: list[TrainConfig], seeds: list[in
                 merged = True
             if ready and all(f.done() for f in fits):
                 # four measuring jobs per worker and wave: the last one to finish leaves the
-                # other cores idle for less (one per worker left 17 s of one core idle)
+                # other cores idle for less than with one job per worker
                 size = chunk_size or max(1, math.ceil(len(ready) / (4 * workers)))
                 for parts in _split(ready, size):
                     running.add(bars.measuring(pool.submit(_job, parts, root, False, coverage,

@@ -1,18 +1,17 @@
 """Numba kernels (one thread, no fast-math): the stacked DQN's optimizer step, and CartPole's
 vector step (`cartpole_euler`, for `replication.envs.tasks.cartpole_vector_step`).
 
-`StackedDQN._adam` did the gradient-norm scaling and Adam in eleven torch kernels over (rows, P)
-tensors that do not fit the core's cache together (grad, m, v and the weights: 3.7 MB at 50 seeds
-of CartPole's 64x64 net), each streaming them once more. These two loops do the same arithmetic
-in two passes. They are exact, not approximations: every value goes through the same IEEE float32
+Adam's gradient scaling and update are eleven torch kernels over (rows, P) tensors that do not
+fit a core's cache together (grad, m, v and the weights), each streaming them once more; these
+two loops do the same arithmetic in two passes (`benchmarks/dqn.py` times the learner). They are
+exact, not approximations: every value goes through the same IEEE float32
 operations in the same order as the torch kernels they replace (one rounding per multiply, add or
 divide; numba without ``fastmath`` contracts nothing into fused multiply-adds), and the square root
 stays torch's (its vectorized square root is not correctly rounded in every case, so ours would
 differ). `tests/test_dqn.py` checks them bitwise against the torch sequence.
 
 ``error_model="numpy"``: a division by zero gives IEEE's inf or nan as torch's does, instead of
-numba's Python-style check, which also kept the loops from vectorizing (measured: `adam_step`
-430 us against 135 us on (50, 4610) arrays).
+numba's Python-style check, which would also keep the loops from vectorizing.
 
 Scalars arrive as ``np.float32``: torch casts a Python scalar to float32 before it multiplies a
 float32 tensor, and a Python float would make numba compute in float64.
@@ -35,8 +34,7 @@ def adam_moments(grad: np.ndarray, scale: np.ndarray, m: np.ndarray, v: np.ndarr
     ``m.mul_(b1).add_(g * c1)``, ``v.mul_(b2).add_((g * g).mul_(c2))``).
 
     `v_nonzero` receives v with its zeros replaced by 1, for torch's square root: its vectorized
-    square root takes a slow path on zeros (measured 15x slower on a (50, 4610) tensor of zeros),
-    and a DQN's second moments hold many (14-20 % in CartPole's 64x64 nets: weights of units that
+    square root takes a slow path on zeros, and a DQN's second moments hold many (14-20 % in CartPole's 64x64 nets: weights of units that
     never fire); `adam_step` puts the root of those zeros back as 0, which is what torch gives."""
     rows, size = grad.shape
     for r in range(rows):

@@ -1,14 +1,12 @@
 """openTSNE's Barnes-Hut gradient descent for 2-D embeddings, compiled whole with numba, giving
 the same embedding bit for bit.
 
-Why: the per-batch APC mode fits one t-SNE map per batch, 1500 fits of 300 states in the CartPole
-sweep (``benchmarks/sweep.py``), a third of that sweep's CPU. Measured on a converged 300-point
-map, one openTSNE gradient (``kl_divergence_bh``) costs ~0.60 ms: 0.10 ms to build the quad tree
-(a Python constructor and a ``PyMem_Malloc`` per node), 0.34 ms for the repulsion's recursive
-traversal, 0.14 ms for the attraction; the gains and momentum update then adds some twenty NumPy
-calls on (300, 2) arrays. Here the whole iteration loop runs in one compiled call, the tree in
-preallocated flat arrays: 12 us to build it, 184 us for the repulsion (iterative, empty children
-never visited), 75 us for the attraction, 5 us for the update.
+Why: the per-batch APC mode fits one t-SNE map per batch, over a thousand small fits in a
+CartPole sweep. openTSNE builds its quad tree with a Python constructor and an allocation per
+node, traverses it recursively, and updates gains and momentum with some twenty NumPy calls per
+iteration on small arrays; here the whole iteration loop runs in one compiled call, the tree in
+preallocated flat arrays, traversed iteratively (``benchmarks/tsne_descent_result.md`` gives the
+ratio per map size).
 
 Exact, not an approximation: every value goes through the same IEEE float64 operations in the same
 order as the openTSNE 1.0.4 wheel we pin (``environment.txt``). That wheel is compiled with fused

@@ -12,7 +12,7 @@ from typing import Any, Callable
 from replication.seeding import stream
 from replication.starts import StartStateSelector, UniformStartSelector
 
-__all__ = ["METHODS", "make_selectors"]
+__all__ = ["METHODS", "make_selectors", "dessca_resolution"]
 
 
 def _coverage(config: Any, adapter: Any, seeds: list[int]) -> list:
@@ -26,14 +26,19 @@ def _uniform(config: Any, adapter: Any, seeds: list[int]) -> list:
             for seed in seeds]
 
 
+def dessca_resolution(dimensions: int) -> int:
+    """DESSCA's cells per dimension in its discrete mode: 20 in a 2-D box; 3 in a larger one
+    (3^9 = 19683 cells in highway's 9-D box, one per lane), where its continuous mode (a kalepy
+    KDE and a particle swarm per proposal) costs over ten times more per proposal
+    (``figures/dessca_cost.md``)."""
+    return 20 if dimensions <= 2 else 3
+
+
 def _dessca(config: Any, adapter: Any, seeds: list[int]) -> list:
-    """DESSCA over the same box: discrete mode, 20 cells per dimension in a 2-D box; in a larger
-    box 3 cells per dimension (3^9 = 19683 in highway's 9-D box, one per lane), because its
-    continuous mode cost 0.7 s per proposal there (kalepy KDE + particle swarm, measured) against
-    0.05 s."""
+    """DESSCA over the same box, in its discrete mode (`dessca_resolution`)."""
     from replication.methods.dessca import DesscaStartSelector
 
-    resolution = 20 if len(adapter.low) <= 2 else 3
+    resolution = dessca_resolution(len(adapter.low))
     return [DesscaStartSelector(adapter.low, adapter.high, seed=stream(seed, "starts"),
                                 disc_resolution=resolution) for seed in seeds]
 

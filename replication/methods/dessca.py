@@ -8,10 +8,11 @@ visited (DESSCA's paper feeds visited states, not only the starts), at most `sta
 of them per episode by a seeded subsample, into a ring buffer of `buffer_size` states (DESSCA's
 own ``buffer_size``), so its cost per proposal stays bounded over 1000 episodes.
 
-* discrete mode (``disc_resolution``): DESSCA's own grid KDE, for low-dimensional boxes (CartPole's
-  2-D box: 20 x 20 cells); deterministic;
-* continuous mode (``disc_resolution=None``): kalepy's KDE and pyswarms' particle swarm, for
-  highway's 9-D box, where a grid of r^9 cells is out of reach.
+* discrete mode (``disc_resolution``): DESSCA's own grid KDE; deterministic. The `dessca`
+  method uses it on every env (`replication.methods.dessca_resolution`: 20 x 20 cells in a 2-D
+  box, 3 per dimension in highway's 9-D box);
+* continuous mode (``disc_resolution=None``): kalepy's KDE and pyswarms' particle swarm; kept for
+  `proposal_cost`, which measures what it would cost instead.
 
 **Quiet.** pyswarms' default logging setup (run when it is imported and when DESSCA builds its
 swarm) writes
