@@ -12,6 +12,7 @@ import replication.experiment.engine as engine
 from replication.tools.cli import main as cli
 from replication.experiment.config import CoverageConfig, TrainConfig, apply_overrides, parse_seeds
 from replication.dqn import DQNConfig
+from replication.methods import CoverageParams
 from replication.experiment.measure import reference_map
 from replication.experiment.provenance import code_fingerprint
 from replication.experiment.store import RunStore
@@ -119,7 +120,7 @@ def test_unreadable_chunk_is_redone(tmp_path):
 
 def test_changed_config_gets_a_new_directory(tmp_path):
     a = engine.run_config(tiny(), [0], coverage=None, root=tmp_path, workers=1, progress=False)
-    b = engine.run_config(tiny(sigma=0.05), [0], coverage=None, root=tmp_path, workers=1,
+    b = engine.run_config(tiny(starts=CoverageParams(sigma=0.05)), [0], coverage=None, root=tmp_path, workers=1,
                    progress=False)
     assert a != b and a.exists() and b.exists()
 
@@ -190,9 +191,12 @@ def test_saved_networks_load_with_weights_only(tmp_path):
 
 
 def test_overrides_are_typed_and_checked():
-    c = apply_overrides(TrainConfig(), ["episodes=20", "dqn.learning_rate=5e-4",
-                                        "dqn.hidden=32,32", "sigma=0.1"])
+    c = apply_overrides(TrainConfig(method="coverage"), ["episodes=20", "dqn.learning_rate=5e-4",
+                                                         "dqn.hidden=32,32", "starts.sigma=0.1"])
     assert c.episodes == 20 and c.dqn.learning_rate == 5e-4 and c.dqn.hidden == (32, 32)
+    assert c.starts == CoverageParams(sigma=0.1)
+    with pytest.raises(ValueError, match="unknown field 'starts.sigma'"):
+        apply_overrides(TrainConfig(method="baseline"), ["starts.sigma=0.1"])
     with pytest.raises(ValueError, match="unknown field 'dqn.lr'"):
         apply_overrides(TrainConfig(), ["dqn.lr=1"])
     with pytest.raises(ValueError, match="bad value for episodes"):

@@ -128,3 +128,7 @@ def machine() -> dict[str, Any]:
             "blas": blas, "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
             "torch_threads": torch.get_num_threads(),
             "mkl": torch.backends.mkl.is_available()}
+
+
+if __name__ == "__main__":  # the pinned variables as VAR=value words, for `env $(...) command`
+    print(" ".join(f"{name}={value}" for name, value in PINNED.items()))

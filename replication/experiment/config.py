@@ -15,11 +15,13 @@ from typing import Any
 
 from replication.envs.adapters import CLASSIC_IDS, HIGHWAY_IDS
 from replication.dqn import ZOO_ACROBOT_STEPS, ZOO_MOUNTAINCAR_STEPS, DQNConfig
-from replication.methods import METHODS
+from replication.methods import METHODS, CoverageParams
+from replication.methods import method as start_method
+from replication.methods import registered as registered_methods
 from replication.experiment.provenance import config_hash
-from replication.starts import DEFAULT_SIGMA, DEFAULT_STEP
 
 __all__ = ["METHODS", "ENVS", "REFERENCES", "NO_EPISODE_LIMIT", "TrainConfig", "CoverageConfig", "apply_overrides", "as_dict",
+           "lockstep_key", "without_starts", "START_FIELDS",
            "parse_seeds"]
 
 ENVS = ("cartpole", "highway", *CLASSIC_IDS)
@@ -86,7 +88,7 @@ class TrainConfig:
     env: str = "cartpole"
     """One of `ENVS`: ``cartpole``, ``highway``, ``mountaincar``, ``acrobot``."""
     method: str = "baseline"
-    """A start-state method of `replication.methods.METHODS`."""
+    """A registered start method (`replication.methods.registered`: `METHODS` and any added)."""
     episodes: int = 1000
     """Episodes per seed (the paper: 1000); with `env_steps`, the most a seed trains."""
     env_steps: int | None = None
@@ -111,14 +113,10 @@ class TrainConfig:
     (`replication.experiment.lockstep.StateRecorder`). Must exceed the env's longest episode."""
     states_per_batch: int = 2000
     """Visited states stored per batch of k episodes and seed, by a seeded subsample."""
-    rrt_step: float = DEFAULT_STEP
-    """RRT step, box-normalized."""
-    sigma: float = DEFAULT_SIGMA
-    """Exploitation perturbation scale, box-normalized."""
-    start_epsilon: float = 1.0
-    """Initial exploration probability of the start selector (the paper: 1)."""
-    epsilon_decay: float = 0.998
-    """Start selector's epsilon decay per episode (the paper: 0.998)."""
+    starts: Any = None
+    """The start method's own parameters: an instance of the dataclass registered with `method`
+    (`replication.methods`; `CoverageParams` for ``coverage``); None: the method's defaults.
+    Override one field with ``starts.FIELD=VALUE`` (``--set starts.rrt_step=0.2``)."""
     env_id: str = "highway-fast-v0"
     """highway-env id (``highway-fast-v0`` or ``highway-v0``); ignored for CartPole."""
     dqn: DQNConfig = field(default_factory=DQNConfig)
@@ -127,8 +125,12 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.env not in ENVS:
             raise ValueError(f"unknown env {self.env!r}: choose one of {ENVS}")
-        if self.method not in METHODS:
-            raise ValueError(f"unknown method {self.method!r}: choose one of {METHODS}")
+        params = start_method(self.method).params  # a ValueError names the registered ones
+        if self.starts is None:
+            object.__setattr__(self, "starts", params())
+        elif type(self.starts) is not params:
+            raise ValueError(f"starts={self.starts!r} is not the parameters of method "
+                             f"{self.method!r}: give a {params.__name__}")
         if self.env_id not in HIGHWAY_ENV_IDS:
             raise ValueError(f"unknown env_id {self.env_id!r}: choose one of {HIGHWAY_ENV_IDS}")
         for name in ("episodes", "k", "states_per_batch", "eval_episodes"):
@@ -154,12 +156,6 @@ class TrainConfig:
             raise ValueError(f"k_steps={self.k_steps} must exceed the longest {self.env} episode "
                              f"({longest} steps): batches are labelled by the episodes finished "
                              "in them")
-        if not (self.rrt_step > 0 and self.sigma > 0):
-            raise ValueError(f"rrt_step and sigma must be positive, got {self.rrt_step}, {self.sigma}")
-        if not 0 <= self.start_epsilon <= 1:
-            raise ValueError(f"start_epsilon must lie in [0, 1], got {self.start_epsilon}")
-        if not 0 < self.epsilon_decay <= 1:
-            raise ValueError(f"epsilon_decay must lie in (0, 1], got {self.epsilon_decay}")
 
     @classmethod
     def default(cls, env: str, method: str, **overrides: Any) -> "TrainConfig":
@@ -170,7 +166,8 @@ class TrainConfig:
                 overrides.setdefault(name, value)
         if env == "highway":
             overrides.setdefault("dqn", _highway_dqn())
-            overrides.setdefault("rrt_step", HIGHWAY_RRT_STEP)
+            if method == "coverage":
+                overrides.setdefault("starts", CoverageParams(rrt_step=HIGHWAY_RRT_STEP))
             overrides.setdefault("eval_every", 0)
         return cls(env=env, method=method, **overrides)
 
@@ -231,9 +228,10 @@ class CoverageConfig:
             raise ValueError(f"extra_cell_sizes must be positive, got {self.extra_cell_sizes}")
         if self.reference not in REFERENCES:
             raise ValueError(f"reference must be one of {REFERENCES}, got {self.reference!r}")
-        unknown = set(self.pooled_methods) - set(METHODS)
+        known = registered_methods()
+        unknown = set(self.pooled_methods) - set(known)
         if self.reference == "pooled" and (unknown or not self.pooled_methods):
-            raise ValueError(f"pooled_methods must be a non-empty subset of {METHODS}, got "
+            raise ValueError(f"pooled_methods must be a non-empty subset of {known}, got "
                              f"{self.pooled_methods}")
         if self.placement_iters < 0 or self.reference_seed < 0:
             raise ValueError("placement_iters and reference_seed must be non-negative")
@@ -260,6 +258,21 @@ class CoverageConfig:
         if train.env == "highway":
             key["env_id"] = train.env_id
         return key
+
+
+START_FIELDS = ("method", "starts")
+"""The fields of `TrainConfig` that decide only how starts are chosen."""
+
+
+def without_starts(data: dict) -> dict:
+    """A `TrainConfig` as a dict (`as_dict`) without `START_FIELDS`."""
+    return {name: value for name, value in data.items() if name not in START_FIELDS}
+
+
+def lockstep_key(config: TrainConfig) -> str:
+    """Configs with equal keys differ only in how starts are chosen, so their seeds can train
+    side by side in one lockstep run."""
+    return config_hash(without_starts(as_dict(config)))
 
 
 def as_dict(config: Any) -> dict:

@@ -29,7 +29,7 @@ from typing import Any, Iterable
 
 import pandas as pd
 
-from replication.experiment.config import CoverageConfig, TrainConfig, as_dict
+from replication.experiment.config import CoverageConfig, TrainConfig, as_dict, lockstep_key
 from replication.envs.greedy import evaluate_snapshots, greedy_frame
 from replication.methods import make_selectors
 from replication.experiment.paths import store_root
@@ -38,21 +38,11 @@ from replication.experiment.provenance import (code_fingerprint, config_hash, gi
 from replication.experiment.store import RunStore, episodes_frame, read_parquet, states_frame
 
 __all__ = ["run_sweep", "run_config", "train_dqn", "flushed_denormals", "train_chunk", "load", "RunTables",
-           "lockstep_key"]
+           "lockstep_key"]  # lockstep_key: re-exported from replication.experiment.config
 
 Part = tuple[TrainConfig, list[int]]
 """A config and some of its seeds."""
 
-_START_FIELDS = ("method", "rrt_step", "sigma", "start_epsilon", "epsilon_decay")
-
-
-def lockstep_key(config: TrainConfig) -> str:
-    """Configs with equal keys differ only in how starts are chosen, so their seeds can train
-    side by side in one lockstep run."""
-    data = as_dict(config)
-    for name in _START_FIELDS:
-        data.pop(name)
-    return config_hash(data)
 
 
 def _task(config: TrainConfig, seeds: list[int]):

@@ -8,13 +8,13 @@ show.
 
 from __future__ import annotations
 
-import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from replication.experiment.config import CoverageConfig, TrainConfig
+from replication.experiment.config import CoverageConfig, TrainConfig, as_dict, without_starts
 from replication.coverage import CoverageTracker, OccupancyGrid, ReferenceMap
 from replication.experiment.provenance import code_fingerprint, config_hash, git_commit, package_versions
 from replication.seeding import rng
@@ -26,18 +26,38 @@ __all__ = ["reference_map", "ensure_reference_map", "reference_identity", "cover
 EMBEDDING_COLUMNS = ["seed", "episode", "mode", "x", "y", "q_first_action"]
 
 
+def member_store(root: str | Path, train: TrainConfig, method: str) -> RunStore:
+    """The stored run of `method` that trains beside `train`: `train` itself for its own method,
+    otherwise the one stored run of `method` whose config differs from `train`'s only in how
+    starts are chosen (`without_starts`; each method has parameters of its own)."""
+    if method == train.method:
+        return RunStore.of(root, train)
+    shared = without_starts(as_dict(train))
+    found = []
+    for path in sorted((Path(root) / train.env / method).glob("*/config.json")):
+        if without_starts(json.loads(path.read_text())["train"]) == shared:
+            found.append(path.parent.name)
+    if len(found) > 1:
+        raise ValueError(f"pooled reference: {len(found)} stored {method} runs ({found}) train "
+                         f"beside {train.method}; pool from a store that holds one of them")
+    if not found:
+        raise FileNotFoundError(f"pooled reference: no stored {method} run trains beside "
+                                f"{train.method} ({train.hash}); train it first")
+    return RunStore(root, train.env, method, found[0])
+
+
 def _pool_members(root: str | Path, train: TrainConfig, coverage: CoverageConfig,
                   seeds: list[int]) -> list[dict]:
     """A pooled map's members: per method its config hash and the digest of its seeds' states."""
     members = []
     for method in coverage.pooled_methods:
-        config = dataclasses.replace(train, method=method)
-        digests = RunStore.of(root, config).seed_digests()
+        store = member_store(root, train, method)
+        digests = store.seed_digests()
         missing = sorted(set(seeds) - set(digests))
         if missing:
             raise FileNotFoundError(f"pooled reference: {method} has no stored states for seeds "
                                     f"{missing}; train it first")
-        members.append({"method": method, "train": config.hash,
+        members.append({"method": method, "train": store.dir.name,
                         "states": config_hash([digests[s] for s in sorted(seeds)])})
     return members
 
@@ -71,7 +91,7 @@ def _reference_states(root: str | Path, train: TrainConfig, coverage: CoverageCo
         share = coverage.reference_states // len(coverage.pooled_methods)
         parts = []
         for j, method in enumerate(coverage.pooled_methods):
-            frame, _ = RunStore.of(root, dataclasses.replace(train, method=method)).states(seeds)
+            frame, _ = member_store(root, train, method).states(seeds)
             states = frame.sort_values(["seed", "episode"], kind="stable")[state_columns(frame)]
             pick = rng(coverage.reference_seed, "reference/pool", j).choice(
                 len(states), size=min(share, len(states)), replace=False)

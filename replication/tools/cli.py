@@ -7,10 +7,13 @@ ranges are refused with a message naming them (exit status 2).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
+from typing import Any, Iterator
 
-from replication.experiment.config import ENVS, METHODS, CoverageConfig, TrainConfig, apply_overrides, parse_seeds
+from replication.experiment.config import ENVS, CoverageConfig, TrainConfig, apply_overrides, parse_seeds
+from replication.methods import registered
 
 __all__ = ["main"]
 
@@ -21,7 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="train (or reuse) runs and compute their APC")
     run.add_argument("--env", required=True, choices=ENVS)
-    run.add_argument("--method", required=True, choices=METHODS)
+    run.add_argument("--method", required=True, choices=registered())
     run.add_argument("--seeds", required=True, help="e.g. 0-49, 3 or 0,2,5-7")
     run.add_argument("--episodes", type=int, default=None, help="episodes per seed (1000)")
     run.add_argument("--env-steps", type=int, default=None,
@@ -41,7 +44,33 @@ def build_parser() -> argparse.ArgumentParser:
                      help="runs per lockstep chunk (default: split evenly over the workers)")
     run.add_argument("--reuse-stale", action="store_true",
                      help="reuse stored results made by other code (default: recompute them)")
+    run.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                     help="run the chunks on the dask cluster at ADDRESS (e.g. tcp://host:8786); "
+                          "its workers must run with the pinned code paths: start each as "
+                          "`env $(python -m replication.experiment.codepaths) dask worker ADDRESS`")
     return parser
+
+
+@contextlib.contextmanager
+def _cluster(address: str | None) -> Iterator[tuple[Any, int | None]]:
+    """(executor, worker threads) of the dask cluster at `address`, or (None, None) for the local
+    pool. A worker whose code paths are not pinned (`replication.experiment.codepaths`) would
+    compute other bytes than this machine, so the cluster is refused, naming the worker."""
+    if address is None:
+        yield None, None
+        return
+    from distributed import Client
+
+    from replication.experiment.codepaths import pin
+
+    with Client(address, timeout="20s") as client:
+        unpinned = {worker: problems for worker, problems in client.run(pin).items() if problems}
+        if unpinned:
+            said = "; ".join(f"{w}: {'; '.join(p)}" for w, p in unpinned.items())
+            raise SystemExit(f"refused: dask workers without the pinned code paths would compute "
+                             f"other numbers ({said}). Start each worker as `env $(python -m "
+                             f"replication.experiment.codepaths) dask worker {address}`.")
+        yield client.get_executor(), sum(client.nthreads().values())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -72,8 +101,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(err))
     from replication.experiment.engine import run_config
 
-    out = run_config(config, seeds, coverage=coverage, root=args.out, workers=args.workers,
-                     chunk_size=args.chunk_size, reuse_stale=args.reuse_stale)
+    with _cluster(args.scheduler) as (executor, threads):
+        out = run_config(config, seeds, coverage=coverage, root=args.out, executor=executor,
+                         workers=args.workers or threads, chunk_size=args.chunk_size,
+                         reuse_stale=args.reuse_stale)
     print(f"results: {out}")
     if coverage is not None:
         print(f"coverage: {out / 'coverage' / coverage.hash}")

@@ -1,0 +1,105 @@
+"""The CLI on an existing dask cluster (`--scheduler`): a scheduler and two workers started as
+separate processes on localhost store the same merged bytes as a local run, and a worker killed
+mid-chunk loses nothing (its chunk is redone elsewhere; nothing is merged twice)."""
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from replication.experiment.codepaths import PINNED
+from replication.experiment.paths import REPO
+from replication.tools.cli import main as cli
+
+distributed = pytest.importorskip("distributed")
+DASK = str(Path(sys.executable).with_name("dask"))
+RUN = ["run", "--env", "cartpole", "--method", "coverage", "--seeds", "0-5", "--episodes", "90",
+       "--k", "30", "--chunk-size", "1", "--set", "dqn.learning_starts=50",
+       "--set", "dqn.hidden=32,32", "--set", "states_per_batch=100", "--set", "eval_every=30",
+       "--coverage-set", "reference_states=200", "--coverage-set", "per_batch_fit_states=40"]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start(*args, env=None) -> subprocess.Popen:
+    return subprocess.Popen([DASK, *args], cwd=REPO, env=env, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def stop(process: subprocess.Popen) -> None:
+    if process.poll() is None:
+        os.killpg(process.pid, signal.SIGKILL)
+    process.wait(timeout=30)
+
+
+def tables(run_dir: Path) -> dict[str, bytes]:
+    found = sorted(run_dir.glob("*.parquet")) + sorted(run_dir.glob("coverage/*/*.parquet"))
+    return {str(p.relative_to(run_dir)): p.read_bytes() for p in found}
+
+
+@pytest.fixture
+def cluster():
+    address = f"tcp://127.0.0.1:{free_port()}"
+    env = {**os.environ, **PINNED}
+    processes = [start("scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
+                       "--no-dashboard", env=env)]
+    try:
+        processes += [start("worker", address, "--nthreads", "1", "--no-dashboard", "--name",
+                            f"w{i}", "--no-nanny", env=env) for i in range(2)]
+        with distributed.Client(address, timeout="60s") as client:
+            client.wait_for_workers(2, timeout=120)
+        yield address, processes
+    finally:
+        for process in processes:
+            stop(process)
+
+
+def test_a_cluster_run_merges_the_bytes_of_a_local_run_and_survives_a_killed_worker(
+        cluster, tmp_path, capsys):
+    address, processes = cluster
+    assert cli([*RUN, "--out", str(tmp_path / "local"), "--workers", "1"]) == 0
+    local = Path(capsys.readouterr().out.split("results: ")[1].split()[0])
+    remote = subprocess.Popen([sys.executable, "-m", "replication", *RUN, "--out",
+                               str(tmp_path / "cluster"), "--scheduler", address], cwd=REPO,
+                              stdout=subprocess.PIPE, text=True)
+    with distributed.Client(address, timeout="60s") as client:
+        deadline = time.monotonic() + 120
+        while not any(client.processing().get(w) for w in client.processing()
+                      if client.scheduler_info()["workers"][w]["name"] == "w0"):
+            assert time.monotonic() < deadline, "worker w0 never got a chunk"
+            time.sleep(0.05)
+    stop(processes[1])  # w0, mid-chunk
+    out, _ = remote.communicate(timeout=600)
+    assert remote.returncode == 0, out
+    run_dir = Path(out.split("results: ")[1].split()[0])
+    assert tables(run_dir) == tables(local) and tables(local)
+    episodes = pd.read_parquet(run_dir / "episodes.parquet")
+    assert not episodes.duplicated(["seed", "episode"]).any()
+
+
+def test_unpinned_workers_are_refused_by_name(tmp_path):
+    address = f"tcp://127.0.0.1:{free_port()}"
+    bare = {k: v for k, v in os.environ.items() if k not in PINNED}
+    processes = [start("scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
+                       "--no-dashboard", env=bare)]
+    try:
+        processes.append(start("worker", address, "--nthreads", "1", "--no-dashboard",
+                               "--no-nanny", env=bare))
+        with distributed.Client(address, timeout="60s") as client:
+            client.wait_for_workers(1, timeout=120)
+        with pytest.raises(SystemExit, match="refused: dask workers without the pinned code "
+                                             "paths.*OPENBLAS_CORETYPE"):
+            cli([*RUN, "--out", str(tmp_path), "--scheduler", address])
+    finally:
+        for process in processes:
+            stop(process)
