@@ -121,10 +121,16 @@ class TrainConfig:
     """highway-env id (``highway-fast-v0`` or ``highway-v0``); ignored for CartPole."""
     dqn: DQNConfig = field(default_factory=DQNConfig)
     """DQN hyperparameters (`replication.dqn.DQNConfig`)."""
+    learner: str = "dqn"
+    """A registered learner (`replication.experiment.lockstep.register_learner`; ``dqn``: the
+    stacked DQN of `replication.dqn`, built from `dqn`)."""
 
     def __post_init__(self) -> None:
         if self.env not in ENVS:
             raise ValueError(f"unknown env {self.env!r}: choose one of {ENVS}")
+        from replication.experiment.lockstep import learner_spec
+
+        learner_spec(self.learner)  # a ValueError names the registered ones
         params = start_method(self.method).params  # a ValueError names the registered ones
         if self.starts is None:
             object.__setattr__(self, "starts", params())
@@ -147,6 +153,10 @@ class TrainConfig:
         from replication.envs.greedy import GREEDY_ENVS
 
         cadence = self.eval_every or self.eval_every_steps
+        if cadence and self.learner != "dqn":
+            raise ValueError(f"eval_every={self.eval_every}, eval_every_steps="
+                             f"{self.eval_every_steps}: the greedy evaluation plays the dqn "
+                             f"learner's networks, not {self.learner!r}'s; set both to 0")
         if cadence and self.env not in GREEDY_ENVS:
             raise ValueError(f"eval_every={self.eval_every}, eval_every_steps="
                              f"{self.eval_every_steps}: the greedy evaluation is implemented "

@@ -86,17 +86,19 @@ def flushed_denormals():
 def train_dqn(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: int,
               states_per_batch: int, k_steps: int = 0, selectors: list | None = None,
               max_steps: int | None = None, eval_every: int = 0, eval_every_steps: int = 0,
-              progress: Any = None) -> tuple[Any, list[dict], list[dict]]:
-    """A `StackedDQN` trained on `task` by `run_lockstep` for `episodes` episodes or `max_steps`
+              progress: Any = None, learner: str = "dqn") -> tuple[Any, list[dict], list[dict]]:
+    """The registered `learner` (`replication.experiment.lockstep.register_learner`; ``dqn``:
+    `StackedDQN` with `dqn`) trained on `task` by `run_lockstep` for `episodes` episodes or `max_steps`
     env steps, every episode's start from `selectors` (one per seed; None entries or None: the
     env's own starts), visited states recorded every `k` episodes (or `k_steps` env steps), the
     networks snapshotted every `eval_every` episodes or `eval_every_steps` env steps (both 0:
     never). Returns the `LockstepResult`, the recorded batches and the snapshots."""
-    from replication.dqn import StackedDQN, q_values
-    from replication.experiment.lockstep import SelectorStarts, Snapshots, StateRecorder, run_lockstep
+    from replication.experiment.lockstep import (SelectorStarts, Snapshots, StateRecorder,
+                                                 learner_spec, run_lockstep)
 
-    learner = StackedDQN(seeds, task.obs_dim, task.n_actions, dqn)
-    recorder = StateRecorder(seeds, k, episodes, states_per_batch, q_values, k_steps=k_steps)
+    spec = learner_spec(learner)
+    agent = spec.make(seeds, task.obs_dim, task.n_actions, dqn)
+    recorder = StateRecorder(seeds, k, episodes, states_per_batch, spec.q_values, k_steps=k_steps)
     starts = SelectorStarts(selectors or [None] * len(seeds),
                             abstraction=getattr(task, "abstraction", None))
     hooks: tuple = (recorder, starts) if starts.observes else (recorder,)
@@ -105,7 +107,7 @@ def train_dqn(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: int,
     if snapshots is not None:
         hooks += (snapshots,)
     with flushed_denormals():
-        result = run_lockstep(task, learner, seeds, episodes, max_steps=max_steps, starts=starts,
+        result = run_lockstep(task, agent, seeds, episodes, max_steps=max_steps, starts=starts,
                               hooks=hooks, progress=progress)
     return result, recorder.batches, snapshots.taken if snapshots else []
 
@@ -129,7 +131,7 @@ def _train(parts: list[Part], progress: bool):
         task, seeds, base.episodes, base.dqn, k=base.k, states_per_batch=base.states_per_batch,
         k_steps=base.k_steps,
         selectors=selectors, max_steps=base.env_steps, eval_every=base.eval_every,
-        eval_every_steps=base.eval_every_steps,
+        eval_every_steps=base.eval_every_steps, learner=base.learner,
         progress=bar.update if bar is not None else None)
     if bar is not None:
         bar.close()

@@ -26,8 +26,9 @@ import numpy as np
 
 from replication.seeding import rng
 
-__all__ = ["Learner", "StartSource", "EpisodeHook", "DefaultStarts", "SelectorStarts",
-           "StateRecorder", "Snapshots", "LockstepResult", "run_lockstep"]
+__all__ = ["Learner", "LearnerSpec", "register_learner", "learner_spec", "learners",
+           "StartSource", "EpisodeHook", "DefaultStarts", "SelectorStarts", "StateRecorder",
+           "Snapshots", "LockstepResult", "run_lockstep"]
 
 
 class Learner(Protocol):
@@ -41,6 +42,56 @@ class Learner(Protocol):
     def keep(self, active: np.ndarray) -> None: ...
     def learn(self, active: np.ndarray) -> None: ...
     def seed_params(self, i: int) -> Any: ...
+
+
+@dataclass(frozen=True)
+class LearnerSpec:
+    """A registered learner: how to build one for N seeds, and how to read its Q-values."""
+
+    make: Callable[[list[int], int, int, Any], Learner]
+    """``(seeds, obs_dim, n_actions, dqn config) -> Learner`` (the config is
+    ``TrainConfig.dqn``; a learner that needs none ignores it)."""
+    q_values: Callable[[Any, np.ndarray], np.ndarray]
+    """``(one seed's params, states (n, d)) -> Q-values (n, actions)``, stored beside the
+    visited states (`StateRecorder`)."""
+
+
+_LEARNERS: dict[str, LearnerSpec] = {}
+
+
+def register_learner(name: str, make: Callable[[list[int], int, int, Any], Learner],
+                     q_values: Callable[[Any, np.ndarray], np.ndarray]) -> None:
+    """Make `name` a value of ``TrainConfig.learner``; a name is registered once."""
+    if name in _LEARNERS:
+        raise ValueError(f"learner {name!r} is registered already")
+    _LEARNERS[name] = LearnerSpec(make, q_values)
+
+
+def learners() -> tuple[str, ...]:
+    """The registered learners' names (``dqn`` first)."""
+    return tuple(_LEARNERS)
+
+
+def learner_spec(name: str) -> LearnerSpec:
+    """The registered learner `name`, or a ValueError naming the registered ones."""
+    if name not in _LEARNERS:
+        raise ValueError(f"unknown learner {name!r}: choose one of {learners()}")
+    return _LEARNERS[name]
+
+
+def _stacked_dqn(seeds: list[int], obs_dim: int, n_actions: int, dqn: Any) -> Learner:
+    from replication.dqn import StackedDQN
+
+    return StackedDQN(seeds, obs_dim, n_actions, dqn)
+
+
+def _dqn_q_values(params: Any, states: np.ndarray) -> np.ndarray:
+    from replication.dqn import q_values
+
+    return q_values(params, states)
+
+
+register_learner("dqn", _stacked_dqn, _dqn_q_values)
 
 
 class StartSource(Protocol):
