@@ -7,7 +7,8 @@ import pytest
 from replication.envs.adapters import CLASSIC_IDS, classic_adapter, make_classic
 from replication.experiment.config import TrainConfig
 from replication.experiment.engine import load, run_config
-from replication.envs.tasks import ClassicTask, make_task
+from replication.envs.registry import make_task
+from replication.envs.tasks import ClassicTask
 
 STARTS = {"mountaincar": np.array([-1.0, 0.03]), "acrobot": np.array([2.0, -1.5])}
 

@@ -7,7 +7,8 @@ import torch
 
 from replication.dqn import DQNConfig, q_values
 from replication.experiment.engine import train_dqn
-from replication.envs.tasks import CartPoleTask, make_task
+from replication.envs.registry import make_task
+from replication.envs.tasks import CartPoleTask
 
 FAST = DQNConfig(learning_starts=100, exploration_steps=1_000, buffer_size=5_000,
                  target_update_interval=100)

@@ -10,6 +10,7 @@ from replication.dqn import DQNConfig
 from replication.experiment.engine import train_dqn
 from replication.experiment.evaluation import greedy_returns
 from replication.envs.greedy import _stream, evaluate_snapshots
+from replication.envs.registry import env_spec
 from replication.seeding import rng
 from replication.envs.tasks import CartPoleTask
 
@@ -51,7 +52,7 @@ def test_batched_greedy_evaluation_equals_each_network_alone():
     seeds = [0, 1, 2]
     _, _, taken = train_dqn(CartPoleTask(seeds), seeds, 30, FAST, k=10, states_per_batch=100,
                             eval_every=10)
-    rows = evaluate_snapshots("cartpole", taken, 4)
+    rows = evaluate_snapshots(env_spec("cartpole").greedy, taken, 4)
     adapter = CartPoleAdapter()
     for s, t in enumerate(taken):
         starts = np.concatenate([adapter.full_states(None, rng(t["seed"], "greedy/starts",
@@ -74,7 +75,7 @@ def test_greedy_starts_are_paired_across_methods_and_differ_across_episodes():
 
 def test_greedy_evaluation_refuses_envs_without_it():
     with pytest.raises(ValueError, match="eval_every=0"):
-        evaluate_snapshots("highway", [], 10)
+        evaluate_snapshots(env_spec("highway").greedy, [], 10)
     with pytest.raises(ValueError, match="eval_every=7"):
         TrainConfig(env="highway", eval_every=7)
     assert TrainConfig.default("highway", "baseline").eval_every == 0

@@ -24,9 +24,8 @@ import torch
 from replication.dqn import forward
 from replication.seeding import int_seed, rng
 
-__all__ = ["GREEDY_ENVS", "evaluate_snapshots", "greedy_frame", "cartpole_play"]
-
-GREEDY_ENVS = ("cartpole", "mountaincar", "acrobot")
+__all__ = ["evaluate_snapshots", "greedy_frame", "cartpole_play", "cartpole_returns",
+           "classic_returns"]
 """Envs with a batched greedy evaluation (highway's would cost as much as its training)."""
 
 
@@ -92,29 +91,38 @@ def _stream(t: dict, j: int) -> tuple:
     return (t["seed"], "greedy/starts", t["episode"], j)
 
 
-def evaluate_snapshots(env: str, taken: list[dict], n_episodes: int) -> list[dict]:
-    """Greedy returns of every snapshot: one row per (snapshot, evaluation episode) with index
-    (the snapshot's position in the lockstep run), seed, episode (the training episode of the snapshot), steps (training env steps then), eval (j)
-    and return."""
+def cartpole_returns(params: list[torch.Tensor], taken: list[dict], n: int) -> np.ndarray:
+    """(S * n,) greedy returns of `taken`'s S snapshots (stacked `params`) on CartPole, episode
+    ``j`` of snapshot ``t`` from the full start drawn from its paired stream (`_stream`)."""
     from replication.envs.adapters import CartPoleAdapter
 
-    if env not in GREEDY_ENVS:
-        raise ValueError(f"greedy evaluation is implemented for {GREEDY_ENVS}, got {env!r} "
-                         "(set eval_every=0)")
+    adapter = CartPoleAdapter()
+    starts = np.concatenate([adapter.full_states(None, rng(*_stream(t, j)), n=1)
+                             for t in taken for j in range(n)])
+    return cartpole_play(params, starts, n)
+
+
+def classic_returns(name: str, params: list[torch.Tensor], taken: list[dict],
+                    n: int) -> np.ndarray:
+    """(S * n,) greedy returns on the classic-control task `name`: the env's own start draw,
+    seeded from the same paired stream."""
+    seeds = [int_seed(*_stream(t, j)) for t in taken for j in range(n)]
+    return _classic_play(name, params, seeds, n)
+
+
+def evaluate_snapshots(play: Any, taken: list[dict], n_episodes: int) -> list[dict]:
+    """Greedy returns of every snapshot, played by `play` (an env's
+    ``EnvSpec.greedy``: `cartpole_returns` or `classic_returns`; None: the env has none): one
+    row per (snapshot, evaluation episode) with index (the snapshot's position in the lockstep
+    run), seed, episode (the training episode of the snapshot), steps (training env steps then),
+    eval (j) and return."""
+    if play is None:
+        raise ValueError("this env has no greedy evaluation (set eval_every=0)")
     if n_episodes < 1:
         raise ValueError(f"n_episodes must be positive, got {n_episodes}")
     if not taken:
         return []
-    if env == "cartpole":
-        adapter = CartPoleAdapter()
-        starts = np.concatenate([
-            adapter.full_states(None, rng(*_stream(t, j)), n=1)
-            for t in taken for j in range(n_episodes)])
-        returns = cartpole_play(_stack(taken), starts, n_episodes)
-    else:  # the env's own start draw, seeded from the same paired stream
-        seeds = [int_seed(*_stream(t, j))
-                 for t in taken for j in range(n_episodes)]
-        returns = _classic_play(env, _stack(taken), seeds, n_episodes)
+    returns = play(_stack(taken), taken, n_episodes)
     return [{"index": t["index"], "seed": t["seed"], "episode": t["episode"], "steps": t["steps"], "eval": j,
              "return": float(returns[s * n_episodes + j])}
             for s, t in enumerate(taken) for j in range(n_episodes)]

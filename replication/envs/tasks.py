@@ -17,7 +17,7 @@ import numpy as np
 from replication.envs.adapters import CLASSIC_IDS, CartPoleAdapter, HighwayAdapter, classic_adapter
 from replication.seeding import int_seed, rng
 
-__all__ = ["Task", "CartPoleTask", "HighwayTask", "ClassicTask", "make_task", "cartpole_vector_step"]
+__all__ = ["Task", "CartPoleTask", "HighwayTask", "GymTask", "ClassicTask", "cartpole_vector_step"]
 
 
 class Task(Protocol):
@@ -170,23 +170,20 @@ class HighwayTask:
         return _step_each(self.envs, actions, active, self._obs)
 
 
-class ClassicTask:
-    """`len(seeds)` gymnasium classic-control envs (`CLASSIC_IDS`: MountainCar-v0, Acrobot-v1,
-    each with gymnasium's own time limit), stepped one after another. Sub-env ``i`` is seeded once
-    from seed ``i``'s ``env/<name>`` stream, so its default starts (and, with a chosen start, the
-    components the start leaves alone) come from that stream alone."""
+class GymTask:
+    """`len(seeds)` gymnasium envs with discrete actions made by `make_env`, stepped one after
+    another, their starts set by `adapter` (``reset(env, start, seed=)`` and
+    ``abstraction_of(env)``, e.g. a `ClassicControlAdapter`). Sub-env ``i`` is seeded once from
+    seed ``i``'s `stream`, so its default starts (and, with a chosen start, the components the
+    start leaves alone) come from that stream alone."""
 
-    def __init__(self, name: str, seeds: list[int]) -> None:
-        import gymnasium as gym
-
-        if name not in CLASSIC_IDS:
-            raise ValueError(f"unknown classic-control env {name!r}: choose one of {sorted(CLASSIC_IDS)}")
+    def __init__(self, seeds: list[int], make_env: Any, adapter: Any, stream: str) -> None:
         self.n = len(seeds)
-        self.envs = [gym.make(CLASSIC_IDS[name]) for _ in seeds]
-        self.adapter = classic_adapter(name, self.envs[0])
+        self.envs = [make_env() for _ in seeds]
+        self.adapter = adapter
         self.obs_dim = int(np.prod(self.envs[0].observation_space.shape))
         self.n_actions = int(self.envs[0].action_space.n)
-        self._seeds = [int_seed(seed, f"env/{name}") for seed in seeds]
+        self._seeds = [int_seed(seed, stream) for seed in seeds]
         self._seeded = [False] * self.n
         self._obs = np.zeros((self.n, self.obs_dim), dtype=np.float32)
 
@@ -208,16 +205,14 @@ class ClassicTask:
         return _step_each(self.envs, actions, active, self._obs)
 
 
-def make_task(env: str, seeds: list[int], **kwargs: Any) -> Task:
-    """The task of `env` (one of `replication.experiment.config.ENVS`) for `seeds`."""
-    if env in CLASSIC_IDS:
-        if kwargs:
-            raise ValueError(f"{env} takes no env options, got {sorted(kwargs)}")
-        return ClassicTask(env, seeds)
-    if env == "cartpole":
-        if kwargs:
-            raise ValueError(f"cartpole takes no env options, got {sorted(kwargs)}")
-        return CartPoleTask(seeds)
-    if env == "highway":
-        return HighwayTask(seeds, **kwargs)
-    raise ValueError(f"unknown env {env!r}: choose one of {('cartpole', 'highway', *CLASSIC_IDS)}")
+class ClassicTask(GymTask):
+    """`GymTask` of a gymnasium classic-control env (`CLASSIC_IDS`: MountainCar-v0, Acrobot-v1,
+    each with gymnasium's own time limit), seeded from the ``env/<name>`` streams."""
+
+    def __init__(self, name: str, seeds: list[int]) -> None:
+        import gymnasium as gym
+
+        if name not in CLASSIC_IDS:
+            raise ValueError(f"unknown classic-control env {name!r}: choose one of {sorted(CLASSIC_IDS)}")
+        super().__init__(seeds, lambda: gym.make(CLASSIC_IDS[name]), classic_adapter(name),
+                         f"env/{name}")

@@ -13,72 +13,19 @@ import typing
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from replication.envs.adapters import CLASSIC_IDS, HIGHWAY_IDS
-from replication.dqn import ZOO_ACROBOT_STEPS, ZOO_MOUNTAINCAR_STEPS, DQNConfig
-from replication.methods import METHODS, CoverageParams
+from replication.dqn import DQNConfig
+from replication.envs.registry import NO_EPISODE_LIMIT, env_spec, envs
+from replication.methods import METHODS
 from replication.methods import method as start_method
 from replication.methods import registered as registered_methods
 from replication.experiment.provenance import config_hash
 
-__all__ = ["METHODS", "ENVS", "REFERENCES", "NO_EPISODE_LIMIT", "TrainConfig", "CoverageConfig", "apply_overrides", "as_dict",
+__all__ = ["METHODS", "REFERENCES", "NO_EPISODE_LIMIT", "TrainConfig", "CoverageConfig", "apply_overrides", "as_dict",
            "lockstep_key", "without_starts", "START_FIELDS",
            "parse_seeds"]
 
-ENVS = ("cartpole", "highway", *CLASSIC_IDS)
 REFERENCES = ("box", "default", "pooled")
 """What a reference map can be fitted on (`CoverageConfig.reference`)."""
-HIGHWAY_ENV_IDS = tuple(HIGHWAY_IDS)
-
-
-HIGHWAY_RRT_STEP = 0.5
-"""RRT step (box-normalized) in highway's 9-D box, from `benchmarks/rrt_step.py`: the smallest
-step whose tree of 430 nodes (the exploring episodes of 1000) spreads within 1 % of the best
-(mean distance of uniform probes to the nearest node 0.490 at 0.5 against 0.582 at CartPole's
-0.1, with which the tree stays near its root). CartPole keeps 0.1 (every step from 0.1 up spreads
-the 2-D tree alike)."""
-
-
-def _highway_dqn() -> DQNConfig:
-    """highway-env's documented SB3 DQN recipe (MLP 256x256, lr 5e-4, buffer 15000, learning
-    starts 200, batch 32, gamma 0.8, train every step, target update every 50)."""
-    return DQNConfig(hidden=(256, 256), learning_rate=5e-4, buffer_size=15_000,
-                     learning_starts=200, batch_size=32, gamma=0.8, train_freq=1,
-                     gradient_steps=1, target_update_interval=50, exploration_steps=2_000)
-
-
-NO_EPISODE_LIMIT = 10**6
-"""The episode count of a step-budget run: more than any budget here allows, so only the env
-steps bind."""
-
-
-def _classic_defaults(env: str) -> dict[str, Any]:
-    """MountainCar and Acrobot: the zoo's recipe and budget (`DQNConfig.zoo_mountaincar`,
-    `DQNConfig.zoo_acrobot`), with a 64x64 network instead of 256x256 (and, for Acrobot, one
-    gradient step every 4 env steps instead of 4) so that 10 seeds per method of 4 methods fit
-    the time budget (a 256x256 update costs many times a 64x64 one, and the zoo's Acrobot recipe
-    makes 1e5 of them per seed). ``04_beyond`` shows whether the smaller learner still learns at
-    the zoo's budget. Greedy evaluation every 10,000 env steps, 10 episodes each: by steps, not
-    episodes, because coverage's exploitation can move MountainCar's starts next to the flag,
-    where its episodes last a few steps, and snapshots by episodes would multiply. States are stored every 5,000 env steps (24 and 20 batches) rather
-    than every k episodes, for the same reason: by episodes that method would keep all its
-    states and the others a subsample, and APC would favour it by sample size alone."""
-    if env == "mountaincar":
-        dqn, steps = replace(DQNConfig.zoo_mountaincar(), hidden=(64, 64)), ZOO_MOUNTAINCAR_STEPS
-    else:
-        dqn = replace(DQNConfig.zoo_acrobot(), hidden=(64, 64), gradient_steps=1)
-        steps = ZOO_ACROBOT_STEPS
-    return {"dqn": dqn, "env_steps": steps, "episodes": NO_EPISODE_LIMIT, "k_steps": 5_000,
-            "eval_every": 0, "eval_every_steps": 10_000, "eval_episodes": 10}
-
-
-def _longest_episode(env: str) -> int:
-    """The time limit of `env`'s episodes (gymnasium's registry; highway: its duration in policy
-    steps, at most 40 for the ids here)."""
-    if env == "highway":
-        return 40
-    import gymnasium
-
-    return int(gymnasium.spec({"cartpole": "CartPole-v1", **CLASSIC_IDS}[env]).max_episode_steps)
 
 
 @dataclass(frozen=True)
@@ -86,7 +33,8 @@ class TrainConfig:
     """One method on one environment: everything that decides the trained runs."""
 
     env: str = "cartpole"
-    """One of `ENVS`: ``cartpole``, ``highway``, ``mountaincar``, ``acrobot``."""
+    """A registered env (`replication.envs.registry`: ``cartpole``, ``highway``,
+    ``mountaincar``, ``acrobot`` and any registered since)."""
     method: str = "baseline"
     """A registered start method (`replication.methods.registered`: `METHODS` and any added)."""
     episodes: int = 1000
@@ -118,7 +66,8 @@ class TrainConfig:
     (`replication.methods`; `CoverageParams` for ``coverage``); None: the method's defaults.
     Override one field with ``starts.FIELD=VALUE`` (``--set starts.rrt_step=0.2``)."""
     env_id: str = "highway-fast-v0"
-    """highway-env id (``highway-fast-v0`` or ``highway-v0``); ignored for CartPole."""
+    """The env's variant, where its `EnvSpec` names some (highway: ``highway-fast-v0`` or
+    ``highway-v0``); ignored, and left out of the hash, elsewhere."""
     dqn: DQNConfig = field(default_factory=DQNConfig)
     """DQN hyperparameters (`replication.dqn.DQNConfig`)."""
     learner: str = "dqn"
@@ -126,8 +75,7 @@ class TrainConfig:
     stacked DQN of `replication.dqn`, built from `dqn`)."""
 
     def __post_init__(self) -> None:
-        if self.env not in ENVS:
-            raise ValueError(f"unknown env {self.env!r}: choose one of {ENVS}")
+        spec = env_spec(self.env)  # a ValueError names the registered ones
         from replication.experiment.lockstep import learner_spec
 
         learner_spec(self.learner)  # a ValueError names the registered ones
@@ -137,8 +85,8 @@ class TrainConfig:
         elif type(self.starts) is not params:
             raise ValueError(f"starts={self.starts!r} is not the parameters of method "
                              f"{self.method!r}: give a {params.__name__}")
-        if self.env_id not in HIGHWAY_ENV_IDS:
-            raise ValueError(f"unknown env_id {self.env_id!r}: choose one of {HIGHWAY_ENV_IDS}")
+        if spec.env_ids and self.env_id not in spec.env_ids:
+            raise ValueError(f"unknown env_id {self.env_id!r}: choose one of {spec.env_ids}")
         for name in ("episodes", "k", "states_per_batch", "eval_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
@@ -150,18 +98,16 @@ class TrainConfig:
         if self.eval_every and self.eval_every_steps:
             raise ValueError(f"eval_every={self.eval_every} and eval_every_steps="
                              f"{self.eval_every_steps}: set one cadence, the other 0")
-        from replication.envs.greedy import GREEDY_ENVS
-
         cadence = self.eval_every or self.eval_every_steps
         if cadence and self.learner != "dqn":
             raise ValueError(f"eval_every={self.eval_every}, eval_every_steps="
                              f"{self.eval_every_steps}: the greedy evaluation plays the dqn "
                              f"learner's networks, not {self.learner!r}'s; set both to 0")
-        if cadence and self.env not in GREEDY_ENVS:
+        if cadence and spec.greedy is None:
             raise ValueError(f"eval_every={self.eval_every}, eval_every_steps="
-                             f"{self.eval_every_steps}: the greedy evaluation is implemented "
-                             f"for {GREEDY_ENVS}, not {self.env!r}; set both to 0")
-        longest = _longest_episode(self.env) if self.k_steps else 0
+                             f"{self.eval_every_steps}: {self.env!r} has no greedy evaluation "
+                             "(its EnvSpec.greedy is None); set both to 0")
+        longest = spec.longest_episode
         if self.k_steps and self.k_steps <= longest:
             raise ValueError(f"k_steps={self.k_steps} must exceed the longest {self.env} episode "
                              f"({longest} steps): batches are labelled by the episodes finished "
@@ -169,22 +115,15 @@ class TrainConfig:
 
     @classmethod
     def default(cls, env: str, method: str, **overrides: Any) -> "TrainConfig":
-        """The defaults for `env`: highway-env gets its own DQN recipe and RRT step, MountainCar
-        and Acrobot the zoo's recipes and budgets (`_classic_defaults`)."""
-        if env in CLASSIC_IDS:
-            for name, value in _classic_defaults(env).items():
-                overrides.setdefault(name, value)
-        if env == "highway":
-            overrides.setdefault("dqn", _highway_dqn())
-            if method == "coverage":
-                overrides.setdefault("starts", CoverageParams(rrt_step=HIGHWAY_RRT_STEP))
-            overrides.setdefault("eval_every", 0)
-        return cls(env=env, method=method, **overrides)
+        """The defaults of `env` and `method` (its `EnvSpec.defaults`: highway-env gets its own
+        DQN recipe and RRT step, MountainCar and Acrobot the zoo's recipes and budgets), under
+        `overrides`."""
+        return cls(env=env, method=method, **{**env_spec(env).defaults(method), **overrides})
 
     @property
     def hash(self) -> str:
         data = as_dict(self)
-        if self.env != "highway":
+        if not env_spec(self.env).env_ids:
             data.pop("env_id")  # irrelevant, so not part of the identity
         for name in ("eval_every_steps", "k_steps"):
             if not getattr(self, name):
@@ -265,7 +204,7 @@ class CoverageConfig:
         """What identifies the env's reference map (a pooled map adds its members)."""
         key = {"env": train.env, "states": self.reference_states, "seed": self.reference_seed,
                "reference": self.reference}
-        if train.env == "highway":
+        if env_spec(train.env).env_ids:
             key["env_id"] = train.env_id
         return key
 

@@ -31,6 +31,7 @@ import pandas as pd
 
 from replication.experiment.config import CoverageConfig, TrainConfig, as_dict, lockstep_key
 from replication.envs.greedy import evaluate_snapshots, greedy_frame
+from replication.envs.registry import env_spec
 from replication.methods import make_selectors
 from replication.experiment.paths import store_root
 from replication.experiment.provenance import (code_fingerprint, config_hash, git_commit, package_versions,
@@ -46,11 +47,7 @@ Part = tuple[TrainConfig, list[int]]
 
 
 def _task(config: TrainConfig, seeds: list[int]):
-    from replication.envs.tasks import make_task
-
-    if config.env == "highway":
-        return make_task("highway", seeds, env_id=config.env_id)
-    return make_task(config.env, seeds)  # cartpole and the classic-control tasks
+    return env_spec(config.env).task(seeds, config.env_id)
 
 
 # ----------------------------------------------------------------------------- training
@@ -135,7 +132,8 @@ def _train(parts: list[Part], progress: bool):
         progress=bar.update if bar is not None else None)
     if bar is not None:
         bar.close()
-    greedy = evaluate_snapshots(base.env, taken, base.eval_episodes) if taken else []
+    greedy = (evaluate_snapshots(env_spec(base.env).greedy, taken, base.eval_episodes)
+              if taken else [])
     return task, result, batches, greedy
 
 

@@ -97,20 +97,10 @@ def _reference_states(root: str | Path, train: TrainConfig, coverage: CoverageCo
                 len(states), size=min(share, len(states)), replace=False)
             parts.append(states.to_numpy(np.float64)[np.sort(pick)])
         return np.concatenate(parts)
+    from replication.envs.registry import env_spec
     from replication.envs.rollouts import random_rollout_states
 
-    if train.env == "cartpole":
-        from replication.envs.adapters import make_cartpole
-
-        env, adapter = make_cartpole()
-    elif train.env in ("mountaincar", "acrobot"):
-        from replication.envs.adapters import make_classic
-
-        env, adapter = make_classic(train.env)
-    else:
-        from replication.envs.highway import make_highway
-
-        env, adapter = make_highway(train.env_id)
+    env, adapter = env_spec(train.env).make(train.env_id)
     box = adapter if coverage.reference == "box" else None
     states = random_rollout_states(env, box, coverage.reference_states, coverage.reference_seed)
     env.close()

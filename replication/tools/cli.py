@@ -12,7 +12,8 @@ import sys
 from pathlib import Path
 from typing import Any, Iterator
 
-from replication.experiment.config import ENVS, CoverageConfig, TrainConfig, apply_overrides, parse_seeds
+from replication.envs.registry import envs
+from replication.experiment.config import CoverageConfig, TrainConfig, apply_overrides, parse_seeds
 from replication.methods import registered
 
 __all__ = ["main"]
@@ -23,7 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
                                      description="coverage-drl experiment engine")
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="train (or reuse) runs and compute their APC")
-    run.add_argument("--env", required=True, choices=ENVS)
+    run.add_argument("--env", required=True, choices=envs())
     run.add_argument("--method", required=True, choices=registered())
     run.add_argument("--seeds", required=True, help="e.g. 0-49, 3 or 0,2,5-7")
     run.add_argument("--episodes", type=int, default=None, help="episodes per seed (1000)")

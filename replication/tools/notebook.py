@@ -160,9 +160,9 @@ def check_rules(params: dict, notebook: str) -> None:
 
 
 def _longest(tasks: list[str]) -> int:
-    from replication.experiment.config import _longest_episode
+    from replication.envs.registry import env_spec
 
-    return max(_longest_episode(t) for t in tasks) + 1
+    return max(env_spec(t).longest_episode for t in tasks) + 1
 
 
 def rules(notebook: str) -> dict[str, Rule]:
