@@ -42,7 +42,8 @@ def _make():
 @pytest.fixture
 def walk(monkeypatch):
     spec = registry.EnvSpec(make=lambda env_id: (_make(), ADAPTER),
-                            task=lambda seeds, env_id: GymTask(seeds, _make, ADAPTER, "env/walk"),
+                            task=lambda seeds, env_id: GymTask([_make() for _ in seeds], ADAPTER, seeds,
+                                                          "env/walk"),
                             longest_episode=30,
                             defaults=lambda method: {"eval_every": 0})
     monkeypatch.setitem(registry._ENVS, "walk", spec)

@@ -34,30 +34,40 @@ def _stack(taken: list[dict]) -> list[torch.Tensor]:
     return [torch.cat([t["params"][j] for t in taken]) for j in range(len(taken[0]["params"]))]
 
 
+def _greedy_loop(params: list[torch.Tensor], obs: np.ndarray, n: int, step: Any) -> np.ndarray:
+    """Returns (S * n,) of greedy episodes from observations `obs` (S * n, d): snapshot ``s``
+    acts on rows ``s * n ... s * n + n - 1``; ``step(actions, alive) -> (obs, rewards, done)``
+    advances the envs until every episode is over."""
+    alive, total = np.ones(len(obs), dtype=bool), np.zeros(len(obs))
+    with torch.no_grad():
+        while alive.any():
+            q = forward(params, torch.as_tensor(obs).reshape(-1, n, obs.shape[1]))
+            actions = q.argmax(-1).reshape(-1).numpy().astype(np.int64)
+            obs, reward, done = step(actions, alive)
+            total += np.where(alive, reward, 0.0)
+            alive &= ~done
+    return total
+
+
 def cartpole_play(params: list[torch.Tensor], starts: np.ndarray, n: int,
                    max_steps: int = 500) -> np.ndarray:
     """Returns (S * n,) of greedy episodes: snapshot ``s`` plays rows ``s * n ... s * n + n - 1``
-    of `starts` (full states, (S * n, 4)) in gymnasium's `CartPoleVectorEnv`, stepped by
-    `replication.envs.tasks.cartpole_vector_step` (its step, bit for bit)."""
+    of `starts` (full states, (S * n, 4)) in gymnasium's `CartPoleVectorEnv` (its time limit
+    `max_steps`), stepped by `replication.envs.tasks.cartpole_vector_step` (its step, bit for
+    bit)."""
     from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
     from replication.envs.tasks import cartpole_vector_step
 
-    m = len(starts)
-    env = CartPoleVectorEnv(num_envs=m, max_episode_steps=max_steps)
+    env = CartPoleVectorEnv(num_envs=len(starts), max_episode_steps=max_steps)
     env.reset(seed=0)  # its own generator is never used: every start is set below
     env.state = starts.T.copy()
-    obs = starts.astype(np.float32)
-    alive, total = np.ones(m, dtype=bool), np.zeros(m)
-    with torch.no_grad():
-        for _ in range(max_steps):
-            q = forward(params, torch.as_tensor(obs).reshape(-1, n, obs.shape[1]))
-            actions = q.argmax(-1).reshape(m).numpy().astype(np.int64)
-            obs, reward, terminated, truncated, _ = cartpole_vector_step(env, actions)
-            total += np.where(alive, reward, 0.0)
-            alive &= ~(terminated | truncated)
-            if not alive.any():
-                break
+
+    def step(actions: np.ndarray, alive: np.ndarray) -> tuple:
+        obs, reward, terminated, truncated, _ = cartpole_vector_step(env, actions)
+        return obs, reward, terminated | truncated
+
+    total = _greedy_loop(params, starts.astype(np.float32), n, step)
     env.close()
     return total
 
@@ -72,16 +82,15 @@ def _classic_play(name: str, params: list[torch.Tensor], seeds: list[int], n: in
 
     envs = [gym.make(CLASSIC_IDS[name]) for _ in seeds]
     obs = np.stack([env.reset(seed=seed)[0] for env, seed in zip(envs, seeds)]).astype(np.float32)
-    alive, total = np.ones(len(envs), dtype=bool), np.zeros(len(envs))
-    with torch.no_grad():
-        while alive.any():
-            q = forward(params, torch.as_tensor(obs).reshape(-1, n, obs.shape[1]))
-            actions = q.argmax(-1).reshape(-1).numpy()
-            for i in np.flatnonzero(alive):
-                obs[i], reward, terminated, truncated, _ = envs[i].step(int(actions[i]))
-                total[i] += reward
-                alive[i] = not (terminated or truncated)
-    return total
+
+    def step(actions: np.ndarray, alive: np.ndarray) -> tuple:
+        reward, done = np.zeros(len(envs)), np.zeros(len(envs), dtype=bool)
+        for i in np.flatnonzero(alive):
+            obs[i], reward[i], terminated, truncated, _ = envs[i].step(int(actions[i]))
+            done[i] = terminated or truncated
+        return obs, reward, done
+
+    return _greedy_loop(params, obs, n, step)
 
 
 def _stream(t: dict, j: int) -> tuple:

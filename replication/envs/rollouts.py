@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import copy
+import itertools
+from typing import Iterator
 
 import gymnasium as gym
 import numpy as np
@@ -28,6 +30,17 @@ def _seeded_actions(env: gym.Env, seed: int, name: str) -> gym.Space:
     return space
 
 
+def _random_steps(env: gym.Env, actions: gym.Space, seed: int) -> Iterator[tuple]:
+    """The random policy's steps of `env`, reset first with `seed` and again after every episode:
+    yields (the observation acted on, the reward, whether the episode ended there)."""
+    obs, _ = env.reset(seed=seed)
+    while True:
+        next_obs, reward, terminated, truncated, _ = env.step(actions.sample())
+        done = bool(terminated or truncated)
+        yield np.asarray(obs, dtype=np.float64).ravel(), float(reward), done
+        obs = env.reset()[0] if done else next_obs
+
+
 def random_rollout_states(
     env: gym.Env, adapter: StartStateAdapter | None, n_states: int, seed: int
 ) -> np.ndarray:
@@ -39,48 +52,32 @@ def random_rollout_states(
         selector = UniformStartSelector(adapter.low, adapter.high,
                                         seed=int_seed(seed, "reference/starts"))
         wrapped = StartStateWrapper(env, selector, adapter)
-    actions = _seeded_actions(wrapped, seed, "reference/actions")
-    out = []
-    obs, _ = wrapped.reset(seed=int_seed(seed, "reference/env"))
-    while len(out) < n_states:
-        out.append(np.asarray(obs, dtype=np.float64).ravel())
-        obs, _, terminated, truncated, _ = wrapped.step(actions.sample())
-        if terminated or truncated:
-            obs, _ = wrapped.reset()
-    return np.asarray(out)
+    steps = _random_steps(wrapped, _seeded_actions(wrapped, seed, "reference/actions"),
+                          int_seed(seed, "reference/env"))
+    return np.asarray([obs for obs, _, _ in itertools.islice(steps, n_states)])
+
+
+def _episodes(env: gym.Env, episodes: int, seed: int) -> Iterator[list[tuple]]:
+    """`episodes` random-policy episodes of `env`, each a list of `_random_steps` tuples."""
+    check_int(episodes, "episodes", minimum=1)
+    steps = _random_steps(env, _seeded_actions(env, seed, "random-policy/actions"),
+                          int_seed(seed, "random-policy/env"))
+    for _ in range(episodes):
+        episode = []
+        for step in steps:
+            episode.append(step)
+            if step[2]:
+                break
+        yield episode
 
 
 def random_policy_episodes(env: gym.Env, episodes: int, seed: int) -> list[np.ndarray]:
     """Observations of `episodes` random-policy episodes of `env` (wrapped or not), one array
     (T_i, obs_dim) per episode; the env is reset with a seed drawn from `seed`'s streams."""
-    check_int(episodes, "episodes", minimum=1)
-    actions = _seeded_actions(env, seed, "random-policy/actions")
-    out, current = [], []
-    obs, _ = env.reset(seed=int_seed(seed, "random-policy/env"))
-    while len(out) < episodes:
-        current.append(np.asarray(obs, dtype=np.float64).ravel())
-        obs, _, terminated, truncated, _ = env.step(actions.sample())
-        if terminated or truncated:
-            out.append(np.asarray(current))
-            current = []
-            if len(out) < episodes:
-                obs, _ = env.reset()
-    return out
+    return [np.asarray([obs for obs, _, _ in e]) for e in _episodes(env, episodes, seed)]
 
 
 def random_policy_returns(env: gym.Env, episodes: int, seed: int) -> np.ndarray:
     """Returns (episodes,) of the uniform random policy from the env's own starts: the floor a
     learner must clear to have learned anything."""
-    check_int(episodes, "episodes", minimum=1)
-    actions = _seeded_actions(env, seed, "random-policy/actions")
-    out, total = [], 0.0
-    env.reset(seed=int_seed(seed, "random-policy/env"))
-    while len(out) < episodes:
-        _, reward, terminated, truncated, _ = env.step(actions.sample())
-        total += float(reward)
-        if terminated or truncated:
-            out.append(total)
-            total = 0.0
-            if len(out) < episodes:
-                env.reset()
-    return np.asarray(out)
+    return np.asarray([sum(r for _, r, _ in e) for e in _episodes(env, episodes, seed)])

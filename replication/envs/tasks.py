@@ -14,7 +14,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from replication.envs.adapters import CLASSIC_IDS, CartPoleAdapter, HighwayAdapter, classic_adapter
+from replication.envs.adapters import CLASSIC_IDS, CartPoleAdapter, classic_adapter
 from replication.seeding import int_seed, rng
 
 __all__ = ["Task", "CartPoleTask", "HighwayTask", "GymTask", "ClassicTask", "cartpole_vector_step"]
@@ -134,68 +134,35 @@ def cartpole_vector_step(env: Any, action: np.ndarray) -> tuple:
     return state.T.astype(np.float32), reward, terminated, truncated, {}
 
 
-class HighwayTask:
-    """`len(seeds)` highway-env instances (the start-placing subclass of `env_id`), stepped one
-    after another; observations (V, F) are flattened to V * F."""
-
-    n_actions = 5
-
-    def __init__(self, seeds: list[int], env_id: str = "highway-fast-v0",
-                 config: dict | None = None) -> None:
-        from replication.envs.highway import make_highway
-
-        self.n = len(seeds)
-        pairs = [make_highway(env_id, config) for _ in seeds]
-        self.envs = [env for env, _ in pairs]
-        self.adapter: HighwayAdapter = pairs[0][1]
-        self.obs_dim = int(np.prod(self.envs[0].observation_space.shape))
-        self.n_actions = int(self.envs[0].action_space.n)
-        self._seeds = [int_seed(seed, "env/highway") for seed in seeds]
-        self._seeded = [False] * self.n
-        self._obs = np.zeros((self.n, self.obs_dim), dtype=np.float32)
-
-    def reset(self, i: int, start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        seed = None if self._seeded[i] else self._seeds[i]
-        self._seeded[i] = True
-        options = None if start is None else {"start_state": start}
-        obs, info = self.envs[i].reset(seed=seed, options=options)
-        applied = info["start_state"] if start is not None else self.adapter.scene(self.envs[i])
-        return np.asarray(obs, dtype=np.float32).ravel(), np.asarray(applied, dtype=np.float64)
-
-    def abstraction(self, i: int) -> np.ndarray:
-        """The abstraction of sub-env `i`'s current scene (`HighwayAdapter.scene`)."""
-        return self.adapter.scene(self.envs[i])
-
-    def step(self, actions: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
-        return _step_each(self.envs, actions, active, self._obs)
-
-
 class GymTask:
-    """`len(seeds)` gymnasium envs with discrete actions made by `make_env`, stepped one after
+    """`len(seeds)` gymnasium envs with discrete actions (`envs`, one per seed), stepped one after
     another, their starts set by `adapter` (``reset(env, start, seed=)`` and
-    ``abstraction_of(env)``, e.g. a `ClassicControlAdapter`). Sub-env ``i`` is seeded once from
-    seed ``i``'s `stream`, so its default starts (and, with a chosen start, the components the
-    start leaves alone) come from that stream alone."""
+    ``abstraction_of(env)``, e.g. a `ClassicControlAdapter`); observations are flattened. Sub-env
+    ``i`` is seeded once, at its first reset, from seed ``i``'s `stream`, so its default starts
+    (and, with a chosen start, the components the start leaves alone) come from that stream."""
 
-    def __init__(self, seeds: list[int], make_env: Any, adapter: Any, stream: str) -> None:
+    def __init__(self, envs: list, adapter: Any, seeds: list[int], stream: str) -> None:
         self.n = len(seeds)
-        self.envs = [make_env() for _ in seeds]
-        self.adapter = adapter
+        self.envs, self.adapter = envs, adapter
         self.obs_dim = int(np.prod(self.envs[0].observation_space.shape))
         self.n_actions = int(self.envs[0].action_space.n)
         self._seeds = [int_seed(seed, stream) for seed in seeds]
         self._seeded = [False] * self.n
         self._obs = np.zeros((self.n, self.obs_dim), dtype=np.float32)
 
-    def reset(self, i: int, start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    def _first_seed(self, i: int) -> int | None:
+        """Sub-env `i`'s seed at its first reset, None after (its generator goes on)."""
         seed = None if self._seeded[i] else self._seeds[i]
         self._seeded[i] = True
-        env = self.envs[i]
+        return seed
+
+    def reset(self, i: int, start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        env, seed = self.envs[i], self._first_seed(i)
         if start is None:
             obs, _ = env.reset(seed=seed)
         else:
             obs, _ = self.adapter.reset(env, start, seed=seed)
-        return np.asarray(obs, dtype=np.float32), self.adapter.abstraction_of(env)
+        return np.asarray(obs, dtype=np.float32).ravel(), self.abstraction(i)
 
     def abstraction(self, i: int) -> np.ndarray:
         """The abstraction of sub-env `i`'s current state."""
@@ -203,6 +170,29 @@ class GymTask:
 
     def step(self, actions: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
         return _step_each(self.envs, actions, active, self._obs)
+
+
+class HighwayTask(GymTask):
+    """`GymTask` of highway-env's start-placing subclass of `env_id` (observations (V, F)
+    flattened to V * F), seeded from the ``env/highway`` streams; a start goes in as the
+    ``start_state`` reset option."""
+
+    def __init__(self, seeds: list[int], env_id: str = "highway-fast-v0",
+                 config: dict | None = None) -> None:
+        from replication.envs.highway import make_highway
+
+        pairs = [make_highway(env_id, config) for _ in seeds]
+        super().__init__([env for env, _ in pairs], pairs[0][1], seeds, "env/highway")
+
+    def reset(self, i: int, start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        options = None if start is None else {"start_state": start}
+        obs, info = self.envs[i].reset(seed=self._first_seed(i), options=options)
+        applied = info["start_state"] if start is not None else self.abstraction(i)
+        return np.asarray(obs, dtype=np.float32).ravel(), np.asarray(applied, dtype=np.float64)
+
+    def abstraction(self, i: int) -> np.ndarray:
+        """The abstraction of sub-env `i`'s current scene (`HighwayAdapter.scene`)."""
+        return self.adapter.scene(self.envs[i])
 
 
 class ClassicTask(GymTask):
@@ -214,5 +204,5 @@ class ClassicTask(GymTask):
 
         if name not in CLASSIC_IDS:
             raise ValueError(f"unknown classic-control env {name!r}: choose one of {sorted(CLASSIC_IDS)}")
-        super().__init__(seeds, lambda: gym.make(CLASSIC_IDS[name]), classic_adapter(name),
-                         f"env/{name}")
+        envs = [gym.make(CLASSIC_IDS[name]) for _ in seeds]
+        super().__init__(envs, classic_adapter(name, envs[0]), seeds, f"env/{name}")
