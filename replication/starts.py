@@ -26,7 +26,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from replication.validation import check_fraction, check_positive, check_seed
+from replication.validation import check_fraction, check_point, check_positive, check_seed
 
 DEFAULT_STEP = 0.1
 """RRT step (box-normalized). With epsilon decaying by 0.998, about 430 of 1000 episodes explore;
@@ -74,17 +74,6 @@ def _check_box(low: Any, high: Any) -> tuple[np.ndarray, np.ndarray]:
     return low, high
 
 
-def _check_point(point: Any, low: np.ndarray, high: np.ndarray, what: str) -> np.ndarray:
-    point = np.atleast_1d(np.asarray(point, dtype=np.float64))
-    if point.shape != low.shape:
-        raise ValueError(f"{what} must have shape {low.shape}, got {point.shape}")
-    if not np.all(np.isfinite(point)):
-        raise ValueError(f"{what} must be finite, got {point}")
-    if np.any(point < low) or np.any(point > high):
-        raise ValueError(f"{what} {point} lies outside the box [{low}, {high}]")
-    return point
-
-
 def _child(seed: Any, index: int) -> np.random.SeedSequence:
     """The `index`-th child stream of `seed`, the same however often it is asked for."""
     parent = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(
@@ -108,7 +97,7 @@ class RRT:
     def __init__(self, low: Any, high: Any, step: float, root: Any, seed: Any = 0) -> None:
         self.low, self.high = _check_box(low, high)
         self.step = check_positive(step, "step")
-        root = _check_point(root, self.low, self.high, "root")
+        root = check_point(root, self.low, self.high, "root")
         self._span = self.high - self.low
         self._rng = np.random.default_rng(check_seed(seed))
         self._unit = np.empty((64, len(self.low)))  # normalized nodes, grown by doubling
@@ -170,7 +159,7 @@ def perturb(
     in box units), clipped to the box."""
     low, high = _check_box(low, high)
     sigma = check_positive(sigma, "sigma")
-    state = _check_point(state, low, high, "state")
+    state = check_point(state, low, high, "state")
     noisy = state + sigma * (high - low) * rng.standard_normal(len(state))
     return np.clip(noisy, low, high)
 

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["check_int", "check_positive", "check_fraction", "check_seed"]
+__all__ = ["check_int", "check_positive", "check_fraction", "check_seed", "check_point"]
 
 
 def check_int(value: Any, what: str, minimum: int | None = None) -> int:
@@ -49,3 +49,23 @@ def check_seed(seed: Any) -> Any:
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
         raise ValueError(f"seed must be a non-negative int or a SeedSequence, got {seed!r}")
     return int(seed)
+
+
+def check_point(point: Any, low: np.ndarray, high: np.ndarray, what: str,
+                names: tuple[str, ...] | None = None) -> np.ndarray:
+    """`point` as a finite float array of the box's shape inside ``[low, high]``, or a
+    ValueError naming `what` (and, with `names`, the component that lies outside)."""
+    point = np.atleast_1d(np.asarray(point, dtype=np.float64))
+    if point.shape != low.shape:
+        named = f" ({', '.join(names)})" if names else ""
+        raise ValueError(f"{what} must have shape {low.shape}{named}, got {point.shape}")
+    if not np.all(np.isfinite(point)):
+        raise ValueError(f"{what} must be finite, got {point}")
+    outside = (point < low) | (point > high)
+    if outside.any():
+        if names is None:
+            raise ValueError(f"{what} {point} lies outside the box [{low}, {high}]")
+        i = int(np.flatnonzero(outside)[0])
+        raise ValueError(f"{what} component {names[i]}={point[i]} lies outside "
+                         f"[{low[i]}, {high[i]}]")
+    return point

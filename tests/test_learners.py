@@ -19,7 +19,7 @@ def test_learner_chunk_size(n_learners, runs, workers, expected):
 
 @pytest.mark.parametrize("bad", [0, -1, 2.5, True])
 def test_learner_chunk_size_refuses_bad_counts(bad):
-    with pytest.raises(ValueError, match="learners must be a positive int"):
+    with pytest.raises((TypeError, ValueError), match="learners must be"):
         learners.learner_chunk_size(bad, 10, 2)
 
 

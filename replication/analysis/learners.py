@@ -22,6 +22,7 @@ import pandas as pd
 
 from replication.experiment.config import NO_EPISODE_LIMIT, TrainConfig
 from replication.dqn import ZOO_CARTPOLE_STEPS, DQNConfig
+from replication.validation import check_int
 
 __all__ = ["TUNING_SEEDS", "CRITERION", "tuning_seeds", "comparisons", "STEP_BUDGET", "candidates",
            "grid", "late_greedy", "search_table",
@@ -157,12 +158,10 @@ def study_plan(stable: str, *, paper_runs: int, main_runs: int, grid_runs: int,
 def learner_chunk_size(learners: int, runs_per_learner: int, workers: int | None = None) -> int:
     """Runs per chunk when `learners` lockstep groups of `runs_per_learner` runs each share
     `workers` processes (default: the machine's cores): one chunk per learner when there are at
-    least as many learners as workers, else each learner's runs split evenly over the workers.
-    Larger lockstep batches train faster per run: in ``03_learners`` on 2 cores, chunks of 5 seeds
-    ran about 10k env steps/s per core, chunks of 30 about 30k. Chunking never changes a result."""
+    least as many learners as workers, else each learner's runs split evenly over the workers:
+    larger lockstep batches train faster per run. Chunking never changes a result."""
     for value, name in ((learners, "learners"), (runs_per_learner, "runs_per_learner")):
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ValueError(f"{name} must be a positive int, got {value!r}")
+        check_int(value, name, minimum=1)
     workers = workers or os.cpu_count() or 1
     if learners >= workers:
         return runs_per_learner

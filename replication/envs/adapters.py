@@ -23,6 +23,8 @@ from typing import Any, Protocol
 import gymnasium as gym
 import numpy as np
 
+from replication.validation import check_point
+
 __all__ = ["StartStateAdapter", "check_start", "CARTPOLE_START_HALF_WIDTH", "CartPoleAdapter",
            "make_cartpole", "HIGHWAY_IDS", "HighwayAdapter", "highway_box", "CLASSIC_IDS",
            "ClassicControlAdapter", "classic_adapter", "make_classic"]
@@ -51,22 +53,7 @@ class StartStateAdapter(Protocol):
 
 def check_start(start: Any, adapter: StartStateAdapter) -> np.ndarray:
     """`start` as a float array inside the adapter's box, or a ValueError naming the component."""
-    start = np.atleast_1d(np.asarray(start, dtype=np.float64))
-    if start.shape != adapter.low.shape:
-        raise ValueError(
-            f"start_state must have shape {adapter.low.shape} ({', '.join(adapter.names)}), "
-            f"got {start.shape}"
-        )
-    if not np.all(np.isfinite(start)):
-        raise ValueError(f"start_state must be finite, got {start}")
-    outside = (start < adapter.low) | (start > adapter.high)
-    if outside.any():
-        i = int(np.flatnonzero(outside)[0])
-        raise ValueError(
-            f"start_state component {adapter.names[i]}={start[i]} lies outside "
-            f"[{adapter.low[i]}, {adapter.high[i]}]"
-        )
-    return start
+    return check_point(start, adapter.low, adapter.high, "start_state", tuple(adapter.names))
 
 
 def _reset_and_set(env: gym.Env, start: np.ndarray, columns: tuple[int, ...],

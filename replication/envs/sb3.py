@@ -12,6 +12,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from replication.coverage import CoverageTracker
+from replication.validation import check_int
 
 __all__ = ["CoverageCallback"]
 
@@ -24,10 +25,8 @@ class CoverageCallback(BaseCallback):
         super().__init__(verbose)
         if not isinstance(tracker, CoverageTracker):
             raise TypeError(f"tracker must be a CoverageTracker, got {type(tracker).__name__}")
-        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
-            raise ValueError(f"k must be a positive int, got {k!r}")
         self.tracker = tracker
-        self.k = k
+        self.k = check_int(k, "k", minimum=1)
         self.episodes = 0
         self.apc_history: list[tuple[int, int, float]] = []
         self._states: list[np.ndarray] = []

@@ -53,6 +53,15 @@ def _task(config: TrainConfig, seeds: list[int]):
 # ----------------------------------------------------------------------------- training
 
 
+def _bar(progress: bool, total: int | None, unit: str, desc: str, position: int = 0) -> Any:
+    """A tqdm bar (a widget in JupyterLab, text elsewhere), or None without `progress`."""
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, unit=unit, desc=desc, position=position)
+
+
 def _flushing() -> bool:
     """Whether the CPU flushes denormal floats now (then a float32 denormal reads as 0)."""
     import numpy as np
@@ -117,13 +126,9 @@ def _train(parts: list[Part], progress: bool):
     selectors: list = []
     for config, part_seeds in parts:
         selectors += make_selectors(config, task.adapter, part_seeds) or [None] * len(part_seeds)
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        total = len(seeds) * base.episodes if base.env_steps is None else None
-        bar = tqdm(total=total, unit="episode",
-                   desc=", ".join(f"{c.method} {min(p)}-{max(p)}" for c, p in parts))
+    total = len(seeds) * base.episodes if base.env_steps is None else None
+    bar = _bar(progress, total, "episode", ", ".join(f"{c.method} {min(p)}-{max(p)}"
+                                                      for c, p in parts))
     result, batches, taken = train_dqn(
         task, seeds, base.episodes, base.dqn, k=base.k, states_per_batch=base.states_per_batch,
         k_steps=base.k_steps,
@@ -285,12 +290,8 @@ def _execute(jobs: list[list[Part]], root: str, executor: Executor | None, worke
         for parts in jobs:
             _job(parts, root, progress, **job)
         return
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=sum(len(s) for parts in jobs for _, s in parts), unit="run",
-                   desc="measure" if job.get("coverage") else "train")
+    bar = _bar(progress, sum(len(s) for parts in jobs for _, s in parts), "run",
+               "measure" if job.get("coverage") else "train")
     pool = executor or ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
                                            mp_context=get_context("spawn"))
     try:
@@ -418,12 +419,8 @@ class _Bars:
 
     def __init__(self, progress: bool, to_train: int) -> None:
         self._measure: dict = {}
-        self.train = self.measure = None
-        if progress:
-            from tqdm.auto import tqdm
-
-            self.train = tqdm(total=to_train, unit="run", desc="train", position=0)
-            self.measure = tqdm(total=0, unit="run", desc="measure", position=1)
+        self.train = _bar(progress, to_train, "run", "train")
+        self.measure = _bar(progress, 0, "run", "measure", position=1)
 
     def trained(self, n: int) -> None:
         if self.train is not None:
