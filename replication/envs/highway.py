@@ -15,7 +15,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from highway_env import utils as highway_utils
+from highway_env.envs.common.observation import KinematicObservation
+from highway_env.road.lane import AbstractLane, StraightLane
+from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.kinematics import Vehicle as HighwayVehicle
+from highway_env.vehicle.objects import Landmark
 
 from replication.envs.adapters import HIGHWAY_IDS, HighwayAdapter, check_start, highway_box
 from replication.fast.proven import enabled
@@ -91,65 +95,49 @@ def _lanes_offsets(road: Any, lane: Any, lane_index: tuple) -> list:
     return lanes_offsets
 
 
-def _memo_lane_class():
-    from highway_env.road.lane import StraightLane
+class MemoStraightLane(StraightLane):
+    """highway-env's ``StraightLane`` whose ``local_coordinates`` remembers its answers by
+    position (the exact float64 bytes) until `IndexedRoad` steps the vehicles. One
+    simulation step asks it the same questions many times: every vehicle's closest lane
+    (``Vehicle.on_state_update``, all lanes), the neighbour tables, steering and
+    ``lane_distance_to`` all ask for the same vehicle positions, which only move in
+    ``Road.step``. A remembered answer is the value computed for those same bytes, so
+    nothing changes."""
 
-    class MemoStraightLane(StraightLane):
-        """highway-env's ``StraightLane`` whose ``local_coordinates`` remembers its answers by
-        position (the exact float64 bytes) until `IndexedRoad` steps the vehicles. One
-        simulation step asks it the same questions many times: every vehicle's closest lane
-        (``Vehicle.on_state_update``, all lanes), the neighbour tables, steering and
-        ``lane_distance_to`` all ask for the same vehicle positions, which only move in
-        ``Road.step``. A remembered answer is the value computed for those same bytes, so
-        nothing changes."""
+    _memo: dict
 
-        _memo: dict
-
-        def local_coordinates(self, position: Any) -> tuple[float, float]:
-            if type(position) is not np.ndarray or position.dtype != np.float64:
-                return super().local_coordinates(position)
-            key = position.tobytes()
-            found = self._memo.get(key)
-            if found is None:
-                found = self._memo[key] = super().local_coordinates(position)
-            return found
-
-    return StraightLane, MemoStraightLane
+    def local_coordinates(self, position: Any) -> tuple[float, float]:
+        if type(position) is not np.ndarray or position.dtype != np.float64:
+            return super().local_coordinates(position)
+        key = position.tobytes()
+        found = self._memo.get(key)
+        if found is None:
+            found = self._memo[key] = super().local_coordinates(position)
+        return found
 
 
-_STRAIGHT_LANE, MemoStraightLane = _memo_lane_class()
+class FastRoadNetwork(RoadNetwork):
+    """highway-env's ``RoadNetwork`` whose ``get_closest_lane_index`` (every vehicle, every
+    simulation step, over every lane) computes ``AbstractLane.distance_with_heading`` inline
+    and takes the first smallest distance in Python instead of ``np.argmin`` of a list (the
+    same index: numpy's argmin is the first minimum too; with a NaN among the distances it
+    falls back to numpy's rule, the first NaN)."""
 
-
-def _fast_network_class():
-    from highway_env.road.road import RoadNetwork
-
-    class FastRoadNetwork(RoadNetwork):
-        """highway-env's ``RoadNetwork`` whose ``get_closest_lane_index`` (every vehicle, every
-        simulation step, over every lane) computes ``AbstractLane.distance_with_heading`` inline
-        and takes the first smallest distance in Python instead of ``np.argmin`` of a list (the
-        same index: numpy's argmin is the first minimum too; with a NaN among the distances it
-        falls back to numpy's rule, the first NaN)."""
-
-        def get_closest_lane_index(self, position: Any, heading: float | None = None) -> tuple:
-            if heading is None:
-                return super().get_closest_lane_index(position, heading)
-            best_index, best = None, None
-            for _from, to_dict in self.graph.items():
-                for _to, lanes in to_dict.items():
-                    for _id, lane in enumerate(lanes):
-                        s, r = lane.local_coordinates(position)
-                        angle = abs(lane.local_angle(heading, s))
-                        d = abs(r) + max(s - lane.length, 0) + max(0 - s, 0) + 1.0 * angle
-                        if d != d:
-                            return super().get_closest_lane_index(position, heading)
-                        if best is None or d < best:
-                            best_index, best = (_from, _to, _id), d
-            return best_index
-
-    return RoadNetwork, FastRoadNetwork
-
-
-_ROAD_NETWORK, FastRoadNetwork = _fast_network_class()
+    def get_closest_lane_index(self, position: Any, heading: float | None = None) -> tuple:
+        if heading is None:
+            return super().get_closest_lane_index(position, heading)
+        best_index, best = None, None
+        for _from, to_dict in self.graph.items():
+            for _to, lanes in to_dict.items():
+                for _id, lane in enumerate(lanes):
+                    s, r = lane.local_coordinates(position)
+                    angle = abs(lane.local_angle(heading, s))
+                    d = abs(r) + max(s - lane.length, 0) + max(0 - s, 0) + 1.0 * angle
+                    if d != d:
+                        return super().get_closest_lane_index(position, heading)
+                    if best is None or d < best:
+                        best_index, best = (_from, _to, _id), d
+        return best_index
 
 
 def _memo_lanes(network: Any) -> list:
@@ -158,7 +146,7 @@ def _memo_lanes(network: Any) -> list:
     for to_dict in network.graph.values():
         for lane_list in to_dict.values():
             for lane in lane_list:
-                if type(lane) is _STRAIGHT_LANE:
+                if type(lane) is StraightLane:
                     lane.__class__, lane._memo = MemoStraightLane, {}
                     lanes.append(lane)
     return lanes
@@ -207,151 +195,132 @@ def _near_pairs(vehicles: list, dt: float) -> list[list[int]]:
     return near
 
 
-def _indexed_road_class():
-    from highway_env.road.road import Road
-    from highway_env.vehicle.objects import Landmark
+class IndexedRoad(Road):
+    """highway-env's ``Road`` whose ``neighbour_vehicles`` reads per-lane tables of every
+    vehicle's lane coordinates, computed once per lane and simulation step instead of once per
+    query (highway-env scans all vehicles for every query, its issue #36). Exact: the same ``local_coordinates`` and ``on_lane`` calls give the same
+    floats, and the selection keeps ``Road.neighbour_vehicles``'s rules (the nearest vehicle
+    at or ahead of s, the last of equals; the nearest behind, the first of equals; the first
+    lane a vehicle is on). Tables are dropped whenever positions change (``step``) or the
+    vehicles do (keyed by their counts)."""
 
-    class IndexedRoad(Road):
-        """highway-env's ``Road`` whose ``neighbour_vehicles`` reads per-lane tables of every
-        vehicle's lane coordinates, computed once per lane and simulation step instead of once per
-        query (highway-env scans all vehicles for every query, its issue #36). Exact: the same ``local_coordinates`` and ``on_lane`` calls give the same
-        floats, and the selection keeps ``Road.neighbour_vehicles``'s rules (the nearest vehicle
-        at or ahead of s, the last of equals; the nearest behind, the first of equals; the first
-        lane a vehicle is on). Tables are dropped whenever positions change (``step``) or the
-        vehicles do (keyed by their counts)."""
+    memo_lanes: list = []
+    """The network's `MemoStraightLane` objects, whose answers `step` drops."""
 
-        memo_lanes: list = []
-        """The network's `MemoStraightLane` objects, whose answers `step` drops."""
+    def step(self, dt: float) -> None:
+        """``Road.step``: every vehicle steps, then every pair and object is checked for a
+        collision in ``Road.step``'s order, except the pairs `_near_pairs` proves apart."""
+        for vehicle in self.vehicles:
+            vehicle.step(dt)
+        near = _near_pairs(self.vehicles, dt)
+        for i, vehicle in enumerate(self.vehicles):
+            for j in near[i]:
+                vehicle.handle_collisions(self.vehicles[j], dt)
+            for other in self.objects:
+                vehicle.handle_collisions(other, dt)
+        for lane in self.memo_lanes:  # positions moved: old answers only take memory
+            lane._memo.clear()
+        self._tables = {}
 
-        def step(self, dt: float) -> None:
-            """``Road.step``: every vehicle steps, then every pair and object is checked for a
-            collision in ``Road.step``'s order, except the pairs `_near_pairs` proves apart."""
-            for vehicle in self.vehicles:
-                vehicle.step(dt)
-            near = _near_pairs(self.vehicles, dt)
-            for i, vehicle in enumerate(self.vehicles):
-                for j in near[i]:
-                    vehicle.handle_collisions(self.vehicles[j], dt)
-                for other in self.objects:
-                    vehicle.handle_collisions(other, dt)
-            for lane in self.memo_lanes:  # positions moved: old answers only take memory
-                lane._memo.clear()
-            self._tables = {}
+    def _candidates(self) -> tuple[list, dict]:
+        key = (len(self.vehicles), len(self.objects))
+        cache = getattr(self, "_tables", None)
+        if cache is None or cache.get("key") != key:
+            candidates = [v for v in self.vehicles + self.objects if not isinstance(v, Landmark)]
+            cache = self._tables = {"key": key, "candidates": candidates}
+        return cache["candidates"], cache
 
-        def _candidates(self) -> tuple[list, dict]:
-            key = (len(self.vehicles), len(self.objects))
-            cache = getattr(self, "_tables", None)
-            if cache is None or cache.get("key") != key:
-                candidates = [v for v in self.vehicles + self.objects if not isinstance(v, Landmark)]
-                cache = self._tables = {"key": key, "candidates": candidates}
-            return cache["candidates"], cache
-
-        def neighbour_vehicles(self, vehicle: Any, lane_index: Any = None) -> tuple:
-            lane_index = lane_index or vehicle.lane_index
-            if not lane_index:
-                return None, None
-            lane = self.network.get_lane(lane_index)
-            s = lane.local_coordinates(vehicle.position)[0]
-            candidates, cache = self._candidates()
-            tables = []
-            for search_lane, offset in _lanes_offsets(self, lane, lane_index):
-                table = cache.get(id(search_lane))
-                if table is None:
-                    table = cache[id(search_lane)] = _LaneTable(search_lane, candidates)
-                tables.append((table, offset))
-            s_front = s_rear = v_front = v_rear = None
-            for j, v in enumerate(candidates):  # Road.neighbour_vehicles's loop, on the tables
-                if v is vehicle:
+    def neighbour_vehicles(self, vehicle: Any, lane_index: Any = None) -> tuple:
+        lane_index = lane_index or vehicle.lane_index
+        if not lane_index:
+            return None, None
+        lane = self.network.get_lane(lane_index)
+        s = lane.local_coordinates(vehicle.position)[0]
+        candidates, cache = self._candidates()
+        tables = []
+        for search_lane, offset in _lanes_offsets(self, lane, lane_index):
+            table = cache.get(id(search_lane))
+            if table is None:
+                table = cache[id(search_lane)] = _LaneTable(search_lane, candidates)
+            tables.append((table, offset))
+        s_front = s_rear = v_front = v_rear = None
+        for j, v in enumerate(candidates):  # Road.neighbour_vehicles's loop, on the tables
+            if v is vehicle:
+                continue
+            for table, offset in tables:
+                if not table.on[j]:
                     continue
-                for table, offset in tables:
-                    if not table.on[j]:
-                        continue
-                    s_v = table.s[j] + offset
-                    if s <= s_v and (s_front is None or s_v <= s_front):
-                        s_front, v_front = s_v, v
-                    if s_v < s and (s_rear is None or s_v > s_rear):
-                        s_rear, v_rear = s_v, v
-                    break
-            return v_front, v_rear
-
-    return IndexedRoad
+                s_v = table.s[j] + offset
+                if s <= s_v and (s_front is None or s_v <= s_front):
+                    s_front, v_front = s_v, v
+                if s_v < s and (s_rear is None or s_v > s_rear):
+                    s_rear, v_rear = s_v, v
+                break
+        return v_front, v_rear
 
 
-IndexedRoad = _indexed_road_class()
+class FastKinematicObservation(KinematicObservation):
+    """highway-env's ``KinematicObservation`` built in numpy instead of pandas (whose DataFrame
+    construction and normalization dominate highway-env's observation), for the
+    features that need no lane geometry (`SIMPLE`; others fall back to highway-env's own
+    code). Exact: the same values (``position``, ``velocity``, the ego's subtracted as in
+    ``Vehicle.to_dict``), the same ``lmap`` and clipping arithmetic in float64, the same rows,
+    padding, order and cast."""
 
+    SIMPLE = ("presence", "x", "y", "vx", "vy")
 
-def _fast_kinematics_class():
-    from highway_env.envs.common.observation import KinematicObservation
-    from highway_env.road.lane import AbstractLane
-    from highway_env.vehicle.kinematics import Vehicle
+    def _row(self, vehicle: Any, origin: Any) -> list[float]:
+        velocity = vehicle.velocity
+        d = {"presence": 1, "x": vehicle.position[0], "y": vehicle.position[1],
+             "vx": velocity[0], "vy": velocity[1]}
+        if origin is not None:
+            o_velocity = origin.velocity
+            for key, value in (("x", origin.position[0]), ("y", origin.position[1]),
+                               ("vx", o_velocity[0]), ("vy", o_velocity[1])):
+                d[key] -= value
+        return [d[f] for f in self.features]
 
-    class FastKinematicObservation(KinematicObservation):
-        """highway-env's ``KinematicObservation`` built in numpy instead of pandas (21 % of
-        ``highway-fast-v0``'s step, mostly DataFrame construction and normalization), for the
-        features that need no lane geometry (`SIMPLE`; others fall back to highway-env's own
-        code). Exact: the same values (``position``, ``velocity``, the ego's subtracted as in
-        ``Vehicle.to_dict``), the same ``lmap`` and clipping arithmetic in float64, the same rows,
-        padding, order and cast."""
+    def _ranges(self) -> dict:
+        if not self.features_range:  # as KinematicObservation.normalize_obs sets them
+            side_lanes = self.env.road.network.all_side_lanes(self.observer_vehicle.lane_index)
+            self.features_range = {
+                "x": [-5.0 * HighwayVehicle.MAX_SPEED, 5.0 * HighwayVehicle.MAX_SPEED],
+                "y": [-AbstractLane.DEFAULT_WIDTH * len(side_lanes),
+                      AbstractLane.DEFAULT_WIDTH * len(side_lanes)],
+                "vx": [-2 * HighwayVehicle.MAX_SPEED, 2 * HighwayVehicle.MAX_SPEED],
+                "vy": [-2 * HighwayVehicle.MAX_SPEED, 2 * HighwayVehicle.MAX_SPEED],
+            }
+        return self.features_range
 
-        SIMPLE = ("presence", "x", "y", "vx", "vy")
+    def observe(self) -> np.ndarray:
+        if not self.env.road or set(self.features) - set(self.SIMPLE):
+            return super().observe()
+        from highway_env import utils
 
-        def _row(self, vehicle: Any, origin: Any) -> list[float]:
-            velocity = vehicle.velocity
-            d = {"presence": 1, "x": vehicle.position[0], "y": vehicle.position[1],
-                 "vx": velocity[0], "vy": velocity[1]}
-            if origin is not None:
-                o_velocity = origin.velocity
-                for key, value in (("x", origin.position[0]), ("y", origin.position[1]),
-                                   ("vx", o_velocity[0]), ("vy", o_velocity[1])):
-                    d[key] -= value
-            return [d[f] for f in self.features]
-
-        def _ranges(self) -> dict:
-            if not self.features_range:  # as KinematicObservation.normalize_obs sets them
-                side_lanes = self.env.road.network.all_side_lanes(self.observer_vehicle.lane_index)
-                self.features_range = {
-                    "x": [-5.0 * Vehicle.MAX_SPEED, 5.0 * Vehicle.MAX_SPEED],
-                    "y": [-AbstractLane.DEFAULT_WIDTH * len(side_lanes),
-                          AbstractLane.DEFAULT_WIDTH * len(side_lanes)],
-                    "vx": [-2 * Vehicle.MAX_SPEED, 2 * Vehicle.MAX_SPEED],
-                    "vy": [-2 * Vehicle.MAX_SPEED, 2 * Vehicle.MAX_SPEED],
-                }
-            return self.features_range
-
-        def observe(self) -> np.ndarray:
-            if not self.env.road or set(self.features) - set(self.SIMPLE):
-                return super().observe()
-            from highway_env import utils
-
-            ego = self.observer_vehicle
-            close = self.env.road.close_objects_to(
-                ego, self.env.PERCEPTION_DISTANCE, count=self.vehicles_count - 1,
-                see_behind=self.see_behind, sort=self.order == "sorted",
-                vehicles_only=not self.include_obstacles)
-            origin = ego if not self.absolute else None
-            rows = [self._row(ego, None)]
-            if close:
-                rows += [self._row(v, origin) for v in close[-self.vehicles_count + 1:]]
-            data = np.array(rows, dtype=np.float64)
-            if self.normalize:
-                for feature, f_range in self._ranges().items():
-                    if feature in self.features:
-                        j = self.features.index(feature)
-                        data[:, j] = utils.lmap(data[:, j], [f_range[0], f_range[1]], [-1, 1])
-                        if self.clip:
-                            data[:, j] = np.clip(data[:, j], -1, 1)
-            if len(data) < self.vehicles_count:
-                data = np.concatenate([data, np.zeros((self.vehicles_count - len(data),
-                                                       len(self.features)))])
-            obs = data.copy()
-            if self.order == "shuffled":
-                self.env.np_random.shuffle(obs[1:])
-            return obs.astype(self.space().dtype)
-
-    return FastKinematicObservation
-
-
-FastKinematicObservation = _fast_kinematics_class()
+        ego = self.observer_vehicle
+        close = self.env.road.close_objects_to(
+            ego, self.env.PERCEPTION_DISTANCE, count=self.vehicles_count - 1,
+            see_behind=self.see_behind, sort=self.order == "sorted",
+            vehicles_only=not self.include_obstacles)
+        origin = ego if not self.absolute else None
+        rows = [self._row(ego, None)]
+        if close:
+            rows += [self._row(v, origin) for v in close[-self.vehicles_count + 1:]]
+        data = np.array(rows, dtype=np.float64)
+        if self.normalize:
+            for feature, f_range in self._ranges().items():
+                if feature in self.features:
+                    j = self.features.index(feature)
+                    data[:, j] = utils.lmap(data[:, j], [f_range[0], f_range[1]], [-1, 1])
+                    if self.clip:
+                        data[:, j] = np.clip(data[:, j], -1, 1)
+        if len(data) < self.vehicles_count:
+            data = np.concatenate([data, np.zeros((self.vehicles_count - len(data),
+                                                   len(self.features)))])
+        obs = data.copy()
+        if self.order == "shuffled":
+            self.env.np_random.shuffle(obs[1:])
+        return obs.astype(self.space().dtype)
 
 
 def _clip(x: Any, low: float, high: float) -> Any:
@@ -534,7 +503,7 @@ class _PlacedStartMixin:
                                 record_history=road.record_history,
                                 neighbour_vehicles_connected_lanes=road.neighbour_vehicles_connected_lanes)
         self.road.memo_lanes = _memo_lanes(road.network)
-        if type(road.network) is _ROAD_NETWORK:
+        if type(road.network) is RoadNetwork:
             road.network.__class__ = FastRoadNetwork
 
     def _create_vehicles(self) -> None:
