@@ -11,7 +11,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["check_int", "check_positive", "check_fraction", "check_seed", "check_point"]
+__all__ = ["check_int", "check_positive", "check_fraction", "check_seed", "check_point",
+           "Registry"]
 
 
 def check_int(value: Any, what: str, minimum: int | None = None) -> int:
@@ -69,3 +70,25 @@ def check_point(point: Any, low: np.ndarray, high: np.ndarray, what: str,
         raise ValueError(f"{what} component {names[i]}={point[i]} lies outside "
                          f"[{low[i]}, {high[i]}]")
     return point
+
+
+class Registry(dict):
+    """Plug-ins of one `kind` by name (start methods, learners, envs): each name is added once,
+    and looking up an unknown one raises a ValueError naming the registered ones."""
+
+    def __init__(self, kind: str) -> None:
+        super().__init__()
+        self.kind = kind
+
+    def add(self, name: str, entry: Any) -> None:
+        if name in self:
+            raise ValueError(f"{self.kind} {name!r} is registered already")
+        self[name] = entry
+
+    def names(self) -> tuple[str, ...]:
+        return tuple(self)
+
+    def lookup(self, name: str) -> Any:
+        if name not in self:
+            raise ValueError(f"unknown {self.kind} {name!r}: choose one of {self.names()}")
+        return self[name]

@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 from typing import Any, Callable
 
 from replication.envs.adapters import CLASSIC_IDS, HIGHWAY_IDS
+from replication.validation import Registry
 
 __all__ = ["EnvSpec", "register_env", "env_spec", "envs", "make_task", "NO_EPISODE_LIMIT",
            "HIGHWAY_RRT_STEP"]
@@ -48,26 +49,22 @@ class EnvSpec:
     """The values ``TrainConfig.env_id`` may take (empty: the env ignores it)."""
 
 
-_ENVS: dict[str, EnvSpec] = {}
+_ENVS = Registry("env")
 
 
 def register_env(name: str, spec: EnvSpec) -> None:
     """Make `name` a value of ``TrainConfig.env``; a name is registered once."""
-    if name in _ENVS:
-        raise ValueError(f"env {name!r} is registered already")
-    _ENVS[name] = spec
+    _ENVS.add(name, spec)
 
 
 def envs() -> tuple[str, ...]:
     """The registered envs' names."""
-    return tuple(_ENVS)
+    return _ENVS.names()
 
 
 def env_spec(name: str) -> EnvSpec:
     """The registered env `name`, or a ValueError naming the registered ones."""
-    if name not in _ENVS:
-        raise ValueError(f"unknown env {name!r}: choose one of {envs()}")
-    return _ENVS[name]
+    return _ENVS.lookup(name)
 
 
 def make_task(env: str, seeds: list[int], env_id: str | None = None) -> Any:

@@ -25,6 +25,7 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from replication.seeding import rng
+from replication.validation import Registry
 
 __all__ = ["Learner", "LearnerSpec", "register_learner", "learner_spec", "learners",
            "StartSource", "EpisodeHook", "DefaultStarts", "SelectorStarts", "StateRecorder",
@@ -56,27 +57,23 @@ class LearnerSpec:
     visited states (`StateRecorder`)."""
 
 
-_LEARNERS: dict[str, LearnerSpec] = {}
+_LEARNERS = Registry("learner")
 
 
 def register_learner(name: str, make: Callable[[list[int], int, int, Any], Learner],
                      q_values: Callable[[Any, np.ndarray], np.ndarray]) -> None:
     """Make `name` a value of ``TrainConfig.learner``; a name is registered once."""
-    if name in _LEARNERS:
-        raise ValueError(f"learner {name!r} is registered already")
-    _LEARNERS[name] = LearnerSpec(make, q_values)
+    _LEARNERS.add(name, LearnerSpec(make, q_values))
 
 
 def learners() -> tuple[str, ...]:
     """The registered learners' names (``dqn`` first)."""
-    return tuple(_LEARNERS)
+    return _LEARNERS.names()
 
 
 def learner_spec(name: str) -> LearnerSpec:
     """The registered learner `name`, or a ValueError naming the registered ones."""
-    if name not in _LEARNERS:
-        raise ValueError(f"unknown learner {name!r}: choose one of {learners()}")
-    return _LEARNERS[name]
+    return _LEARNERS.lookup(name)
 
 
 def _stacked_dqn(seeds: list[int], obs_dim: int, n_actions: int, dqn: Any) -> Learner:

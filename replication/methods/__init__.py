@@ -14,6 +14,7 @@ from typing import Any, Callable
 
 from replication.seeding import stream
 from replication.starts import DEFAULT_SIGMA, DEFAULT_STEP, StartStateSelector, UniformStartSelector
+from replication.validation import Registry
 
 __all__ = ["METHODS", "Method", "NoParams", "CoverageParams", "register", "registered", "method",
            "make_selectors", "dessca_resolution"]
@@ -56,27 +57,23 @@ class Method:
     """The frozen dataclass of its parameters (its defaults are the method's defaults)."""
 
 
-_REGISTRY: dict[str, Method] = {}
+_REGISTRY = Registry("method")
 
 
 def register(name: str, make: Callable[[Any, Any, list[int]], list | None],
              params: type = NoParams) -> None:
     """Make `name` a value of ``TrainConfig.method``; a name is registered once."""
-    if name in _REGISTRY:
-        raise ValueError(f"start method {name!r} is registered already")
-    _REGISTRY[name] = Method(make, params)
+    _REGISTRY.add(name, Method(make, params))
 
 
 def registered() -> tuple[str, ...]:
     """Every registered method's name: `METHODS` and any registered since."""
-    return tuple(_REGISTRY)
+    return _REGISTRY.names()
 
 
 def method(name: str) -> Method:
     """The registered method `name`, or a ValueError naming the registered ones."""
-    if name not in _REGISTRY:
-        raise ValueError(f"unknown method {name!r}: choose one of {registered()}")
-    return _REGISTRY[name]
+    return _REGISTRY.lookup(name)
 
 
 def _coverage(params: CoverageParams, adapter: Any, seeds: list[int]) -> list:
