@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 __all__ = ["check_parameters", "QUICK_ENV", "quick_parameters", "Rule", "rules", "check_rules",
-           "smallest"]
+           "smallest", "SCALE"]
 
 INJECTED_HEADER = "# Parameters"
 QUICK_ENV = "COVERAGE_DRL_QUICK"
