@@ -23,8 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from replication.analysis.report import (interval_cell, judgement, number_cell, paired_runs, pairs_note,
-                                verdict)
+from replication.analysis.report import interval_cell, judgement, number_cell, too_few, verdict
 from replication.analysis.stats import paired_effect
 
 __all__ = ["SOLVED", "METRICS", "GREEDY_AXES", "METRIC_NAMES", "seed_metrics", "greedy_curve",
@@ -148,9 +147,7 @@ def effect_verdict(r: dict) -> str:
     what = f"{r['learner']}: {r['method']} vs {r['control']}, {METRIC_NAMES[r['metric']]}"
     said = judgement(r)
     if said == "too few runs":
-        number = "no number" if r["interval"] == "none" else f"{r['estimate']:+.1f} %"
-        return (f"{what}: {number} from {paired_runs(r['n_treatment'])}, too few for an "
-                f"interval; no verdict.{pairs_note(r)}")
+        return too_few(what, r)
     return f"{what}: {said}, {interval_cell(r)}."
 
 

@@ -130,6 +130,13 @@ def paired_runs(n: int) -> str:
     return f"{n} paired run" + ("" if n == 1 else "s")
 
 
+def too_few(what: str, r: dict) -> str:
+    """The sentence of a row whose runs are too few for an interval (`judgement`)."""
+    number = "no number" if r.get("interval") == "none" else f"{r['estimate']:+.1f} %"
+    return (f"{what}: {number} from {paired_runs(r['n_treatment'])}, too few for an interval; "
+            f"no verdict.{pairs_note(r)}")
+
+
 def pairs_note(r: dict) -> str:
     """`` (n pairs; seeds ... left out: ...)`` when a comparison could not pair every seed."""
     if not r.get("left_out"):
@@ -147,9 +154,7 @@ def verdict(r: dict) -> str:
             + (f" ({r['mode']})" if r["metric"] == "apc" and "mode" in r else ""))
     said = judgement(r)
     if said == "too few runs":
-        number = ("no number" if r.get("interval") == "none" else f"{r['estimate']:+.1f} %")
-        return (f"{what}: {number} from {paired_runs(r['n_treatment'])}, too few for an "
-                f"interval; no verdict.{pairs_note(r)}")
+        return too_few(what, r)
     if r.get("outside", 0.0) > OUTSIDE_LIMIT:
         return (f"{what}: not interpretable, {interval_cell(r)}: {100 * r['outside']:.0f} % of a "
                 "compared method's stored states lie outside this reference map, and median "
