@@ -44,6 +44,7 @@ from replication.validation import check_int, check_positive
 
 __all__ = [
     "MODES",
+    "lattice_cells",
     "MIN_FIT_POINTS",
     "DEFAULT_MAX_EMBEDDED",
     "DEFAULT_TSNE",
@@ -205,6 +206,19 @@ def approximate_pseudo_coverage(points: Any, cell_size: float) -> float:
     """APC of 2-D points (n, 2): occupied / total cells of a regular grid of square cells of side
     `cell_size` spanning the points' extent. In (0, 1]."""
     return OccupancyGrid(cell_size).vote(points).apc
+
+
+def lattice_cells(states: Any, center: Any, scale: Any, cell: float) -> int:
+    """How many cells of a fixed lattice `states` (n, d) occupy: each coordinate standardized as
+    ``(s - center) / scale`` and binned into cells of side `cell` (standard units). A coverage
+    count with no embedding and no reference region; it grows with every new cell visited."""
+    states = _check_states(states, "states")
+    center, scale = (np.asarray(v, dtype=np.float64) for v in (center, scale))
+    if center.shape != (states.shape[1],) or scale.shape != center.shape or np.any(scale <= 0):
+        raise ValueError(f"center and scale must be ({states.shape[1]},) with scale > 0, got "
+                         f"{center.shape} and {scale.shape}")
+    cells = np.floor((states - center) / scale / _check_cell_size(cell)).astype(np.int64)
+    return int(len(np.unique(cells, axis=0)))
 
 
 # ----------------------------------------------------------------------------- t-SNE maps

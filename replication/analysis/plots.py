@@ -396,3 +396,35 @@ def figure_occupancy_maps(maps: dict[str, tuple[OccupancyGrid, Any, Any]],
     fig.tight_layout()
     return fig
 
+
+
+def plot_verdict(ax: Any, rows: list[dict], claim: str) -> Any:
+    """One claim's primary rows (`replication.analysis.verdict.verdict_rows`): each comparison's
+    percent increase with its 95 % interval, and the paper's number where it applies."""
+    rows = [r for r in rows if r["claim"] == claim]
+    y = np.arange(len(rows))[::-1]
+    for yi, r in zip(y, rows):
+        color = "C0" if r["control"] == "baseline" else "C2"
+        ax.errorbar(r["estimate"], yi, xerr=[[r["estimate"] - r["low"]], [r["high"] - r["estimate"]]],
+                    fmt="o", color=color, capsize=3)
+        if r["paper"] is not None:
+            ax.plot(r["paper"], yi, marker="*", color="C3", markersize=11, linestyle="none",
+                    label="paper" if yi == max(y[[q["paper"] is not None for q in rows]]) else None)
+    ax.axvline(0, color="k", linewidth=0.8)
+    ax.set_yticks(y, [f"{r['name']}\n{r['method']} vs {r['control']}" for r in rows], fontsize=7)
+    ax.set_xlabel("increase over the control [%], 95 % CI")
+    return ax
+
+
+def figure_verdict(rows: list[dict]):
+    """Both claims' primary rows side by side (`plot_verdict`)."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, (claim, title) in zip(axes, (("apc", "Claim 1: +19.5 % APC"),
+                                         ("reward", "Claim 2: +42.3 % reward"))):
+        plot_verdict(ax, rows, claim)
+        ax.set_title(title, fontsize=10)
+        ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    return fig

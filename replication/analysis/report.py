@@ -119,10 +119,12 @@ def interval_cell(r: dict) -> str:
 
 
 def judgement(r: dict) -> str:
-    """What an effect row's interval says: ``too few runs`` (a range or no number),
-    ``higher`` / ``lower`` (the interval excludes 0) or ``no difference established``."""
+    """What an effect row's interval says: ``too few runs`` (a range or no number), ``no
+    interval`` (a degenerate one: a zero width is no evidence of a difference), ``higher`` / ``lower`` (the interval excludes 0) or ``no difference established``."""
     if r.get("interval") in ("range", "none"):
         return "too few runs"
+    if r.get("interval") == "degenerate":
+        return "no interval (every resample gave the same value)"
     return "higher" if r["low"] > 0 else "lower" if r["high"] < 0 else "no difference established"
 
 
@@ -159,6 +161,8 @@ def verdict(r: dict) -> str:
         return (f"{what}: not interpretable, {interval_cell(r)}: {100 * r['outside']:.0f} % of a "
                 "compared method's stored states lie outside this reference map, and median "
                 "placement puts them beside their nearest reference states instead.")
+    if said.startswith("no interval"):
+        return f"{what}: {said}, {interval_cell(r)}.{pairs_note(r)}"
     bracket = "includes" if said == "no difference established" else "excludes"
     return f"{what}: {said}, {interval_cell(r)} (the interval {bracket} 0).{pairs_note(r)}"
 

@@ -9,7 +9,8 @@ from scipy.stats import bootstrap
 
 __all__ = ["mean_band", "percent_increase", "probability_of_improvement",
            "paired_percent_increase", "paired_probability_of_improvement", "paired_effect",
-           "MIN_BOOTSTRAP_RUNS"]
+           "MIN_BOOTSTRAP_RUNS", "sign_flip_test", "holm", "crossed_bootstrap", "paired_bootstrap",
+           "magnitude_verdict", "normalized_score", "MAGNITUDE_VERDICTS"]
 
 N_RESAMPLES = 5000
 
@@ -58,11 +59,19 @@ def percent_increase(treatment: Any, control: Any, confidence: float = 0.95,
                    confidence_level=confidence, method="percentile", random_state=seed)
     estimate = float(statistic(treatment, control))
     low, high = float(ci.confidence_interval.low), float(ci.confidence_interval.high)
-    if not (np.isfinite(low) and np.isfinite(high)):  # degenerate resamples (e.g. equal runs)
-        low = high = estimate
+    low, high, method = _degenerate(low, high, estimate, "bootstrap")
     return {"estimate": estimate, "low": low, "high": high,
             "n_treatment": int(len(treatment)), "n_control": int(len(control)),
-            "interval": "bootstrap", "pairing": "unpaired"}
+            "interval": method, "pairing": "unpaired"}
+
+
+def _degenerate(low: float, high: float, estimate: float, method: str) -> tuple:
+    """An interval whose resamples were all equal (scipy's nan, or zero width) has no width to
+    judge by: it is reported as ``interval: "degenerate"`` around the estimate, never as an
+    interval that excludes 0."""
+    if not (np.isfinite(low) and np.isfinite(high)) or low == high:
+        return estimate, estimate, "degenerate"
+    return low, high, method
 
 
 def probability_of_improvement(treatment: Any, control: Any) -> float:
@@ -110,9 +119,8 @@ def paired_percent_increase(treatment: Any, control: Any, confidence: float = 0.
         ci = bootstrap((treatment, control), statistic, paired=True, vectorized=True,
                        n_resamples=N_RESAMPLES, confidence_level=confidence,
                        method="percentile", random_state=seed).confidence_interval
-        low, high, method = float(ci.low), float(ci.high), "paired bootstrap"
-        if not (np.isfinite(low) and np.isfinite(high)):
-            low = high = estimate
+        low, high, method = _degenerate(float(ci.low), float(ci.high), estimate,
+                                        "paired bootstrap")
     else:
         per_seed = 100 * (treatment - control) / abs(control.mean())
         # the estimate is the per-seed increases' mean, so it lies in their range; min/max
@@ -159,3 +167,127 @@ def paired_effect(treatment: Any, control: Any) -> dict[str, Any]:
     return {**paired_percent_increase(t, c), "treatment_mean": float(t.mean()),
             "control_mean": float(c.mean()),
             "probability_of_improvement": paired_probability_of_improvement(t, c), **info}
+
+
+PERMUTATIONS = 100_000
+"""Sign patterns of a Monte Carlo sign-flip test (all 2**n of them when that is no more)."""
+
+
+def sign_flip_test(differences: Any, resamples: int = PERMUTATIONS, seed: int = 0) -> dict:
+    """Two-sided paired permutation test of "the mean per-seed difference is 0": under the null
+    each seed's difference is as likely positive as negative, so its sign is flipped at random.
+    Exact (every one of the 2**n sign patterns) when 2**n <= `resamples`, else Monte Carlo with
+    `resamples` random patterns and p = (1 + hits) / (1 + resamples), which is never 0.
+    Returns p, method and n."""
+    d = np.asarray(differences, dtype=np.float64)
+    if d.ndim != 1 or d.size == 0 or not np.isfinite(d).all():
+        raise ValueError(f"differences must be a non-empty finite 1-D array, got shape {d.shape}")
+    n = d.size
+    observed = abs(np.ones(n) @ d)
+    tie = observed * (1 - 1e-12)  # equal sums computed in another order still count as ties
+    if n < 63 and 2 ** n <= resamples:
+        patterns = (np.arange(2 ** n)[:, None] >> np.arange(n)) & 1
+        sums = np.abs((1 - 2 * patterns).astype(np.float64) @ d)
+        return {"p": float(np.mean(sums >= tie)), "method": "exact sign-flip", "n": n}
+    generator = np.random.default_rng(seed)
+    hits = 0
+    for start in range(0, resamples, 10_000):
+        signs = generator.choice((-1.0, 1.0), size=(min(10_000, resamples - start), n))
+        hits += int(np.sum(np.abs(signs @ d) >= tie))
+    return {"p": (1 + hits) / (1 + resamples), "method": f"Monte Carlo sign-flip ({resamples})",
+            "n": n}
+
+
+def holm(pvalues: Any) -> np.ndarray:
+    """Holm's step-down adjustment of a family of p-values (same order as given): it controls
+    the chance of any false rejection in the family at the nominal level."""
+    p = np.asarray(pvalues, dtype=np.float64)
+    if p.ndim != 1 or np.any((p < 0) | (p > 1)) or not np.isfinite(p).all():
+        raise ValueError(f"p-values must be a 1-D array in [0, 1], got {pvalues!r}")
+    order = np.argsort(p, kind="stable")
+    m = p.size
+    adjusted = np.minimum(1.0, np.maximum.accumulate((m - np.arange(m)) * p[order]))
+    out = np.empty(m)
+    out[order] = adjusted
+    return out
+
+
+def _percent(t: np.ndarray, c: np.ndarray) -> np.ndarray:
+    return 100 * (t - c) / np.abs(c)
+
+
+STATISTICS = {"percent": _percent, "difference": lambda t, c: t - c}
+"""How two methods' means become one effect: percent of the control's |mean|, or the plain
+difference (percentage points when the values are percentages)."""
+
+
+def paired_bootstrap(treatment: Any, control: Any, statistic: str = "percent",
+                     confidence: float = 0.95, resamples: int = N_RESAMPLES,
+                     seed: int = 0) -> dict:
+    """`crossed_bootstrap` with one map: seeds resampled jointly for both methods."""
+    t, c = (np.asarray(v, dtype=np.float64)[None, :] for v in (treatment, control))
+    out = crossed_bootstrap(t, c, statistic, confidence, resamples, seed, maps=False)
+    return {**out, "interval": "paired bootstrap"}
+
+
+def crossed_bootstrap(treatment: Any, control: Any, statistic: str = "percent",
+                      confidence: float = 0.95, resamples: int = N_RESAMPLES, seed: int = 0,
+                      maps: bool = True) -> dict:
+    """An effect of (maps, seeds) values: entry [m, s] was measured under map m (the same map for
+    both methods) on the run of seed s (the same seed for both). Estimate: `statistic` of the two
+    grand means. Interval: percentile bootstrap that resamples seeds and, with `maps`, maps too,
+    each with replacement and independently (maps and seeds are crossed factors), so the
+    map-to-map variance is carried into the interval; ``maps=False`` keeps the maps fixed."""
+    t, c = (np.asarray(v, dtype=np.float64) for v in (treatment, control))
+    if t.ndim != 2 or t.shape != c.shape or t.shape[1] < MIN_BOOTSTRAP_RUNS:
+        raise ValueError(f"need equal (maps, seeds) arrays with at least {MIN_BOOTSTRAP_RUNS} "
+                         f"seeds, got {t.shape} and {c.shape}")
+    if not (np.isfinite(t).all() and np.isfinite(c).all()):
+        raise ValueError("crossed_bootstrap got non-finite values")
+    effect = STATISTICS[statistic]
+    estimate = float(effect(t.mean(), c.mean()))
+    if statistic == "percent" and c.mean() == 0:
+        raise ValueError("the control's mean is 0: a percentage increase is undefined")
+    generator = np.random.default_rng(seed)
+    n_maps, n_seeds = t.shape
+    m = (generator.integers(0, n_maps, (resamples, n_maps)) if maps
+         else np.broadcast_to(np.arange(n_maps), (resamples, n_maps)))
+    s = generator.integers(0, n_seeds, (resamples, n_seeds))
+    index = (m[:, :, None], s[:, None, :])
+    draws = effect(t[index].mean(axis=(1, 2)), c[index].mean(axis=(1, 2)))
+    alpha = (1 - confidence) / 2
+    low, high = (float(q) for q in np.quantile(draws, [alpha, 1 - alpha]))
+    low, high, method = _degenerate(min(low, estimate), max(high, estimate), estimate,
+                                    "crossed bootstrap (seeds x maps)" if maps and n_maps > 1
+                                    else "paired bootstrap")
+    return {"estimate": estimate, "low": low, "high": high, "interval": method,
+            "treatment_mean": float(t.mean()), "control_mean": float(c.mean()),
+            "n_seeds": n_seeds, "n_maps": n_maps}
+
+
+MAGNITUDE_VERDICTS = ("consistent with the paper's magnitude", "smaller than the paper's",
+                      "larger than the paper's", "opposite sign")
+"""Where the paper's value lies relative to our interval (`magnitude_verdict`)."""
+
+
+def magnitude_verdict(low: float, high: float, paper: float) -> str:
+    """Whether our interval [low, high] holds the paper's value: inside, "consistent with the
+    paper's magnitude"; entirely on the other side of 0 from it, "opposite sign"; otherwise
+    "smaller" or "larger" than the paper's (in the direction of the paper's sign)."""
+    if not low <= high:
+        raise ValueError(f"an interval needs low <= high, got [{low}, {high}]")
+    if low <= paper <= high:
+        return MAGNITUDE_VERDICTS[0]
+    sign = 1.0 if paper > 0 else -1.0
+    lo, hi = sorted((sign * low, sign * high))  # in the paper's direction, the paper is > 0
+    if hi < 0:
+        return MAGNITUDE_VERDICTS[3]
+    return MAGNITUDE_VERDICTS[1] if hi < abs(paper) else MAGNITUDE_VERDICTS[2]
+
+
+def normalized_score(returns: Any, random: float, solved: float) -> np.ndarray:
+    """Returns on a scale where the random policy scores 0 and the env's solved threshold 1, so
+    that a difference does not depend on where the env puts its zero (negative-reward tasks)."""
+    if solved == random:
+        raise ValueError(f"solved ({solved}) and random ({random}) must differ")
+    return (np.asarray(returns, dtype=np.float64) - random) / (solved - random)

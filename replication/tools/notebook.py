@@ -170,7 +170,9 @@ def rules(notebook: str) -> dict[str, Rule]:
     them; the notebook tests run every notebook at the smallest values they allow)."""
     from replication.envs.adapters import CLASSIC_IDS, HIGHWAY_IDS
     from replication.experiment.config import METHODS, REFERENCES
+    from replication.analysis.stats import MIN_BOOTSTRAP_RUNS
     from replication.coverage import MODES
+    from replication.protocol import CONFIRMATORY_SEEDS
 
     runs = Rule(minimum=2, why="intervals over runs need at least 2 runs per method")
     batch = {"k": Rule(minimum=1), "episodes": Rule(minimum="k", why="a run needs one batch of "
@@ -205,6 +207,18 @@ def rules(notebook: str) -> dict[str, Rule]:
                       "eval_episodes": Rule(minimum=1),
                       "apc_modes": Rule(choices=MODES, contains="reference",
                                         why="the tables use the pooled map")},
+        "05_verdict": {"runs": Rule(minimum=MIN_BOOTSTRAP_RUNS,
+                                    maximum=len(CONFIRMATORY_SEEDS),
+                                    why="the intervals need 10 seeds; the protocol has 50 fresh ones"),
+                       "k": Rule(minimum=10, why="a batch must hold enough states for a t-SNE fit"),
+                       "episodes": Rule(minimum="k", why="a run needs one batch of k episodes"),
+                       "eval_every": Rule(minimum=1, maximum="episodes"),
+                       **{name: Rule(minimum=1) for name in (
+                           "map_seeds", "selection_episodes", "fresh_episodes", "early_episodes",
+                           "permutations", "resamples")},
+                       **{name: Rule(minimum=50) for name in (
+                           "per_batch_fit_states", "map_states", "lattice_states",
+                           "states_per_batch")}},
     }
     return known[notebook]
 

@@ -1,0 +1,90 @@
+"""The confirmatory study of `replication.protocol`: train its runs, measure every endpoint.
+
+`run_study` trains the protocol's methods on its seeds with the per-batch APC pass, measures
+reference-mode APC under each comparison's balanced maps, and returns the per-seed tables that
+`replication.analysis.verdict` turns into the verdict table. Everything is cached in the store
+like any sweep: a rerun trains and measures nothing twice.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from replication.coverage import lattice_cells
+from replication.experiment.engine import RunTables, load, run_sweep
+from replication.experiment.store import state_columns
+from replication.protocol import COMPARISONS, METHODS, Protocol
+
+__all__ = ["Study", "run_study", "lattice_standardization", "lattice_table"]
+
+
+@dataclass(frozen=True)
+class Study:
+    """The measured confirmatory runs."""
+
+    protocol: Protocol
+    runs: dict[str, RunTables]
+    """method -> its tables, with the per-batch APC pass as ``coverage``."""
+    balanced: dict[tuple[str, str], dict[str, pd.DataFrame]]
+    """(treatment, control) -> method -> final reference-mode APC, one row per map seed and one
+    column per seed."""
+    lattice: dict[str, pd.DataFrame]
+    """method -> occupied lattice cells, one row per seed and one column per cell side."""
+
+
+def lattice_standardization(protocol: Protocol) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and sd of CartPole's default-start random-policy states: the lattice's units (fixed
+    by the env, not by any compared run)."""
+    from replication.envs.registry import env_spec
+    from replication.envs.rollouts import random_rollout_states
+
+    env, _ = env_spec("cartpole").make(None)
+    states = random_rollout_states(env, None, protocol.lattice_states, 0)
+    env.close()
+    return states.mean(axis=0), states.std(axis=0)
+
+
+def lattice_table(states: pd.DataFrame, center: np.ndarray, scale: np.ndarray,
+                  cells: tuple[float, ...]) -> pd.DataFrame:
+    """Occupied lattice cells of each seed's stored states (all batches), per cell side."""
+    columns = state_columns(states)
+    rows = {int(seed): {cell: lattice_cells(run[columns].to_numpy(np.float64), center, scale,
+                                            cell) for cell in cells}
+            for seed, run in states.groupby("seed", sort=True)}
+    return pd.DataFrame.from_dict(rows, orient="index").rename_axis("seed")
+
+
+def _final_apc(coverage: pd.DataFrame, mode: str) -> pd.Series:
+    rows = coverage[coverage["mode"] == mode].sort_values(["seed", "episode"], kind="stable")
+    return rows.groupby("seed")["apc"].last()
+
+
+def run_study(protocol: Protocol, root: str | Path, workers: int | None = None,
+              progress: bool = True) -> Study:
+    """Train and measure the confirmatory study of `protocol` (cached in the store at `root`)."""
+    seeds = list(protocol.seeds)
+    configs = {m: protocol.train_config(m) for m in METHODS}
+    per_batch = protocol.per_batch()
+    run_sweep(configs.values(), seeds, coverage=per_batch, root=root, workers=workers,
+              progress=progress)
+    runs = {m: load(root, c, per_batch, seeds) for m, c in configs.items()}
+    balanced = {}
+    for pair in COMPARISONS:
+        maps = protocol.balanced_maps(*pair)
+        pair_configs = [configs[m] for m in pair]
+        for measure in maps:
+            run_sweep(pair_configs, seeds, coverage=measure, root=root, workers=workers,
+                      progress=progress)
+        balanced[pair] = {m: pd.DataFrame([_final_apc(load(root, configs[m], measure, seeds)
+                                                      .coverage, "reference")
+                                           for measure in maps],
+                                          index=pd.Index(protocol.map_seeds, name="map"))
+                          for m in pair}
+    center, scale = lattice_standardization(protocol)
+    lattice = {m: lattice_table(t.states, center, scale, protocol.lattice_cells)
+               for m, t in runs.items()}
+    return Study(protocol, runs, balanced, lattice)

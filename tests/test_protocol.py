@@ -1,0 +1,168 @@
+"""The confirmatory protocol and the statistics of its verdict table."""
+
+import itertools
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from replication import protocol
+from replication.analysis import report, stats, verdict
+from replication.coverage import lattice_cells
+
+NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
+
+
+def test_sign_flip_test_equals_an_exact_enumeration_at_small_n():
+    d = np.array([0.3, -0.1, 0.7, 0.2, -0.4, 0.9, 0.15])
+    sums = [abs(sum(s * x for s, x in zip(signs, d)))
+            for signs in itertools.product((-1, 1), repeat=len(d))]
+    exact = np.mean(np.array(sums) >= abs(d.sum()) - 1e-12)
+    out = stats.sign_flip_test(d)
+    assert out["method"] == "exact sign-flip" and out["p"] == pytest.approx(exact, abs=1e-15)
+
+
+def test_sign_flip_monte_carlo_agrees_with_exact_and_is_never_zero():
+    d = np.random.default_rng(0).normal(0.2, 1.0, 14)
+    exact = stats.sign_flip_test(d)["p"]
+    mc = stats.sign_flip_test(d, resamples=10_000, seed=1)
+    assert mc["method"].startswith("Monte Carlo") and abs(mc["p"] - exact) < 0.02
+    assert stats.sign_flip_test(np.full(40, 5.0), resamples=1000)["p"] == pytest.approx(1 / 1001)
+
+
+def test_holm_matches_a_worked_example_and_keeps_order():
+    assert stats.holm([0.01, 0.04, 0.03, 0.005]) == pytest.approx([0.03, 0.06, 0.06, 0.02])
+    assert stats.holm([0.9, 0.8]) == pytest.approx([1.0, 1.0])  # 2 x 0.8 caps at 1
+    with pytest.raises(ValueError, match="p-values"):
+        stats.holm([1.5])
+
+
+def test_crossed_bootstrap_is_wider_than_seeds_only_when_map_variance_dominates():
+    g = np.random.default_rng(3)
+    map_effect = g.normal(0, 0.3, (5, 1))  # each map shifts the treatment a lot
+    t = 1.2 + map_effect + g.normal(0, 0.02, (5, 50))
+    c = 1.0 + g.normal(0, 0.02, (5, 50))
+    crossed = stats.crossed_bootstrap(t, c)
+    fixed = stats.crossed_bootstrap(t, c, maps=False)
+    assert crossed["estimate"] == fixed["estimate"]
+    assert crossed["high"] - crossed["low"] > 3 * (fixed["high"] - fixed["low"])
+    assert crossed["interval"].startswith("crossed")
+
+
+@pytest.mark.parametrize("low, high, verdict_", [
+    (10.0, 30.0, "consistent with the paper's magnitude"),
+    (1.0, 10.0, "smaller than the paper's"),
+    (-5.0, 3.0, "smaller than the paper's"),
+    (25.0, 40.0, "larger than the paper's"),
+    (-30.0, -2.0, "opposite sign"),
+])
+def test_magnitude_verdict_places_the_papers_value(low, high, verdict_):
+    assert stats.magnitude_verdict(low, high, 19.5) == verdict_
+
+
+def test_magnitude_verdict_for_a_negative_paper_value_mirrors():
+    assert stats.magnitude_verdict(-30, -25, -19.5) == "larger than the paper's"
+    assert stats.magnitude_verdict(2, 8, -19.5) == "opposite sign"
+
+
+def test_normalized_score_puts_random_at_zero_and_solved_at_one():
+    assert stats.normalized_score([-200, -110, -155], -200, -110) == pytest.approx([0, 1, 0.5])
+    with pytest.raises(ValueError, match="differ"):
+        stats.normalized_score([1.0], 3.0, 3.0)
+
+
+def test_a_degenerate_interval_never_reads_as_excluding_zero():
+    equal = np.full(12, 7.0)
+    row = stats.paired_percent_increase(equal + 1, equal)
+    assert row["interval"] == "degenerate" and row["low"] == row["high"]
+    assert report.judgement(row).startswith("no interval")
+    sentence = report.verdict({**row, "method": "coverage", "control": "baseline",
+                               "metric": "apc"})
+    assert "excludes 0" not in sentence
+
+
+def test_lattice_cells_counts_distinct_standardized_cells():
+    states = np.array([[0.0, 0.0], [0.1, 0.1], [1.2, 0.0], [-0.1, 0.0]])
+    assert lattice_cells(states, [0, 0], [1, 1], 1.0) == 3
+    assert lattice_cells(states, [0, 0], [0.1, 0.1], 1.0) == 4
+    with pytest.raises(ValueError, match="scale"):
+        lattice_cells(states, [0, 0], [0, 1], 1.0)
+
+
+def test_greedy_endpoints_choose_on_selection_episodes_and_score_on_fresh_ones():
+    p = protocol.PROTOCOL.scaled(selection_episodes=2, fresh_episodes=2, early_episodes=100)
+    rows = []
+    # checkpoint 50 looks best on its selection episodes (500) but scores 100 on fresh ones
+    for episode, selection, fresh in ((50, 500, 100), (100, 480, 480), (150, 200, 200)):
+        for j in range(4):
+            rows.append({"seed": 7, "episode": episode, "eval": j,
+                         "return": float(selection if j < 2 else fresh)})
+    out = verdict.greedy_endpoints(pd.DataFrame(rows), p, episodes=1000)
+    assert out.loc[7, "greedy_best"] == 100.0
+    assert out.loc[7, "episodes_to_solve"] == 100.0  # checkpoint 50's mean is 300
+    assert out.loc[7, "greedy_auc"] == pytest.approx((300 + 480) / 2)
+    never = pd.DataFrame([{**r, "return": 10.0} for r in rows])
+    assert verdict.greedy_endpoints(never, p, episodes=1000).loc[7, "episodes_to_solve"] == 1000
+
+
+@pytest.mark.parametrize("estimate, p, better, said", [
+    (5.0, 0.01, True, "sign replicates"), (-5.0, 0.01, True, "opposite sign established"),
+    (5.0, 0.2, True, "sign not established"), (-5.0, 0.01, False, "sign replicates"),
+])
+def test_sign_verdict(estimate, p, better, said):
+    assert verdict.sign_verdict(estimate, p, better) == said
+
+
+def _study(n: int, effect: float):
+    g = np.random.default_rng(5)
+    seeds = list(range(100, 100 + n))
+    per_seed, maps = {}, {}
+    for m, shift in (("baseline", 0.0), ("coverage", effect), ("uniform", effect)):
+        per_seed[m] = pd.DataFrame({e.key: 100 + shift + g.normal(0, 5, n)
+                                    for e in protocol.ENDPOINTS if e.key != "apc_balanced"},
+                                   index=pd.Index(seeds, name="seed"))
+        maps[m] = pd.DataFrame(0.3 + shift / 100 + g.normal(0, 0.02, (2, n)), columns=seeds)
+    balanced = {pair: {m: maps[m] for m in pair} for pair in protocol.COMPARISONS}
+    return per_seed, balanced, protocol.PROTOCOL.scaled(seeds=tuple(seeds), map_seeds=(0, 1),
+                                                        permutations=2000, resamples=500)
+
+
+def test_verdict_rows_are_every_endpoint_times_every_comparison_holm_within_claims():
+    per_seed, balanced, p = _study(12, 20.0)
+    rows = verdict.verdict_rows(per_seed, balanced, p)
+    assert [(r["endpoint"], (r["method"], r["control"])) for r in rows] == [
+        (e.key, pair) for e in protocol.ENDPOINTS for pair in protocol.COMPARISONS]
+    for claim in protocol.FAMILIES:
+        members = [r for r in rows if r["claim"] == claim]
+        assert [r["p_holm"] for r in members] == pytest.approx(
+            list(stats.holm([r["p"] for r in members])))
+    cov = {r["endpoint"]: r for r in rows if r["control"] == "baseline"}
+    assert cov["reward"]["sign"] == "sign replicates"
+    assert cov["episodes_to_solve"]["sign"] == "opposite sign established"  # more is worse
+    assert cov["reward"]["paper"] == protocol.PAPER["reward"] and cov["lattice"]["paper"] is None
+    assert not any(r["confirmatory"] for r in rows)
+    text = verdict.verdict_markdown(rows, "note")
+    assert text.startswith("**Not the confirmatory protocol**")
+    assert "Claim 1" in verdict.summary(rows) and "exploratory" in verdict.summary(rows)
+
+
+def test_the_fixed_protocol_is_the_confirmatory_one_and_uses_fresh_seeds():
+    assert protocol.PROTOCOL.confirmatory
+    assert not set(protocol.CONFIRMATORY_SEEDS) & set(protocol.EXPLORATORY_SEEDS)
+    assert len(protocol.CONFIRMATORY_SEEDS) >= 50
+    assert protocol.PROTOCOL.train_config("coverage").episodes == 1000
+    with pytest.raises(ValueError, match="lattice_primary"):
+        protocol.PROTOCOL.scaled(lattice_primary=0.3)
+    with pytest.raises(ValueError, match="unknown endpoint"):
+        protocol.endpoint("nope")
+
+
+def test_the_verdict_notebook_takes_its_endpoints_and_seeds_from_the_protocol():
+    cells = json.loads((NOTEBOOKS / "05_verdict.ipynb").read_text())["cells"]
+    code = "\n".join("".join(c["source"]) for c in cells if c["cell_type"] == "code")
+    assert "PROTOCOL" in code and "verdict.verdict_rows" in code
+    for e in protocol.ENDPOINTS:  # no endpoint is redefined or retyped in the notebook
+        assert f'"{e.key}"' not in code and f"'{e.key}'" not in code
+    assert "range(100" not in code and "19.5" not in code and "42.3" not in code
