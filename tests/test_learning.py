@@ -45,3 +45,30 @@ def test_greedy_curve_keeps_the_points_every_run_has_on_its_axis():
     assert x.tolist() == [10, 20]
     with pytest.raises(ValueError, match="axis must be one of"):
         greedy_curve(a, "time")
+
+
+def _effect(learner, low, high):
+    return {"learner": learner, "method": "coverage", "control": "baseline", "metric": "reward",
+            "estimate": (low + high) / 2, "low": low, "high": high, "interval": "paired bootstrap",
+            "n_treatment": 20, "n_control": 20}
+
+
+def test_claim_summary_reports_a_learner_that_never_learned_apart_and_does_not_count_it():
+    from replication.analysis.learning import claim_summary
+
+    rows = [_effect("classic", -10.0, 5.0), _effect("target 100", 2.0, 9.0)]
+    counted = claim_summary(rows)
+    assert "holds (a paired 95 % interval above zero) under: target 100" in counted
+    apart = claim_summary(rows, {"classic": True, "target 100": False})
+    assert "holds under none" in apart and "Not counted: target 100" in apart
+
+
+def test_learned_by_learner_needs_one_method_above_the_random_policy():
+    import pandas as pd
+
+    from replication.analysis.learning import learned_by_learner
+
+    frame = lambda v: pd.DataFrame({"greedy_final": v})  # noqa: E731
+    metrics = {"good": {"baseline": frame([200.0, 210, 190, 205]), "coverage": frame([9.0] * 4)},
+               "flat": {"baseline": frame([9.0, 10, 9, 10]), "coverage": frame([10.0, 9, 10, 9])}}
+    assert learned_by_learner(metrics, [20.0, 22.0]) == {"good": True, "flat": False}

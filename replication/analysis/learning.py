@@ -27,7 +27,7 @@ from replication.analysis.report import interval_cell, judgement, number_cell, t
 from replication.analysis.stats import paired_effect
 
 __all__ = ["SOLVED", "METRICS", "GREEDY_AXES", "METRIC_NAMES", "seed_metrics", "greedy_curve",
-           "learning_effects", "solved_table", "effect_verdict", "effects_markdown", "task_verdicts",
+           "learning_effects", "solved_table", "learned_by_learner", "score_effects", "score_markdown", "effect_verdict", "effects_markdown", "task_verdicts",
            "claim_summary", "solved_markdown", "learned_table"]
 
 SOLVED = 475.0
@@ -174,20 +174,38 @@ def effects_markdown(rows: list[dict], note: str) -> str:
             + "\n")
 
 
-def claim_summary(rows: list[dict]) -> str:
+def learned_by_learner(metrics: dict[str, dict[str, pd.DataFrame]],
+                       random_returns: Any) -> dict[str, bool]:
+    """learner -> whether it learned the task under at least one method (`learned_table`: the
+    95 % interval of the final greedy return above the random policy's mean). A learner that
+    learns under none says nothing about start methods, so `claim_summary` reports it apart."""
+    return {label: any(r["learned"] for r in learned_table(by_method, random_returns))
+            for label, by_method in metrics.items()}
+
+
+def claim_summary(rows: list[dict], learned: dict[str, bool] | None = None) -> str:
     """Under which learners the paper's claim (coverage raises the reward per episode over the
-    baseline) holds, by its interval, for the paper's reward and the final greedy return."""
+    baseline) holds, by its interval, for the paper's reward and the final greedy return.
+    Learners that `learned` marks False are listed apart and not counted as evidence."""
+    learned = learned or {}
+    apart = sorted({r["learner"] for r in rows if learned.get(r["learner"]) is False})
+    rows = [r for r in rows if r["learner"] not in apart]
     lines = []
     for metric in ("reward", "greedy_final"):
         part = [r for r in rows if (r["method"], r["control"], r["metric"])
                 == ("coverage", "baseline", metric)]
-        groups = {"higher": [], "lower": [], "no difference established": [], "too few runs": []}
+        groups: dict[str, list[str]] = {}
         for r in part:
-            groups[judgement(r)].append(f"{r['learner']} ({interval_cell(r)})")
+            groups.setdefault(judgement(r), []).append(f"{r['learner']} ({interval_cell(r)})")
         said = "; ".join(f"**{k}** under {', '.join(v)}" for k, v in groups.items() if v)
         lines.append(f"- Coverage vs baseline, {METRIC_NAMES[metric]}: {said}.")
+    if apart:
+        lines.append(f"- Not counted: {', '.join(apart)}, which did not learn under any method "
+                     "(no method's final greedy return has a 95 % interval above the random "
+                     "policy's mean return).")
     judged = [r for r in rows if (r["method"], r["control"], r["metric"]) ==
-              ("coverage", "baseline", "reward") and judgement(r) != "too few runs"]
+              ("coverage", "baseline", "reward") and judgement(r) in (
+                  "higher", "lower", "no difference established")]
     holds = [r["learner"] for r in judged if r["low"] > 0]
     head = ("Too few runs per learner for a verdict on the paper's reward claim." if not judged else
             f"The paper's reward claim holds (a paired 95 % interval above zero) under: "
@@ -228,10 +246,12 @@ def learned_table(metrics: dict[str, pd.DataFrame], random_returns: Any) -> list
     return rows
 
 
-def task_verdicts(task: str, tables: dict[str, list[dict]], greedy_rows: list[dict]) -> str:
+def task_verdicts(task: str, tables: dict[str, list[dict]], greedy_rows: list[dict],
+                  scores: list[dict] = ()) -> str:
     """The verdicts of one task: APC and reward rows of `tables` (`reference_tables` output) and
-    the final-greedy rows of `replication.analysis.learning.learning_effects`, for every comparison
-    involving coverage, each carried by its interval."""
+    the final-greedy rows of `replication.analysis.learning.learning_effects` and the normalized
+    scores of `score_effects`, for every comparison involving coverage, each carried by its
+    interval."""
     lines = [f"**{task}**", ""]
     for label, rows in tables.items():
         for r in rows:
@@ -240,4 +260,67 @@ def task_verdicts(task: str, tables: dict[str, list[dict]], greedy_rows: list[di
                 lines.append(f"- {verdict({**r, 'mode': label})}")
     lines += [f"- {effect_verdict({**r, 'learner': task})}" for r in greedy_rows
               if "coverage" in (r["method"], r["control"])]
+    lines += [f"- {score_verdict(r)}" for r in scores if "coverage" in (r["method"], r["control"])]
     return "\n".join(lines) + "\n"
+
+
+def score_verdict(r: dict) -> str:
+    """One sentence for a `score_effects` row, carried by the normalized score's interval."""
+    s = r["score"]
+    said = judgement({**s, "n_treatment": r["runs"]})
+    return (f"{r['method']} vs {r['control']}, {METRIC_NAMES[r['metric']]} (normalized score): "
+            f"{said}, {s['estimate']:+.3f} [{s['low']:+.3f}, {s['high']:+.3f}]"
+            + (" (a range: too few runs for an interval)." if s["interval"] == "range" else "."))
+
+
+SCORED = ("reward", "greedy_final")
+"""The metrics `score_effects` compares as normalized scores."""
+
+
+def _difference(t: np.ndarray, c: np.ndarray) -> dict[str, Any]:
+    from replication.analysis.stats import MIN_BOOTSTRAP_RUNS, paired_bootstrap
+
+    if len(t) >= MIN_BOOTSTRAP_RUNS:
+        return paired_bootstrap(t, c, "difference")
+    d = t - c
+    return {"estimate": float(d.mean()), "low": float(min(d.min(), d.mean())),
+            "high": float(max(d.max(), d.mean())), "interval": "range"}
+
+
+def score_effects(metrics: dict[str, pd.DataFrame], comparisons: tuple, random: float,
+                  solved: float, names: tuple[str, ...] = SCORED) -> list[dict[str, Any]]:
+    """Paired differences of `names` between methods, raw (in return) and as normalized scores
+    (`replication.analysis.stats.normalized_score`: the random policy 0, the env's solved
+    threshold 1). For tasks whose rewards are negative a percent of the control's mean says
+    where the env puts its zero; these two do not. Paired percentile bootstrap from 10 seeds,
+    the seeds' range below."""
+    from replication.analysis.stats import normalized_score
+
+    rows = []
+    for method, control in comparisons:
+        if method not in metrics or control not in metrics:
+            continue
+        t, c = metrics[method].set_index("seed"), metrics[control].set_index("seed")
+        shared = t.index.intersection(c.index).sort_values()
+        for name in names:
+            x, y = (f.loc[shared, name].to_numpy(np.float64) for f in (t, c))
+            raw = _difference(x, y)
+            score = _difference(normalized_score(x, random, solved), normalized_score(y, random, solved))
+            rows.append({"method": method, "control": control, "metric": name,
+                         "runs": len(shared), "raw": raw, "score": score})
+    return rows
+
+
+def score_markdown(rows: list[dict[str, Any]], random: float, solved: float) -> str:
+    """`score_effects` rows as a markdown table with how they were computed."""
+    cell = lambda r, fmt: (f"{r['estimate']:{fmt}} [{r['low']:{fmt}}, {r['high']:{fmt}}]"  # noqa: E731
+                           + (" †" if r["interval"] == "range" else ""))
+    lines = ["| comparison | metric | difference in return [95 % CI] | difference in normalized "
+             "score [95 % CI] | runs |", "|---|---|---|---|---|"]
+    lines += [f"| {r['method']} vs {r['control']} | {METRIC_NAMES[r['metric']]} | "
+              f"{cell(r['raw'], '+.1f')} | {cell(r['score'], '+.3f')} | {r['runs']} |"
+              for r in rows]
+    return ("\n".join(lines) + f"\n\nNormalized score: (return - {random:.1f}) / "
+            f"({solved:.1f} - {random:.1f}), the random policy's mean return 0 and the env's "
+            "solved threshold 1. Intervals: paired percentile bootstrap over seeds; † fewer than "
+            "10 runs: the range of the per-seed differences.\n")

@@ -152,7 +152,10 @@ class CoverageConfig:
     the box-start region a method visits" and favours those methods by construction);
     ``default``: random-policy rollouts from the env's own default starts; ``pooled``: an equal
     share of the stored states of every method in `pooled_methods` (all seeds of the sweep, all
-    batches), which favours none of them. A pooled map's identity includes its members."""
+    batches): each member method weighs the same, so methods that share a start distribution
+    weigh together (three box-start methods of four make it lean to the box); with the two
+    compared methods only it is balanced (`replication.protocol`). A pooled map's identity
+    includes its members."""
     pooled_methods: tuple[str, ...] = METHODS
     """``pooled`` only: the methods whose stored states make the map."""
     placement_iters: int = 0
