@@ -20,7 +20,7 @@ export ONEDNN_MAX_CPU_ISA ?= AVX2
 export OPENBLAS_CORETYPE ?= Haswell
 export NUMBA_CPU_NAME ?= haswell
 
-.PHONY: all env reproduce readme test lab benchmarks clean-results
+.PHONY: all env reproduce readme test lab site benchmarks clean-results
 
 all: test
 
@@ -47,8 +47,13 @@ test: $(STAMP)
 	$(PY) -m pytest
 	COVERAGE_DRL_QUICK=1 $(PY) -m pytest -p no:cacheprovider --nbval-lax --nbval-cell-timeout=600 notebooks/
 
+# JupyterLab on the project's kernel ("Python (coverage-drl)"), widget progress bars included
 lab: $(STAMP)
 	$(VENV)/bin/jupyter lab notebooks/
+
+# A static HTML report of the executed notebooks (figures/notebooks/) and the README, in site/
+site: $(STAMP)
+	$(PY) -m replication.tools.site
 
 # Each benchmark's printed output is kept in benchmarks/*_result.md and shown in the README; a
 # failing benchmark stops the target (pipefail) before its result file is replaced.

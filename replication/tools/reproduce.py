@@ -2,7 +2,9 @@
 [--tables] [--report]``.
 
 Notebooks run in name order from ``notebooks/``. Each executed copy is saved in
-``data/executed/<notebook>.ipynb``, never over the committed notebook. ``--quick`` passes the
+``data/executed/<notebook>.ipynb``, never over the committed notebook; at paper scale its
+stripped copy is published as ``figures/notebooks/<notebook>.ipynb``
+(`replication.tools.executed`), the copy a reader opens. ``--quick`` passes the
 smoke-scale parameters of ``notebooks/quick.json``, which also send every output to
 ``data/quick/`` and ``figures/quick/`` so that a smoke run never replaces paper-scale results.
 The first failing notebook stops the run with exit status 1, naming the notebook and the failing
@@ -26,6 +28,7 @@ import sys
 import time
 from pathlib import Path
 
+from replication.tools.executed import publish
 from replication.tools.notebook import quick_parameters
 from replication.experiment.paths import DATA, FIGURES, NOTEBOOKS, REPO, executed_path
 
@@ -258,6 +261,8 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         times[notebook.stem] = time.perf_counter() - start
         print(f"[reproduce] {notebook.name} done in {times[notebook.stem]:.0f} s -> {output}")
+        if not args.quick:  # a smoke run never replaces the paper-scale copy a reader opens
+            print(f"[reproduce] published -> {publish(output)}")
         _record_times({notebook.stem: times[notebook.stem]}, args.quick, {})  # kept if a later one fails
     report = {} if args.quick or args.only else _report(committed)
     _record_times(times, args.quick, report)

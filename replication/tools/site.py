@@ -1,0 +1,118 @@
+"""A static HTML report to browse: ``make site`` (``python -m replication.tools.site``).
+
+One page per executed notebook (nbconvert's HTML exporter, its outputs' images embedded), the
+README as a page, and an index with the verdict table, links to every page and the figures, in
+an ignored folder (``site/``). It works offline: every asset is in the folder, and any script or
+stylesheet the templates would fetch from the network is left out (the pages need none: they
+hold no widgets and no maths to typeset).
+"""
+
+from __future__ import annotations
+
+import argparse
+import html
+import re
+import shutil
+import sys
+from pathlib import Path
+
+from replication.experiment.paths import FIGURES, REPO
+
+__all__ = ["SITE", "build", "offline", "render_markdown", "main"]
+
+SITE = REPO / "site"
+"""Where `make site` writes the report (ignored by git)."""
+
+_REMOTE = re.compile(
+    r"<script[^>]*\ssrc=[\"']https?://[^>]*>\s*</script>|<link[^>]*\shref=[\"']https?://[^>]*>",
+    re.IGNORECASE)
+
+STYLE = ("body{font-family:system-ui,sans-serif;max-width:70em;margin:2em auto;padding:0 1em;"
+         "line-height:1.45}table{border-collapse:collapse;font-size:.85em}td,th{border:1px solid "
+         "#ccc;padding:.25em .5em}img{max-width:100%}code{background:#f4f4f4}")
+
+
+def offline(page: str) -> str:
+    """`page` without the scripts and stylesheets it would fetch from another host."""
+    return _REMOTE.sub("", page)
+
+
+def render_markdown(text: str) -> str:
+    """Markdown (with tables) as HTML, by mistune (nbconvert's own markdown renderer)."""
+    import mistune
+
+    return mistune.create_markdown(plugins=["table"], escape=False)(text)
+
+
+def _page(title: str, body: str) -> str:
+    return (f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>"
+            f"{html.escape(title)}</title><style>{STYLE}</style></head><body>\n{body}\n"
+            "</body></html>\n")
+
+
+def _notebook_page(notebook: Path, out: Path) -> Path:
+    import nbformat
+    from nbconvert import HTMLExporter
+
+    body, _ = HTMLExporter(template_name="lab").from_notebook_node(
+        nbformat.read(notebook, as_version=4))
+    target = out / f"{notebook.stem}.html"
+    target.write_text(offline(body))
+    return target
+
+
+def _index(pages: list[Path], figures: Path, out: Path) -> str:
+    parts = ["<h1>coverage-drl: does <em>Assessing and Accelerating Coverage in Deep RL</em> "
+             "replicate?</h1>"]
+    for name in ("verdict_summary.md", "verdict.md"):
+        if (figures / name).exists():
+            parts.append(render_markdown((figures / name).read_text()))
+    if (figures / "verdict.png").exists():
+        parts.append('<p><img src="figures/verdict.png" alt="the verdict, per endpoint"></p>')
+    parts.append("<h2>Notebooks, executed at paper scale</h2><ul>")
+    parts += [f'<li><a href="{p.name}">{html.escape(p.stem)}</a></li>' for p in pages]
+    parts.append('<li><a href="README.html">README</a></li></ul><h2>Figures</h2>')
+    parts += [f'<figure><img src="figures/{png.name}" alt="{html.escape(png.stem)}">'
+              f"<figcaption>{html.escape(png.stem)}</figcaption></figure>"
+              for png in sorted(figures.glob("*.png"))]
+    return _page("coverage-drl report", "\n".join(parts))
+
+
+def build(notebooks: list[Path], figures: Path = FIGURES, readme: Path = REPO / "README.md",
+          out: Path = SITE) -> Path:
+    """Write the report for the executed `notebooks` and the `figures` folder into `out`
+    (replaced); returns the index page."""
+    if not notebooks:
+        raise ValueError("no executed notebooks to build a site from: run `make reproduce` first")
+    if out.exists():
+        shutil.rmtree(out)
+    (out / "figures").mkdir(parents=True)
+    for png in figures.glob("*.png"):
+        shutil.copy2(png, out / "figures" / png.name)
+    for name in re.findall(r"\]\(figures/([^)\s]+\.png)\)", readme.read_text()):
+        if not (out / "figures" / name).exists() and (readme.parent / "figures" / name).exists():
+            shutil.copy2(readme.parent / "figures" / name, out / "figures" / name)
+    pages = [_notebook_page(nb, out) for nb in notebooks]
+    (out / "README.html").write_text(_page("README", render_markdown(readme.read_text())))
+    index = out / "index.html"
+    index.write_text(_index(pages, figures, out))
+    return index
+
+
+def main(argv: list[str] | None = None) -> int:
+    from replication.tools.executed import published
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=SITE, help="folder to write (replaced)")
+    args = parser.parse_args(argv)
+    try:
+        index = build(published(), out=args.out)
+    except ValueError as err:
+        print(f"[site] {err}", file=sys.stderr)
+        return 1
+    print(f"[site] {index}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

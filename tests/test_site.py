@@ -1,0 +1,88 @@
+"""`make site` at smoke scale, opened in a real headless browser (Debian's chromium)."""
+
+import os
+import shutil
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from replication.tools import executed, site
+from replication.tools.notebook import quick_parameters
+from replication.tools.reproduce import execute_notebook
+
+NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
+CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
+REQUIRED = os.environ.get("COVERAGE_DRL_REQUIRE_BROWSER", "") not in ("", "0")
+
+
+def _browser():
+    if not (CHROMIUM and DRIVER):
+        if REQUIRED:
+            pytest.fail("COVERAGE_DRL_REQUIRE_BROWSER is set but chromium / chromedriver are "
+                        "missing (apt-get install chromium chromium-driver)")
+        pytest.skip("no chromium: `apt-get install chromium chromium-driver` (.ci/run does)")
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = CHROMIUM
+    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                 "--window-size=1280,1600",
+                 "--host-resolver-rules=MAP * ~NOTFOUND"):  # offline: any fetch fails loudly
+        options.add_argument(flag)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    return webdriver.Chrome(service=Service(DRIVER), options=options)
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("site")
+    params = {**quick_parameters()["00_apc"], "data_dir": str(tmp / "data"),
+              "figures_dir": str(tmp / "figures")}
+    execute_notebook(NOTEBOOKS / "00_apc.ipynb", params, tmp / "executed" / "00_apc.ipynb")
+    page = executed.publish(tmp / "executed" / "00_apc.ipynb", tmp / "published" / "00_apc.ipynb")
+    return tmp, site.build([page], figures=tmp / "figures", out=tmp / "site")
+
+
+def test_published_copies_hold_outputs_but_nothing_that_changes_between_runs(built):
+    tmp, _ = built
+    nb = nbformat.read(tmp / "published" / "00_apc.ipynb", as_version=4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert any(o.get("output_type") == "display_data" and "image/png" in o.get("data", {})
+               for c in code for o in c.outputs)
+    assert not any("papermill" in c.metadata or "execution" in c.metadata for c in nb.cells)
+    assert set(nb.metadata.get("papermill", {})) <= set(executed.KEPT_PAPERMILL)
+    assert not any(o.get("name") == "stderr" or executed.WIDGET in o.get("data", {})
+                   for c in code for o in c.outputs)
+    again = executed.publish(tmp / "executed" / "00_apc.ipynb", tmp / "again.ipynb")
+    assert again.read_bytes() == (tmp / "published" / "00_apc.ipynb").read_bytes()
+
+
+def test_the_site_holds_no_remote_asset(built):
+    _, index = built
+    for page in index.parent.glob("*.html"):
+        text = page.read_text()
+        assert "src=\"http" not in text and "href=\"https://cdn" not in text, page.name
+
+
+def test_every_page_loads_offline_with_its_images_and_no_console_error(built):
+    tmp, index = built
+    driver = _browser()
+    try:
+        driver.get(index.as_uri())
+        links = {a.get_attribute("href").rsplit("/", 1)[-1]
+                 for a in driver.find_elements("css selector", "a")}
+        assert {"00_apc.html", "README.html"} <= links
+        driver.save_screenshot(str(tmp / "index.png"))
+        for page in ["index.html", "00_apc.html", "README.html"]:
+            driver.get((index.parent / page).as_uri())
+            assert driver.title, page
+            widths = driver.execute_script(
+                "return Array.from(document.images).map(i => i.complete ? i.naturalWidth : 0)")
+            assert widths and min(widths) > 0, (page, widths)
+            errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+            assert not errors, (page, errors)
+    finally:
+        driver.quit()
+    assert (tmp / "index.png").stat().st_size > 0
