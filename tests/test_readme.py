@@ -16,3 +16,37 @@ def test_generated_block_takes_the_file_content(tmp_path):
 def test_missing_source_is_an_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="make reproduce"):
         render("<!-- BEGIN generated: nope.md -->\n<!-- END generated -->", tmp_path)
+
+
+def test_a_notebooks_run_time_block_is_filled_from_its_file_and_nothing_else_changes(tmp_path):
+    import json
+
+    from replication.tools.readme import render_notebook
+    from replication.tools.reproduce import run_time_sentence
+
+    (tmp_path / "t.md").write_text(run_time_sentence("01_cartpole", {
+        "seconds": 1622.0, "cores": 2, "git_commit": "a5d1bcb" * 6, "date": "2026-12-16"}))
+    cells = [{"cell_type": "markdown", "id": "a", "metadata": {},
+              "source": ["# Title\n", "<!-- BEGIN generated: t.md -->\n", "old\n",
+                         "<!-- END generated -->\n"]},
+             {"cell_type": "code", "id": "b", "metadata": {}, "execution_count": None,
+              "outputs": [], "source": ["x = 1"]}]
+    path = tmp_path / "n.ipynb"
+    path.write_text(json.dumps({"cells": cells, "metadata": {}, "nbformat": 4,
+                                "nbformat_minor": 5}, indent=1) + "\n")
+    assert render_notebook(path, tmp_path)
+    out = json.loads(path.read_text())
+    text = "".join(out["cells"][0]["source"])
+    assert "took 27 min on 2 cores" in text and "old" not in text
+    assert out["cells"][1] == cells[1]
+    assert not render_notebook(path, tmp_path)
+
+
+def test_every_notebook_opens_with_its_generated_run_time():
+    import json
+
+    from replication.experiment.paths import NOTEBOOKS
+
+    for path in sorted(NOTEBOOKS.glob("[0-9]*.ipynb")):
+        first = "".join(json.loads(path.read_text())["cells"][0]["source"])
+        assert f"<!-- BEGIN generated: figures/notebook_times/{path.stem}.md -->" in first, path.name

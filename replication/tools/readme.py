@@ -2,7 +2,8 @@
 
 Each block between ``<!-- BEGIN generated: PATH -->`` and ``<!-- END generated -->`` in README.md is
 replaced by the current content of PATH (a file written by a notebook), so no number in the README
-is typed by hand. ``make reproduce`` runs this after the notebooks.
+is typed by hand; the notebooks' markdown cells get the same treatment (`render_notebook`: each
+notebook's first cell says how long it runs). ``make reproduce`` runs this after the notebooks.
 """
 
 from __future__ import annotations
@@ -25,6 +26,26 @@ def render(text: str, repo: Path = REPO) -> str:
     return BLOCK.sub(replace, text)
 
 
+def render_notebook(path: Path, repo: Path = REPO) -> bool:
+    """Fill the generated blocks of the markdown cells of the notebook at `path` (its first cell
+    says how long it runs, `replication.tools.reproduce.RUN_TIMES`); True when it changed. Only
+    the markdown sources change: the file is rewritten in its own JSON layout."""
+    import json
+
+    notebook = json.loads(path.read_text())
+    changed = False
+    for cell in notebook["cells"]:
+        if cell["cell_type"] != "markdown":
+            continue
+        text = "".join(cell["source"])
+        new = render(text, repo)
+        if new != text:
+            cell["source"], changed = new.splitlines(keepends=True), True
+    if changed:
+        path.write_text(json.dumps(notebook, indent=1, ensure_ascii=False) + "\n")
+    return changed
+
+
 def main() -> int:
     readme = REPO / "README.md"
     text = readme.read_text()
@@ -34,6 +55,9 @@ def main() -> int:
         print("README.md: generated blocks updated")
     else:
         print("README.md: generated blocks already current")
+    for notebook in sorted((REPO / "notebooks").glob("[0-9]*.ipynb")):
+        if render_notebook(notebook):
+            print(f"{notebook.name}: generated blocks updated")
     return 0
 
 

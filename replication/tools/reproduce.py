@@ -147,6 +147,28 @@ def _record_times(times: dict[str, float], quick: bool, report: dict) -> None:
                       "notebooks": record})
     if not quick:
         (FIGURES / "reproduce_times.md").write_text(_times_markdown(record))
+        _write_run_times(record)
+
+
+RUN_TIMES = FIGURES / "notebook_times"
+"""One sentence per notebook on its paper-scale run time, for its first markdown cell
+(`replication.tools.readme` fills the cell's generated block from it)."""
+
+
+def run_time_sentence(name: str, r: dict) -> str:
+    """What a user who opens notebook `name` at its defaults should know about its run time."""
+    return (f"**Run time.** At its defaults this notebook took {r['seconds'] / 60:.0f} min on "
+            f"{r['cores']} cores (`make reproduce` at commit `{r['git_commit'][:12]}`, "
+            f"{r['date']}; results already in the store are reused). For a smoke-scale run, start "
+            "JupyterLab with `COVERAGE_DRL_QUICK=1 make lab` (the values of "
+            "`notebooks/quick.json`, outputs to `data/quick` and `figures/quick`), or pass "
+            "smaller parameters.\n")
+
+
+def _write_run_times(record: dict[str, dict]) -> None:
+    RUN_TIMES.mkdir(parents=True, exist_ok=True)
+    for name, r in record.items():
+        (RUN_TIMES / f"{name}.md").write_text(run_time_sentence(name, r))
 
 
 def _rewrite_tables() -> int:
