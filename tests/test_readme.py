@@ -50,3 +50,11 @@ def test_every_notebook_opens_with_its_generated_run_time():
     for path in sorted(NOTEBOOKS.glob("[0-9]*.ipynb")):
         first = "".join(json.loads(path.read_text())["cells"][0]["source"])
         assert f"<!-- BEGIN generated: figures/notebook_times/{path.stem}.md -->" in first, path.name
+
+
+def test_a_generated_tables_headings_sit_below_the_heading_it_is_pasted_under(tmp_path):
+    (tmp_path / "t.md").write_text("## Seconds per batch\n\n| a |\n\n### detail\n")
+    text = "# Page\n\n### Speed\n\n<!-- BEGIN generated: t.md -->\n<!-- END generated -->\n"
+    out = render(text, tmp_path)
+    assert "#### Seconds per batch" in out and "##### detail" in out
+    assert "\n## Seconds" not in out

@@ -17,12 +17,30 @@ BLOCK = re.compile(r"(<!-- BEGIN generated: (?P<path>[^ ]+) -->\n)(?P<body>.*?)(
                    re.DOTALL)
 
 
+HEADING = re.compile(r"^(#{1,6}) ", re.MULTILINE)
+
+
+def fit_headings(content: str, level: int) -> str:
+    """`content` with its headings shifted so that its highest one sits at `level` + 1 (under
+    the host's heading of `level`), the others kept below it in the same order: a generated
+    table never adds a heading at the wrong level of the page it is pasted into."""
+    found = [len(m.group(1)) for m in HEADING.finditer(content)]
+    if not found:
+        return content
+    shift = level + 1 - min(found)
+    return HEADING.sub(lambda m: "#" * min(6, len(m.group(1)) + shift) + " ", content)
+
+
 def render(text: str, repo: Path = REPO) -> str:
+    """`text` with every generated block replaced by its file's content (headings fitted to
+    the block's place, `fit_headings`)."""
     def replace(match: re.Match) -> str:
         source = repo / match.group("path")
         if not source.exists():
             raise FileNotFoundError(f"{source} is missing: run `make reproduce` first")
-        return match.group(1) + source.read_text().rstrip("\n") + "\n" + match.group(4)
+        above = [len(m.group(1)) for m in HEADING.finditer(text, 0, match.start())]
+        content = fit_headings(source.read_text().rstrip("\n"), above[-1] if above else 0)
+        return match.group(1) + content + "\n" + match.group(4)
     return BLOCK.sub(replace, text)
 
 

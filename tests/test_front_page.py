@@ -1,0 +1,70 @@
+"""The README is the front page: short, its links and paths real, its snippets running."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+PAGES = ["README.md", "figures/README.md", "benchmarks/README.md", "data/README.md"]
+GENERATED = ("data/", "figures/quick", "site/", ".venv")
+"""Folders that only `make` creates: a path under them is named, not committed."""
+
+
+def _slug(heading: str) -> str:
+    """GitHub's anchor of a heading."""
+    text = re.sub(r"[^\w\- ]", "", heading.strip().lower().replace("`", ""))
+    return text.replace(" ", "-")
+
+
+def _outside_code(text: str) -> str:
+    return re.sub(r"```.*?```", "", text, flags=re.DOTALL)
+
+
+def test_the_readme_fits_a_front_page_and_opens_with_the_verdict():
+    text = (REPO / "README.md").read_text()
+    assert len(text.splitlines()) <= 320
+    headings = re.findall(r"^## (.+)$", text, re.M)
+    assert headings[0] == "The verdict"
+    assert text.index("<!-- BEGIN generated: figures/verdict.md -->") < text.index("## Two commands")
+
+
+@pytest.mark.parametrize("page", PAGES)
+def test_every_link_of_a_page_points_at_something_that_exists(page):
+    path = REPO / page
+    text = _outside_code(path.read_text())
+    anchors = {_slug(h) for h in re.findall(r"^#+ (.+)$", path.read_text(), re.M)}
+    bad = []
+    for target in re.findall(r"\]\(([^)\s]+)\)", text):
+        if target.startswith(("http://", "https://", "mailto:")):
+            continue
+        file, _, anchor = target.partition("#")
+        where = (path.parent / file).resolve() if file else path
+        if file and not where.exists():
+            bad.append(target)
+        elif anchor and where.suffix == ".md":
+            known = anchors if not file else {
+                _slug(h) for h in re.findall(r"^#+ (.+)$", where.read_text(), re.M)}
+            if anchor not in known:
+                bad.append(target)
+    assert not bad, f"{page}: broken links {bad}"
+
+
+def test_every_relative_path_the_readme_names_exists():
+    text = (REPO / "README.md").read_text()
+    named = set(re.findall(r"`((?:replication|notebooks|figures|benchmarks|tests|data|\.ci)/"
+                           r"[\w./-]*)`", text))
+    missing = [p for p in sorted(named) if "<" not in p and not p.startswith(GENERATED)
+               and not (REPO / p).exists()]
+    assert named and not missing, f"README names paths that do not exist: {missing}"
+
+
+def test_the_readmes_python_snippets_run(tmp_path):
+    blocks = re.findall(r"```python\n(.*?)```", (REPO / "README.md").read_text(), re.DOTALL)
+    assert len(blocks) >= 2
+    for block in blocks:
+        done = subprocess.run([sys.executable, "-c", "import replication\n" + block],
+                              cwd=tmp_path, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, f"snippet failed:\n{block}\n{done.stderr[-2000:]}"
