@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-PAGES = ["README.md", "figures/README.md", "benchmarks/README.md", "data/README.md"]
+from replication.tools.readme import PAGES
 GENERATED = ("data/", "figures/quick", "site/", ".venv")
 """Folders that only `make` creates: a path under them is named, not committed."""
 

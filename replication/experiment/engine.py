@@ -5,9 +5,10 @@ result yet, on a local process pool by default or on any ``concurrent.futures.Ex
 cluster's ``Client.get_executor()`` included), then runs the APC pass (`replication.experiment.measure`)
 under a `CoverageConfig` and merges everything into the store (`replication.experiment.store`). A rerun
 reuses complete chunks made by the same code, so an interrupted sweep redoes only unfinished
-ones; a changed config gets a new hash and never overwrites. On a pool the APC pass of a chunk
-starts as soon as it is trained (`_pipeline`); with a pooled reference map, which needs every
-pooled method's states, training comes first, then the APC pass.
+ones; a changed config gets a new hash and never overwrites. One schedule serves every executor
+(`_Sweep`; ``workers=1`` runs it in this process): the APC pass of a chunk starts as soon as it
+is trained; with a pooled reference map, which needs every pooled method's states, training
+comes first, then the APC pass.
 
 **Same seed, same numbers.** A seed's results do not depend on the seeds it trains beside: every
 seed has its own streams, and every batched operation of the learner computes each seed's rows
@@ -20,8 +21,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
-from concurrent.futures import (FIRST_COMPLETED, Executor, ProcessPoolExecutor, as_completed,
-                                wait)
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
@@ -281,30 +281,15 @@ def _reference_fits(configs: list[TrainConfig], coverage: CoverageConfig,
     return list(fits.values())
 
 
-def _execute(jobs: list[list[Part]], root: str, executor: Executor | None, workers: int,
-             progress: bool, **job: Any) -> None:
-    """Run every job (`_job` with the `job` keywords) in this process or on a pool."""
-    if not jobs:
-        return
-    if executor is None and workers == 1:
-        for parts in jobs:
-            _job(parts, root, progress, **job)
-        return
-    bar = _bar(progress, sum(len(s) for parts in jobs for _, s in parts), "run",
-               "measure" if job.get("coverage") else "train")
-    pool = executor or ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
-                                           mp_context=get_context("spawn"))
-    try:
-        futures = [pool.submit(_job, parts, root, False, **job) for parts in jobs]
-        for future in as_completed(futures):
-            done = future.result()
-            if bar is not None:
-                bar.update(sum(len(s) for _, s in done))
-    finally:
-        if executor is None:
-            pool.shutdown()
-        if bar is not None:
-            bar.close()
+class _InProcess(Executor):
+    """An executor that runs each call at once, in this process (``workers=1``): the sweep is
+    scheduled the same way as on a pool, and training shows its per-episode progress bar. A
+    failing call raises at once, so nothing after it runs (as a sequential loop would)."""
+
+    def submit(self, fn: Any, /, *args: Any, **kwargs: Any) -> Future:
+        future: Future = Future()
+        future.set_result(fn(*args, **kwargs))
+        return future
 
 
 def run_sweep(
@@ -321,14 +306,15 @@ def run_sweep(
 ) -> dict[str, Path]:
     """Train and measure every config for `seeds`, reusing whatever is already stored.
 
-    The (config, seed) runs still missing are split into chunks that train in lockstep, configs
-    that differ only in their start method side by side; by default the runs of each lockstep
-    group are split evenly over `workers` processes (default: the machine's cores), or
-    `chunk_size` runs per chunk. Chunks run on `executor` (any ``concurrent.futures.Executor``)
-    or on a local process pool; ``workers=1`` without an executor runs in this process with a
-    per-episode progress bar. ``coverage=None`` skips APC. Results made by other code are
-    recomputed unless ``reuse_stale=True``. `root` defaults to ``data/runs``. Returns
-    ``{config hash: run dir}``.
+    The plan: what is missing (the (config, seed) runs not yet trained, and those not yet
+    measured under `coverage`), train it, measure it, merge. Runs still to train are split into
+    chunks that train in lockstep, configs that differ only in their start method side by side;
+    by default the runs of each lockstep group are split evenly over `workers` processes
+    (default: the machine's cores), or `chunk_size` runs per chunk. Chunks run on `executor`
+    (any ``concurrent.futures.Executor``) or on a local process pool; ``workers=1`` without an
+    executor runs in this process with a per-episode progress bar. ``coverage=None`` skips APC.
+    Results made by other code are recomputed unless ``reuse_stale=True``. `root` defaults to
+    ``data/runs``. Returns ``{config hash: run dir}``.
     """
     configs = list(configs)
     seeds = sorted(set(int(s) for s in seeds))
@@ -341,17 +327,16 @@ def run_sweep(
     jobs = []
     for pairs in _plan_training(configs, seeds, root, reuse_stale).values():
         jobs += _split(pairs, chunk_size or max(1, math.ceil(len(pairs) / workers)))
-    if coverage is not None and coverage.reference != "pooled" and (executor or workers > 1):
-        _pipeline(jobs, configs, seeds, coverage, root, executor, workers, chunk_size, progress,
-                  reuse_stale)
-        return {config.hash: RunStore.of(root, config).dir for config in configs}
-    _execute(jobs, root, executor, workers, progress)
-    _merge_training(configs, root, reuse_stale)
-    if coverage is not None:
-        pairs = _plan_measuring(configs, seeds, coverage, root, reuse_stale)
-        jobs = _split(pairs, chunk_size or max(1, math.ceil(len(pairs) / workers)))
-        _execute(jobs, root, executor, workers, progress, coverage=coverage, pool_seeds=seeds)
-        _merge_coverage(configs, seeds, coverage, root, reuse_stale)
+    in_process = executor is None and workers == 1
+    pool = executor or (_InProcess() if in_process else ProcessPoolExecutor(
+        max_workers=workers, mp_context=get_context("spawn")))
+    sweep = _Sweep(configs, seeds, coverage, root, reuse_stale, workers, chunk_size)
+    try:
+        sweep.run(pool, jobs, _Bars(progress, sum(len(s) for parts in jobs for _, s in parts),
+                                    per_episode=in_process))
+    finally:
+        if executor is None:
+            pool.shutdown()
     return {config.hash: RunStore.of(root, config).dir for config in configs}
 
 
@@ -360,66 +345,95 @@ def _merge_training(configs: list[TrainConfig], root: str, reuse_stale: bool) ->
         RunStore.of(root, config).merge(code_fingerprint("training"), reuse_stale)
 
 
-def _pipeline(jobs: list[list[Part]], configs: list[TrainConfig], seeds: list[int],
-              coverage: CoverageConfig, root: str, executor: Executor | None, workers: int,
-              chunk_size: int | None, progress: bool, reuse_stale: bool) -> None:
-    """Training and APC on one pool, with no core left idle between them: the reference maps,
-    which need no trained run, are fitted beside the training, and the runs of each training
-    chunk are measured as soon as it is written (their states are read from the chunk), while
-    this process merges what is done. Same jobs as one phase after the other, so the same bytes
-    (`tests/test_engine.py`); the sequential order remains for a pooled reference, which needs
-    every member trained. Nothing waits between the phases: the last training chunk's tail, the
-    reference fit and the merges overlap with measuring."""
-    from replication.experiment.measure import ensure_reference_map
+@dataclass
+class _Sweep:
+    """One `run_sweep` call's schedule: training and APC on one pool with no core left idle
+    between them. The reference maps, which need no trained run, are fitted beside the
+    training, and each training chunk's runs are measured as soon as it is written (their
+    states are read from the chunk) while this process merges what is done. A pooled map needs
+    every member trained, so under one measuring starts after training is merged. The jobs are
+    the same whatever the order, so the bytes are too (`tests/test_engine.py`)."""
 
-    for config in configs:
-        _write_coverage_config(config, seeds, coverage, root)
-    pool = executor or ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
-    fits = [pool.submit(ensure_reference_map, root, c, coverage)
-            for c in _reference_fits(configs, coverage, root)]
-    training = {pool.submit(_job, parts, root, False): parts for parts in jobs}
-    being_trained = {(id(c), s) for parts in jobs for c, part in parts for s in part}
-    ready = [pair for config in configs for pair in _unmeasured(
-        config, [s for s in seeds if (id(config), s) not in being_trained], coverage, root,
-        reuse_stale, seeds)]
-    bars = _Bars(progress, sum(len(s) for parts in jobs for _, s in parts))
-    running: set = set(fits) | set(training)
-    merged = False
-    try:
-        while True:
-            if not training and not merged:  # training is over: merge it while workers measure
-                _merge_training(configs, root, reuse_stale)
-                merged = True
-            if ready and all(f.done() for f in fits):
-                # four measuring jobs per worker and wave: the last one to finish leaves the
-                # other cores idle for less than with one job per worker
-                size = chunk_size or max(1, math.ceil(len(ready) / (4 * workers)))
-                for parts in _split(ready, size):
-                    running.add(bars.measuring(pool.submit(_job, parts, root, False, coverage,
-                                                           seeds), parts))
-                ready = []
-            if not running:
-                break
-            done, running = wait(running, return_when=FIRST_COMPLETED)
-            for future in done:
-                future.result()
-                for config, part in training.pop(future, []):
-                    bars.trained(len(part))
-                    ready += _unmeasured(config, part, coverage, root, reuse_stale, seeds)
-                bars.measured(future)
-    finally:
-        if executor is None:
-            pool.shutdown()
-        bars.close()
-    _merge_coverage(configs, seeds, coverage, root, reuse_stale)
+    configs: list[TrainConfig]
+    seeds: list[int]
+    coverage: CoverageConfig | None
+    root: str
+    reuse_stale: bool
+    workers: int
+    chunk_size: int | None
+
+    @property
+    def _pooled(self) -> bool:
+        return self.coverage is not None and self.coverage.reference == "pooled"
+
+    def _unmeasured(self, config: TrainConfig, seeds: list[int]) -> list[tuple[TrainConfig, int]]:
+        return _unmeasured(config, seeds, self.coverage, self.root, self.reuse_stale, self.seeds)
+
+    def _start(self, pool: Executor, jobs: list[list[Part]], bars: "_Bars") -> tuple:
+        """Submit the training chunks (and the reference fits they do not hold up): the
+        training futures, the fit futures, and the runs that can be measured at once."""
+        from replication.experiment.measure import ensure_reference_map
+
+        fits, ready = [], []
+        if self.coverage is not None and not self._pooled:
+            for config in self.configs:
+                _write_coverage_config(config, self.seeds, self.coverage, self.root)
+            fits = [pool.submit(ensure_reference_map, self.root, c, self.coverage)
+                    for c in _reference_fits(self.configs, self.coverage, self.root)]
+        training = {pool.submit(_job, parts, self.root, bars.per_episode): parts
+                    for parts in jobs}
+        if self.coverage is not None and not self._pooled:
+            being_trained = {(id(c), s) for parts in jobs for c, part in parts for s in part}
+            ready = [pair for config in self.configs for pair in self._unmeasured(
+                config, [s for s in self.seeds if (id(config), s) not in being_trained])]
+        return training, fits, ready
+
+    def _measure(self, pool: Executor, ready: list, bars: "_Bars") -> set:
+        # four measuring jobs per worker and wave: the last one to finish leaves the other
+        # cores idle for less than with one job per worker
+        size = self.chunk_size or max(1, math.ceil(len(ready) / (4 * self.workers)))
+        return {bars.measuring(pool.submit(_job, parts, self.root, False, self.coverage,
+                                           self.seeds), parts) for parts in _split(ready, size)}
+
+    def run(self, pool: Executor, jobs: list[list[Part]], bars: "_Bars") -> None:
+        """Train what is missing, measure it, merge: the whole plan on `pool`."""
+        try:
+            training, fits, ready = self._start(pool, jobs, bars)
+            running, merged = set(fits) | set(training), False
+            while True:
+                if not training and not merged:  # training is over: merge while workers measure
+                    _merge_training(self.configs, self.root, self.reuse_stale)
+                    merged = True
+                    if self._pooled:  # fits the pooled map here, now that its members exist
+                        ready = _plan_measuring(self.configs, self.seeds, self.coverage,
+                                                self.root, self.reuse_stale)
+                if ready and all(f.done() for f in fits):
+                    running |= self._measure(pool, ready, bars)
+                    ready = []
+                if not running:
+                    break
+                done, running = wait(running, return_when=FIRST_COMPLETED)
+                for future in done:
+                    future.result()
+                    for config, part in training.pop(future, []):
+                        bars.trained(len(part))
+                        if self.coverage is not None and not self._pooled:
+                            ready += self._unmeasured(config, part)
+                    bars.measured(future)
+        finally:
+            bars.close()
+        if self.coverage is not None:
+            _merge_coverage(self.configs, self.seeds, self.coverage, self.root, self.reuse_stale)
 
 
 class _Bars:
-    """`_pipeline`'s progress: a bar of trained runs and one of measured runs."""
+    """A sweep's progress: a bar of trained runs and one of measured runs (in this process,
+    ``per_episode``, training draws its own per-episode bar instead)."""
 
-    def __init__(self, progress: bool, to_train: int) -> None:
+    def __init__(self, progress: bool, to_train: int, per_episode: bool = False) -> None:
         self._measure: dict = {}
-        self.train = _bar(progress, to_train, "run", "train")
+        self.per_episode = progress and per_episode
+        self.train = None if per_episode else _bar(progress, to_train, "run", "train")
         self.measure = _bar(progress, 0, "run", "measure", position=1)
 
     def trained(self, n: int) -> None:

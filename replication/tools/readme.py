@@ -1,6 +1,7 @@
-"""Put generated tables into the README: ``python -m replication.tools.readme`` (``make readme``).
+"""Put generated tables into the README and its pages: ``python -m replication.tools.readme``
+(``make readme``).
 
-Each block between ``<!-- BEGIN generated: PATH -->`` and ``<!-- END generated -->`` in README.md is
+Each block between ``<!-- BEGIN generated: PATH -->`` and ``<!-- END generated -->`` in `PAGES` is
 replaced by the current content of PATH (a file written by a notebook), so no number in the README
 is typed by hand; the notebooks' markdown cells get the same treatment (`render_notebook`: each
 notebook's first cell says how long it runs). ``make reproduce`` runs this after the notebooks.
@@ -64,15 +65,19 @@ def render_notebook(path: Path, repo: Path = REPO) -> bool:
     return changed
 
 
+PAGES = ("README.md", "figures/README.md", "benchmarks/README.md", "data/README.md")
+"""The pages whose generated blocks `main` fills: the front page and the three it links for
+detail (exploratory results, benchmarks and budget, engine and store)."""
+
+
 def main() -> int:
-    readme = REPO / "README.md"
-    text = readme.read_text()
-    new = render(text)
-    if new != text:
-        readme.write_text(new)
-        print("README.md: generated blocks updated")
-    else:
-        print("README.md: generated blocks already current")
+    for name in PAGES:
+        page = REPO / name
+        text = page.read_text()
+        new = render(text)
+        if new != text:
+            page.write_text(new)
+        print(f"{name}: generated blocks {'updated' if new != text else 'already current'}")
     for notebook in sorted((REPO / "notebooks").glob("[0-9]*.ipynb")):
         if render_notebook(notebook):
             print(f"{notebook.name}: generated blocks updated")
