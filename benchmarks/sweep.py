@@ -6,7 +6,7 @@ uniform control; DESSCA is left out so the number stays comparable with the firs
 with the common greedy evaluation every 50 episodes (`TrainConfig`'s default) and APC every
 k = 100 episodes in both embedding modes on the box reference map, into a fresh temporary store, on
 all cores, in one `run_sweep` call as the notebooks make it (training and APC pipelined on one
-pool: `replication.experiment.engine._pipeline`), and prints the wall time against the 8-minute target (the
+pool: `replication.experiment.engine._Sweep`), and prints the wall time against the 8-minute target (the
 speed issue's; the first wave's was 15).
 """
 

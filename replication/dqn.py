@@ -81,6 +81,11 @@ class DQNConfig:
     `learning_rate_steps` env steps, constant after. None: a constant learning rate."""
     learning_rate_steps: int = 100_000
     """Env steps over which the learning rate decays to `learning_rate_final`."""
+    sb3_target_order: bool = False
+    """At a step that is due both a gradient phase and a target update, update the target
+    first, as stable-baselines3 does (its ``_on_step`` runs during the rollout, ``train`` after
+    it; `tests/test_sb3_parity.py`). False: the gradient phase first, so the target holds that
+    phase's updates too; every committed result was trained so."""
 
     def __post_init__(self) -> None:
         checks = {
@@ -363,19 +368,27 @@ class StackedDQN:
 
     def learn(self, active: np.ndarray) -> None:
         """After every `train_freq` steps past `learning_starts`, `gradient_steps` updates of
-        every active seed on its own replay batch; then a target update when due (a hard copy,
-        or Polyak averaging with ``tau < 1``)."""
+        every active seed on its own replay batch; then a target update when due (before them
+        with `DQNConfig.sb3_target_order`)."""
         c = self.config
+        due = self.t % c.target_update_interval == 0
+        if due and c.sb3_target_order:
+            self._update_target()
         if self.t > c.learning_starts and self.t % c.train_freq == 0 and active.any():
             mask = torch.as_tensor(active[self._slot_seed], dtype=torch.float32)
             for _ in range(c.gradient_steps):
                 self.update(self._replay_batch(), mask)
-        if self.t % c.target_update_interval == 0:
-            with torch.no_grad():
-                if c.tau == 1.0:
-                    self.target_flat.copy_(self.flat)
-                else:  # one IEEE operation per kernel, as in `_adam`
-                    self.target_flat.mul_(1 - c.tau).add_(self.flat * c.tau)
+        if due and not c.sb3_target_order:
+            self._update_target()
+
+    def _update_target(self) -> None:
+        """A hard copy of the online weights, or Polyak averaging with ``tau < 1``."""
+        c = self.config
+        with torch.no_grad():
+            if c.tau == 1.0:
+                self.target_flat.copy_(self.flat)
+            else:  # one IEEE operation per kernel, as in `_adam`
+                self.target_flat.mul_(1 - c.tau).add_(self.flat * c.tau)
 
     def _replay_batch(self) -> tuple[torch.Tensor, ...]:
         d, size = self.obs_dim, min(self.t, self.config.buffer_size)

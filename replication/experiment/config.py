@@ -128,6 +128,8 @@ class TrainConfig:
         for name in ("eval_every_steps", "k_steps"):
             if not getattr(self, name):
                 data.pop(name)  # at its default it is left out of the identity
+        if not self.dqn.sb3_target_order:
+            data["dqn"].pop("sb3_target_order")  # likewise
         return config_hash(data)
 
 
