@@ -29,6 +29,11 @@ TINY = {
     "04_beyond": {"runs": 2, "env_steps": 1100, "k_steps": 550, "states_per_batch": 200,
                   "per_batch_fit_states": 30, "reference_states": 300, "random_episodes": 2,
                   "cost_visited": 100, "eval_every_steps": 400, "eval_episodes": 2, "workers": 1},
+    "05_verdict": {"runs": 10, "episodes": 20, "k": 10, "states_per_batch": 100,
+                   "per_batch_fit_states": 50, "map_states": 200, "map_seeds": 2,
+                   "eval_every": 10, "selection_episodes": 2, "fresh_episodes": 2,
+                   "early_episodes": 10, "lattice_states": 200, "permutations": 500,
+                   "resamples": 200, "workers": 1},
 }
 
 
@@ -61,6 +66,9 @@ EXPECTED = {
                   "figures/beyond_mountaincar_start_distributions.png",
                   "data/summaries/beyond/learned.json", "data/summaries/beyond/dessca_cost.json",
                   "data/summaries/beyond/mountaincar.json", "data/summaries/beyond/acrobot.json"],
+    "05_verdict": ["figures/verdict.md", "figures/verdict.json", "figures/verdict_summary.md",
+                   "figures/verdict.png", "data/summaries/verdict/coverage_per_seed.json",
+                   "data/summaries/verdict/lattice.json"],
 }
 
 

@@ -224,7 +224,8 @@ def rules(notebook: str) -> dict[str, Rule]:
 
 
 SCALE = ("runs", "paper_runs", "main_runs", "grid_runs", "tuning_runs", "episodes", "k",
-         "env_steps", "k_steps", "step_budget", "zoo_steps")
+         "env_steps", "k_steps", "step_budget", "zoo_steps", "map_seeds", "map_states",
+         "per_batch_fit_states", "lattice_states", "states_per_batch")
 """The parameters that set a notebook's scale (how many runs, how long, how often measured)."""
 
 
