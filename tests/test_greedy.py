@@ -136,8 +136,10 @@ def test_the_step_cadences_leave_the_hash_of_configs_without_them_unchanged():
     from replication.experiment.provenance import config_hash
 
     data = as_dict(TrainConfig())
-    del data["env_id"], data["eval_every_steps"], data["k_steps"]
+    del data["env_id"], data["eval_every_steps"], data["k_steps"], data["dqn"]["sb3_target_order"]
     assert TrainConfig().hash == config_hash(data)
+    sb3_order = TrainConfig(dqn=DQNConfig(sb3_target_order=True))
+    assert sb3_order.hash != TrainConfig().hash
     assert TrainConfig(eval_every=0, eval_every_steps=100).hash != TrainConfig(eval_every=0).hash
     assert TrainConfig(k_steps=600).hash != TrainConfig().hash
 
