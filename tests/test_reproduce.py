@@ -2,6 +2,8 @@
 
 import nbformat
 
+from replication.experiment.paths import REPO
+
 import replication.tools.reproduce as reproduce
 
 
@@ -46,6 +48,10 @@ def test_reproduce_records_wall_times(tmp_path, monkeypatch):
     assert "git_dirty" in record
     table = (tmp_path / "figures" / "reproduce_times.md").read_text()
     assert "`90_ok`" in table and "**all**" in table
+    # the executed copy and the run-time sentence go to the figures it was given, nowhere else
+    assert (tmp_path / "figures" / "notebooks" / "90_ok.ipynb").exists()
+    assert (tmp_path / "figures" / "notebook_times" / "90_ok.md").exists()
+    assert not (REPO / "figures" / "notebooks" / "90_ok.ipynb").exists()
 
 
 def test_reproduce_lists_the_cells_that_take_the_time(tmp_path, monkeypatch):

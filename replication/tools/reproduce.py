@@ -150,9 +150,9 @@ def _record_times(times: dict[str, float], quick: bool, report: dict) -> None:
         _write_run_times(record)
 
 
-RUN_TIMES = FIGURES / "notebook_times"
-"""One sentence per notebook on its paper-scale run time, for its first markdown cell
-(`replication.tools.readme` fills the cell's generated block from it)."""
+RUN_TIMES = "notebook_times"
+"""The folder under the figures of one sentence per notebook on its paper-scale run time, for
+its first markdown cell (`replication.tools.readme` fills the cell's generated block from it)."""
 
 
 def run_time_sentence(name: str, r: dict) -> str:
@@ -166,9 +166,10 @@ def run_time_sentence(name: str, r: dict) -> str:
 
 
 def _write_run_times(record: dict[str, dict]) -> None:
-    RUN_TIMES.mkdir(parents=True, exist_ok=True)
+    folder = FIGURES / RUN_TIMES
+    folder.mkdir(parents=True, exist_ok=True)
     for name, r in record.items():
-        (RUN_TIMES / f"{name}.md").write_text(run_time_sentence(name, r))
+        (folder / f"{name}.md").write_text(run_time_sentence(name, r))
 
 
 def _rewrite_tables() -> int:
@@ -284,7 +285,7 @@ def main(argv: list[str] | None = None) -> int:
         times[notebook.stem] = time.perf_counter() - start
         print(f"[reproduce] {notebook.name} done in {times[notebook.stem]:.0f} s -> {output}")
         if not args.quick:  # a smoke run never replaces the paper-scale copy a reader opens
-            print(f"[reproduce] published -> {publish(output)}")
+            print(f"[reproduce] published -> {publish(output, FIGURES / 'notebooks' / notebook.name)}")
         _record_times({notebook.stem: times[notebook.stem]}, args.quick, {})  # kept if a later one fails
     report = {} if args.quick or args.only else _report(committed)
     _record_times(times, args.quick, report)
