@@ -18,8 +18,14 @@ import pandas as pd
 from replication.analysis import stats
 from replication.protocol import ALPHA, COMPARISONS, ENDPOINTS, FAMILIES, PAPER, Endpoint, Protocol
 
-__all__ = ["greedy_endpoints", "seed_endpoints", "verdict_rows", "verdict_markdown",
+__all__ = ["final_apc", "greedy_endpoints", "seed_endpoints", "verdict_rows", "verdict_markdown",
            "sign_verdict", "lattice_rows", "summary"]
+
+
+def final_apc(coverage: pd.DataFrame, mode: str) -> pd.Series:
+    """Per seed, the APC in `mode` after its last batch (seed -> APC)."""
+    rows = coverage[coverage["mode"] == mode].sort_values(["seed", "episode"], kind="stable")
+    return rows.groupby("seed")["apc"].last()
 
 
 def greedy_endpoints(greedy: pd.DataFrame, protocol: Protocol, episodes: int) -> pd.DataFrame:
@@ -56,8 +62,7 @@ def seed_endpoints(runs: dict, lattice: dict[str, pd.DataFrame],
     for method, tables in runs.items():
         episodes = tables.episodes.sort_values(["seed", "episode"], kind="stable")
         reward = episodes.groupby("seed")["return"].agg(lambda r: r.iloc[-protocol.last:].mean())
-        per_batch = tables.coverage[tables.coverage["mode"] == "per-batch"].sort_values(
-            ["seed", "episode"], kind="stable").groupby("seed")["apc"].last()
+        per_batch = final_apc(tables.coverage, "per-batch")
         frame = pd.DataFrame({"apc_per_batch": 100 * per_batch, "reward": reward,
                               "lattice": lattice[method][protocol.lattice_primary]})
         frame = frame.join(greedy_endpoints(tables.greedy, protocol, protocol.episodes))

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from replication.analysis.verdict import final_apc
 from replication.coverage import lattice_cells
 from replication.experiment.engine import RunTables, load, run_sweep
 from replication.experiment.store import state_columns
@@ -58,11 +59,6 @@ def lattice_table(states: pd.DataFrame, center: np.ndarray, scale: np.ndarray,
     return pd.DataFrame.from_dict(rows, orient="index").rename_axis("seed")
 
 
-def _final_apc(coverage: pd.DataFrame, mode: str) -> pd.Series:
-    rows = coverage[coverage["mode"] == mode].sort_values(["seed", "episode"], kind="stable")
-    return rows.groupby("seed")["apc"].last()
-
-
 def run_study(protocol: Protocol, root: str | Path, workers: int | None = None,
               progress: bool = True) -> Study:
     """Train and measure the confirmatory study of `protocol` (cached in the store at `root`)."""
@@ -79,7 +75,7 @@ def run_study(protocol: Protocol, root: str | Path, workers: int | None = None,
         for measure in maps:
             run_sweep(pair_configs, seeds, coverage=measure, root=root, workers=workers,
                       progress=progress)
-        balanced[pair] = {m: pd.DataFrame([_final_apc(load(root, configs[m], measure, seeds)
+        balanced[pair] = {m: pd.DataFrame([final_apc(load(root, configs[m], measure, seeds)
                                                       .coverage, "reference")
                                            for measure in maps],
                                           index=pd.Index(protocol.map_seeds, name="map"))
