@@ -89,3 +89,42 @@ def test_only_csr_affinities_take_the_compiled_loop():
     assert tsne_descent._covered(y, P, *args)
     assert not tsne_descent._covered(y, P.tocsc(), *args)
     assert not tsne_descent._covered(y, P.toarray(), *args)
+
+
+def test_fit_is_bitwise_openTSNEs_at_the_per_batch_size_of_2000_states():
+    _assert_same(_states(2000, 12), 12)
+
+
+def _borderline(seed: int, count: int = 4000) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(side, distance, theta) with side within a few ulps of ``theta * sqrt(distance)``:
+    where the rounded criterion and its squared form can disagree."""
+    r = np.random.default_rng(seed)
+    distance = tsne_descent.EPSILON + 10.0 ** r.uniform(-16, 6, count)
+    theta = r.choice([0.5, 0.25, 0.8, 1.0, r.uniform(0, 2)], count)
+    side = theta * np.sqrt(distance)
+    for _ in range(6):
+        side = np.where(r.random(count) < 0.5, np.nextafter(side, np.inf), side)
+        side = np.where(r.random(count) < 0.5, np.nextafter(side, 0), side)
+    return side, distance, theta
+
+
+@given(seed=st.integers(0, 2**16))
+@settings(max_examples=25, deadline=None)
+def test_the_barnes_hut_criterion_decides_as_openTSNEs_rounded_expression(seed):
+    side, distance, theta = _borderline(seed)
+    expected = side / np.sqrt(distance) < theta
+    ours = [tsne_descent._summarizes(s, d, t, t * t) for s, d, t in zip(side, distance, theta)]
+    assert np.array_equal(ours, expected)
+    far = [tsne_descent._summarizes(s * 2.0, d, t, t * t) for s, d, t in zip(side, distance, theta)]
+    assert np.array_equal(far, side * 2.0 / np.sqrt(distance) < theta)
+
+
+def test_squares_alone_would_decide_some_borderline_nodes_otherwise():
+    """Why `_summarizes` falls back to the rounded expression: the squared form alone differs."""
+    side, distance, theta = _borderline(0, 20000)
+    assert ((side * side < theta * theta * distance) != (side / np.sqrt(distance) < theta)).any()
+
+
+def test_a_negative_theta_is_left_to_openTSNE():
+    y, P = np.zeros((5, 2)), sp.random(5, 5, density=0.5, format="csr", random_state=0)
+    assert not tsne_descent._covered(y, P, kl_divergence_bh, 1, None, False, None, False, -0.1)

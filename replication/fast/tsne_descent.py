@@ -5,8 +5,10 @@ Why: the per-batch APC mode fits one t-SNE map per batch, over a thousand small 
 CartPole sweep. openTSNE builds its quad tree with a Python constructor and an allocation per
 node, traverses it recursively, and updates gains and momentum with some twenty NumPy calls per
 iteration on small arrays; here the whole iteration loop runs in one compiled call, the tree in
-preallocated flat arrays, traversed iteratively (``benchmarks/tsne_descent_result.md`` gives the
-ratio per map size).
+preallocated flat arrays, laid out in traversal order so that each point's traversal is one
+forward scan (`_thread`), the points visited in Z order so that the CPU predicts the scans'
+branches (`_morton_order`), and the Barnes-Hut criterion decided from squares where that is sure
+(`_summarizes`). ``benchmarks/tsne_descent_result.md`` gives the ratio per map size.
 
 Exact, not an approximation: every value goes through the same IEEE float64 operations in the same
 order as the openTSNE 1.0.4 wheel we pin (``environment.txt``). That wheel is compiled with fused
@@ -135,40 +137,122 @@ def _build_tree(y, ctr, com, length, count, leaf, child):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _repulsion(y, i, com, length, count, leaf, child, theta, stack, gradient):
-    """Point i's unnormalized repulsive gradient into ``gradient[i]``; returns its sum of q.
-
-    openTSNE's ``_estimate_negative_gradient_single`` (depth first, children in order 0..3, so
-    the sums accumulate in the same order), with the wheel's fusions: ``sum_q += q * n`` and
-    ``g += (q * q * n) * (com - y)`` each round once."""
-    p0, p1 = y[i, 0], y[i, 1]
-    g0 = g1 = sum_q = 0.0
-    top = 0 if count[0] != 0 else -1
+def _thread(com, length, count, leaf, child, stack, order, size, nodes):
+    """Lay the tree's non-empty nodes out in the order openTSNE's traversal meets them (depth
+    first, children 0..3): row r of `nodes` holds a node's centre of mass, its side length (-1
+    for a leaf), its point count and the row after its subtree. A point's traversal is then
+    one forward scan that jumps over every subtree it summarizes, without a stack and in the
+    same order of visits. Returns the number of rows."""
+    m, top = 0, 0
     stack[0] = 0
     while top >= 0:
         node = stack[top]
         top -= 1
-        d0 = com[node, 0] - p0
-        d1 = com[node, 1] - p1
-        if leaf[node] and abs(d0) < EPSILON and abs(d1) < EPSILON:
-            continue
-        distance = EPSILON + d0 * d0
-        distance = distance + d1 * d1
-        if leaf[node] or length[node] / np.sqrt(distance) < theta:
-            q = 1.0 / (distance + 1.0)
-            n = float(count[node])
-            sum_q = _fma(q, n, sum_q)
-            coefficient = (q * q) * n
-            g0 = _fma(coefficient, d0, g0)
-            g1 = _fma(coefficient, d1, g1)
-        else:
+        order[m] = node
+        m += 1
+        if not leaf[node]:
             for k in range(3, -1, -1):
                 if count[child[node] + k] != 0:
                     top += 1
                     stack[top] = child[node] + k
+    for r in range(m - 1, -1, -1):  # children come after their parent, so sizes bottom up
+        node = order[r]
+        size[node] = 1
+        if not leaf[node]:
+            for k in range(4):
+                if count[child[node] + k] != 0:
+                    size[node] += size[child[node] + k]
+    for r in range(m):
+        node = order[r]
+        nodes[r, 0] = com[node, 0]
+        nodes[r, 1] = com[node, 1]
+        nodes[r, 2] = -1.0 if leaf[node] else length[node]
+        nodes[r, 3] = float(count[node])
+        nodes[r, 4] = float(r + size[node])
+    return m
+
+
+SURE = 1e-9
+"""Relative margin within which `_summarizes` decides by openTSNE's own rounded expression; far
+outside any rounding error of either form (a few units of 1.1e-16)."""
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _summarizes(side, distance, theta, theta2):
+    """openTSNE's Barnes-Hut criterion ``side / sqrt(distance) < theta`` (theta >= 0), decided
+    from squares where they are sure: ``side^2 < theta^2 distance`` is computed with relative
+    error below 1e-15, so outside a margin of `SURE` it gives the rounded expression's answer;
+    inside it, the rounded expression decides (`tests/test_tsne_descent.py`)."""
+    squared, bound = side * side, theta2 * distance
+    if squared < bound * (1.0 - SURE):
+        return True
+    if squared > bound * (1.0 + SURE) or not squared <= bound * (1.0 + SURE):
+        return False
+    return side / np.sqrt(distance) < theta
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _repulsion(y, i, nodes, m, theta, gradient):
+    """Point i's unnormalized repulsive gradient into ``gradient[i]``; returns its sum of q.
+
+    openTSNE's ``_estimate_negative_gradient_single`` over the `_thread` layout (the same
+    visits in the same order, so the sums accumulate alike), with the wheel's fusions:
+    ``sum_q += q * n`` and ``g += (q * q * n) * (com - y)`` each round once."""
+    p0, p1 = y[i, 0], y[i, 1]
+    theta2 = theta * theta
+    g0 = g1 = sum_q = 0.0
+    r = 0
+    while r < m:
+        d0 = nodes[r, 0] - p0
+        d1 = nodes[r, 1] - p1
+        side = nodes[r, 2]
+        if side < 0 and abs(d0) < EPSILON and abs(d1) < EPSILON:
+            r += 1  # the point's own leaf
+            continue
+        distance = EPSILON + d0 * d0
+        distance = distance + d1 * d1
+        if side < 0 or _summarizes(side, distance, theta, theta2):
+            q = 1.0 / (distance + 1.0)
+            n = nodes[r, 3]
+            sum_q = _fma(q, n, sum_q)
+            coefficient = (q * q) * n
+            g0 = _fma(coefficient, d0, g0)
+            g1 = _fma(coefficient, d1, g1)
+            r = int(nodes[r, 4])
+        else:
+            r += 1
     gradient[i, 0] = g0
     gradient[i, 1] = g1
     return sum_q
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _spread(v):
+    """The low 16 bits of `v` moved to the even bits (one half of a Morton code)."""
+    v &= 0xFFFF
+    v = (v | (v << 8)) & 0x00FF00FF
+    v = (v | (v << 4)) & 0x0F0F0F0F
+    v = (v | (v << 2)) & 0x33333333
+    return (v | (v << 1)) & 0x55555555
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _morton_order(y):
+    """The points in Z order (a 16-bit Morton code of each position in the bounding box).
+    Neighbouring points traverse the tree alike, so visiting them one after the other lets the
+    CPU predict the traversal's branches; only the order of whole per-point traversals changes."""
+    lo0 = hi0 = y[0, 0]
+    lo1 = hi1 = y[0, 1]
+    for i in range(1, y.shape[0]):
+        lo0, hi0 = min(lo0, y[i, 0]), max(hi0, y[i, 0])
+        lo1, hi1 = min(lo1, y[i, 1]), max(hi1, y[i, 1])
+    s0 = 65535.0 / max(hi0 - lo0, 1e-300)
+    s1 = 65535.0 / max(hi1 - lo1, 1e-300)
+    keys = np.empty(y.shape[0], np.int64)
+    for i in range(y.shape[0]):
+        keys[i] = (_spread(np.int64((y[i, 0] - lo0) * s0))
+                   | (_spread(np.int64((y[i, 1] - lo1) * s1)) << 1))
+    return np.argsort(keys)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -193,12 +277,16 @@ def _attraction(y, indptr, indices, p, gradient):
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _gradient(y, indptr, indices, p, theta, tree, stack, gradient):
     """openTSNE's ``kl_divergence_bh`` gradient; False when the tree arrays are too small."""
-    ctr, com, length, count, leaf, child = tree
+    ctr, com, length, count, leaf, child, order, size, nodes = tree
     if _build_tree(y, ctr, com, length, count, leaf, child) < 0:
         return False
+    m = _thread(com, length, count, leaf, child, stack, order, size, nodes)
+    sums = np.empty(y.shape[0])
+    for i in _morton_order(y):
+        sums[i] = _repulsion(y, i, nodes, m, theta, gradient)
     sum_q = 0.0
-    for i in range(y.shape[0]):
-        sum_q += _repulsion(y, i, com, length, count, leaf, child, theta, stack, gradient)
+    for i in range(y.shape[0]):  # summed in openTSNE's order, point 0 first
+        sum_q += sums[i]
     inverse = 1.0 / (sum_q + EPSILON)
     for i in range(y.shape[0]):
         gradient[i, 0] = gradient[i, 0] * inverse
@@ -255,21 +343,23 @@ def _capacity(n: int) -> int:
 
 def _tree_arrays(capacity: int) -> tuple:
     """Empty quad tree arrays for `capacity` nodes (centres, centres of mass, side lengths,
-    point counts, leaf flags, first-child indices)."""
+    point counts, leaf flags, first-child indices) and for its `_thread` layout (traversal
+    order, subtree sizes, rows)."""
     return (np.zeros((capacity, 2)), np.zeros((capacity, 2)), np.zeros(capacity),
             np.zeros(capacity, np.int64), np.zeros(capacity, np.bool_),
-            np.zeros(capacity, np.int64))
+            np.zeros(capacity, np.int64), np.zeros(capacity, np.int64),
+            np.zeros(capacity, np.int64), np.zeros((capacity, 5)))
 
 
 def _covered(embedding, P, objective_function, dof, reference_embedding, use_callbacks,
-             max_grad_norm, verbose) -> bool:
+             max_grad_norm, verbose, theta=0.5) -> bool:
     """Whether `BarnesHutDescent` computes this call itself (else openTSNE's loop does)."""
     return (objective_function is kl_divergence_bh and dof == 1 and reference_embedding is None
             and sp.issparse(P) and P.format == "csr"
             and not use_callbacks and max_grad_norm is None and not verbose
             and isinstance(embedding, np.ndarray) and embedding.dtype == np.float64
             and embedding.ndim == 2 and embedding.shape[1] == 2 and embedding.shape[0] > 0
-            and embedding.flags.c_contiguous)
+            and embedding.flags.c_contiguous and float(theta) >= 0)
 
 
 _OPENTSNE_CALL = inspect.signature(gradient_descent.__call__)
@@ -285,7 +375,7 @@ class BarnesHutDescent(gradient_descent):
         bound.apply_defaults()  # openTSNE's own defaults, so both loops see the same values
         a = bound.arguments
         if not _covered(embedding, P, objective_function, a["dof"], a["reference_embedding"],
-                        a["use_callbacks"], a["max_grad_norm"], a["verbose"]):
+                        a["use_callbacks"], a["max_grad_norm"], a["verbose"], a["theta"]):
             return super().__call__(embedding, P, n_iter, objective_function, **params)
         if self.update is None:
             self.update = np.zeros_like(embedding).view(np.ndarray)
