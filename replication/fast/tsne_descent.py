@@ -137,10 +137,10 @@ def _build_tree(y, ctr, com, length, count, leaf, child):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _thread(com, length, count, leaf, child, stack, order, size, nodes):
+def _thread(com, length, count, leaf, child, stack, order, size, nodes, skip):
     """Lay the tree's non-empty nodes out in the order openTSNE's traversal meets them (depth
     first, children 0..3): row r of `nodes` holds a node's centre of mass, its side length (-1
-    for a leaf), its point count and the row after its subtree. A point's traversal is then
+    for a leaf) and its point count, ``skip[r]`` the row after its subtree. A point's traversal is then
     one forward scan that jumps over every subtree it summarizes, without a stack and in the
     same order of visits. Returns the number of rows."""
     m, top = 0, 0
@@ -168,7 +168,7 @@ def _thread(com, length, count, leaf, child, stack, order, size, nodes):
         nodes[r, 1] = com[node, 1]
         nodes[r, 2] = -1.0 if leaf[node] else length[node]
         nodes[r, 3] = float(count[node])
-        nodes[r, 4] = float(r + size[node])
+        skip[r] = r + size[node]
     return m
 
 
@@ -192,7 +192,7 @@ def _summarizes(side, distance, theta, theta2):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _repulsion(y, i, nodes, m, theta, gradient):
+def _repulsion(y, i, nodes, skip, m, theta, gradient):
     """Point i's unnormalized repulsive gradient into ``gradient[i]``; returns its sum of q.
 
     openTSNE's ``_estimate_negative_gradient_single`` over the `_thread` layout (the same
@@ -218,7 +218,7 @@ def _repulsion(y, i, nodes, m, theta, gradient):
             coefficient = (q * q) * n
             g0 = _fma(coefficient, d0, g0)
             g1 = _fma(coefficient, d1, g1)
-            r = int(nodes[r, 4])
+            r = skip[r]
         else:
             r += 1
     gradient[i, 0] = g0
@@ -277,13 +277,13 @@ def _attraction(y, indptr, indices, p, gradient):
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _gradient(y, indptr, indices, p, theta, tree, stack, gradient):
     """openTSNE's ``kl_divergence_bh`` gradient; False when the tree arrays are too small."""
-    ctr, com, length, count, leaf, child, order, size, nodes = tree
+    ctr, com, length, count, leaf, child, order, size, nodes, skip = tree
     if _build_tree(y, ctr, com, length, count, leaf, child) < 0:
         return False
-    m = _thread(com, length, count, leaf, child, stack, order, size, nodes)
+    m = _thread(com, length, count, leaf, child, stack, order, size, nodes, skip)
     sums = np.empty(y.shape[0])
     for i in _morton_order(y):
-        sums[i] = _repulsion(y, i, nodes, m, theta, gradient)
+        sums[i] = _repulsion(y, i, nodes, skip, m, theta, gradient)
     sum_q = 0.0
     for i in range(y.shape[0]):  # summed in openTSNE's order, point 0 first
         sum_q += sums[i]
@@ -344,11 +344,11 @@ def _capacity(n: int) -> int:
 def _tree_arrays(capacity: int) -> tuple:
     """Empty quad tree arrays for `capacity` nodes (centres, centres of mass, side lengths,
     point counts, leaf flags, first-child indices) and for its `_thread` layout (traversal
-    order, subtree sizes, rows)."""
+    order, subtree sizes, rows, rows after each subtree)."""
     return (np.zeros((capacity, 2)), np.zeros((capacity, 2)), np.zeros(capacity),
             np.zeros(capacity, np.int64), np.zeros(capacity, np.bool_),
             np.zeros(capacity, np.int64), np.zeros(capacity, np.int64),
-            np.zeros(capacity, np.int64), np.zeros((capacity, 5)))
+            np.zeros(capacity, np.int64), np.zeros((capacity, 4)), np.zeros(capacity, np.int64))
 
 
 def _covered(embedding, P, objective_function, dof, reference_embedding, use_callbacks,
