@@ -6,8 +6,8 @@ uniform control; DESSCA is left out so the number stays comparable with the firs
 with the common greedy evaluation every 50 episodes (`TrainConfig`'s default) and APC every
 k = 100 episodes in both embedding modes on the box reference map, into a fresh temporary store, on
 all cores, in one `run_sweep` call as the notebooks make it (training and APC pipelined on one
-pool: `replication.experiment.engine._Sweep`), and prints the wall time against the 8-minute target (the
-speed issue's; the first wave's was 15).
+pool: `replication.experiment.engine._Sweep`), and prints the wall time against the 4-minute target (the
+third speed issue's; the earlier ones set 15 and 8).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import time
 from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.experiment.engine import run_sweep
 
-TARGET_S = 8 * 60
+TARGET_S = 4 * 60
 METHODS = ("baseline", "coverage", "uniform")
 
 
