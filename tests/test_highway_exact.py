@@ -6,11 +6,13 @@ import gymnasium as gym
 import highway_env  # noqa: F401  (registers highway-env's ids)
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from replication.envs.highway import FAST_VEHICLES, FastKinematicObservation, IndexedRoad, make_highway
 
 
-def _same_trajectories(env_id: str, episodes: int, config: dict) -> int:
+def _same_trajectories(env_id: str, episodes: int, config: dict, all_fast: bool = True) -> int:
     theirs = gym.make(env_id, config=config)
     ours, _ = make_highway(env_id, config)
     actions = np.random.default_rng(1).integers(5, size=10**5)
@@ -30,7 +32,7 @@ def _same_trajectories(env_id: str, episodes: int, config: dict) -> int:
             done = t[2] or t[3]
     assert isinstance(ours.unwrapped.road, IndexedRoad)
     fast = set(FAST_VEHICLES.values())
-    assert all(type(v) in fast for v in ours.unwrapped.road.vehicles)
+    assert all(type(v) in fast for v in ours.unwrapped.road.vehicles) or not all_fast
     assert type(ours.unwrapped.observation_type) is FastKinematicObservation
     return steps
 
@@ -85,3 +87,81 @@ def test_cached_direction_and_velocity_follow_heading_and_speed_and_are_read_onl
         assert np.array_equal(vehicle.velocity, speed * direction)
     with pytest.raises(ValueError):
         vehicle.velocity[0] = 1.0
+
+
+def _lanes_and_positions(seed: int, count: int = 200):
+    from highway_env.road.lane import StraightLane
+
+    r = np.random.default_rng(seed)
+    for _ in range(count):
+        start = r.integers(-50, 50, 2) if r.random() < 0.3 else r.normal(scale=100, size=2)
+        end = start + r.normal(scale=300, size=2)
+        yield StraightLane(start, end), r.normal(scale=400, size=2)
+
+
+def test_lane_coordinates_in_python_floats_are_numpys():
+    from highway_env.road.lane import StraightLane
+    from highway_env.road.road import RoadNetwork
+
+    from replication.envs import highway
+
+    assert highway._dot_is_plain()  # the pinned OpenBLAS kernel
+    for lane, position in _lanes_and_positions(0):
+        expected = StraightLane.local_coordinates(lane, position)
+        network = RoadNetwork()
+        network.add_lane("a", "b", lane)
+        highway._memo_lanes(network)
+        assert lane._frame is not None
+        assert lane.local_coordinates(position) == expected
+        assert lane.local_coordinates(position) == expected  # remembered
+
+
+def _fused_dot(a, b):
+    """A 2-vector dot product that fuses the second product, as some BLAS kernels do."""
+    from fractions import Fraction
+
+    first = float(a[0]) * float(b[0])
+    return float(Fraction(float(a[1])) * Fraction(float(b[1])) + Fraction(first))
+
+
+def test_a_dot_product_that_rounds_otherwise_keeps_highway_envs_own_code(monkeypatch):
+    from highway_env.road.lane import StraightLane
+    from highway_env.road.road import RoadNetwork
+
+    from replication.envs import highway
+
+    monkeypatch.setattr(highway.np, "dot", _fused_dot)
+    highway._dot_is_plain.cache_clear()
+    try:
+        assert not highway._dot_is_plain()
+        lane, position = next(_lanes_and_positions(1))
+        network = RoadNetwork()
+        network.add_lane("a", "b", lane)
+        highway._memo_lanes(network)
+        assert lane._frame is None
+        assert lane.local_coordinates(position) == StraightLane.local_coordinates(lane, position)
+    finally:
+        highway._dot_is_plain.cache_clear()
+
+
+_BEHAVIOURS = ["highway_env.vehicle.behavior.IDMVehicle",
+               "highway_env.vehicle.behavior.AggressiveVehicle",
+               "highway_env.vehicle.behavior.DefensiveVehicle",
+               "highway_env.vehicle.behavior.LinearVehicle"]
+
+
+@settings(max_examples=10, deadline=None)
+@given(lanes=st.integers(2, 5), vehicles=st.integers(4, 30), density=st.floats(0.5, 2.0),
+       behaviour=st.sampled_from(_BEHAVIOURS), policy=st.sampled_from([1, 2]),
+       simulation=st.sampled_from([5, 10, 15]), absolute=st.booleans(), normalize=st.booleans(),
+       env_id=st.sampled_from(["highway-fast-v0", "highway-v0"]))
+def test_random_traffic_configs_are_identical_to_highway_envs_own(
+        lanes, vehicles, density, behaviour, policy, simulation, absolute, normalize, env_id):
+    """Lanes, traffic, behaviour classes, frequencies and observation flags drawn at random
+    (the observation keeps its default features, which the adapter places starts in)."""
+    config = {"lanes_count": lanes, "vehicles_count": vehicles, "vehicles_density": density,
+              "other_vehicles_type": behaviour, "policy_frequency": policy,
+              "simulation_frequency": simulation, "duration": 6,
+              "observation": {"type": "Kinematics", "absolute": absolute,
+                              "normalize": normalize}}
+    assert _same_trajectories(env_id, 3, config, all_fast=behaviour.endswith("IDMVehicle")) > 0

@@ -9,6 +9,8 @@ unchanged (tested bitwise).
 
 from __future__ import annotations
 
+import functools
+
 import importlib
 from typing import Any
 
@@ -102,18 +104,34 @@ class MemoStraightLane(StraightLane):
     (``Vehicle.on_state_update``, all lanes), the neighbour tables, steering and
     ``lane_distance_to`` all ask for the same vehicle positions, which only move in
     ``Road.step``. A remembered answer is the value computed for those same bytes, so
-    nothing changes."""
+    nothing changes. A new answer is computed in Python floats (`_coordinates`) where that
+    rounds as numpy does, else by ``StraightLane.local_coordinates``."""
 
     _memo: dict
+    _frame: tuple
+    """(start, direction, lateral direction) as six Python floats."""
 
     def local_coordinates(self, position: Any) -> tuple[float, float]:
-        if type(position) is not np.ndarray or position.dtype != np.float64:
+        if (type(position) is not np.ndarray or position.dtype != np.float64
+                or position.shape != (2,)):
             return super().local_coordinates(position)
         key = position.tobytes()
         found = self._memo.get(key)
         if found is None:
-            found = self._memo[key] = super().local_coordinates(position)
+            if self._frame is None:
+                found = super().local_coordinates(position)
+            else:
+                found = self._coordinates(*position.tolist())
+            self._memo[key] = found
         return found
+
+    def _coordinates(self, p0: float, p1: float) -> tuple[float, float]:
+        """``StraightLane.local_coordinates`` in Python floats: ``position - start`` and the two
+        2-vector ``np.dot`` products, which round as ``a0 * b0 + a1 * b1`` where `_dot_is_plain`
+        (the pinned OpenBLAS kernel; ``tests/test_highway_exact.py`` checks whole trajectories)."""
+        s0, s1, u0, u1, v0, v1 = self._frame
+        d0, d1 = p0 - s0, p1 - s1
+        return d0 * u0 + d1 * u1, d0 * v0 + d1 * v1
 
 
 class FastRoadNetwork(RoadNetwork):
@@ -140,6 +158,26 @@ class FastRoadNetwork(RoadNetwork):
         return best_index
 
 
+@functools.lru_cache(maxsize=None)
+def _dot_is_plain() -> bool:
+    """Whether numpy's ``np.dot`` of two float64 2-vectors rounds as ``a0 * b0 + a1 * b1`` in
+    this process (OpenBLAS's ``ddot``: so on its Haswell kernel, which
+    `replication.experiment.codepaths` pins; a kernel that fuses the second product differs in
+    about a quarter of random inputs, so 256 of them tell)."""
+    pairs = np.random.default_rng(0).normal(size=(256, 2, 2)) * [[[300.0], [1.0]]]
+    return all(float(np.dot(a, b)) == a[0] * b[0] + a[1] * b[1] for a, b in pairs)
+
+
+def _plain_frame(lane: Any) -> bool:
+    """Whether the lane's start and directions are 2-vectors that convert to float64 exactly
+    (as numpy converts them in ``position - start``)."""
+    arrays = (lane.start, lane.direction, lane.direction_lateral)
+    return all(isinstance(a, np.ndarray) and a.shape == (2,)
+               and (a.dtype == np.float64 or a.dtype == np.float32
+                    or (a.dtype.kind in "iu" and np.all(np.abs(a) < 2**53)))
+               for a in arrays)
+
+
 def _memo_lanes(network: Any) -> list:
     """Every ``StraightLane`` of `network` made a `MemoStraightLane` (the same object)."""
     lanes = []
@@ -147,7 +185,10 @@ def _memo_lanes(network: Any) -> list:
         for lane_list in to_dict.values():
             for lane in lane_list:
                 if type(lane) is StraightLane:
-                    lane.__class__, lane._memo = MemoStraightLane, {}
+                    lane.__class__, lane._memo, lane._frame = MemoStraightLane, {}, None
+                    if _dot_is_plain() and _plain_frame(lane):
+                        lane._frame = tuple(float(x) for x in (
+                            *lane.start, *lane.direction, *lane.direction_lateral))
                     lanes.append(lane)
     return lanes
 
