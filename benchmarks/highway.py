@@ -5,7 +5,7 @@ For ``highway-fast-v0`` and ``highway-v0`` (their default configs) both envs tak
 actions from the same reset seeds, step by step in one process, so both see the same machine
 load; each step's wall time is added to its env's total, and every observation, reward and
 termination is checked equal on the way (the exactness the tests prove over 200 episodes).
-Prints env steps per second of each and the ratio (goal >= 3x).
+Prints env steps per second of each and the ratio (goal on ``highway-fast-v0``: >= 6x).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import numpy as np
 
 from replication.envs.highway import make_highway
 
-TARGET = 3.0
+TARGET = 6.0
 
 
 def compare(env_id: str, steps: int) -> tuple[float, float]:
@@ -55,10 +55,10 @@ def main() -> None:
         theirs, ours = compare(env_id, steps)
         print(f"| `{env_id}` ({steps} steps) | {theirs:.1f} | {ours:.1f} | **{ours / theirs:.2f}x** | yes |")
     print(f"\nRandom actions, default configs, one process, both envs stepped alternately "
-          f"(`benchmarks/highway.py`). Goal: >= {TARGET:.0f}x. Ours (`replication/envs/highway.py`): "
+          f"(`benchmarks/highway.py`). Goal on `highway-fast-v0`: >= {TARGET:.0f}x (the third speed issue's; the first set 3x). Ours (`replication/envs/highway.py`): "
           "`IndexedRoad` (neighbour search from per-lane tables computed once per simulation "
           "step; collision pre-checks of all pairs at once, only pairs provably apart skipped), "
-          "`MemoStraightLane` (lane coordinates remembered by position within a step), "
+          "`MemoStraightLane` (lane coordinates remembered by position within a step, and computed in Python floats where numpy's 2-vector dot rounds as a plain sum of products), "
           "`FastRoadNetwork` (closest lane without np.argmin of a list), `FAST_VEHICLES` "
           "(highway-env's IDM/MOBIL and steering code with scalar clips, cached direction and "
           "velocity) and `FastKinematicObservation` (numpy instead of pandas); every float is "
