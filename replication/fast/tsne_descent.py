@@ -186,7 +186,7 @@ def _summarizes(side, distance, theta, theta2):
     squared, bound = side * side, theta2 * distance
     if squared < bound * (1.0 - SURE):
         return True
-    if squared > bound * (1.0 + SURE) or not squared <= bound * (1.0 + SURE):
+    if not squared <= bound * (1.0 + SURE):  # above the margin, or NaN (as the expression)
         return False
     return side / np.sqrt(distance) < theta
 
