@@ -99,18 +99,26 @@ def _lanes_and_positions(seed: int, count: int = 200):
         yield StraightLane(start, end), r.normal(scale=400, size=2)
 
 
+def _memo_lane(lane) -> None:
+    """Make `lane` a `MemoStraightLane` as our envs do, through a one-lane network."""
+    from highway_env.road.road import RoadNetwork
+
+    from replication.envs import highway
+
+    network = RoadNetwork()
+    network.add_lane("a", "b", lane)
+    highway._memo_lanes(network)
+
+
 def test_lane_coordinates_in_python_floats_are_numpys():
     from highway_env.road.lane import StraightLane
-    from highway_env.road.road import RoadNetwork
 
     from replication.envs import highway
 
     assert highway._dot_is_plain()  # the pinned OpenBLAS kernel
     for lane, position in _lanes_and_positions(0):
         expected = StraightLane.local_coordinates(lane, position)
-        network = RoadNetwork()
-        network.add_lane("a", "b", lane)
-        highway._memo_lanes(network)
+        _memo_lane(lane)
         assert lane._frame is not None
         assert lane.local_coordinates(position) == expected
         assert lane.local_coordinates(position) == expected  # remembered
@@ -126,7 +134,6 @@ def _fused_dot(a, b):
 
 def test_a_dot_product_that_rounds_otherwise_keeps_highway_envs_own_code(monkeypatch):
     from highway_env.road.lane import StraightLane
-    from highway_env.road.road import RoadNetwork
 
     from replication.envs import highway
 
@@ -135,9 +142,7 @@ def test_a_dot_product_that_rounds_otherwise_keeps_highway_envs_own_code(monkeyp
     try:
         assert not highway._dot_is_plain()
         lane, position = next(_lanes_and_positions(1))
-        network = RoadNetwork()
-        network.add_lane("a", "b", lane)
-        highway._memo_lanes(network)
+        _memo_lane(lane)
         assert lane._frame is None
         assert lane.local_coordinates(position) == StraightLane.local_coordinates(lane, position)
     finally:

@@ -237,21 +237,18 @@ def _spread(v):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _morton_order(y):
-    """The points in Z order (a 16-bit Morton code of each position in the bounding box).
-    Neighbouring points traverse the tree alike, so visiting them one after the other lets the
-    CPU predict the traversal's branches; only the order of whole per-point traversals changes."""
-    lo0 = hi0 = y[0, 0]
-    lo1 = hi1 = y[0, 1]
-    for i in range(1, y.shape[0]):
-        lo0, hi0 = min(lo0, y[i, 0]), max(hi0, y[i, 0])
-        lo1, hi1 = min(lo1, y[i, 1]), max(hi1, y[i, 1])
-    s0 = 65535.0 / max(hi0 - lo0, 1e-300)
-    s1 = 65535.0 / max(hi1 - lo1, 1e-300)
+def _morton_order(y, ctr, length):
+    """The points in Z order (a 16-bit Morton code of each position in the tree's root square,
+    centre `ctr` and side `length`). Neighbouring points traverse the tree alike, so visiting
+    them one after the other lets the CPU predict the traversal's branches; only the order of
+    whole per-point traversals changes, never a value."""
+    lo0, lo1 = ctr[0] - length / 2, ctr[1] - length / 2
+    scale = 65535.0 / max(length, 1e-300)
     keys = np.empty(y.shape[0], np.int64)
     for i in range(y.shape[0]):
-        keys[i] = (_spread(np.int64((y[i, 0] - lo0) * s0))
-                   | (_spread(np.int64((y[i, 1] - lo1) * s1)) << 1))
+        a = np.int64(min(max((y[i, 0] - lo0) * scale, 0.0), 65535.0))
+        b = np.int64(min(max((y[i, 1] - lo1) * scale, 0.0), 65535.0))
+        keys[i] = _spread(a) | (_spread(b) << 1)
     return np.argsort(keys)
 
 
@@ -282,7 +279,7 @@ def _gradient(y, indptr, indices, p, theta, tree, stack, gradient):
         return False
     m = _thread(com, length, count, leaf, child, stack, order, size, nodes, skip)
     sums = np.empty(y.shape[0])
-    for i in _morton_order(y):
+    for i in _morton_order(y, ctr[0], length[0]):
         sums[i] = _repulsion(y, i, nodes, skip, m, theta, gradient)
     sum_q = 0.0
     for i in range(y.shape[0]):  # summed in openTSNE's order, point 0 first
