@@ -19,6 +19,7 @@ export ATEN_CPU_CAPABILITY ?= avx2
 export ONEDNN_MAX_CPU_ISA ?= AVX2
 export OPENBLAS_CORETYPE ?= Haswell
 export NUMBA_CPU_NAME ?= haswell
+export NPY_DISABLE_CPU_FEATURES ?= X86_V4,AVX512_ICL,AVX512_SPR
 
 .PHONY: all env reproduce readme test lab site benchmarks clean-results
 

@@ -22,9 +22,12 @@ FAST = ("mountaincar/baseline", "highway/coverage")
 # the DQN's products (Q values, then states and their maps), OpenBLAS highway-env's geometry and
 # t-SNE's initialization; ATen's, numba's and oneDNN's kernels reach no stored number here (all
 # the ops they run are exact in any vector width), and are pinned so that none can start to.
+# numpy's own choice ("": nothing disabled) moves highway's states where the CPU has AVX-512,
+# whose SVML loops round float64 ``power`` and ``arcsin`` otherwise; elsewhere it is the pinned path.
 OTHER = {"MKL_CBWR": ("COMPATIBLE", True), "OPENBLAS_CORETYPE": ("Prescott", True),
          "ATEN_CPU_CAPABILITY": ("default", False), "NUMBA_CPU_NAME": ("generic", False),
-         "ONEDNN_MAX_CPU_ISA": ("SSE41", False)}
+         "ONEDNN_MAX_CPU_ISA": ("SSE41", False),
+         "NPY_DISABLE_CPU_FEATURES": ("", "avx512f" in codepaths.cpu_flags())}
 
 
 def _fast_digests(**env):
@@ -47,6 +50,14 @@ def test_every_pinned_variable_is_covered_and_set():
     assert set(OTHER) == set(codepaths.PINNED)
     if codepaths.supported():
         assert {k: os.environ.get(k) for k in codepaths.PINNED} == codepaths.PINNED
+
+
+def test_numpy_runs_no_loop_above_the_avx2_level():
+    if not codepaths.supported():
+        pytest.skip("no code path is pinned on this CPU")
+    disabled = set(codepaths.PINNED["NPY_DISABLE_CPU_FEATURES"].split(","))
+    in_effect = codepaths.machine()["numpy_simd"]
+    assert "X86_V3" in in_effect and not disabled & set(in_effect), in_effect
 
 
 @pytest.mark.parametrize("name", sorted(OTHER))
