@@ -12,10 +12,14 @@ from hypothesis import strategies as st
 from replication.envs.highway import FAST_VEHICLES, FastKinematicObservation, IndexedRoad, make_highway
 
 
-def _same_trajectories(env_id: str, episodes: int, config: dict, all_fast: bool = True) -> int:
+def _same_trajectories(env_id: str, episodes: int, config: dict, all_fast: bool = True,
+                       actions: np.ndarray | None = None) -> int:
+    """Steps both envs through `episodes` episodes (reset seeds 0, 1, ...) on the same `actions`
+    (default: random meta-actions), asserting every observation, reward and flag equal."""
     theirs = gym.make(env_id, config=config)
     ours, _ = make_highway(env_id, config)
-    actions = np.random.default_rng(1).integers(5, size=10**5)
+    if actions is None:
+        actions = np.random.default_rng(1).integers(5, size=10**5)
     steps = 0
     for episode in range(episodes):
         o_theirs, _ = theirs.reset(seed=episode)
@@ -23,7 +27,8 @@ def _same_trajectories(env_id: str, episodes: int, config: dict, all_fast: bool 
         assert np.array_equal(o_theirs, o_ours), episode
         done = False
         while not done:
-            a = int(actions[steps])
+            a = actions[steps]
+            a = int(a) if a.ndim == 0 else a
             t = theirs.step(a)
             o = ours.step(a)
             steps += 1
@@ -170,3 +175,18 @@ def test_random_traffic_configs_are_identical_to_highway_envs_own(
               "observation": {"type": "Kinematics", "absolute": absolute,
                               "normalize": normalize}}
     assert _same_trajectories(env_id, 3, config, all_fast=behaviour.endswith("IDMVehicle")) > 0
+
+
+@settings(max_examples=6, deadline=None)
+@given(axes=st.sampled_from([(True, True), (True, False), (False, True)]), clip=st.booleans(),
+       behaviour=st.sampled_from(_BEHAVIOURS), seed=st.integers(0, 2**16),
+       env_id=st.sampled_from(["highway-fast-v0", "highway-v0"]))
+def test_continuous_actions_are_identical_to_highway_envs_own(axes, clip, behaviour, seed, env_id):
+    """highway-env's ``ContinuousAction`` (throttle and/or steering in [-1, 1], clipped or not)
+    drives a plain kinematic ego (not one of ours) among our fast traffic."""
+    longitudinal, lateral = axes
+    config = {"duration": 4, "other_vehicles_type": behaviour,
+              "action": {"type": "ContinuousAction", "longitudinal": longitudinal,
+                         "lateral": lateral, "clip": clip}}
+    actions = np.random.default_rng(seed).uniform(-1, 1, size=(10**4, longitudinal + lateral))
+    assert _same_trajectories(env_id, 2, config, all_fast=False, actions=actions) > 0
