@@ -23,7 +23,8 @@ FAST = ("mountaincar/baseline", "highway/coverage")
 # t-SNE's initialization; ATen's, numba's and oneDNN's kernels reach no stored number here (all
 # the ops they run are exact in any vector width), and are pinned so that none can start to.
 # numpy's own choice ("": nothing disabled) moves highway's states where the CPU has AVX-512,
-# whose SVML loops round float64 ``power`` and ``arcsin`` otherwise; elsewhere it is the pinned path.
+# whose SVML loops round float64 ``power`` and ``arcsin`` otherwise; elsewhere it is the pinned
+# path.
 OTHER = {"MKL_CBWR": ("COMPATIBLE", True), "OPENBLAS_CORETYPE": ("Prescott", True),
          "ATEN_CPU_CAPABILITY": ("default", False), "NUMBA_CPU_NAME": ("generic", False),
          "ONEDNN_MAX_CPU_ISA": ("SSE41", False),

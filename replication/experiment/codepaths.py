@@ -4,11 +4,11 @@ The libraries under the stored numbers choose their kernels by the CPU they find
 matrix products), ATen's own vectorized kernels, oneDNN, OpenBLAS (numpy's and scipy's, under
 t-SNE's initialization and neighbour search), numpy's own ufunc loops (on an AVX-512 CPU its
 float64 ``exp``, ``log``, ``power``, ``arctan2``, ``arcsin`` and ``tan`` take Intel SVML kernels
-that round otherwise than the AVX2 loops; highway-env's kinematics call them) and numba's compile
-target. Kernels for other
-instruction sets round differently, and DQN turns a last-bit difference into other episodes, so
-the same seed gave other numbers on another CPU. `pin` fixes every one of them to its AVX2
-code path through the variables of `PINNED`, which each library reads once, when it loads:
+that round otherwise than the AVX2 loops; highway-env's kinematics call them) and numba's
+compile target. Kernels for other instruction sets round differently, and DQN turns a last-bit
+difference into other episodes, so the same seed gave other numbers on another CPU. `pin`
+fixes every one of them to its AVX2 code path through the variables of `PINNED`, which each
+library reads once, when it loads:
 `replication` calls it on import, before it loads any of them, and `make` exports the same
 values, so notebooks, the CLI, pools and dask workers started from it compute alike.
 
@@ -41,9 +41,9 @@ PINNED = {
     "NUMBA_CPU_NAME": "haswell",
     "NPY_DISABLE_CPU_FEATURES": "X86_V4,AVX512_ICL,AVX512_SPR",
 }
-"""variable -> the value that selects the AVX2 (Haswell) code path of its library. numpy's names
-its dispatch targets above the AVX2 level (x86-64-v3) that it builds (numpy 2.4's names; a
-target the CPU lacks is ignored), so it stays on its X86_V3 loops."""
+"""variable -> the value that selects the AVX2 (Haswell) code path of its library. For numpy:
+its dispatch targets above the AVX2 level (x86-64-v3), as numpy 2.4 names them (a target the
+CPU lacks is ignored), so its ufuncs stay on their X86_V3 loops."""
 
 LOADS = {"MKL_CBWR": "torch", "ATEN_CPU_CAPABILITY": "torch", "ONEDNN_MAX_CPU_ISA": "torch",
          "OPENBLAS_CORETYPE": "numpy", "NUMBA_CPU_NAME": "numba",
@@ -117,17 +117,21 @@ def _cpu_model() -> str:
 
 
 def _numpy_simd() -> list[str]:
-    """The dispatch targets numpy's ufunc loops use here (its baseline, then those in effect)."""
-    from numpy._core import _multiarray_umath as umath
+    """The dispatch targets numpy's ufunc loops use here (its baseline, then those in effect;
+    what ``np.show_runtime`` reports), or [] where this numpy does not say."""
+    try:
+        from numpy._core import _multiarray_umath as umath
 
-    return [*umath.__cpu_baseline__,
-            *(f for f in umath.__cpu_dispatch__ if umath.__cpu_features__.get(f))]
+        return [*umath.__cpu_baseline__,
+                *(f for f in umath.__cpu_dispatch__ if umath.__cpu_features__.get(f))]
+    except (ImportError, AttributeError):
+        return []
 
 
 def machine() -> dict[str, Any]:
     """What computed a result: the CPU, its relevant ISA flags, the pinned variables in effect,
-    each BLAS library with the kernel it uses (threadpoolctl), numpy's SIMD targets, torch's kernel capability and
-    build, and the thread counts."""
+    each BLAS library with the kernel it uses (threadpoolctl), numpy's SIMD targets, torch's
+    kernel capability and build, and the thread counts."""
     import threadpoolctl
     import torch
 
@@ -140,7 +144,8 @@ def machine() -> dict[str, Any]:
                                                      "avx512_vnni", "avx512_bf16"))
             if flags else [], "cores": os.cpu_count(),
             "pinned": {name: os.environ.get(name) for name in PINNED},
-            "blas": blas, "numpy_simd": _numpy_simd(), "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
+            "blas": blas, "numpy_simd": _numpy_simd(),
+            "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
             "torch_threads": torch.get_num_threads(),
             "mkl": torch.backends.mkl.is_available()}
 
