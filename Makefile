@@ -1,6 +1,7 @@
 # Two entry points, both safe as the very first command on a fresh clone:
 #   make reproduce [QUICK=1]   every notebook through papermill -> data/ and figures/
 #   make test                  the whole pytest suite (notebooks at reduced scale)
+#   make verify [SEEDS=100,101] [FULL=1]   the committed verdict checked on this machine
 SHELL := /bin/bash
 # a failing command in a pipeline (a benchmark piped through tee) fails the target
 .SHELLFLAGS := -eu -o pipefail -c
@@ -21,7 +22,7 @@ export OPENBLAS_CORETYPE ?= Haswell
 export NUMBA_CPU_NAME ?= haswell
 export NPY_DISABLE_CPU_FEATURES ?= X86_V4,AVX512_ICL,AVX512_SPR
 
-.PHONY: all env reproduce readme test lab site benchmarks clean-results
+.PHONY: all env reproduce readme test verify lab site benchmarks clean-results
 
 all: test
 
@@ -47,6 +48,11 @@ readme: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest
 	COVERAGE_DRL_QUICK=1 $(PY) -m pytest -p no:cacheprovider --nbval-lax --nbval-cell-timeout=600 notebooks/
+
+# The committed verdict table rebuilt from its per-seed evidence, then a sample of its seeds
+# retrained from an empty store and compared bitwise (replication.tools.verify)
+verify: $(STAMP)
+	$(PY) -m replication.tools.verify $(if $(SEEDS),--seeds $(SEEDS),) $(if $(filter 1,$(FULL)),--full,)
 
 # JupyterLab on the project's kernel ("Python (coverage-drl)"), widget progress bars included
 lab: $(STAMP)

@@ -2,7 +2,8 @@
 
 Every seed has its own Q-network and target network, replay buffer, Adam state, exploration
 schedule and random streams. The computation is batched across seeds: the networks' weights are
-stacked along a leading seed axis and applied with ``torch.baddbmm``, the loss is the sum of the
+stacked along a leading seed axis and applied with `replication.matmul.baddbmm` (each product
+rounded as its definition, on any CPU and for any number of rows), the loss is the sum of the
 seeds' own losses (so each seed's gradient is its own), Adam is elementwise, and gradient clipping
 uses each seed's own norm. Random numbers come from numpy generators on each seed's named
 streams, never from a shared generator.
@@ -32,6 +33,7 @@ import torch
 
 from replication.fast.kernels import adam_moments, adam_step
 from replication.fast.proven import enabled
+from replication.matmul import baddbmm, bmm, sqrt
 from replication.seeding import rng
 
 __all__ = ["DQNConfig", "ZOO_CARTPOLE_STEPS", "ZOO_MOUNTAINCAR_STEPS", "ZOO_ACROBOT_STEPS", "StackedDQN", "Params", "forward", "q_values", "init_params"]
@@ -197,7 +199,7 @@ def forward_saved(params: Params, x: torch.Tensor) -> tuple[torch.Tensor, list[t
     which `backward` needs."""
     inputs = [x]
     for j in range(0, len(params), 2):
-        x = torch.baddbmm(params[j + 1], x, params[j])
+        x = baddbmm(params[j + 1], x, params[j])
         if j + 2 < len(params):
             x = torch.relu_(x)
             inputs.append(x)
@@ -206,23 +208,50 @@ def forward_saved(params: Params, x: torch.Tensor) -> tuple[torch.Tensor, list[t
 
 def backward(params: Params, inputs: list[torch.Tensor], grad: torch.Tensor) -> Params:
     """The gradients of every layer tensor of `params` given the gradient (N, B, actions) of the
-    output of `forward_saved` and its saved `inputs`: the kernels torch's autograd runs for
-    ``baddbmm`` and ``relu`` (``derivatives.yaml``: ``grad.bmm(W^T)``, ``x^T.bmm(grad)``, the bias
-    summed over the batch, ``threshold_backward`` on the ReLU output), called directly, so the
-    gradients are autograd's bit for bit without building its graph (`tests/test_dqn.py`)."""
+    output of `forward_saved` and its saved `inputs`: the kernels autograd runs for a linear layer
+    and ``relu`` (``derivatives.yaml``: ``grad @ W^T``, ``x^T @ grad``, the bias summed over the
+    batch, ``threshold_backward`` on the ReLU output; the products are `replication.matmul`'s, as
+    `_Linear` gives them to autograd), called directly, so the gradients are autograd's bit for
+    bit without building its graph (`tests/test_dqn.py`)."""
     grads: Params = [torch.empty(0)] * len(params)
     for j in range(len(params) - 2, -1, -2):
         x = inputs[j // 2]
-        grads[j] = torch.bmm(x.transpose(1, 2), grad)
+        grads[j] = bmm(x.transpose(1, 2), grad)
         grads[j + 1] = grad.sum(1, keepdim=True)
         if j:
-            grad = torch.ops.aten.threshold_backward(
-                torch.bmm(grad, params[j].transpose(1, 2)), x, 0)
+            grad = torch.ops.aten.threshold_backward(bmm(grad, params[j].transpose(1, 2)), x, 0)
     return grads
 
 
+class _Linear(torch.autograd.Function):
+    """``x @ W + b`` by `replication.matmul.baddbmm`, with the gradients of ``derivatives.yaml``
+    in its products: what autograd differentiates in `forward_autograd`."""
+
+    @staticmethod
+    def forward(ctx, x, weight, bias):
+        ctx.save_for_backward(x, weight)
+        return baddbmm(bias, x, weight)
+
+    @staticmethod
+    def backward(ctx, grad):
+        x, weight = ctx.saved_tensors
+        return (bmm(grad, weight.transpose(1, 2)), bmm(x.transpose(1, 2), grad),
+                grad.sum(1, keepdim=True))
+
+
+def forward_autograd(params: Params, x: torch.Tensor) -> torch.Tensor:
+    """`forward` through autograd (`_Linear` and ``torch.relu``), for `StackedDQN`'s reference
+    gradient."""
+    for j in range(0, len(params), 2):
+        x = _Linear.apply(x, params[j], params[j + 1])
+        if j + 2 < len(params):
+            x = torch.relu(x)
+    return x
+
+
 def q_values(params: Params, states: np.ndarray) -> np.ndarray:
-    """Q-values (n, actions) of one seed's `params` (leading axis of size 1) on states (n, d)."""
+    """Q-values (n, actions) of one seed's `params` (leading axis of size 1) on states (n, d);
+    a state's values do not depend on the other states given with it."""
     with torch.no_grad():
         x = torch.as_tensor(np.asarray(states, dtype=np.float32))[None]
         return forward(params, x)[0].numpy()
@@ -431,7 +460,7 @@ class StackedDQN:
         grad = gradient(b_obs, b_act[..., None], y, mask)
         with torch.no_grad():
             # per-seed gradient-norm clipping (SB3: clip_grad_norm_ of each model), one row each
-            norms = grad.pow(2).sum(1, keepdim=True).sqrt_()
+            norms = sqrt(grad.pow(2).sum(1, keepdim=True))
             scale = torch.clamp(c.max_grad_norm / (norms + 1e-6), max=1.0)
         self._adam(grad, scale)
 
@@ -451,7 +480,7 @@ class StackedDQN:
                            mask: torch.Tensor) -> torch.Tensor:
         """The same gradient by torch's autograd (the code `_gradient` replicates)."""
         layers = self._views(self.flat.detach().clone().requires_grad_())
-        q = forward(layers, b_obs).gather(-1, index)[..., 0]
+        q = forward_autograd(layers, b_obs).gather(-1, index)[..., 0]
         per_seed = torch.nn.functional.smooth_l1_loss(q, y, reduction="none").mean(-1)
         grads = torch.autograd.grad((per_seed * mask).sum(), layers)
         return torch.cat([g.flatten(1) for g in grads], 1)
@@ -460,10 +489,11 @@ class StackedDQN:
         """One Adam update of `flat` by ``grad * scale`` (rows, P; `scale` (rows, 1) the clipping
         factors, None: 1) (torch's algorithm, betas 0.9 / 0.999, no weight decay) written with
         one IEEE operation at a time: every seed's rows then round as they would alone. The
-        elementwise work is two fused passes (`replication.fast.kernels`) around torch's square root;
-        they do exactly the operations of the torch kernels ``g = grad * scale``,
-        ``m.mul_(b1).add_(g * (1 - b1))``, ``v.mul_(b2).add_((g * g).mul_(1 - b2))``,
-        ``denom = v.sqrt().div_(rc).add_(eps)``, ``flat.sub_((m / denom).mul_(step))``.
+        elementwise work is two fused passes (`replication.fast.kernels`) around the square root
+        (`replication.matmul.sqrt`, correctly rounded); they do exactly the operations of the
+        torch kernels ``g = grad * scale``, ``m.mul_(b1).add_(g * (1 - b1))``,
+        ``v.mul_(b2).add_((g * g).mul_(1 - b2))``, ``denom = sqrt(v).div_(rc).add_(eps)``,
+        ``flat.sub_((m / denom).mul_(step))``.
 
         Why not ``torch.optim``'s fused or foreach Adam: their kernels contract several
         operations (fused multiply-adds) in the vectorized loop but not in the scalar loop that
@@ -480,7 +510,7 @@ class StackedDQN:
             g = grad if scale is None else grad * scale
             self.adam_m.mul_(b1).add_(g * (1 - b1))
             self.adam_v.mul_(b2).add_((g * g).mul_(1 - b2))
-            denom = self.adam_v.sqrt().div_(root_correction).add_(c.adam_eps)
+            denom = sqrt(self.adam_v).div_(root_correction).add_(c.adam_eps)
             self.flat.sub_((self.adam_m / denom).mul_(step_size))
             return
         f32 = np.float32
@@ -488,5 +518,5 @@ class StackedDQN:
         m, v, v_nonzero = self.adam_m.numpy(), self.adam_v.numpy(), torch.empty_like(self.adam_v)
         adam_moments(grad.numpy(), scale, m, v, v_nonzero.numpy(), f32(b1), f32(1 - b1), f32(b2),
                      f32(1 - b2))
-        adam_step(self.flat.numpy(), m, v, v_nonzero.sqrt_().numpy(), f32(root_correction),
+        adam_step(self.flat.numpy(), m, v, sqrt(v_nonzero).numpy(), f32(root_correction),
                   f32(c.adam_eps), f32(step_size))

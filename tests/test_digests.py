@@ -18,14 +18,14 @@ COMMITTED = json.loads(REFERENCE.read_text())
 FAST = ("mountaincar/baseline", "highway/coverage")
 
 # Another value of each pinned variable that every x86-64 CPU allows, and whether changing it
-# changes a stored byte of the fast parts, as measured on the developers' machine: MKL computes
-# the DQN's products (Q values, then states and their maps), OpenBLAS highway-env's geometry and
-# t-SNE's initialization; ATen's, numba's and oneDNN's kernels reach no stored number here (all
-# the ops they run are exact in any vector width), and are pinned so that none can start to.
-# numpy's own choice ("": nothing disabled) moves highway's states where the CPU has AVX-512,
-# whose SVML loops round float64 ``power`` and ``arcsin`` otherwise; elsewhere it is the pinned
-# path.
-OTHER = {"MKL_CBWR": ("COMPATIBLE", True), "OPENBLAS_CORETYPE": ("Prescott", True),
+# changes a stored byte of the fast parts, compared with the same parts computed on this machine
+# under the pinned values (never with another machine's digests). OpenBLAS computes highway-env's
+# geometry and t-SNE's initialization; MKL reaches no stored number (the DQN's products and square
+# roots are `replication.matmul`'s), nor do ATen's, numba's and oneDNN's kernels (all the ops they
+# run are exact in any vector width): they are pinned so that none can start to. numpy's own
+# choice ("": nothing disabled) moves highway's states where the CPU has AVX-512, whose SVML loops
+# round float64 ``power`` and ``arcsin`` otherwise; elsewhere it is the pinned path.
+OTHER = {"MKL_CBWR": ("COMPATIBLE", False), "OPENBLAS_CORETYPE": ("Prescott", True),
          "ATEN_CPU_CAPABILITY": ("default", False), "NUMBA_CPU_NAME": ("generic", False),
          "ONEDNN_MAX_CPU_ISA": ("SSE41", False),
          "NPY_DISABLE_CPU_FEATURES": ("", "avx512f" in codepaths.cpu_flags())}
@@ -61,11 +61,17 @@ def test_numpy_runs_no_loop_above_the_avx2_level():
     assert "X86_V3" in in_effect and not disabled & set(in_effect), in_effect
 
 
+@pytest.fixture(scope="module")
+def pinned_here():
+    """The fast parts' digests on this machine under the pinned values."""
+    return _fast_digests(**codepaths.PINNED)
+
+
 @pytest.mark.parametrize("name", sorted(OTHER))
-def test_changing_a_pinned_variable_by_hand_changes_the_digests_it_holds(name):
+def test_changing_a_pinned_variable_by_hand_changes_the_digests_it_holds(name, pinned_here):
     value, holds = OTHER[name]
     got = _fast_digests(**{name: value})
-    changed = [k for k in got if got[k] != COMMITTED["digests"][k]]
+    changed = [k for k in got if got[k] != pinned_here[k]]
     assert bool(changed) == holds, (name, value, changed)
 
 

@@ -245,10 +245,12 @@ def test_zoo_preset_reads_the_zoo_recipe():
 
 def _autograd_update(learner, batch, mask):
     """The update as it was written before `replication.dqn.backward` and the fused Adam
-    kernels: autograd for the gradient, one torch kernel per Adam operation."""
+    kernels: autograd for the gradient (through the portable products, `dqn.forward_autograd`),
+    one torch kernel per Adam operation, the correctly rounded square root."""
     import math
 
-    from replication.dqn import forward
+    from replication.dqn import forward_autograd as forward
+    from replication.matmul import sqrt
 
     c = learner.config
     b_obs, b_next, b_act, b_rew, b_term = batch
@@ -259,7 +261,7 @@ def _autograd_update(learner, batch, mask):
     per_seed = torch.nn.functional.smooth_l1_loss(q, y, reduction="none").mean(-1)
     grads = torch.autograd.grad((per_seed * mask).sum(), layers)
     grad = torch.cat([g.flatten(1) for g in grads], 1)
-    norms = grad.pow(2).sum(1, keepdim=True).sqrt_()
+    norms = sqrt(grad.pow(2).sum(1, keepdim=True))
     grad.mul_(torch.clamp(c.max_grad_norm / (norms + 1e-6), max=1.0))
     b1, b2, step = 0.9, 0.999, learner.adam_step + 1
     step_size = c.lr(learner.t) / (1 - b1 ** step)
@@ -267,7 +269,7 @@ def _autograd_update(learner, batch, mask):
     m, v, flat = learner.adam_m.clone(), learner.adam_v.clone(), flat.detach()
     m.mul_(b1).add_(grad * (1 - b1))
     v.mul_(b2).add_((grad * grad).mul_(1 - b2))
-    denom = v.sqrt().div_(root_correction).add_(c.adam_eps)
+    denom = sqrt(v).div_(root_correction).add_(c.adam_eps)
     flat.sub_((m / denom).mul_(step_size))
     return flat, m, v
 

@@ -8,6 +8,7 @@ import papermill
 import pytest
 from papermill.exceptions import PapermillExecutionError
 
+from replication.analysis import evidence
 from replication.tools.notebook import SCALE, quick_parameters, rules, smallest
 from replication.experiment.paths import NOTEBOOKS, REPO
 from replication.tools.reproduce import KERNEL, notebooks
@@ -67,7 +68,9 @@ EXPECTED = {
                   "data/summaries/beyond/learned.json", "data/summaries/beyond/dessca_cost.json",
                   "data/summaries/beyond/mountaincar.json", "data/summaries/beyond/acrobot.json"],
     "05_verdict": ["figures/verdict.md", "figures/verdict.json", "figures/verdict_summary.md",
-                   "figures/verdict.png", "data/summaries/verdict/coverage_per_seed.json",
+                   "figures/verdict.png", "figures/verdict_rows.json",
+                   "figures/verdict_per_seed.csv", "figures/verdict_per_seed.json",
+                   "figures/verdict_balanced.csv", "figures/verdict_censoring.csv", "data/summaries/verdict/coverage_per_seed.json",
                    "data/summaries/verdict/lattice.json"],
 }
 
@@ -120,6 +123,10 @@ def test_notebook_runs_and_writes_only_into_its_folders(notebook, tmp_path):
         assert rows and all(np.isfinite([r["estimate"], r["low"], r["high"]]).all() for r in rows)
         assert {(r["method"], r["control"]) for r in rows} >= {("coverage", "uniform")}
         assert all(r["pairing"] == "paired" for r in rows)
+    if notebook.stem == "05_verdict":  # the table rebuilt from the evidence it wrote
+        table, found = evidence.rebuild(tmp_path / "figures")
+        assert table == (tmp_path / "figures/verdict.md").read_text()
+        assert found == (tmp_path / "figures/verdict_summary.md").read_text()
     assert {name: snapshot(REPO / name) for name in ("figures", "data")} == committed
 
 

@@ -32,8 +32,8 @@ def greedy_endpoints(greedy: pd.DataFrame, protocol: Protocol, episodes: int) ->
     """Per seed: the best checkpoint's fresh greedy return (chosen on the selection episodes,
     scored on the fresh ones, `Protocol.selection_episodes`), the episodes until a checkpoint's
     mean greedy return (all its episodes) reaches `Protocol.solved` (the budget `episodes` when
-    none does: a restricted mean), and the mean greedy return of the checkpoints within the first
-    `Protocol.early_episodes` episodes."""
+    none does: a restricted mean; ``solved`` says which), and the mean greedy return of the
+    checkpoints within the first `Protocol.early_episodes` episodes."""
     chosen = greedy["eval"] < protocol.selection_episodes
     select = greedy[chosen].groupby(["seed", "episode"])["return"].mean()
     fresh = greedy[~chosen].groupby(["seed", "episode"])["return"].mean()
@@ -48,6 +48,7 @@ def greedy_endpoints(greedy: pd.DataFrame, protocol: Protocol, episodes: int) ->
         early = curve[curve.index <= protocol.early_episodes]
         rows[int(seed)] = {"greedy_best": float(fresh.loc[(seed, best)]),
                            "episodes_to_solve": float(solved[0] if len(solved) else episodes),
+                           "solved": bool(len(solved)),
                            "greedy_auc": float(early.mean()) if len(early) else np.nan}
     return pd.DataFrame.from_dict(rows, orient="index").rename_axis("seed")
 

@@ -8,6 +8,7 @@ like any sweep: a rerun trains and measures nothing twice.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,9 +19,9 @@ from replication.analysis.verdict import final_apc
 from replication.coverage import lattice_cells
 from replication.experiment.engine import RunTables, load, run_sweep
 from replication.experiment.store import state_columns
-from replication.protocol import COMPARISONS, METHODS, Protocol
+from replication.protocol import (COMPARISONS, CONFIRMATORY_SEEDS, METHODS, PROTOCOL, Protocol)
 
-__all__ = ["Study", "run_study", "lattice_standardization", "lattice_table"]
+__all__ = ["Study", "run_study", "notebook_protocol", "lattice_standardization", "lattice_table"]
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,19 @@ class Study:
     column per seed."""
     lattice: dict[str, pd.DataFrame]
     """method -> occupied lattice cells, one row per seed and one column per cell side."""
+
+
+def notebook_protocol(parameters: dict) -> Protocol:
+    """`PROTOCOL` at the scale of ``notebooks/05_verdict.ipynb``'s parameters: the first ``runs``
+    confirmatory seeds, ``map_seeds`` maps, every other protocol field by name (keys that are no
+    field of `Protocol`, such as ``workers``, are ignored)."""
+    fields = {f.name for f in dataclasses.fields(Protocol)} - {"seeds", "map_seeds"}
+    maps = int(parameters.get("map_seeds", len(PROTOCOL.map_seeds)))
+    return PROTOCOL.scaled(
+        seeds=CONFIRMATORY_SEEDS[:int(parameters.get("runs", len(CONFIRMATORY_SEEDS)))],
+        map_seeds=(PROTOCOL.map_seeds[:maps] if maps <= len(PROTOCOL.map_seeds)
+                   else tuple(range(maps))),
+        **{k: v for k, v in parameters.items() if k in fields})
 
 
 def lattice_standardization(protocol: Protocol) -> tuple[np.ndarray, np.ndarray]:

@@ -7,8 +7,7 @@ two loops do the same arithmetic in two passes (`benchmarks/dqn.py` times the le
 exact, not approximations: every value goes through the same IEEE float32
 operations in the same order as the torch kernels they replace (one rounding per multiply, add or
 divide; numba without ``fastmath`` contracts nothing into fused multiply-adds), and the square root
-stays torch's (its vectorized square root is not correctly rounded in every case, so ours would
-differ). `tests/test_dqn.py` checks them bitwise against the torch sequence.
+is `replication.matmul.sqrt`, correctly rounded. `tests/test_dqn.py` checks them bitwise against the torch sequence.
 
 ``error_model="numpy"``: a division by zero gives IEEE's inf or nan as torch's does, instead of
 numba's Python-style check, which would also keep the loops from vectorizing.
@@ -33,9 +32,10 @@ def adam_moments(grad: np.ndarray, scale: np.ndarray, m: np.ndarray, v: np.ndarr
     ``m = m * b1 + g * c1`` and ``v = v * b2 + (g * g) * c2`` (torch's
     ``m.mul_(b1).add_(g * c1)``, ``v.mul_(b2).add_((g * g).mul_(c2))``).
 
-    `v_nonzero` receives v with its zeros replaced by 1, for torch's square root: its vectorized
-    square root takes a slow path on zeros, and a DQN's second moments hold many (14-20 % in CartPole's 64x64 nets: weights of units that
-    never fire); `adam_step` puts the root of those zeros back as 0, which is what torch gives."""
+    `v_nonzero` receives v with its zeros replaced by 1, for the square root
+    (`replication.matmul.sqrt`), and `adam_step` puts the root of those zeros back as 0: the
+    same values as the root of v itself, and a DQN's second moments hold many zeros (weights of
+    units that never fire)."""
     rows, size = grad.shape
     for r in range(rows):
         s = scale[r]
@@ -52,7 +52,7 @@ def adam_step(weights: np.ndarray, m: np.ndarray, v: np.ndarray, root_v: np.ndar
               root_correction: np.float32, eps: np.float32, step_size: np.float32) -> None:
     """In place, ``weights -= (m / (sqrt(v) / root_correction + eps)) * step_size`` elementwise
     (torch's ``denom = v.sqrt().div_(rc).add_(eps)``, ``w.sub_((m / denom).mul_(step))``), given
-    ``root_v``, torch's square root of `adam_moments`' ``v_nonzero``."""
+    ``root_v``, the square root of `adam_moments`' ``v_nonzero``."""
     rows, size = weights.shape
     for r in range(rows):
         for k in range(size):

@@ -132,7 +132,9 @@ def _record_times(times: dict[str, float], quick: bool, report: dict) -> None:
     data = DATA / "quick" if quick else DATA
     commit = git_commit().removesuffix("-dirty")
     path = data / "reproduce.json"
-    previous = json.loads(path.read_text()).get("notebooks", {}) if path.exists() else {}
+    previous = {} if quick else _committed_times()
+    if path.exists():
+        previous.update(json.loads(path.read_text()).get("notebooks", {}))
     today = datetime.date.today().isoformat()
     record = {**previous, **{name: {"seconds": seconds, "git_commit": commit, "date": today,
                                     "cores": os.cpu_count(), "git_dirty": git_dirty()}
@@ -146,8 +148,20 @@ def _record_times(times: dict[str, float], quick: bool, report: dict) -> None:
                       "machine": machine(), "quick": quick, "reproduction": report,
                       "notebooks": record})
     if not quick:
+        write_json(FIGURES / TIMES, {"notebooks": record})
         (FIGURES / "reproduce_times.md").write_text(_times_markdown(record))
         _write_run_times(record)
+
+
+TIMES = "reproduce_times.json"
+"""The committed record of every notebook's latest paper-scale run (the rows of
+``reproduce_times.md``): an ``--only`` run in a fresh clone, whose ``data/`` is empty, keeps the
+rows of the notebooks it did not rerun."""
+
+
+def _committed_times() -> dict[str, dict]:
+    path = FIGURES / TIMES
+    return json.loads(path.read_text()).get("notebooks", {}) if path.exists() else {}
 
 
 RUN_TIMES = "notebook_times"

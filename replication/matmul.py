@@ -1,0 +1,102 @@
+"""Batched float32 matrix products, and a square root, with one defined rounding: the same bytes on
+every x86-64 CPU and for any number of rows.
+
+Every entry is ``out[n, r, j] = ((a[n, r, 0] * b[n, 0, j] + a[n, r, 1] * b[n, 1, j]) + ...)``,
+summed in column order from 0, each multiply and add rounded to float32 (numba without fast-math
+contracts nothing into fused multiply-adds), then ``+ bias[n, 0, j]`` where a bias is given. That
+is the arithmetic of the definition, so a row's result depends on nothing but that row: not on how
+many rows go in at once, where it falls among them, or which CPU runs it.
+
+Why not BLAS: MKL picks its kernel by shape and by CPU vendor (``MKL_CBWR=AVX2`` and
+``COMPATIBLE`` each trained otherwise on an AMD EPYC than on an Intel Xeon, `data/README.md`),
+and OpenBLAS's matrix-vector and edge kernels round a row otherwise than its full tiles.
+`tests/test_matmul.py` checks the definition and the row invariance bitwise.
+
+The square root is numpy's, correctly rounded as IEEE 754 requires: torch's ``sqrt`` calls MKL's
+vector math, whose result depends on ``MKL_CBWR`` (on an Intel Xeon under ``COMPATIBLE``, 19 % of
+a million float32 inputs differ from the correctly rounded root) and so on the CPU.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import torch
+
+__all__ = ["bmm", "baddbmm", "sqrt"]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _row(a: np.ndarray, b: np.ndarray, out: np.ndarray, n: int, r: int) -> None:
+    """``out[n, r] = a[n, r] @ b[n]`` in column order."""
+    o = out[n, r]
+    o[:] = 0
+    for c in range(a.shape[2]):
+        x, w = a[n, r, c], b[n, c]
+        for j in range(o.shape[0]):
+            o[j] = o[j] + x * w[j]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _bmm(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """``out[n] = a[n] @ b[n]`` for (N, R, C) @ (N, C, M): four rows share each load of a row of
+    `b` (each entry still its own sum, in column order), the last ``R % 4`` rows one by one."""
+    rows, columns = a.shape[1], a.shape[2]
+    for n in range(a.shape[0]):
+        r = 0
+        while r + 4 <= rows:
+            o0, o1, o2, o3 = out[n, r], out[n, r + 1], out[n, r + 2], out[n, r + 3]
+            o0[:] = 0
+            o1[:] = 0
+            o2[:] = 0
+            o3[:] = 0
+            for c in range(columns):
+                x0, x1, x2, x3 = a[n, r, c], a[n, r + 1, c], a[n, r + 2, c], a[n, r + 3, c]
+                w = b[n, c]
+                for j in range(w.shape[0]):
+                    o0[j] = o0[j] + x0 * w[j]
+                    o1[j] = o1[j] + x1 * w[j]
+                    o2[j] = o2[j] + x2 * w[j]
+                    o3[j] = o3[j] + x3 * w[j]
+            r += 4
+        while r < rows:
+            _row(a, b, out, n, r)
+            r += 1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _add_bias(out: np.ndarray, bias: np.ndarray) -> None:
+    for n in range(out.shape[0]):
+        for r in range(out.shape[1]):
+            for j in range(out.shape[2]):
+                out[n, r, j] = out[n, r, j] + bias[n, 0, j]
+
+
+def _checked(name: str, t: torch.Tensor, ndim: int = 3) -> np.ndarray:
+    if t.dtype != torch.float32 or t.dim() != ndim:
+        raise ValueError(f"{name} must be a float32 tensor of {ndim} dimensions, got "
+                         f"{t.dtype} of shape {tuple(t.shape)}")
+    return t.detach().contiguous().numpy()
+
+
+def bmm(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """``a[n] @ b[n]`` for float32 (N, R, C) and (N, C, M) tensors (transposed views are copied
+    to rows first), as the module defines it."""
+    x, w = _checked("a", a), _checked("b", b)
+    if x.shape[0] != w.shape[0] or x.shape[2] != w.shape[1]:
+        raise ValueError(f"bmm: shapes {tuple(a.shape)} and {tuple(b.shape)} do not multiply")
+    out = np.empty((x.shape[0], x.shape[1], w.shape[2]), np.float32)
+    _bmm(x, w, out)
+    return torch.from_numpy(out)
+
+
+def baddbmm(bias: torch.Tensor, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """``a[n] @ b[n] + bias[n]`` with `bias` (N, 1, M): the product first, then the bias."""
+    out = bmm(a, b)
+    _add_bias(out.numpy(), _checked("bias", bias))
+    return out
+
+
+def sqrt(t: torch.Tensor) -> torch.Tensor:
+    """The correctly rounded square root of a float32 tensor (a new tensor)."""
+    return torch.from_numpy(np.sqrt(_checked("t", t, t.dim())))

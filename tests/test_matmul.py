@@ -1,0 +1,85 @@
+"""The portable products (`replication.matmul`): each entry is its definition's sum, so a row's
+result is the same however many rows go in at once, and wherever it falls among them."""
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from replication.dqn import init_params, q_values
+from replication.matmul import baddbmm, bmm
+
+
+def _definition(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``sum_c a[..., c] * b[c, :]`` in column order, each float32 multiply and add rounded: numpy's
+    elementwise float32 arithmetic, an implementation independent of the kernel's."""
+    out = np.zeros((*a.shape[:-1], b.shape[-1]), np.float32)
+    for c in range(a.shape[-1]):
+        out = out + a[..., c:c + 1] * b[..., c:c + 1, :]
+    return out
+
+
+def _random(shape, seed):
+    return np.random.default_rng(seed).standard_normal(shape).astype(np.float32)
+
+
+@pytest.mark.parametrize("shape", [(3, 1, 4, 64), (2, 7, 64, 64), (5, 64, 64, 2), (1, 13, 3, 5)])
+def test_every_entry_is_the_sum_in_column_order(shape):
+    n, r, c, m = shape
+    a, b = _random((n, r, c), 0), _random((n, c, m), 1)
+    got = bmm(torch.from_numpy(a), torch.from_numpy(b)).numpy()
+    assert np.array_equal(got, _definition(a, b))
+
+
+def test_a_blas_product_is_not_the_definition_so_the_test_above_can_fail():
+    a, b = _random((4, 64, 64), 2), _random((4, 64, 64), 3)
+    assert not np.array_equal(np.matmul(a, b), _definition(a, b))
+
+
+def test_the_bias_is_added_after_the_product():
+    a, b, bias = _random((2, 5, 8), 4), _random((2, 8, 3), 5), _random((2, 1, 3), 6)
+    got = baddbmm(torch.from_numpy(bias), torch.from_numpy(a), torch.from_numpy(b)).numpy()
+    assert np.array_equal(got, _definition(a, b) + bias)
+
+
+def test_transposed_views_multiply_as_their_values():
+    a, b = _random((2, 6, 9), 7), _random((2, 4, 6), 8)
+    ta, tb = torch.from_numpy(a).transpose(1, 2), torch.from_numpy(b).transpose(1, 2)
+    got = bmm(ta, tb).numpy()
+    assert np.array_equal(got, _definition(a.transpose(0, 2, 1).copy(), b.transpose(0, 2, 1).copy()))
+
+
+@settings(max_examples=30, deadline=None)
+@given(rows=st.integers(1, 70), cuts=st.lists(st.integers(1, 69), max_size=6),
+       inner=st.sampled_from([1, 4, 5, 64]), width=st.sampled_from([1, 2, 9, 64]))
+def test_any_rows_at_once_equal_the_same_rows_split_any_other_way(rows, cuts, inner, width):
+    a, b = _random((2, rows, inner), rows), _random((2, inner, width), inner)
+    whole = bmm(torch.from_numpy(a), torch.from_numpy(b)).numpy()
+    edges = [0, *sorted({c for c in cuts if c < rows}), rows]
+    parts = [bmm(torch.from_numpy(a[:, s:e].copy()), torch.from_numpy(b)).numpy()
+             for s, e in zip(edges[:-1], edges[1:])]
+    assert np.array_equal(whole, np.concatenate(parts, 1))
+
+
+def test_q_values_of_many_states_equal_them_one_by_one_and_in_chunks():
+    params = [p[:1] for p in init_params([3], [4, 64, 64, 2])]
+    states = _random((2000, 4), 9)
+    whole = q_values(params, states)
+    assert np.array_equal(whole, np.concatenate([q_values(params, s[None]) for s in states[:300]]
+                                                + [q_values(params, states[300:])]))
+    assert np.array_equal(whole, np.concatenate([q_values(params, states[i:i + 64])
+                                                 for i in range(0, 2000, 64)]))
+
+
+@pytest.mark.parametrize("bad", [np.zeros((2, 3, 4)), torch.zeros((2, 3, 4), dtype=torch.float64),
+                                 torch.zeros((3, 4))])
+def test_a_wrong_dtype_or_rank_is_refused_naming_it(bad):
+    bad = torch.as_tensor(bad)
+    with pytest.raises(ValueError, match="must be a float32 tensor"):
+        bmm(bad, torch.zeros((2, 4, 5)))
+
+
+def test_shapes_that_do_not_multiply_are_refused():
+    with pytest.raises(ValueError, match="do not multiply"):
+        bmm(torch.zeros((2, 3, 4)), torch.zeros((2, 5, 5)))
