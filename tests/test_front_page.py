@@ -28,7 +28,7 @@ def test_the_readme_fits_a_front_page_and_opens_with_the_verdict():
     assert len(text.splitlines()) <= 320
     headings = re.findall(r"^## (.+)$", text, re.M)
     assert headings[0] == "The verdict"
-    assert text.index("<!-- BEGIN generated: figures/verdict.md -->") < text.index("## Two commands")
+    assert text.index("<!-- BEGIN generated: figures/verdict.md -->") < text.index("## Three commands")
 
 
 @pytest.mark.parametrize("page", PAGES)

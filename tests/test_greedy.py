@@ -168,3 +168,17 @@ def test_a_step_batch_shorter_than_an_episode_is_refused():
                   max_steps=100, k_steps=3)
     with pytest.raises(ValueError, match="k_steps=500 must exceed the longest acrobot episode"):
         TrainConfig.default("acrobot", "baseline", k_steps=500)
+
+
+def test_snapshots_evaluated_together_score_as_each_evaluated_alone():
+    """Greedy returns do not depend on how many snapshots share the stacked network: their
+    products are `replication.matmul`'s, row by row."""
+    from replication.dqn import init_params
+    from replication.envs.greedy import cartpole_returns, evaluate_snapshots
+
+    taken = [{"index": i, "seed": s, "episode": 50 * i, "steps": 0,
+              "params": [p[:1] for p in init_params([s], [4, 64, 64, 2])]}
+             for i, s in enumerate([3, 4, 5, 6, 7])]
+    together = evaluate_snapshots(cartpole_returns, taken, 3)
+    alone = [row for t in taken for row in evaluate_snapshots(cartpole_returns, [t], 3)]
+    assert together == alone and len({r["return"] for r in together}) > 1

@@ -2,7 +2,7 @@
 from, and the table rebuilt from those files alone, without training.
 
 `write` puts three small CSV files beside ``verdict.md`` (floats in Python's shortest round-trip
-form, so a value read back is the value written, bit for bit), each with a JSON sidecar (the
+form, which pandas reads back as the value written, bit for bit), each with a JSON sidecar (the
 notebook's parameters, the commit, the machine):
 
 - ``verdict_per_seed.csv``: one row per (method, seed), a column per per-seed endpoint
@@ -98,10 +98,10 @@ def read(figures_dir: str | Path) -> Evidence:
     if missing:
         raise FileNotFoundError(f"{figures_dir} holds no {', '.join(missing)}: run "
                                 "notebooks/05_verdict.ipynb to write the verdict's evidence")
-    seeds = pd.read_csv(figures_dir / f"{PER_SEED}.csv", float_precision="round_trip")
+    seeds = pd.read_csv(figures_dir / f"{PER_SEED}.csv")
     per_seed = {m: f.drop(columns="method").set_index("seed")
                 for m, f in seeds.groupby("method", sort=False)}
-    maps = pd.read_csv(figures_dir / f"{BALANCED}.csv", float_precision="round_trip")
+    maps = pd.read_csv(figures_dir / f"{BALANCED}.csv")
     balanced = {}
     for pair in COMPARISONS:
         rows = maps[(maps["treatment"] == pair[0]) & (maps["control"] == pair[1])]
