@@ -11,6 +11,7 @@ from papermill.exceptions import PapermillExecutionError
 from replication.analysis import evidence
 from replication.tools.notebook import SCALE, quick_parameters, rules, smallest
 from replication.experiment.paths import NOTEBOOKS, REPO
+from replication.tools import verify
 from replication.tools.reproduce import KERNEL, notebooks
 
 ALL = notebooks()
@@ -127,6 +128,8 @@ def test_notebook_runs_and_writes_only_into_its_folders(notebook, tmp_path):
         table, found = evidence.rebuild(tmp_path / "figures")
         assert table == (tmp_path / "figures/verdict.md").read_text()
         assert found == (tmp_path / "figures/verdict_summary.md").read_text()
+        assert verify.main(["--figures", str(tmp_path / "figures"), "--seeds", "100,101",
+                            "--workers", "1"]) == 0
     assert {name: snapshot(REPO / name) for name in ("figures", "data")} == committed
 
 
