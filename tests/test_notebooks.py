@@ -71,7 +71,8 @@ EXPECTED = {
     "05_verdict": ["figures/verdict.md", "figures/verdict.json", "figures/verdict_summary.md",
                    "figures/verdict.png", "figures/verdict_rows.json",
                    "figures/verdict_per_seed.csv", "figures/verdict_per_seed.json",
-                   "figures/verdict_balanced.csv", "figures/verdict_censoring.csv", "data/summaries/verdict/coverage_per_seed.json",
+                   "figures/verdict_balanced.csv", "figures/verdict_censoring.csv",
+                   "figures/verdict_time_to_475.png", "data/summaries/verdict/coverage_per_seed.json",
                    "data/summaries/verdict/lattice.json"],
 }
 

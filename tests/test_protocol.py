@@ -97,14 +97,17 @@ def test_greedy_endpoints_choose_on_selection_episodes_and_score_on_fresh_ones()
     # checkpoint 50 looks best on its selection episodes (500) but scores 100 on fresh ones
     for episode, selection, fresh in ((50, 500, 100), (100, 480, 480), (150, 200, 200)):
         for j in range(4):
-            rows.append({"seed": 7, "episode": episode, "eval": j,
+            rows.append({"seed": 7, "episode": episode, "steps": 20 * episode, "eval": j,
                          "return": float(selection if j < 2 else fresh)})
     out = verdict.greedy_endpoints(pd.DataFrame(rows), p, episodes=1000)
     assert out.loc[7, "greedy_best"] == 100.0
     assert out.loc[7, "episodes_to_solve"] == 100.0  # checkpoint 50's mean is 300
     assert out.loc[7, "greedy_auc"] == pytest.approx((300 + 480) / 2)
-    never = pd.DataFrame([{**r, "return": 10.0} for r in rows])
-    assert verdict.greedy_endpoints(never, p, episodes=1000).loc[7, "episodes_to_solve"] == 1000
+    assert out.loc[7, "solved"] and out.loc[7, "steps_to_solve"] == 2000
+    never = verdict.greedy_endpoints(pd.DataFrame([{**r, "return": 10.0} for r in rows]), p,
+                                     episodes=1000)
+    assert never.loc[7, "episodes_to_solve"] == 1000 and not never.loc[7, "solved"]
+    assert never.loc[7, "steps_to_solve"] == 3000  # censored at the last checkpoint
 
 
 @pytest.mark.parametrize("estimate, p, better, said", [
@@ -143,9 +146,29 @@ def test_verdict_rows_are_every_endpoint_times_every_comparison_holm_within_clai
     assert cov["episodes_to_solve"]["sign"] == "opposite sign established"  # more is worse
     assert cov["reward"]["paper"] == protocol.PAPER["reward"] and cov["lattice"]["paper"] is None
     assert not any(r["confirmatory"] for r in rows)
-    text = verdict.verdict_markdown(rows, "note")
+    text = verdict.verdict_markdown(rows, "note", {"baseline": (3, 12), "coverage": (12, 12)})
     assert text.startswith("**Not the confirmatory protocol**")
+    assert "baseline: 9 of 12 runs never reached it, coverage: 0 of 12" in text
     assert "Claim 1" in verdict.summary(rows) and "exploratory" in verdict.summary(rows)
+
+
+def test_the_summary_counts_every_established_sign_both_ways_for_every_comparison():
+    per_seed, balanced, p = _study(12, 20.0)
+    said = verdict.summary(verdict.verdict_rows(per_seed, balanced, p))
+    # more episodes to 475 is worse: an established sign the other way, named
+    assert "coverage vs baseline: better on 3 of 4 endpoints, worse on 1 (episodes to the " in said
+    assert "coverage vs uniform: better on 0 of 3 endpoints" in said
+
+
+def test_the_paper_is_compared_only_on_its_own_measure_and_in_both_readings():
+    per_seed, balanced, p = _study(12, 20.0)
+    rows = {(r["endpoint"], r["control"]): r for r in verdict.verdict_rows(per_seed, balanced, p)}
+    assert rows[("apc_balanced", "baseline")]["paper"] is None  # reference mode, not per-batch
+    assert rows[("apc_per_batch", "baseline")]["paper"] == protocol.PAPER["apc"]
+    line = next(l for l in verdict.verdict_markdown(list(rows.values()), "").splitlines()
+                if "per-batch" in l and "vs baseline" in l)
+    assert "our 95 % CI" in line and "read as +19.5 pp, our difference's CI" in line
+    assert "smaller than the paper's" not in line
 
 
 def test_the_fixed_protocol_is_the_confirmatory_one_and_uses_fresh_seeds():
@@ -162,7 +185,16 @@ def test_the_fixed_protocol_is_the_confirmatory_one_and_uses_fresh_seeds():
 def test_the_verdict_notebook_takes_its_endpoints_and_seeds_from_the_protocol():
     cells = json.loads((NOTEBOOKS / "05_verdict.ipynb").read_text())["cells"]
     code = "\n".join("".join(c["source"]) for c in cells if c["cell_type"] == "code")
-    assert "PROTOCOL" in code and "verdict.verdict_rows" in code
+    assert "notebook_protocol(params)" in code and "verdict.verdict_rows" in code
     for e in protocol.ENDPOINTS:  # no endpoint is redefined or retyped in the notebook
         assert f'"{e.key}"' not in code and f"'{e.key}'" not in code
     assert "range(100" not in code and "19.5" not in code and "42.3" not in code
+
+
+def test_the_notebooks_defaults_are_the_fixed_protocol():
+    from replication.experiment.confirmatory import notebook_protocol
+    from replication.tools.notebook import _literal_defaults, _parameters_cell
+
+    defaults = _literal_defaults(_parameters_cell("05_verdict"))
+    assert notebook_protocol(defaults) == protocol.PROTOCOL
+    assert notebook_protocol({**defaults, "runs": 10}).seeds == protocol.CONFIRMATORY_SEEDS[:10]

@@ -27,7 +27,8 @@ def figures(tmp_path_factory):
     per_seed = verdict.seed_endpoints(study.runs, study.lattice, protocol)
     rows = verdict.verdict_rows(per_seed, study.balanced, protocol)
     evidence.write(out, per_seed, study.balanced, {"parameters": TINY})
-    (out / "verdict.md").write_text(verdict.verdict_markdown(rows, evidence.NOTE))
+    (out / "verdict.md").write_text(verdict.verdict_markdown(rows, evidence.NOTE,
+                                                              verdict.censoring(per_seed)))
     return out
 
 

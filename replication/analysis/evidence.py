@@ -6,8 +6,9 @@ form, which pandas reads back as the value written, bit for bit), each with a JS
 notebook's parameters, the commit, the machine):
 
 - ``verdict_per_seed.csv``: one row per (method, seed), a column per per-seed endpoint
-  (`replication.protocol.ENDPOINTS` but the balanced maps) and ``solved`` (whether any checkpoint
-  reached `Protocol.solved`; where not, ``episodes_to_solve`` holds the censoring value);
+  (`replication.protocol.ENDPOINTS` but the balanced maps), ``solved`` (whether any checkpoint
+  reached `Protocol.solved`; where not, ``episodes_to_solve`` holds the censoring value) and
+  ``steps_to_solve`` (the env steps at that checkpoint, or at the last one);
 - ``verdict_balanced.csv``: one row per (comparison, method, map seed, seed): the final
   reference-mode APC under that comparison's balanced map;
 - ``verdict_censoring.csv``: per method, how many runs reached the solved level and how many are
@@ -79,7 +80,8 @@ def write(figures_dir: str | Path, per_seed: dict[str, pd.DataFrame],
           provenance: dict[str, Any]) -> list[Path]:
     """Write the three evidence files and their sidecars into `figures_dir`."""
     figures_dir = Path(figures_dir)
-    seeds = pd.concat({m: f[[*per_seed_columns(), "solved"]] for m, f in per_seed.items()},
+    seeds = pd.concat({m: f[[*per_seed_columns(), "solved", "steps_to_solve"]]
+                       for m, f in per_seed.items()},
                       names=["method"]).reset_index()
     maps = pd.concat({(t, c, m): frame.stack().rename("apc")
                       for (t, c), methods in balanced.items() for m, frame in methods.items()},
@@ -117,4 +119,5 @@ def rebuild(figures_dir: str | Path) -> tuple[str, str]:
 
     evidence = read(figures_dir)
     rows = verdict.verdict_rows(evidence.per_seed, evidence.balanced, evidence.protocol)
-    return verdict.verdict_markdown(rows, NOTE), verdict.summary(rows)
+    return (verdict.verdict_markdown(rows, NOTE, verdict.censoring(evidence.per_seed)),
+            verdict.summary(rows))

@@ -9,7 +9,7 @@ import numpy as np
 
 from replication.coverage import OccupancyGrid
 
-__all__ = ["plot_occupancy", "plot_embedding", "plot_band", "plot_effects", "plot_heatmap", "plot_apc_curves",
+__all__ = ["plot_reached", "figure_reached", "plot_occupancy", "plot_embedding", "plot_band", "plot_effects", "plot_heatmap", "plot_apc_curves",
            "plot_return_curves", "figure_apc_reward", "figure_embeddings", "figure_heldout",
            "figure_sensitivity", "figure_frames", "figure_starts", "figure_fit_size",
            "plot_forest", "figure_forest", "figure_greedy_curves"]
@@ -426,5 +426,41 @@ def figure_verdict(rows: list[dict]):
         plot_verdict(ax, rows, claim)
         ax.set_title(title, fontsize=10)
         ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    return fig
+
+
+def plot_reached(ax: Any, times: Any, reached: Any, budget: float, label: str,
+                 color: str | None = None) -> Any:
+    """The fraction of runs whose first greedy evaluation at or above the solved level came by
+    each time (a Kaplan-Meier curve whose only censoring is at the `budget`: the runs that never
+    reached it), as a step line ending at the budget."""
+    times = np.asarray(times, dtype=np.float64)
+    reached = np.asarray(reached, dtype=bool)
+    events = np.sort(times[reached])
+    x = np.concatenate([[0.0], events, [budget]])
+    y = np.concatenate([[0.0], np.arange(1, len(events) + 1), [len(events)]]) / len(times)
+    (line,) = ax.step(x, y, where="post", label=f"{label} ({len(events)} of {len(times)})",
+                      color=color)
+    ax.set_ylim(0, 1)
+    return line
+
+
+def figure_reached(per_seed: dict, solved: float, budget_episodes: int):
+    """Per method, the fraction of runs that reached `solved` by each training episode and by
+    each env step (`plot_reached`); the legend counts the runs that ever did."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
+    budget_steps = max(float(f["steps_to_solve"].max()) for f in per_seed.values())
+    for method, frame in per_seed.items():
+        plot_reached(axes[0], frame["episodes_to_solve"], frame["solved"], budget_episodes, method)
+        plot_reached(axes[1], frame["steps_to_solve"], frame["solved"], budget_steps, method)
+    axes[0].set_xlabel("training episode")
+    axes[1].set_xlabel("training env steps")
+    axes[0].set_ylabel(f"fraction of runs whose greedy\nevaluation has reached {solved:g}")
+    for ax in axes:
+        ax.legend(fontsize=8, loc="upper left", title="runs that reached it", title_fontsize=8)
+    fig.suptitle(f"First greedy evaluation at or above {solved:g}: sooner is better", fontsize=10)
     fig.tight_layout()
     return fig

@@ -19,7 +19,7 @@ from replication.analysis import stats
 from replication.protocol import ALPHA, COMPARISONS, ENDPOINTS, FAMILIES, PAPER, Endpoint, Protocol
 
 __all__ = ["final_apc", "greedy_endpoints", "seed_endpoints", "verdict_rows", "verdict_markdown",
-           "sign_verdict", "lattice_rows", "summary"]
+           "sign_verdict", "lattice_rows", "summary", "censoring", "NAMES", "PAPER_READING"]
 
 
 def final_apc(coverage: pd.DataFrame, mode: str) -> pd.Series:
@@ -32,23 +32,27 @@ def greedy_endpoints(greedy: pd.DataFrame, protocol: Protocol, episodes: int) ->
     """Per seed: the best checkpoint's fresh greedy return (chosen on the selection episodes,
     scored on the fresh ones, `Protocol.selection_episodes`), the episodes until a checkpoint's
     mean greedy return (all its episodes) reaches `Protocol.solved` (the budget `episodes` when
-    none does: a restricted mean; ``solved`` says which), and the mean greedy return of the
-    checkpoints within the first `Protocol.early_episodes` episodes."""
+    none does: a restricted mean; ``solved`` says which, ``steps_to_solve`` gives the env steps
+    then, or at the last checkpoint), and the mean greedy return of the checkpoints within the
+    first `Protocol.early_episodes` episodes."""
     chosen = greedy["eval"] < protocol.selection_episodes
     select = greedy[chosen].groupby(["seed", "episode"])["return"].mean()
     fresh = greedy[~chosen].groupby(["seed", "episode"])["return"].mean()
     if fresh.empty:
         raise ValueError("the greedy table has no fresh episodes (eval >= selection_episodes)")
     every = greedy.groupby(["seed", "episode"])["return"].mean()
+    steps = greedy.groupby(["seed", "episode"])["steps"].first()
     rows = {}
     for seed, curve in every.groupby(level="seed"):
         curve = curve.droplevel("seed")
         best = select.loc[seed].idxmax()  # the first checkpoint of the highest score
         solved = curve.index[curve.to_numpy() >= protocol.solved]
         early = curve[curve.index <= protocol.early_episodes]
+        at = steps.loc[seed]
         rows[int(seed)] = {"greedy_best": float(fresh.loc[(seed, best)]),
                            "episodes_to_solve": float(solved[0] if len(solved) else episodes),
                            "solved": bool(len(solved)),
+                           "steps_to_solve": int(at.loc[solved[0]] if len(solved) else at.iloc[-1]),
                            "greedy_auc": float(early.mean()) if len(early) else np.nan}
     return pd.DataFrame.from_dict(rows, orient="index").rename_axis("seed")
 
@@ -80,6 +84,13 @@ def sign_verdict(estimate: float, p_holm: float, higher_is_better: bool = True) 
     return "sign replicates" if better else "opposite sign established"
 
 
+def _compares_with_paper(e: Endpoint, pair: tuple[str, str]) -> bool:
+    """Whether the row holds a value of the paper's own measure: the paper's claim (coverage vs
+    baseline) on an endpoint the protocol marks so, except the balanced maps, whose APC is
+    reference-mode APC, not the paper's per-batch measure."""
+    return e.paper and pair == ("coverage", "baseline") and e.key != "apc_balanced"
+
+
 def _row(e: Endpoint, pair: tuple[str, str], t: np.ndarray, c: np.ndarray,
          protocol: Protocol) -> dict[str, Any]:
     """One comparison of one endpoint: `t`, `c` are (maps, seeds), maps = 1 but for balanced."""
@@ -91,7 +102,7 @@ def _row(e: Endpoint, pair: tuple[str, str], t: np.ndarray, c: np.ndarray,
     return {"claim": e.claim, "endpoint": e.key, "name": e.name, "question": e.question,
             "method": pair[0], "control": pair[1], "unit": e.difference,
             "higher_is_better": e.higher_is_better,
-            "paper": PAPER[e.claim] if e.paper and pair == ("coverage", "baseline") else None,
+            "paper": PAPER[e.claim] if _compares_with_paper(e, pair) else None,
             "estimate": percent["estimate"], "low": percent["low"], "high": percent["high"],
             "interval": percent["interval"], "difference": difference["estimate"],
             "difference_low": difference["low"], "difference_high": difference["high"],
@@ -142,6 +153,23 @@ def lattice_rows(lattice: dict[str, pd.DataFrame], protocol: Protocol) -> list[d
     return rows
 
 
+NAMES = {"episodes_to_solve": "episodes to the first greedy evaluation at or above 475"}
+"""How the table names an endpoint where the protocol's name says less than the number is."""
+
+PAPER_READING = {
+    "consistent with the paper's magnitude": "our 95 % CI holds it",
+    "smaller than the paper's": "our 95 % CI excludes it (lies below)",
+    "larger than the paper's": "our 95 % CI excludes it (lies above)",
+    "opposite sign": "our 95 % CI lies on the other side of 0",
+}
+"""What each `stats.magnitude_verdict` label says of the paper's estimate and our interval."""
+
+
+def censoring(per_seed: dict[str, pd.DataFrame]) -> dict[str, tuple[int, int]]:
+    """method -> (runs whose greedy evaluation reached the solved level, runs)."""
+    return {m: (int(f["solved"].sum()), len(f)) for m, f in per_seed.items()}
+
+
 def _p_cell(p: float) -> str:
     return "< 0.0001" if p < 1e-4 else f"{p:.4f}" if p < 0.01 else f"{p:.3f}"
 
@@ -153,13 +181,21 @@ def _interval(r: dict, low: str, high: str, fmt: str, unit: str = "") -> str:
 
 
 def _sentence(r: dict) -> str:
-    magnitude = f"; the paper's +{r['paper']:.1f} %: {r['magnitude']}" if r["paper"] else ""
-    return f"{r['sign']}{magnitude}"
+    if not r["paper"]:
+        return r["sign"]
+    text = f"{r['sign']}; the paper's +{r['paper']:.1f} %: {PAPER_READING[r['magnitude']]}"
+    if r["unit"] == "percentage points":  # the same number read as points
+        inside = r["difference_low"] <= r["paper"] <= r["difference_high"]
+        text += (f"; read as +{r['paper']:.1f} pp, our difference's CI "
+                 f"{'holds' if inside else 'excludes'} it")
+    return text
 
 
-def verdict_markdown(rows: list[dict[str, Any]], note: str) -> str:
+def verdict_markdown(rows: list[dict[str, Any]], note: str,
+                     censored: dict[str, tuple[int, int]] | None = None) -> str:
     """The verdict table (claim, paper, ours [CI], Holm-adjusted p, verdict), then how it was
-    computed and `note`. Rows of a protocol other than `PROTOCOL` are headed as exploratory."""
+    computed, how many runs never reached 475 (`censoring`, when given) and `note`. Rows of a
+    protocol other than `PROTOCOL` are headed as exploratory."""
     head = ("" if all(r["confirmatory"] for r in rows) else
             "**Not the confirmatory protocol** (another scale or settings): exploratory rows, "
             "not a verdict.\n\n")
@@ -168,7 +204,8 @@ def verdict_markdown(rows: list[dict[str, Any]], note: str) -> str:
     for r in rows:
         unit = {"percentage points": "pp"}.get(r["unit"], r["unit"])
         lines.append(
-            f"| {'+19.5 % APC' if r['claim'] == 'apc' else '+42.3 % reward'} | {r['name']} | "
+            f"| {'+19.5 % APC' if r['claim'] == 'apc' else '+42.3 % reward'} | "
+            f"{NAMES.get(r['endpoint'], r['name'])} | "
             f"{r['method']} vs {r['control']} | "
             f"{'+%.1f %%' % r['paper'] if r['paper'] else '—'} | "
             f"{r['estimate']:+.1f} % {_interval(r, 'low', 'high', '+.1f')} | "
@@ -183,27 +220,63 @@ def verdict_markdown(rows: list[dict[str, Any]], note: str) -> str:
            f"test of the per-seed differences ({first['test']}), Holm-adjusted within each "
            f"claim's family ({sum(r['claim'] == 'apc' for r in rows)} APC rows, "
            f"{sum(r['claim'] == 'reward' for r in rows)} reward rows); a sign is established "
-           f"at Holm p < {ALPHA}. Episodes to 475: fewer is better.")
+           f"at Holm p < {ALPHA}. The balanced-map rows answer two questions: their interval "
+           "also resamples the map seeds (would other maps give this?), their p tests the "
+           "per-seed differences averaged over these maps (it holds the maps fixed). The "
+           "paper's +19.5 % and +42.3 % are read as relative increases (our 'increase' column); "
+           "where a row is in percentage points, the verdict also reads them as points. "
+           "Episodes to 475: fewer is better; a run whose greedy evaluations never reach 475 "
+           "counts as the budget")
+    if censored:
+        how += " (" + ", ".join(f"{m}: {runs - reached} of {runs} runs never reached it"
+                                for m, (reached, runs) in censored.items()) + ")"
+    how += "."
     questions = "\n".join(f"- *{e.name}*: {e.question}" for e in ENDPOINTS)
     return (head + "\n".join(lines) + "\n\n" + how + " " + note
             + "\n\nThe question each endpoint answers:\n\n" + questions + "\n")
 
 
-def _claim_summary(rows: list[dict], claim: str) -> str:
-    paper_rows = [r for r in rows if r["claim"] == claim and r["control"] == "baseline"]
-    rrt_rows = [r for r in rows if r["claim"] == claim and r["control"] == "uniform"]
-    replicated = [r for r in paper_rows if r["sign"] == "sign replicates"]
-    opposite = [r for r in paper_rows if r["sign"] == "opposite sign established"]
-    magnitudes = "; ".join(f"{r['name']} {r['estimate']:+.1f} % [{r['low']:+.1f}, "
-                           f"{r['high']:+.1f}]: {r['magnitude']}"
-                           for r in paper_rows if r["magnitude"])
-    rrt = sum(r["sign"] == "sign replicates" for r in rrt_rows)
-    text = (f"**{'Claim 1, +19.5 % APC' if claim == 'apc' else 'Claim 2, +42.3 % reward'}**: "
-            f"coverage beats the baseline on {len(replicated)} of {len(paper_rows)} endpoints "
-            f"(Holm p < {ALPHA})" + (f", and is worse on {len(opposite)}" if opposite else "")
-            + (f"; against the paper's number: {magnitudes}" if magnitudes else "")
-            + f". Coverage beats uniform starts on {rrt} of {len(rrt_rows)}.")
+def _established(rows: list[dict]) -> str:
+    """How many rows establish each direction, naming the ones that establish the other."""
+    better = [r for r in rows if r["sign"] == "sign replicates"]
+    worse = [r for r in rows if r["sign"] == "opposite sign established"]
+    text = f"better on {len(better)} of {len(rows)} endpoints"
+    if worse:
+        text += (f", worse on {len(worse)} (" + "; ".join(
+            f"{NAMES.get(r['endpoint'], r['name'])} {r['estimate']:+.1f} %" for r in worse) + ")")
     return text
+
+
+def _paper_metric(rows: list[dict]) -> str:
+    """The row of the paper's own measure, in words: does it replicate, and where does the
+    paper's estimate lie against our interval."""
+    r = next(r for r in rows if r["paper"])
+    replicates = {"sign replicates": "replicates in sign", "sign not established":
+                  "does not replicate (no sign established)", "opposite sign established":
+                  "does not replicate (the opposite sign is established)"}[r["sign"]]
+    return (f"On the paper's own measure ({r['name'].split(' (')[0]}) the claim {replicates}: "
+            f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}], Holm p "
+            f"{_p_cell(r['p_holm'])}; the paper's +{r['paper']:.1f} %: "
+            f"{PAPER_READING[r['magnitude']]}")
+
+
+OTHER_QUESTIONS = {
+    "reward": ("The other reward rows ask other questions than the paper's metric (how good the "
+               "best network is, how soon a greedy evaluation reaches 475, the greedy return "
+               "over the first 400 episodes, a window chosen from the exploratory seeds 0-49), "
+               "so they are not counted as support for the paper's +42.3 %."),
+}
+"""What a claim's other rows do not show, said beside its summary."""
+
+
+def _claim_summary(rows: list[dict], claim: str) -> str:
+    mine = [r for r in rows if r["claim"] == claim]
+    per_pair = "; ".join(f"{pair[0]} vs {pair[1]}: "
+                         + _established([r for r in mine if (r["method"], r["control"]) == pair])
+                         for pair in dict.fromkeys((r["method"], r["control"]) for r in mine))
+    text = (f"**{'Claim 1, +19.5 % APC' if claim == 'apc' else 'Claim 2, +42.3 % reward'}**: "
+            f"{_paper_metric(mine)}. Across its endpoints (Holm p < {ALPHA}), {per_pair}.")
+    return text + (" " + OTHER_QUESTIONS[claim] if claim in OTHER_QUESTIONS else "")
 
 
 def summary(rows: list[dict[str, Any]]) -> str:

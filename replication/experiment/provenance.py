@@ -39,13 +39,13 @@ CODE = {
     "training": ("dqn", "envs.adapters", "envs.greedy", "envs.highway", "envs.tasks",
                   "experiment.codepaths", "experiment.config", "experiment.engine",
                   "experiment.lockstep", "experiment.provenance", "experiment.store", "fast.kernels",
-                  "methods", "methods.dessca", "seeding", "starts", "validation"),
+                  "matmul", "methods", "methods.dessca", "seeding", "starts", "validation"),
     "coverage": ("coverage", "envs.adapters", "envs.highway", "envs.rollouts", "envs.wrappers",
                   "experiment.codepaths", "experiment.config", "experiment.measure",
                   "experiment.provenance", "experiment.store", "fast.tsne_descent", "seeding",
                   "starts", "validation"),
     "evaluation": ("dqn", "envs.adapters", "envs.greedy", "experiment.codepaths",
-                  "experiment.evaluation", "experiment.store", "seeding"),
+                  "experiment.evaluation", "experiment.store", "matmul", "seeding"),
 }
 """The modules of `replication` (dotted, below the package) whose source decides each kind of
 stored result. A result is reused only while the fingerprint of its kind's modules is unchanged."""

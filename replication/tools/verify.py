@@ -74,7 +74,7 @@ def compare(committed: dict[str, pd.DataFrame],
     out = []
     for method, frame in measured.items():
         for seed in frame.index:
-            for column in [*per_seed_columns(), "solved"]:
+            for column in [*per_seed_columns(), "solved", "steps_to_solve"]:
                 a, b = committed[method].loc[seed, column], frame.loc[seed, column]
                 same = (np.float64(a).tobytes() == np.float64(b).tobytes()
                         or (np.isnan(a) and np.isnan(b)))
