@@ -249,7 +249,7 @@ def test_cli_runs_and_prints_where_results_went(tmp_path, capsys):
                 "--coverage-set", "reference_states=200", "--coverage-set",
                 "per_batch_fit_states=40"])
     out = capsys.readouterr().out
-    assert code == 0 and f"results: {tmp_path}" in out
+    assert code == 0 and f"networks): {tmp_path}" in out
     assert (tmp_path / "cartpole" / "baseline").exists()
 
 

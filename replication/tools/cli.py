@@ -1,7 +1,11 @@
 """Command line: ``python -m replication run --env cartpole --method coverage --seeds 0-49``.
 
-Every input is checked before any work: unknown envs, methods or fields, bad values and bad seed
-ranges are refused with a message naming them (exit status 2).
+Every input is checked before any work: unknown envs, methods or fields, bad values, bad seed
+ranges and flags that contradict each other are refused with a message naming them and the
+``run`` usage (exit status 2). What stops a started run is said in one line, without a traceback
+(exit status 1; 130 on Ctrl-C), and every chunk already stored is kept: a rerun reuses it. A run
+ends with what it did: runs trained and reused, per-seed summaries, where the results are and
+the line of Python that loads them.
 """
 
 from __future__ import annotations
@@ -9,6 +13,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -64,7 +69,13 @@ def _cluster(address: str | None) -> Iterator[tuple[Any, int | None]]:
 
     from replication.experiment.codepaths import pin
 
-    with Client(address, timeout="20s") as client:
+    try:
+        client = Client(address, timeout=f"{SCHEDULER_TIMEOUT_S}s")
+    except (OSError, TimeoutError) as err:
+        raise _Failure(f"cannot reach the dask scheduler at {address} within "
+                       f"{SCHEDULER_TIMEOUT_S} s ({err.__class__.__name__}): is it running, and "
+                       "is the address right?") from None
+    with client:
         unpinned = {worker: problems for worker, problems in client.run(pin).items() if problems}
         if unpinned:
             said = "; ".join(f"{w}: {'; '.join(p)}" for w, p in unpinned.items())
@@ -74,41 +85,135 @@ def _cluster(address: str | None) -> Iterator[tuple[Any, int | None]]:
         yield client.get_executor(), sum(client.nthreads().values())
 
 
+SCHEDULER_TIMEOUT_S = 10
+"""How long the CLI waits for a dask scheduler before it says it cannot reach it."""
+
+
+class _Failure(Exception):
+    """A failure the user can act on: said in one line, exit status 1."""
+
+
+def _conflicts(args: argparse.Namespace) -> None:
+    """Refuse flags that say the same thing twice, or contradict each other."""
+    fields = {item.split("=", 1)[0] for item in args.overrides}
+    for flag, field in (("--episodes", "episodes"), ("--k", "k"), ("--env-steps", "env_steps")):
+        if getattr(args, field) is not None and field in fields:
+            raise ValueError(f"{flag} and --set {field}= both set {field}: give one")
+    if args.no_coverage and args.coverage_overrides:
+        raise ValueError("--no-coverage skips the APC pass, so --coverage-set "
+                         f"{args.coverage_overrides[0]} would be ignored: drop one")
+
+
+def _checked_out(out: Path | None) -> None:
+    """Refuse a results folder that cannot be written, before any work (by writing to it: a
+    permission check alone would pass for root on a read-only file system)."""
+    if out is None:
+        return
+    if out.exists() and not out.is_dir():
+        raise _Failure(f"--out {out} is a file, not a folder: give a folder for the results "
+                       "store")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as err:
+        raise _Failure(f"--out {out} cannot be written ({err.strerror or err}): choose a folder "
+                       "you can write to") from None
+
+
+def _config(args: argparse.Namespace) -> tuple[TrainConfig, CoverageConfig | None, list[int]]:
+    seeds = parse_seeds(args.seeds)
+    _conflicts(args)
+    base = {k: v for k, v in (("episodes", args.episodes), ("k", args.k),
+                              ("env_steps", args.env_steps)) if v is not None}
+    config = apply_overrides(TrainConfig.default(args.env, args.method, **base), args.overrides)
+    if args.k is not None and config.k_steps:
+        raise ValueError(f"--k {args.k}: {args.env} stores its states every k_steps="
+                         f"{config.k_steps} env steps, so k would be ignored; use --set "
+                         "k_steps=N, or --set k_steps=0 to batch by --k episodes")
+    if not config.k_steps and config.episodes and config.k > config.episodes:
+        raise ValueError(f"k={config.k} episodes per batch is more than the {config.episodes} "
+                         "episodes of a run: no batch would ever be stored")
+    coverage = None if args.no_coverage else apply_overrides(CoverageConfig(),
+                                                             args.coverage_overrides)
+    for name in ("workers", "chunk_size"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            raise ValueError(f"--{name.replace('_', '-')} must be positive, got {value}")
+    return config, coverage, seeds
+
+
+def _spread(values: Any) -> str:
+    import numpy as np
+
+    values = np.asarray(values, dtype=np.float64)
+    return f"{values.mean():.3g} (sd {values.std(ddof=1):.2g})" if len(values) > 1 else \
+        f"{values.mean():.3g}"
+
+
+def _summary(config: TrainConfig, coverage: CoverageConfig | None, seeds: list[int],
+             root: Path, out: Path, reused: int) -> str:
+    """What the run did and where it went, for the end of the command."""
+    from replication.experiment.engine import load
+
+    tables = load(root, config, coverage, seeds)
+    episodes = tables.episodes.sort_values(["seed", "episode"], kind="stable")
+    last = config.k if not config.k_steps else max(1, len(episodes) // (10 * len(seeds)))
+    returns = episodes.groupby("seed")["return"].agg(lambda r: r.iloc[-last:].mean())
+    lines = [f"{len(seeds) - reused} runs trained, {reused} reused from the store "
+             f"({config.env} / {config.method}, seeds {seeds[0]}-{seeds[-1]})",
+             f"mean return over each run's last {last} episodes: {_spread(returns)}"]
+    if tables.coverage is not None:
+        final = tables.coverage.sort_values(["seed", "episode"], kind="stable")
+        for mode, rows in final.groupby("mode", sort=True):
+            apc = 100 * rows.groupby("seed")["apc"].last()
+            lines.append(f"APC after the last batch, {mode}: {_spread(apc)} %")
+    lines.append(f"results (episodes, visited states, greedy evaluation, networks): {out}")
+    load_line = f"load({str(root)!r}, TrainConfig.default({config.env!r}, {config.method!r}, ...)"
+    if coverage is not None:
+        lines.append(f"coverage (APC per batch, embeddings): {out / 'coverage' / coverage.hash}")
+        load_line += ", CoverageConfig(...)"
+    lines.append("load them: from replication.experiment.engine import load; "
+                 f"tables = {load_line})  # the same values as this run's config")
+    return "\n".join(lines)
+
+
+def _reused(config: TrainConfig, seeds: list[int], root: Path, reuse_stale: bool) -> int:
+    from replication.experiment.provenance import code_fingerprint
+    from replication.experiment.store import RunStore
+
+    done = RunStore.of(root, config).finished_seeds(code_fingerprint("training"), reuse_stale)
+    return len(set(seeds) & done)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    run_parser = parser._subparsers._group_actions[0].choices["run"]
     try:
-        seeds = parse_seeds(args.seeds)
-        base = {}
-        if args.episodes is not None:
-            base["episodes"] = args.episodes
-        if args.k is not None:
-            base["k"] = args.k
-        if args.env_steps is not None:
-            base["env_steps"] = args.env_steps
-        config = apply_overrides(TrainConfig.default(args.env, args.method, **base),
-                                 args.overrides)
-        if args.k is not None and config.k_steps:
-            raise ValueError(f"--k {args.k}: {args.env} stores its states every k_steps="
-                             f"{config.k_steps} env steps, so k would be ignored; use --set "
-                             "k_steps=N, or --set k_steps=0 to batch by --k episodes")
-        coverage = None if args.no_coverage else apply_overrides(CoverageConfig(),
-                                                                 args.coverage_overrides)
-        for name in ("workers", "chunk_size"):
-            value = getattr(args, name)
-            if value is not None and value < 1:
-                raise ValueError(f"--{name.replace('_', '-')} must be positive, got {value}")
+        config, coverage, seeds = _config(args)
     except (ValueError, TypeError) as err:
-        parser.error(str(err))
+        run_parser.error(str(err))
     from replication.experiment.engine import run_config
+    from replication.experiment.paths import store_root
 
-    with _cluster(args.scheduler) as (executor, threads):
-        out = run_config(config, seeds, coverage=coverage, root=args.out, executor=executor,
-                         workers=args.workers or threads, chunk_size=args.chunk_size,
-                         reuse_stale=args.reuse_stale)
-    print(f"results: {out}")
-    if coverage is not None:
-        print(f"coverage: {out / 'coverage' / coverage.hash}")
+    root = Path(args.out) if args.out is not None else store_root()
+    try:
+        _checked_out(args.out)
+        reused = _reused(config, seeds, root, args.reuse_stale)
+        with _cluster(args.scheduler) as (executor, threads):
+            out = run_config(config, seeds, coverage=coverage, root=root, executor=executor,
+                             workers=args.workers or threads, chunk_size=args.chunk_size,
+                             reuse_stale=args.reuse_stale)
+    except KeyboardInterrupt:
+        kept = _reused(config, seeds, root, args.reuse_stale)
+        print(f"interrupted: {kept} of {len(seeds)} runs are stored in {root} and a rerun "
+              "reuses them; the chunks in flight were not kept", file=sys.stderr)
+        return 130
+    except (_Failure, PermissionError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    print(_summary(config, coverage, seeds, root, out, reused))
     return 0
 
 
