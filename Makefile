@@ -54,9 +54,12 @@ test: $(STAMP)
 verify: $(STAMP)
 	$(PY) -m replication.tools.verify $(if $(SEEDS),--seeds $(SEEDS),) $(if $(filter 1,$(FULL)),--full,)
 
-# JupyterLab on the project's kernel ("Python (coverage-drl)"), widget progress bars included
+# JupyterLab on the project's kernel ("Python (coverage-drl)"), widget progress bars included;
+# as any user, root too (JupyterLab refuses root without --allow-root); it prints the URL.
+# LAB_ARGS: more JupyterLab options (e.g. --no-browser --port=8899).
+LAB_ROOT := $(if $(filter 0,$(shell id -u)),--allow-root,)
 lab: $(STAMP)
-	$(VENV)/bin/jupyter lab notebooks/
+	$(VENV)/bin/jupyter lab notebooks/ $(LAB_ROOT) $(LAB_ARGS)
 
 # A static HTML report of the executed notebooks (figures/notebooks/) and the README, in site/
 site: $(STAMP)
