@@ -29,6 +29,11 @@ def test_the_readme_fits_a_front_page_and_opens_with_the_verdict():
     headings = re.findall(r"^## (.+)$", text, re.M)
     assert headings[0] == "The verdict"
     assert text.index("<!-- BEGIN generated: figures/verdict.md -->") < text.index("## Three commands")
+    # the plain sentences first, straight under the heading, then the dense summary and table
+    verdict = text[text.index("## The verdict"):]
+    assert verdict.split("\n")[2] == "<!-- BEGIN generated: figures/verdict_plain.md -->"
+    assert verdict.index("verdict_plain.md") < verdict.index("verdict_summary.md")
+    assert "[glossary](#glossary)" in verdict[:verdict.index("verdict_summary.md")]
 
 
 @pytest.mark.parametrize("page", PAGES)

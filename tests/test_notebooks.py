@@ -72,7 +72,7 @@ EXPECTED = {
                    "figures/verdict.png", "figures/verdict_rows.json",
                    "figures/verdict_per_seed.csv", "figures/verdict_per_seed.json",
                    "figures/verdict_balanced.csv", "figures/verdict_censoring.csv",
-                   "figures/verdict_time_to_475.png", "data/summaries/verdict/coverage_per_seed.json",
+                   "figures/verdict_time_to_475.png", "figures/verdict_plain.md", "data/summaries/verdict/coverage_per_seed.json",
                    "data/summaries/verdict/lattice.json"],
 }
 

@@ -198,3 +198,14 @@ def test_the_notebooks_defaults_are_the_fixed_protocol():
     defaults = _literal_defaults(_parameters_cell("05_verdict"))
     assert notebook_protocol(defaults) == protocol.PROTOCOL
     assert notebook_protocol({**defaults, "runs": 10}).seeds == protocol.CONFIRMATORY_SEEDS[:10]
+
+
+def test_the_plain_verdict_says_what_the_rows_say_in_words():
+    per_seed, balanced, p = _study(12, 20.0)
+    rows = verdict.verdict_rows(per_seed, balanced, p)
+    said = verdict.plain(rows)
+    assert said.startswith("(Exploratory rows.) Coverage maximization raises APC")
+    assert "uniformly over the same box does as well" in said  # uniform = coverage here
+    assert "+42.3 % reward claim replicates in sign" in said
+    flat, _, _ = _study(12, 0.0)
+    assert "does not raise APC" in verdict.plain(verdict.verdict_rows(flat, balanced, p))

@@ -19,7 +19,8 @@ from replication.analysis import stats
 from replication.protocol import ALPHA, COMPARISONS, ENDPOINTS, FAMILIES, PAPER, Endpoint, Protocol
 
 __all__ = ["final_apc", "greedy_endpoints", "seed_endpoints", "verdict_rows", "verdict_markdown",
-           "sign_verdict", "lattice_rows", "summary", "censoring", "NAMES", "PAPER_READING"]
+           "sign_verdict", "lattice_rows", "summary", "plain", "censoring", "NAMES",
+           "PAPER_READING"]
 
 
 def final_apc(coverage: pd.DataFrame, mode: str) -> pd.Series:
@@ -286,3 +287,46 @@ def summary(rows: list[dict[str, Any]]) -> str:
             else "seeds of a protocol other than the fixed one (exploratory)")
     return (f"On {seeds} {kind} per method: "
             + " ".join(_claim_summary(rows, claim) for claim in FAMILIES) + "\n")
+
+
+def _row_of(rows: list[dict], endpoint: str, control: str) -> dict:
+    return next(r for r in rows if r["endpoint"] == endpoint and r["control"] == control)
+
+
+def _apc_plain(rows: list[dict]) -> str:
+    paper = _row_of(rows, "apc_per_batch", "baseline")
+    against_uniform = [r for r in rows if r["claim"] == "apc" and r["control"] == "uniform"]
+    if paper["sign"] != "sign replicates":
+        return (f"Coverage maximization does not raise APC on the paper's measure "
+                f"({paper['estimate']:+.1f} %, no sign established).")
+    text = (f"Coverage maximization raises APC over the env's own starts "
+            f"({paper['estimate']:+.1f} % on the paper's measure, where the paper reports "
+            f"+{PAPER['apc']:.1f} %)")
+    if not any(r["sign"] == "sign replicates" for r in against_uniform):
+        text += (", but starting the episodes uniformly over the same box does as well: the RRT "
+                 "adds nothing we could show")
+        worse = [r for r in against_uniform if r["sign"] == "opposite sign established"]
+        if worse:
+            text += f" (uniform starts even do better on {len(worse)} of {len(against_uniform)})"
+    return text + "."
+
+
+def _reward_plain(rows: list[dict]) -> str:
+    paper = _row_of(rows, "reward", "baseline")
+    found = {"sign replicates": "replicates in sign", "sign not established": "does not replicate",
+             "opposite sign established": "does not replicate (the opposite is established)"}
+    text = (f"The +{PAPER['reward']:.1f} % reward claim {found[paper['sign']]} on the "
+            f"paper's metric, the training return of the last 100 episodes "
+            f"({paper['estimate']:+.1f} % [{paper['low']:+.1f}, {paper['high']:+.1f}]).")
+    sooner = _row_of(rows, "episodes_to_solve", "baseline")
+    if sooner["sign"] == "sign replicates":
+        text += (" Coverage runs do reach a greedy return of 475 sooner, a question the paper "
+                 "did not ask.")
+    return text
+
+
+def plain(rows: list[dict[str, Any]]) -> str:
+    """The verdict in two or three plain sentences, written from the table's rows, for the top
+    of the README (no term the table has not defined yet)."""
+    kind = "" if all(r["confirmatory"] for r in rows) else "(Exploratory rows.) "
+    return kind + _apc_plain(rows) + " " + _reward_plain(rows) + "\n"
