@@ -55,7 +55,9 @@ def execute_notebook(notebook: Path, parameters: dict, output: Path, kernel: str
     output.parent.mkdir(parents=True, exist_ok=True)
     papermill.execute_notebook(
         str(notebook), str(output), parameters=parameters, kernel_name=kernel,
-        cwd=str(notebook.parent), progress_bar=False, log_output=False,
+        cwd=str(notebook.parent), progress_bar={"desc": f"  {notebook.stem}", "unit": "cell",
+                                                "leave": False},
+        log_output=False,
     )
 
 
@@ -303,7 +305,19 @@ def main(argv: list[str] | None = None) -> int:
         _record_times({notebook.stem: times[notebook.stem]}, args.quick, {})  # kept if a later one fails
     report = {} if args.quick or args.only else _report(committed)
     _record_times(times, args.quick, report)
+    _where(args.quick, times)
     return 0
+
+
+def _where(quick: bool, times: dict[str, float]) -> None:
+    """Where this run's outputs are, for the last lines of the command."""
+    data = DATA / "quick" if quick else DATA
+    figures = FIGURES / "quick" if quick else FIGURES
+    print(f"[reproduce] {len(times)} notebooks in {sum(times.values()) / 60:.1f} min. Figures and "
+          f"tables: {figures}/; executed copies: {data / 'executed'}/"
+          + ("" if quick else f" (published in {FIGURES / 'notebooks'}/); wall times: "
+             f"{FIGURES / 'reproduce_times.md'}; reproduction report: "
+             f"{FIGURES / 'reproduction_report.md'}"))
 
 
 if __name__ == "__main__":
