@@ -66,8 +66,10 @@ def test_an_unreachable_scheduler_fails_in_one_line_naming_it(tmp_path):
 def test_ctrl_c_exits_130_and_keeps_what_was_stored(tmp_path):
     argv = [sys.executable, "-m", "replication", *BASE, "--episodes", "3000", "--k", "100",
             "--workers", "1", "--no-coverage", "--out", str(tmp_path)]
+    # a shell's background job inherits SIGINT ignored; a user's terminal delivers it
     proc = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, preexec_fn=lambda: signal.signal(signal.SIGINT,
+                                                                        signal.SIG_DFL))
     deadline = time.time() + 60
     while not (tmp_path / "cartpole").exists() and time.time() < deadline:
         time.sleep(0.2)
