@@ -68,7 +68,7 @@ def test_a_cluster_run_merges_the_bytes_of_a_local_run_and_survives_a_killed_wor
         cluster, tmp_path, capsys):
     address, processes = cluster
     assert cli([*RUN, "--out", str(tmp_path / "local"), "--workers", "1"]) == 0
-    local = Path(capsys.readouterr().out.split("results: ")[1].split()[0])
+    local = Path(capsys.readouterr().out.split("networks): ")[1].split()[0])
     remote = subprocess.Popen([sys.executable, "-m", "replication", *RUN, "--out",
                                str(tmp_path / "cluster"), "--scheduler", address], cwd=REPO,
                               stdout=subprocess.PIPE, text=True)
@@ -81,7 +81,7 @@ def test_a_cluster_run_merges_the_bytes_of_a_local_run_and_survives_a_killed_wor
     stop(processes[1])  # w0, mid-chunk
     out, _ = remote.communicate(timeout=600)
     assert remote.returncode == 0, out
-    run_dir = Path(out.split("results: ")[1].split()[0])
+    run_dir = Path(out.split("networks): ")[1].split()[0])
     assert tables(run_dir) == tables(local) and tables(local)
     episodes = pd.read_parquet(run_dir / "episodes.parquet")
     assert not episodes.duplicated(["seed", "episode"]).any()

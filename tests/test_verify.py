@@ -68,8 +68,18 @@ def test_a_committed_value_that_differs_is_named_and_fails(figures, tmp_path, ca
     frame.to_csv(changed / f"{evidence.PER_SEED}.csv", index=False, lineterminator="\n")
     assert verify.main(["--figures", str(changed), "--workers", "1", "--seeds", "101"]) == 1
     said = capsys.readouterr().out
-    assert "DIFFERS from figures/verdict.md" in said
+    # a change below the table's rounding: the table still reads the same, the bits do not
+    assert "identical to figures/verdict.md" in said
     assert "not bitwise" in said and "coverage seed 101 reward" in said and "Mann-Whitney" in said
+
+
+def test_a_committed_table_that_its_evidence_does_not_give_fails(figures, tmp_path, capsys):
+    changed = tmp_path / "figures"
+    shutil.copytree(figures, changed)
+    table = changed / "verdict.md"
+    table.write_text(table.read_text().replace("sign", "sigh", 1))
+    assert verify.main(["--figures", str(changed), "--workers", "1", "--seeds", "101"]) == 1
+    assert "DIFFERS from figures/verdict.md" in capsys.readouterr().out
 
 
 def test_the_sample_is_drawn_from_its_own_stream_within_the_study():
