@@ -58,3 +58,24 @@ def test_a_generated_tables_headings_sit_below_the_heading_it_is_pasted_under(tm
     out = render(text, tmp_path)
     assert "#### Seconds per batch" in out and "##### detail" in out
     assert "\n## Seconds" not in out
+
+
+def test_every_published_executed_copy_says_the_recorded_run_time():
+    import json
+
+    from replication.experiment.paths import REPO
+
+    copies = sorted((REPO / "figures" / "notebooks").glob("[0-9]*.ipynb"))
+    assert copies, "no published executed copy"
+    for path in copies:
+        first = "".join(json.loads(path.read_text())["cells"][0]["source"])
+        said = (REPO / "figures" / "notebook_times" / f"{path.stem}.md").read_text()
+        assert said.strip() in first, path.name
+
+
+def test_a_run_under_a_minute_and_a_half_is_said_in_seconds():
+    from replication.tools.reproduce import run_time_sentence
+
+    r = {"cores": 2, "git_commit": "0" * 40, "date": "2026-12-18"}
+    assert "took 22 s on 2 cores" in run_time_sentence("00_apc", {**r, "seconds": 21.8})
+    assert "took 54 min on 2 cores" in run_time_sentence("01", {**r, "seconds": 3249})

@@ -78,9 +78,11 @@ def main() -> int:
         if new != text:
             page.write_text(new)
         print(f"{name}: generated blocks {'updated' if new != text else 'already current'}")
-    for notebook in sorted((REPO / "notebooks").glob("[0-9]*.ipynb")):
-        if render_notebook(notebook):
-            print(f"{notebook.name}: generated blocks updated")
+    # the sources, and the published executed copies, whose run-time sentence must say the same
+    for folder in ("notebooks", "figures/notebooks"):
+        for notebook in sorted((REPO / folder).glob("[0-9]*.ipynb")):
+            if render_notebook(notebook):
+                print(f"{folder}/{notebook.name}: generated blocks updated")
     return 0
 
 

@@ -173,7 +173,8 @@ its first markdown cell (`replication.tools.readme` fills the cell's generated b
 
 def run_time_sentence(name: str, r: dict) -> str:
     """What a user who opens notebook `name` at its defaults should know about its run time."""
-    return (f"**Run time.** At its defaults this notebook took {r['seconds'] / 60:.0f} min on "
+    took = f"{r['seconds'] / 60:.0f} min" if r["seconds"] >= 90 else f"{r['seconds']:.0f} s"
+    return (f"**Run time.** At its defaults this notebook took {took} on "
             f"{r['cores']} cores (`make reproduce` at commit `{r['git_commit'][:12]}`, "
             f"{r['date']}; results already in the store are reused). For a smoke-scale run, start "
             "JupyterLab with `COVERAGE_DRL_QUICK=1 make lab` (the values of "
