@@ -30,7 +30,7 @@ import pandas as pd
 from replication.protocol import COMPARISONS, ENDPOINTS, Protocol
 
 __all__ = ["PER_SEED", "BALANCED", "CENSORING", "NOTE", "Evidence", "write", "read", "rebuild",
-           "per_seed_columns"]
+           "per_seed_columns", "evidence_columns"]
 
 PER_SEED, BALANCED, CENSORING = "verdict_per_seed", "verdict_balanced", "verdict_censoring"
 """The evidence files' names (``.csv``, with a ``.json`` sidecar each) in the figures folder."""
@@ -42,6 +42,11 @@ NOTE = ("Measured by `notebooks/05_verdict.ipynb`; the paper's column is its rep
 def per_seed_columns() -> list[str]:
     """The per-seed endpoints of the table (every `ENDPOINTS` key but the balanced maps')."""
     return [e.key for e in ENDPOINTS if e.key != "apc_balanced"]
+
+
+def evidence_columns() -> list[str]:
+    """Every per-seed column the evidence file holds: the endpoints, then when 475 was reached."""
+    return [*per_seed_columns(), "solved", "steps_to_solve"]
 
 
 @dataclass(frozen=True)
@@ -80,8 +85,7 @@ def write(figures_dir: str | Path, per_seed: dict[str, pd.DataFrame],
           provenance: dict[str, Any]) -> list[Path]:
     """Write the three evidence files and their sidecars into `figures_dir`."""
     figures_dir = Path(figures_dir)
-    seeds = pd.concat({m: f[[*per_seed_columns(), "solved", "steps_to_solve"]]
-                       for m, f in per_seed.items()},
+    seeds = pd.concat({m: f[evidence_columns()] for m, f in per_seed.items()},
                       names=["method"]).reset_index()
     maps = pd.concat({(t, c, m): frame.stack().rename("apc")
                       for (t, c), methods in balanced.items() for m, frame in methods.items()},

@@ -69,12 +69,12 @@ def sample_endpoints(protocol, seeds: list[int], root: Path,
 def compare(committed: dict[str, pd.DataFrame],
             measured: dict[str, pd.DataFrame]) -> list[tuple[str, int, str, float, float]]:
     """Every (method, seed, endpoint, committed, measured) whose values differ in any bit."""
-    from replication.analysis.evidence import per_seed_columns
+    from replication.analysis.evidence import evidence_columns
 
     out = []
     for method, frame in measured.items():
         for seed in frame.index:
-            for column in [*per_seed_columns(), "solved", "steps_to_solve"]:
+            for column in evidence_columns():
                 a, b = committed[method].loc[seed, column], frame.loc[seed, column]
                 same = (np.float64(a).tobytes() == np.float64(b).tobytes()
                         or (np.isnan(a) and np.isnan(b)))
