@@ -36,6 +36,11 @@ TINY = {
                    "eval_every": 10, "selection_episodes": 2, "fresh_episodes": 2,
                    "early_episodes": 10, "lattice_states": 200, "permutations": 500,
                    "resamples": 200, "workers": 1},
+    "06_agent_coverage": {"runs": 10, "episodes": 20, "k": 10, "states_per_batch": 100,
+                          "min_step": 3, "per_batch_fit_states": 50, "lattice_states": 200,
+                          "eval_every": 10, "selection_episodes": 2, "fresh_episodes": 2,
+                          "sensitivity_seeds": 10, "permutations": 500, "resamples": 200,
+                          "workers": 1},
 }
 
 
@@ -74,6 +79,13 @@ EXPECTED = {
                    "figures/verdict_balanced.csv", "figures/verdict_censoring.csv",
                    "figures/verdict_time_to_475.png", "figures/verdict_plain.md", "data/summaries/verdict/coverage_per_seed.json",
                    "data/summaries/verdict/lattice.json"],
+    "06_agent_coverage": ["figures/protocol2.md", "figures/protocol2_plain.md",
+                          "figures/protocol2.png", "figures/protocol2_rows.json",
+                          "figures/protocol2_power.md", "figures/protocol2_per_seed.csv",
+                          "figures/protocol2_lattice.csv", "figures/protocol2_sensitivity.csv",
+                          "figures/protocol2_sensitivity.md", "figures/protocol2_profiles.png",
+                          "data/summaries/protocol2/sensitivity.json",
+                          "data/summaries/protocol2/field.json"],
 }
 
 
@@ -131,6 +143,8 @@ def test_notebook_runs_and_writes_only_into_its_folders(notebook, tmp_path):
         assert found == (tmp_path / "figures/verdict_summary.md").read_text()
         assert verify.main(["--figures", str(tmp_path / "figures"), "--seeds", "100,101",
                             "--workers", "1"]) == 0
+    if notebook.stem == "06_agent_coverage":  # the table rebuilt from the evidence it wrote
+        assert evidence.rebuild2(tmp_path / "figures") == (tmp_path / "figures/protocol2.md").read_text()
     assert {name: snapshot(REPO / name) for name in ("figures", "data")} == committed
 
 

@@ -30,7 +30,8 @@ import pandas as pd
 from replication.protocol import COMPARISONS, ENDPOINTS, Protocol
 
 __all__ = ["PER_SEED", "BALANCED", "CENSORING", "NOTE", "Evidence", "write", "read", "rebuild",
-           "per_seed_columns", "evidence_columns"]
+           "per_seed_columns", "evidence_columns", "PER_SEED2", "SENSITIVITY2", "LATTICE2",
+           "NOTE2", "write2", "rebuild2"]
 
 PER_SEED, BALANCED, CENSORING = "verdict_per_seed", "verdict_balanced", "verdict_censoring"
 """The evidence files' names (``.csv``, with a ``.json`` sidecar each) in the figures folder."""
@@ -125,3 +126,43 @@ def rebuild(figures_dir: str | Path) -> tuple[str, str]:
     rows = verdict.verdict_rows(evidence.per_seed, evidence.balanced, evidence.protocol)
     return (verdict.verdict_markdown(rows, NOTE, verdict.censoring(evidence.per_seed)),
             verdict.summary(rows))
+
+
+# ----------------------------------------------------------------------------- the second protocol
+
+PER_SEED2, SENSITIVITY2, LATTICE2 = "protocol2_per_seed", "protocol2_sensitivity", "protocol2_lattice"
+"""The second protocol's evidence files (``.csv`` with a ``.json`` sidecar each)."""
+NOTE2 = ("Measured by `notebooks/06_agent_coverage.ipynb` under `replication.protocol2`, fixed "
+         "before these runs; the paper's column is its reported number, not ours.")
+"""The sentence under the second protocol's table."""
+
+
+def write2(figures_dir: str | Path, study: Any, per_seed: dict[str, pd.DataFrame],
+           provenance: dict[str, Any]) -> list[Path]:
+    """Write the second protocol's evidence: per-seed endpoints, the agent lattice at every
+    cell factor, and the sensitivity grid's per-seed APC."""
+    figures_dir = Path(figures_dir)
+    seeds = pd.concat(per_seed, names=["method"]).reset_index()
+    lattice = pd.concat({m: f.stack().rename("cells") for m, f in study.lattice.items()},
+                        names=["method", "seed", "factor"]).reset_index()
+    frames = ((PER_SEED2, seeds), (LATTICE2, lattice), (SENSITIVITY2, study.sensitivity))
+    return [path for name, frame in frames
+            for path in _write_csv(figures_dir, name, frame, provenance)]
+
+
+def rebuild2(figures_dir: str | Path) -> str:
+    """The second protocol's table, computed from its evidence files alone."""
+    from replication.analysis import verdict2
+    from replication.experiment.confirmatory2 import notebook_protocol2
+
+    figures_dir = Path(figures_dir)
+    if not (figures_dir / f"{PER_SEED2}.csv").exists():
+        raise FileNotFoundError(f"{figures_dir} holds no {PER_SEED2}.csv: run "
+                                "notebooks/06_agent_coverage.ipynb")
+    seeds = pd.read_csv(figures_dir / f"{PER_SEED2}.csv")
+    per_seed = {m: f.drop(columns="method").set_index("seed")
+                for m, f in seeds.groupby("method", sort=False)}
+    provenance = json.loads((figures_dir / f"{PER_SEED2}.json").read_text())
+    protocol = notebook_protocol2(provenance["parameters"])
+    rows = verdict2.rows(per_seed, protocol)
+    return verdict2.markdown(rows, verdict2.equivalence_rows(per_seed, protocol), NOTE2)

@@ -12,7 +12,8 @@ from replication.coverage import OccupancyGrid
 __all__ = ["plot_reached", "figure_reached", "plot_occupancy", "plot_embedding", "plot_band", "plot_effects", "plot_heatmap", "plot_apc_curves",
            "plot_return_curves", "figure_apc_reward", "figure_embeddings", "figure_heldout",
            "figure_sensitivity", "figure_frames", "figure_starts", "figure_fit_size",
-           "plot_forest", "figure_forest", "figure_greedy_curves"]
+           "plot_forest", "figure_forest", "figure_greedy_curves", "plot_verdict", "figure_verdict",
+           "VERDICT_PANELS", "plot_profiles", "figure_profiles"]
 
 
 def plot_occupancy(ax: Any, grid: OccupancyGrid, points: Any = None, **scatter: Any) -> Any:
@@ -404,7 +405,8 @@ def plot_verdict(ax: Any, rows: list[dict], claim: str) -> Any:
     rows = [r for r in rows if r["claim"] == claim]
     y = np.arange(len(rows))[::-1]
     for yi, r in zip(y, rows):
-        color = "C0" if r["control"] == "baseline" else "C2"
+        color = {("coverage", "baseline"): "C0", ("uniform", "baseline"): "C1"}.get(
+            (r["method"], r["control"]), "C2")
         ax.errorbar(r["estimate"], yi, xerr=[[r["estimate"] - r["low"]], [r["high"] - r["estimate"]]],
                     fmt="o", color=color, capsize=3)
         if r["paper"] is not None:
@@ -416,16 +418,47 @@ def plot_verdict(ax: Any, rows: list[dict], claim: str) -> Any:
     return ax
 
 
-def figure_verdict(rows: list[dict]):
-    """Both claims' primary rows side by side (`plot_verdict`)."""
+VERDICT_PANELS = (("apc", "Claim 1: +19.5 % APC"), ("reward", "Claim 2: +42.3 % reward"))
+"""The first protocol's panels: (claim, title)."""
+
+
+def figure_verdict(rows: list[dict], panels: tuple = VERDICT_PANELS):
+    """Each claim's primary rows side by side (`plot_verdict`), one panel per (claim, title)."""
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    for ax, (claim, title) in zip(axes, (("apc", "Claim 1: +19.5 % APC"),
-                                         ("reward", "Claim 2: +42.3 % reward"))):
+    height = max(4.2, 0.45 * max(sum(r["claim"] == c for r in rows) for c, _ in panels))
+    fig, axes = plt.subplots(1, len(panels), figsize=(11, height))
+    for ax, (claim, title) in zip(np.atleast_1d(axes), panels):
         plot_verdict(ax, rows, claim)
         ax.set_title(title, fontsize=10)
-        ax.legend(fontsize=8, loc="lower right")
+        if any(r["paper"] is not None for r in rows if r["claim"] == claim):
+            ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    return fig
+
+
+def plot_profiles(ax: Any, scores: dict, thresholds: Any, xlabel: str) -> Any:
+    """Performance profiles (rliable's run-score distributions): per method, the fraction of
+    runs whose score exceeds each threshold (`stats.performance_profile`)."""
+    from replication.analysis.stats import performance_profile
+
+    for method, values in scores.items():
+        ax.plot(thresholds, performance_profile(values, thresholds), label=method)
+    ax.set_ylim(0, 1.02)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("fraction of runs with score > x")
+    ax.legend(fontsize=8)
+    return ax
+
+
+def figure_profiles(per_seed: dict, keys: dict[str, str], top: float = 500.0):
+    """One performance-profile panel per endpoint of `keys` (column -> axis label)."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(keys), figsize=(4 * len(keys), 3.4), sharey=True)
+    thresholds = np.linspace(0, top, 201)
+    for ax, (key, label) in zip(np.atleast_1d(axes), keys.items()):
+        plot_profiles(ax, {m: f[key].to_numpy() for m, f in per_seed.items()}, thresholds, label)
     fig.tight_layout()
     return fig
 

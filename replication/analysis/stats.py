@@ -10,7 +10,9 @@ from scipy.stats import bootstrap
 __all__ = ["mean_band", "percent_increase", "probability_of_improvement",
            "paired_percent_increase", "paired_probability_of_improvement", "paired_effect",
            "MIN_BOOTSTRAP_RUNS", "sign_flip_test", "holm", "crossed_bootstrap", "paired_bootstrap",
-           "magnitude_verdict", "normalized_score", "MAGNITUDE_VERDICTS"]
+           "magnitude_verdict", "normalized_score", "MAGNITUDE_VERDICTS",
+           "minimum_detectable_effect", "equivalence", "iqm", "iqm_interval",
+           "performance_profile"]
 
 N_RESAMPLES = 5000
 
@@ -291,3 +293,62 @@ def normalized_score(returns: Any, random: float, solved: float) -> np.ndarray:
     if solved == random:
         raise ValueError(f"solved ({solved}) and random ({random}) must differ")
     return (np.asarray(returns, dtype=np.float64) - random) / (solved - random)
+
+
+def minimum_detectable_effect(sd_difference: float, n: int, alpha: float,
+                              power: float = 0.8) -> float:
+    """The smallest true mean of paired differences that a two-sided test at level `alpha`
+    detects with probability `power` from `n` pairs whose differences have sd `sd_difference`
+    (the t approximation: ``(t[1 - alpha/2] + t[power]) * sd / sqrt(n)``, n - 1 df)."""
+    from scipy.stats import t as student
+
+    if n < 2 or not 0 < alpha < 1 or not 0 < power < 1 or not sd_difference >= 0:
+        raise ValueError(f"need n >= 2, 0 < alpha, power < 1 and sd >= 0, got n={n}, "
+                         f"alpha={alpha}, power={power}, sd={sd_difference}")
+    df = n - 1
+    return float((student.ppf(1 - alpha / 2, df) + student.ppf(power, df))
+                 * sd_difference / np.sqrt(n))
+
+
+def equivalence(treatment: Any, control: Any, margin: float, alpha: float, tests: int = 1,
+                resamples: int = N_RESAMPLES, seed: int = 0) -> dict:
+    """Two one-sided tests of "the paired percent increase lies within (-margin, +margin)", by
+    interval inclusion: the (1 - 2 alpha / tests) paired bootstrap interval (each one-sided test
+    at alpha / tests, Bonferroni over `tests` equivalence tests) must lie inside the margins."""
+    if not margin > 0 or tests < 1:
+        raise ValueError(f"need margin > 0 and tests >= 1, got margin={margin}, tests={tests}")
+    confidence = 1 - 2 * alpha / tests
+    r = paired_bootstrap(treatment, control, "percent", confidence, resamples, seed)
+    return {"estimate": r["estimate"], "low": r["low"], "high": r["high"],
+            "confidence": confidence, "margin": float(margin),
+            "equivalent": bool(-margin < r["low"] and r["high"] < margin)}
+
+
+def iqm(scores: Any) -> float:
+    """The interquartile mean of runs' scores (runs,): the mean of the middle 50 %, as rliable's
+    ``metrics.aggregate_iqm`` (scipy's ``trim_mean(scores, 0.25)``)."""
+    from scipy.stats import trim_mean
+
+    return float(trim_mean(_check_runs(scores, "scores", 1), 0.25))
+
+
+def iqm_interval(scores: Any, confidence: float = 0.95, resamples: int = N_RESAMPLES,
+                 seed: int = 0) -> dict:
+    """`iqm` with a percentile bootstrap over runs (rliable's stratified bootstrap for one task:
+    runs resampled with replacement)."""
+    scores = _check_runs(scores, "scores", 1)
+    if len(scores) < MIN_BOOTSTRAP_RUNS:
+        raise ValueError(f"need at least {MIN_BOOTSTRAP_RUNS} runs, got {len(scores)}")
+    from scipy.stats import trim_mean
+
+    draws = np.random.default_rng(seed).integers(0, len(scores), (resamples, len(scores)))
+    values = trim_mean(scores[draws], 0.25, axis=1)
+    alpha = (1 - confidence) / 2
+    low, high = np.quantile(values, [alpha, 1 - alpha])
+    return {"estimate": iqm(scores), "low": float(low), "high": float(high)}
+
+
+def performance_profile(scores: Any, thresholds: Any) -> np.ndarray:
+    """The fraction of runs whose score exceeds each threshold (rliable's run-score profile)."""
+    scores = np.asarray(scores, dtype=np.float64)
+    return (scores[:, None] > np.asarray(thresholds, dtype=np.float64)[None, :]).mean(axis=0)

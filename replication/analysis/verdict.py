@@ -18,7 +18,7 @@ import pandas as pd
 from replication.analysis import stats
 from replication.protocol import ALPHA, COMPARISONS, ENDPOINTS, FAMILIES, PAPER, Endpoint, Protocol
 
-__all__ = ["final_apc", "greedy_endpoints", "seed_endpoints", "verdict_rows", "verdict_markdown",
+__all__ = ["final_apc", "best_checkpoint", "greedy_endpoints", "seed_endpoints", "verdict_rows", "verdict_markdown",
            "sign_verdict", "lattice_rows", "summary", "plain", "censoring", "NAMES",
            "PAPER_READING"]
 
@@ -29,6 +29,20 @@ def final_apc(coverage: pd.DataFrame, mode: str) -> pd.Series:
     return rows.groupby("seed")["apc"].last()
 
 
+def best_checkpoint(greedy: pd.DataFrame, selection_episodes: int) -> pd.Series:
+    """Per seed, the fresh greedy return of its best checkpoint: chosen on the first
+    `selection_episodes` greedy episodes of each evaluation (the first checkpoint of the highest
+    score), scored on the others, so that the maximum over noisy snapshots is not its score."""
+    chosen = greedy["eval"] < selection_episodes
+    select = greedy[chosen].groupby(["seed", "episode"])["return"].mean()
+    fresh = greedy[~chosen].groupby(["seed", "episode"])["return"].mean()
+    if fresh.empty:
+        raise ValueError("the greedy table has no fresh episodes (eval >= selection_episodes)")
+    return pd.Series({int(seed): float(fresh.loc[(seed, select.loc[seed].idxmax())])
+                      for seed in select.index.get_level_values("seed").unique()},
+                     name="greedy_best").rename_axis("seed")
+
+
 def greedy_endpoints(greedy: pd.DataFrame, protocol: Protocol, episodes: int) -> pd.DataFrame:
     """Per seed: the best checkpoint's fresh greedy return (chosen on the selection episodes,
     scored on the fresh ones, `Protocol.selection_episodes`), the episodes until a checkpoint's
@@ -36,21 +50,16 @@ def greedy_endpoints(greedy: pd.DataFrame, protocol: Protocol, episodes: int) ->
     none does: a restricted mean; ``solved`` says which, ``steps_to_solve`` gives the env steps
     then, or at the last checkpoint), and the mean greedy return of the checkpoints within the
     first `Protocol.early_episodes` episodes."""
-    chosen = greedy["eval"] < protocol.selection_episodes
-    select = greedy[chosen].groupby(["seed", "episode"])["return"].mean()
-    fresh = greedy[~chosen].groupby(["seed", "episode"])["return"].mean()
-    if fresh.empty:
-        raise ValueError("the greedy table has no fresh episodes (eval >= selection_episodes)")
+    best = best_checkpoint(greedy, protocol.selection_episodes)
     every = greedy.groupby(["seed", "episode"])["return"].mean()
     steps = greedy.groupby(["seed", "episode"])["steps"].first()
     rows = {}
     for seed, curve in every.groupby(level="seed"):
         curve = curve.droplevel("seed")
-        best = select.loc[seed].idxmax()  # the first checkpoint of the highest score
         solved = curve.index[curve.to_numpy() >= protocol.solved]
         early = curve[curve.index <= protocol.early_episodes]
         at = steps.loc[seed]
-        rows[int(seed)] = {"greedy_best": float(fresh.loc[(seed, best)]),
+        rows[int(seed)] = {"greedy_best": float(best.loc[int(seed)]),
                            "episodes_to_solve": float(solved[0] if len(solved) else episodes),
                            "solved": bool(len(solved)),
                            "steps_to_solve": int(at.loc[solved[0]] if len(solved) else at.iloc[-1]),

@@ -61,6 +61,10 @@ class TrainConfig:
     (`replication.experiment.lockstep.StateRecorder`). Must exceed the env's longest episode."""
     states_per_batch: int = 2000
     """Visited states stored per batch of k episodes and seed, by a seeded subsample."""
+    record_steps: bool = False
+    """Store each state's step in its episode (a ``step`` column; 0: the start state), so that
+    an APC pass can measure the states the agent reached after its start
+    (`CoverageConfig.min_step`; the second protocol, `replication.protocol2`)."""
     starts: Any = None
     """The start method's own parameters: an instance of the dataclass registered with `method`
     (`replication.methods`; `CoverageParams` for ``coverage``); None: the method's defaults.
@@ -87,6 +91,8 @@ class TrainConfig:
                              f"{self.method!r}: give a {params.__name__}")
         if spec.env_ids and self.env_id not in spec.env_ids:
             raise ValueError(f"unknown env_id {self.env_id!r}: choose one of {spec.env_ids}")
+        if not isinstance(self.record_steps, bool):
+            raise ValueError(f"record_steps must be True or False, got {self.record_steps!r}")
         for name in ("episodes", "k", "states_per_batch", "eval_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
@@ -125,7 +131,7 @@ class TrainConfig:
         data = as_dict(self)
         if not env_spec(self.env).env_ids:
             data.pop("env_id")  # irrelevant, so not part of the identity
-        for name in ("eval_every_steps", "k_steps"):
+        for name in ("eval_every_steps", "k_steps", "record_steps"):
             if not getattr(self, name):
                 data.pop(name)  # at its default it is left out of the identity
         if not self.dqn.sb3_target_order:
@@ -166,6 +172,10 @@ class CoverageConfig:
     """Seeds whose 2-D embeddings are stored for the figures."""
     extra_cell_sizes: tuple[float, ...] = ()
     """Reference mode: APC also at these cell sizes, from the same placements (sensitivity)."""
+    min_step: int = 0
+    """Measure only the stored states at this step of their episode or later (0: every state):
+    coverage by the agent after its start, not by where the episodes started. Needs runs
+    trained with `TrainConfig.record_steps`; a batch with no such state adds nothing."""
 
     def __post_init__(self) -> None:
         from replication.coverage import MODES
@@ -189,10 +199,15 @@ class CoverageConfig:
                              f"{self.pooled_methods}")
         if self.placement_iters < 0 or self.reference_seed < 0:
             raise ValueError("placement_iters and reference_seed must be non-negative")
+        if isinstance(self.min_step, bool) or not isinstance(self.min_step, int) or self.min_step < 0:
+            raise ValueError(f"min_step must be a non-negative int, got {self.min_step!r}")
 
     @property
     def hash(self) -> str:
-        return config_hash(as_dict(self))
+        data = as_dict(self)
+        if not self.min_step:
+            data.pop("min_step")  # at its default it is left out of the identity
+        return config_hash(data)
 
     def per_reference(self, references: typing.Sequence[str]) -> dict[str, "CoverageConfig"]:
         """reference map name -> the config that measures under it: this one for ``box`` (the

@@ -90,13 +90,15 @@ def flushed_denormals():
 
 
 def train_dqn(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: int,
-              states_per_batch: int, k_steps: int = 0, selectors: list | None = None,
+              states_per_batch: int, k_steps: int = 0, record_steps: bool = False,
+              selectors: list | None = None,
               max_steps: int | None = None, eval_every: int = 0, eval_every_steps: int = 0,
               progress: Any = None, learner: str = "dqn") -> tuple[Any, list[dict], list[dict]]:
     """The registered `learner` (`replication.experiment.lockstep.register_learner`; ``dqn``:
     `StackedDQN` with `dqn`) trained on `task` by `run_lockstep` for `episodes` episodes or `max_steps`
     env steps, every episode's start from `selectors` (one per seed; None entries or None: the
-    env's own starts), visited states recorded every `k` episodes (or `k_steps` env steps), the
+    env's own starts), visited states recorded every `k` episodes (or `k_steps` env steps; with
+    `record_steps` each with its step in its episode), the
     networks snapshotted every `eval_every` episodes or `eval_every_steps` env steps (both 0:
     never). Returns the `LockstepResult`, the recorded batches and the snapshots."""
     from replication.experiment.lockstep import (SelectorStarts, Snapshots, StateRecorder,
@@ -104,7 +106,8 @@ def train_dqn(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: int,
 
     spec = learner_spec(learner)
     agent = spec.make(seeds, task.obs_dim, task.n_actions, dqn)
-    recorder = StateRecorder(seeds, k, episodes, states_per_batch, spec.q_values, k_steps=k_steps)
+    recorder = StateRecorder(seeds, k, episodes, states_per_batch, spec.q_values, k_steps=k_steps,
+                             record_steps=record_steps)
     starts = SelectorStarts(selectors or [None] * len(seeds),
                             abstraction=getattr(task, "abstraction", None))
     hooks: tuple = (recorder, starts) if starts.observes else (recorder,)
@@ -131,7 +134,7 @@ def _train(parts: list[Part], progress: bool):
                                                       for c, p in parts))
     result, batches, taken = train_dqn(
         task, seeds, base.episodes, base.dqn, k=base.k, states_per_batch=base.states_per_batch,
-        k_steps=base.k_steps,
+        k_steps=base.k_steps, record_steps=base.record_steps,
         selectors=selectors, max_steps=base.env_steps, eval_every=base.eval_every,
         eval_every_steps=base.eval_every_steps, learner=base.learner,
         progress=bar.update if bar is not None else None)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -21,7 +22,7 @@ from replication.seeding import rng
 from replication.experiment.store import ReferenceCache, RunStore, state_columns
 
 __all__ = ["reference_map", "ensure_reference_map", "reference_identity", "coverage_id", "measure_chunk",
-           "fit_size_sensitivity", "EMBEDDING_COLUMNS"]
+           "fit_size_sensitivity", "setting_sensitivity", "EMBEDDING_COLUMNS"]
 
 EMBEDDING_COLUMNS = ["seed", "episode", "mode", "x", "y", "q_first_action"]
 
@@ -162,6 +163,11 @@ def _measure_seed(seed: int, frame: pd.DataFrame, train: TrainConfig, coverage: 
                   ref: ReferenceMap | None) -> tuple[list[dict], list[pd.DataFrame]]:
     """APC rows and embedding frames of one seed's batches, in every mode of `coverage`."""
     columns = state_columns(frame)
+    if coverage.min_step:
+        if "step" not in frame.columns:
+            raise ValueError(f"min_step={coverage.min_step} needs each state's episode step: "
+                             "train with TrainConfig(record_steps=True)")
+        frame = frame[frame["step"].to_numpy() >= coverage.min_step]
     batches = [(int(ep), g) for ep, g in frame.groupby("episode", sort=True)]
     rows, embeddings = [], []
     for mode in coverage.modes:
@@ -263,6 +269,63 @@ def fit_size_sensitivity(root: str | Path, configs: dict[str, TrainConfig], seed
         rows: list = [None] * len(jobs)
         for i, row in zip(order, done):
             rows[i] = row
+    frame = pd.DataFrame(rows)
+    write_parquet(path, frame)
+    return frame
+
+
+def _setting_run(root: str, train: TrainConfig, seed: int, setting: Any) -> list[dict]:
+    """Final per-batch APC of one run's stored states under one t-SNE `setting`
+    (`replication.protocol2.Setting`), at each of its cell sides from the same fits. The
+    tracker's seed is the run's, as in `measure_chunk`: the setting of the default values
+    reproduces the per-batch pass."""
+    frame, _ = RunStore.of(root, train).states([seed])
+    columns = state_columns(frame)
+    sizes = tuple(setting.cell_sizes)
+    tracker = CoverageTracker(sizes[0], mode="per-batch", max_embedded=setting.fit_states,
+                              seed=seed, perplexity=setting.perplexity,
+                              tsne_kwargs={"n_iter": setting.n_iter})
+    grids = {size: OccupancyGrid(size) for size in sizes[1:]}
+    for _, g in frame.groupby("episode", sort=True):
+        tracker.add_batch(g[columns].to_numpy(np.float64))
+        embedding = tracker.history[-1].embedding
+        for grid in grids.values():
+            if len(embedding):
+                grid.vote(embedding)
+    apc = {sizes[0]: tracker.apc, **{size: grid.apc for size, grid in grids.items()}}
+    return [{"method": train.method, "seed": seed, "setting": setting.label,
+             "perplexity": setting.perplexity, "n_iter": setting.n_iter,
+             "fit_states": setting.fit_states, "cell_size": size, "apc": apc[size]}
+            for size in sizes]
+
+
+def setting_sensitivity(root: str | Path, configs: dict[str, TrainConfig], seeds: list[int],
+                        settings: tuple, workers: int | None = None,
+                        progress: bool = True) -> pd.DataFrame:
+    """Per-batch APC after the last batch of every run of `configs` on `seeds` under each t-SNE
+    setting of `settings` (one row per method, seed, setting and cell side). Cached beside the
+    first config's run, keyed by everything it reads; a failed or interrupted call writes
+    nothing."""
+    from concurrent.futures import ProcessPoolExecutor
+    from dataclasses import asdict
+    from multiprocessing import get_context
+
+    from tqdm.auto import tqdm
+
+    from replication.experiment.store import read_parquet, write_parquet
+
+    key = {"settings": [asdict(s) for s in settings], "seeds": sorted(seeds),
+           "code": code_fingerprint("coverage"),
+           "runs": {m: [c.hash, RunStore.of(root, c).seed_digests()] for m, c in configs.items()}}
+    path = RunStore.of(root, next(iter(configs.values()))).dir / f"settings-{config_hash(key)}.parquet"
+    if path.exists():
+        return read_parquet(path)
+    jobs = [(str(root), c, s, setting) for setting in settings for c in configs.values()
+            for s in sorted(seeds)]
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        done = pool.map(_setting_run, *zip(*jobs))
+        rows = [row for part in tqdm(done, total=len(jobs), desc="sensitivity runs",
+                                     disable=not progress) for row in part]
     frame = pd.DataFrame(rows)
     write_parquet(path, frame)
     return frame

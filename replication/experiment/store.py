@@ -89,13 +89,16 @@ def episodes_frame(rows: list[dict], names: list[str]) -> pd.DataFrame:
 
 
 def states_frame(batches: list[dict]) -> pd.DataFrame:
-    """The stored visited states of one chunk: seed, episode (the batch's last), s0.., Q."""
+    """The stored visited states of one chunk: seed, episode (the batch's last), s0.., Q, and
+    ``step`` (each state's step in its episode) where the recorder kept it."""
     parts = []
     for b in batches:
         part = pd.DataFrame(b["states"], columns=[f"s{j}" for j in range(b["states"].shape[1])])
         part.insert(0, "episode", np.int64(b["episode"]))
         part.insert(0, "seed", np.int64(b["seed"]))
         part["q_first_action"] = b["q_first_action"].astype(np.float64)
+        if "step" in b:
+            part["step"] = b["step"].astype(np.int64)
         parts.append(part)
     states = pd.concat(parts, ignore_index=True)
     return states.sort_values(["seed", "episode"], kind="stable").reset_index(drop=True)

@@ -173,6 +173,7 @@ def rules(notebook: str) -> dict[str, Rule]:
     from replication.analysis.stats import MIN_BOOTSTRAP_RUNS
     from replication.coverage import MODES
     from replication.protocol import CONFIRMATORY_SEEDS
+    from replication.protocol2 import SEEDS
 
     runs = Rule(minimum=2, why="intervals over runs need at least 2 runs per method")
     batch = {"k": Rule(minimum=1), "episodes": Rule(minimum="k", why="a run needs one batch of "
@@ -219,6 +220,19 @@ def rules(notebook: str) -> dict[str, Rule]:
                        **{name: Rule(minimum=50) for name in (
                            "per_batch_fit_states", "map_states", "lattice_states",
                            "states_per_batch")}},
+        "06_agent_coverage": {
+            "runs": Rule(minimum=MIN_BOOTSTRAP_RUNS, maximum=len(SEEDS),
+                         why="the intervals need 10 seeds; the protocol has 50 fresh ones"),
+            "k": Rule(minimum=10, why="a batch must hold enough states for a t-SNE fit"),
+            "episodes": Rule(minimum="k", why="a run needs one batch of k episodes"),
+            "eval_every": Rule(minimum=1, maximum="episodes"),
+            "sensitivity_seeds": Rule(minimum=MIN_BOOTSTRAP_RUNS, maximum="runs",
+                                      why="the sensitivity intervals need 10 of the runs' seeds"),
+            "min_step": Rule(minimum=0),
+            **{name: Rule(minimum=1) for name in (
+                "selection_episodes", "fresh_episodes", "permutations", "resamples")},
+            **{name: Rule(minimum=50) for name in (
+                "per_batch_fit_states", "lattice_states", "states_per_batch")}},
     }
     return known[notebook]
 
