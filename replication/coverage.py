@@ -74,8 +74,8 @@ DEFAULT_TSNE: Mapping[str, Any] = {
 }
 """Our openTSNE settings for every fit (overridable with ``tsne_kwargs``). Exact neighbours: the
 states are low-dimensional (4-D CartPole, 25-D highway), where exact search beats Annoy both to
-fit and, above all, to place new points (0.17 s instead of 2.1 s for 5k points). Half of
-openTSNE's default iterations: see ``benchmarks/apc.py`` for the time saved and the APC change."""
+fit and, above all, to place new points. Half of openTSNE's default iterations. The costs and the
+APC change of both choices: ``benchmarks/apc_result.md``."""
 
 
 # ----------------------------------------------------------------------------- validation
@@ -402,9 +402,9 @@ class ReferenceMap:
         """Indices (n, k) of each row's `k` nearest reference states: the set openTSNE's exact
         index gives as the first `k` of its query for three times the perplexity (``to_new``'s).
 
-        Why not that query alone: it finds 90 neighbours of which the median reads 25; on
-        CartPole's 4-D map (sklearn's k-d tree) it took 52 ms per 2000 states, and scipy's k-d
-        tree finds k + 1 in 13 ms. The median reads the set, not its order, and a set of k
+        Why not that query alone: it finds 90 neighbours of which the median reads 25, and a
+        k-d tree's query for k + 1 is far cheaper. The median
+        reads the set, not its order, and a set of k
         nearest is unique unless the k-th and (k+1)-th distances tie; both trees compute each
         distance directly (no expanded dot products), within a few units of rounding, so a gap
         above `TIE_TOLERANCE` makes both sets the true one. Rows with a smaller gap, and maps
@@ -426,8 +426,8 @@ class ReferenceMap:
 
     def _median_placement(self, x: np.ndarray, k: int) -> np.ndarray:
         """openTSNE's ``prepare_partial(x, initialization="median", k=k)`` without the affinities
-        of the new points to the map, which the median never reads (43 % of a 2000-state
-        placement): the same neighbours (`_nearest`) and the same median, so the same positions
+        of the new points to the map, which the median never reads (most of a placement's
+        cost): the same neighbours (`_nearest`) and the same median, so the same positions
         (tested bitwise against ``prepare_partial``)."""
         from openTSNE import initialization
 

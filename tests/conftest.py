@@ -2,3 +2,44 @@
 pinning (`replication.experiment.codepaths`) is in effect for a bare ``pytest`` too, not only ``make test``."""
 
 import replication  # noqa: F401
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture
+def tiny_dqn():
+    """A DQN that learns within a dozen CartPole episodes: the engine tests' learner."""
+    from replication.dqn import DQNConfig
+
+    return DQNConfig(learning_starts=50, exploration_steps=300, buffer_size=1_000,
+                     target_update_interval=50)
+
+
+@pytest.fixture
+def tiny_train(tiny_dqn):
+    """``make(method="coverage", **fields)``: a 12-episode CartPole `TrainConfig` (batches of 6
+    episodes, 100 states each, no greedy evaluation) under `tiny_dqn`, `fields` overriding."""
+    from replication.experiment.config import TrainConfig
+
+    def make(method: str = "coverage", **fields):
+        return TrainConfig(**{"method": method, "episodes": 12, "k": 6, "states_per_batch": 100,
+                              "eval_every": 0, "dqn": tiny_dqn, **fields})
+    return make
+
+
+@pytest.fixture
+def tiny_store(tmp_path):
+    """An empty store root (what ``data/runs`` is to the notebooks)."""
+    root = tmp_path / "runs"
+    root.mkdir()
+    return root
+
+
+@pytest.fixture
+def dask_client():
+    """A client of an in-process dask cluster of two single-threaded workers."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            yield client

@@ -7,24 +7,22 @@ import pytest
 
 import replication.experiment.engine as engine
 from replication.coverage import CoverageTracker
-from replication.dqn import DQNConfig
 from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.experiment.confirmatory2 import agent_lattice
 from replication.experiment.measure import setting_sensitivity
 from replication.experiment.store import state_columns
 from replication.protocol2 import Setting
 
-TINY_DQN = DQNConfig(learning_starts=50, exploration_steps=300, buffer_size=1_000,
-                     target_update_interval=50)
 PER_BATCH = CoverageConfig(modes=("per-batch",), per_batch_fit_states=40, embedding_seeds=())
 
 
-def tiny(method="coverage", **kw):
-    return TrainConfig(**{"method": method, "episodes": 12, "k": 6, "states_per_batch": 5000,
-                          "eval_every": 0, "dqn": TINY_DQN, **kw})
+@pytest.fixture
+def tiny(tiny_train):
+    """`tiny_train` keeping every visited state (5000 per batch) unless told otherwise."""
+    return lambda method="coverage", **kw: tiny_train(method, **{"states_per_batch": 5000, **kw})
 
 
-def test_recording_steps_adds_a_step_column_and_changes_nothing_else(tmp_path):
+def test_recording_steps_adds_a_step_column_and_changes_nothing_else(tmp_path, tiny):
     plain = engine.run_config(tiny(), [0, 1], root=tmp_path, workers=1, progress=False)
     steps = engine.run_config(tiny(record_steps=True), [0, 1], root=tmp_path, workers=1,
                               progress=False)
@@ -33,10 +31,11 @@ def test_recording_steps_adds_a_step_column_and_changes_nothing_else(tmp_path):
     b = engine.load(tmp_path, tiny(record_steps=True)).states
     assert "step" not in a.columns
     pd.testing.assert_frame_equal(a, b.drop(columns="step"))
-    assert tiny().hash == TrainConfig(**{**tiny().__dict__}).hash  # the default keeps its hash
+    data = {k: v for k, v in tiny().__dict__.items() if k != "record_steps"}
+    assert tiny().hash == TrainConfig(**data).hash  # the new field at its default: the same hash
 
 
-def test_each_stored_step_counts_from_the_episodes_start_state(tmp_path):
+def test_each_stored_step_counts_from_the_episodes_start_state(tmp_path, tiny):
     config = tiny(record_steps=True)  # states_per_batch above any batch: every state kept
     engine.run_config(config, [3], root=tmp_path, workers=1, progress=False)
     tables = engine.load(tmp_path, config)
@@ -45,7 +44,7 @@ def test_each_stored_step_counts_from_the_episodes_start_state(tmp_path):
     assert tables.states["step"].to_numpy().tolist() == expected.tolist()
 
 
-def test_a_subsample_keeps_each_states_own_step(tmp_path):
+def test_a_subsample_keeps_each_states_own_step(tmp_path, tiny):
     full = tiny(record_steps=True)
     small = tiny(record_steps=True, states_per_batch=50)
     for config in (full, small):
@@ -56,7 +55,7 @@ def test_a_subsample_keeps_each_states_own_step(tmp_path):
     assert len(b) == 100 and (merged["_merge"] == "both").all()
 
 
-def test_min_step_measures_only_the_states_from_step_t(tmp_path):
+def test_min_step_measures_only_the_states_from_step_t(tmp_path, tiny):
     config = tiny(record_steps=True)
     late = CoverageConfig(**{**PER_BATCH.__dict__, "min_step": 5})
     engine.run_config(config, [1], coverage=late, root=tmp_path, workers=1, progress=False)
@@ -71,7 +70,7 @@ def test_min_step_measures_only_the_states_from_step_t(tmp_path):
         **{**PER_BATCH.__dict__, "min_step": 0}).hash
 
 
-def test_min_step_without_recorded_steps_is_refused(tmp_path):
+def test_min_step_without_recorded_steps_is_refused(tmp_path, tiny):
     late = CoverageConfig(**{**PER_BATCH.__dict__, "min_step": 5})
     with pytest.raises(ValueError, match="record_steps=True"):
         engine.run_config(tiny(), [0], coverage=late, root=tmp_path, workers=1, progress=False)
@@ -79,7 +78,7 @@ def test_min_step_without_recorded_steps_is_refused(tmp_path):
         CoverageConfig(min_step=-1)
 
 
-def test_the_default_setting_reproduces_the_per_batch_pass_and_cells_reuse_its_fits(tmp_path):
+def test_the_default_setting_reproduces_the_per_batch_pass_and_cells_reuse_its_fits(tmp_path, tiny):
     configs = {m: tiny(m, states_per_batch=120) for m in ("coverage", "baseline")}
     cover = CoverageConfig(**{**PER_BATCH.__dict__, "per_batch_fit_states": 60})
     wide = CoverageConfig(**{**cover.__dict__, "cell_size": 4.0})

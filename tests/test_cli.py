@@ -91,3 +91,35 @@ def test_a_run_ends_with_what_it_did_and_a_rerun_reuses_it(tmp_path, capsys):
     assert cli([*BASE, *SMALL, "--out", str(tmp_path)]) == 0
     assert "0 runs trained, 2 reused from the store" in capsys.readouterr().out
     assert os.listdir(tmp_path) == ["cartpole"]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["run", "--env", "pong", "--method", "coverage", "--seeds", "0"], "invalid choice: 'pong'"),
+    (["run", "--env", "cartpole", "--method", "rrt", "--seeds", "0"], "invalid choice: 'rrt'"),
+    (["run", "--env", "cartpole", "--method", "coverage", "--seeds", "9-2"], "bad seed range"),
+    (["run", "--env", "cartpole", "--method", "coverage", "--seeds", "0", "--set", "nope=1"],
+     "unknown field 'nope'"),
+    (["run", "--env", "cartpole", "--method", "coverage", "--seeds", "0", "--episodes", "0"],
+     "episodes must be positive"),
+    (["run", "--env", "cartpole", "--method", "coverage", "--seeds", "0", "--coverage-set",
+      "modes=paper"], "modes must be"),
+    (["run", "--env", "mountaincar", "--method", "coverage", "--seeds", "0", "--k", "20"],
+     "k would be ignored"),
+])
+def test_cli_refuses_bad_input_before_work(argv, message, capsys, monkeypatch):
+    monkeypatch.setattr(engine, "run_config", lambda *a, **k: pytest.fail("work started"))
+    with pytest.raises(SystemExit) as exit_info:
+        cli(argv)
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_cli_runs_and_prints_where_results_went(tmp_path, capsys):
+    code = cli(["run", "--env", "cartpole", "--method", "baseline", "--seeds", "0-1",
+                "--episodes", "8", "--k", "4", "--out", str(tmp_path), "--workers", "1",
+                "--set", "dqn.learning_starts=50", "--set", "dqn.buffer_size=1000",
+                "--coverage-set", "reference_states=200", "--coverage-set",
+                "per_batch_fit_states=40"])
+    out = capsys.readouterr().out
+    assert code == 0 and f"networks): {tmp_path}" in out
+    assert (tmp_path / "cartpole" / "baseline").exists()

@@ -62,14 +62,10 @@ def test_method_alone_in_chunks_of_one_equals_the_sweep(reference, tmp_path):
     assert stored(run_dir) == reference["coverage"]
 
 
-def test_dask_local_cluster_gives_the_same_bytes(reference, tmp_path):
-    distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster:
-        with distributed.Client(cluster) as client:
-            dirs = engine.run_sweep([config(m) for m in ("baseline", "uniform")], SEEDS,
-                                    coverage=None, root=tmp_path, chunk_size=3,
-                                    executor=client.get_executor(), progress=False)
+def test_dask_local_cluster_gives_the_same_bytes(reference, tmp_path, dask_client):
+    dirs = engine.run_sweep([config(m) for m in ("baseline", "uniform")], SEEDS,
+                            coverage=None, root=tmp_path, chunk_size=3,
+                            executor=dask_client.get_executor(), progress=False)
     for method in ("baseline", "uniform"):
         assert stored(dirs[config(method).hash]) == reference[method], method
 

@@ -1,4 +1,4 @@
-"""Tests of the experiment engine: store, resume, reproducibility, executors, config and CLI."""
+"""Tests of the experiment engine: store, resume, reproducibility, executors, lockstep groups."""
 
 import json
 from concurrent.futures import ThreadPoolExecutor
@@ -9,8 +9,7 @@ import pytest
 import torch
 
 import replication.experiment.engine as engine
-from replication.tools.cli import main as cli
-from replication.experiment.config import CoverageConfig, TrainConfig, apply_overrides, parse_seeds
+from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.dqn import DQNConfig
 from replication.methods import CoverageParams
 from replication.experiment.measure import reference_map
@@ -169,13 +168,9 @@ def test_any_executor_runs_the_sweep(tmp_path):
         assert pd.read_parquet(run_dir / "episodes.parquet")["seed"].nunique() == 2
 
 
-def test_dask_local_cluster_executor(tmp_path):
-    distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster:
-        with distributed.Client(cluster) as client:
-            out = engine.run_config(tiny("baseline"), [0, 1], coverage=None, root=tmp_path,
-                             executor=client.get_executor(), chunk_size=1, progress=False)
+def test_dask_local_cluster_executor(tmp_path, dask_client):
+    out = engine.run_config(tiny("baseline"), [0, 1], coverage=None, root=tmp_path,
+                            executor=dask_client.get_executor(), chunk_size=1, progress=False)
     assert pd.read_parquet(out / "episodes.parquet")["seed"].nunique() == 2
 
 
@@ -187,70 +182,7 @@ def test_saved_networks_load_with_weights_only(tmp_path):
     assert loaded["seeds"].tolist() == [0]
 
 
-# ----------------------------------------------------------------------------- config, CLI
-
-
-def test_overrides_are_typed_and_checked():
-    c = apply_overrides(TrainConfig(method="coverage"), ["episodes=20", "dqn.learning_rate=5e-4",
-                                                         "dqn.hidden=32,32", "starts.sigma=0.1"])
-    assert c.episodes == 20 and c.dqn.learning_rate == 5e-4 and c.dqn.hidden == (32, 32)
-    assert c.starts == CoverageParams(sigma=0.1)
-    with pytest.raises(ValueError, match="unknown field 'starts.sigma'"):
-        apply_overrides(TrainConfig(method="baseline"), ["starts.sigma=0.1"])
-    with pytest.raises(ValueError, match="unknown field 'dqn.lr'"):
-        apply_overrides(TrainConfig(), ["dqn.lr=1"])
-    with pytest.raises(ValueError, match="bad value for episodes"):
-        apply_overrides(TrainConfig(), ["episodes=many"])
-    with pytest.raises(ValueError, match="FIELD=VALUE"):
-        apply_overrides(TrainConfig(), ["episodes"])
-    with pytest.raises(ValueError, match="gamma"):
-        apply_overrides(TrainConfig(), ["dqn.gamma=2"])
-
-
-def test_parse_seeds():
-    assert parse_seeds("0-3") == [0, 1, 2, 3]
-    assert parse_seeds("5,1,2-3") == [1, 2, 3, 5]
-    for bad in ("3-1", "a", "", "-2"):
-        with pytest.raises(ValueError, match="seed range"):
-            parse_seeds(bad)
-
-
-def test_highway_defaults_follow_highway_env_recipe():
-    c = TrainConfig.default("highway", "coverage")
-    assert c.dqn.hidden == (256, 256) and c.dqn.gamma == 0.8 and c.dqn.batch_size == 32
-    assert TrainConfig.default("cartpole", "coverage").dqn == DQNConfig()
-
-
-@pytest.mark.parametrize("argv, message", [
-    (["run", "--env", "pong", "--method", "coverage", "--seeds", "0"], "invalid choice: 'pong'"),
-    (["run", "--env", "cartpole", "--method", "rrt", "--seeds", "0"], "invalid choice: 'rrt'"),
-    (["run", "--env", "cartpole", "--method", "coverage", "--seeds", "9-2"], "bad seed range"),
-    (["run", "--env", "cartpole", "--method", "coverage", "--seeds", "0", "--set", "nope=1"],
-     "unknown field 'nope'"),
-    (["run", "--env", "cartpole", "--method", "coverage", "--seeds", "0", "--episodes", "0"],
-     "episodes must be positive"),
-    (["run", "--env", "cartpole", "--method", "coverage", "--seeds", "0", "--coverage-set",
-      "modes=paper"], "modes must be"),
-    (["run", "--env", "mountaincar", "--method", "coverage", "--seeds", "0", "--k", "20"],
-     "k would be ignored"),
-])
-def test_cli_refuses_bad_input_before_work(argv, message, capsys, monkeypatch):
-    monkeypatch.setattr(engine, "run_config", lambda *a, **k: pytest.fail("work started"))
-    with pytest.raises(SystemExit) as exit_info:
-        cli(argv)
-    assert exit_info.value.code == 2
-    assert message in capsys.readouterr().err
-
-
-def test_cli_runs_and_prints_where_results_went(tmp_path, capsys):
-    code = cli(["run", "--env", "cartpole", "--method", "baseline", "--seeds", "0-1",
-                "--episodes", "8", "--k", "4", "--out", str(tmp_path), "--workers", "1",
-                "--set", "dqn.learning_starts=50", "--set", "dqn.buffer_size=1000",
-                "--coverage-set", "reference_states=200", "--coverage-set",
-                "per_batch_fit_states=40"])
-    out = capsys.readouterr().out
-    assert code == 0 and f"networks): {tmp_path}" in out
-    assert (tmp_path / "cartpole" / "baseline").exists()
+# ----------------------------------------------------------------------------- lockstep groups, references
 
 
 def test_methods_sharing_a_lockstep_run_match_separate_runs(tmp_path):
@@ -297,13 +229,6 @@ def test_default_reference_is_fitted_on_the_envs_own_starts(tmp_path):
     # CartPole's own starts keep the cart near the centre: a much narrower spread of x
     assert default.states[:, 0].std() < 0.5 * box.states[:, 0].std()
     assert default.outside_share(box.states) > box.outside_share(box.states)
-
-
-def test_unknown_reference_is_refused():
-    with pytest.raises(ValueError, match="reference must be one of"):
-        CoverageConfig(reference="mine")
-    with pytest.raises(ValueError, match="pooled_methods"):
-        CoverageConfig(reference="pooled", pooled_methods=("nope",))
 
 
 @pytest.mark.parametrize("size", [1, 4, 7, 100])
@@ -366,13 +291,8 @@ def test_pipelined_sweep_on_a_process_pool(one_phase_after_the_other, tmp_path, 
                      progress=False)  # everything stored: nothing is submitted
 
 
-def test_pipelined_sweep_on_a_dask_cluster(one_phase_after_the_other, tmp_path):
-    distributed = pytest.importorskip("distributed")
+def test_pipelined_sweep_on_a_dask_cluster(one_phase_after_the_other, tmp_path, dask_client):
     configs, expected = one_phase_after_the_other
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster:
-        with distributed.Client(cluster) as client:
-            dirs = engine.run_sweep(configs, [0, 1, 2], coverage=COVERAGE, root=tmp_path,
-                                    executor=client.get_executor(), chunk_size=2,
-                                    progress=False)
+    dirs = engine.run_sweep(configs, [0, 1, 2], coverage=COVERAGE, root=tmp_path,
+                            executor=dask_client.get_executor(), chunk_size=2, progress=False)
     assert {h: merged(d) for h, d in dirs.items()} == expected

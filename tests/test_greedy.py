@@ -81,19 +81,6 @@ def test_greedy_evaluation_refuses_envs_without_it():
     assert TrainConfig.default("highway", "baseline").eval_every == 0
 
 
-def test_train_config_validates_the_budgets():
-    with pytest.raises(ValueError, match="env_steps"):
-        TrainConfig(env_steps=0)
-    with pytest.raises(ValueError, match="eval_every"):
-        TrainConfig(eval_every=-1)
-    with pytest.raises(ValueError, match="eval_episodes"):
-        TrainConfig(eval_episodes=0)
-    with pytest.raises(ValueError, match="set one cadence"):
-        TrainConfig(eval_every=5, eval_every_steps=100)
-    with pytest.raises(ValueError, match="eval_every_steps=100"):
-        TrainConfig(env="highway", eval_every=0, eval_every_steps=100)
-
-
 def test_step_snapshots_come_every_n_env_steps_for_every_seed_and_at_the_budget():
     seeds = [0, 1]
     _, _, taken = train_dqn(CartPoleTask(seeds), seeds, 10_000, FAST, k=5, states_per_batch=100,
@@ -129,19 +116,6 @@ def test_step_snapshots_pair_by_step_across_methods_whatever_their_episode_count
     by_episode = dict(a, by_steps=False)
     assert _stream(by_episode, 1) == (3, "greedy/starts", 12, 1)  # the episode cadence's key
     assert _stream(by_episode, 1) != _stream(dict(by_episode, episode=40), 1)
-
-
-def test_the_step_cadences_leave_the_hash_of_configs_without_them_unchanged():
-    from replication.experiment.config import as_dict
-    from replication.experiment.provenance import config_hash
-
-    data = as_dict(TrainConfig())
-    del data["env_id"], data["eval_every_steps"], data["k_steps"], data["dqn"]["sb3_target_order"]
-    assert TrainConfig().hash == config_hash(data)
-    sb3_order = TrainConfig(dqn=DQNConfig(sb3_target_order=True))
-    assert sb3_order.hash != TrainConfig().hash
-    assert TrainConfig(eval_every=0, eval_every_steps=100).hash != TrainConfig(eval_every=0).hash
-    assert TrainConfig(k_steps=600).hash != TrainConfig().hash
 
 
 def test_step_batches_store_as_many_states_per_step_whatever_the_episode_lengths():

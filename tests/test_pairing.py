@@ -83,6 +83,7 @@ def test_a_small_sweep_and_its_headline_never_raise(tmp_path_factory, runs, k, b
     engine.run_sweep(configs, seeds, coverage=coverage, root=root, workers=1, progress=False)
     runs_by_method = {c.method: engine.load(root, c, coverage, seeds=seeds) for c in configs}
     tables = headline_tables(runs_by_method, ("reference", "per-batch"), 2.0, last=k)
+    assert tables and all(tables.values()), "no headline row to check"
     for rows in tables.values():
         for r in rows:
             assert r["interval"] == "none" or np.isfinite([r["estimate"], r["low"], r["high"]]).all()

@@ -47,7 +47,9 @@ def test_every_notebook_opens_with_its_generated_run_time():
 
     from replication.experiment.paths import NOTEBOOKS
 
-    for path in sorted(NOTEBOOKS.glob("[0-9]*.ipynb")):
+    notebooks = sorted(NOTEBOOKS.glob("[0-9]*.ipynb"))
+    assert notebooks, f"no notebook in {NOTEBOOKS}"
+    for path in notebooks:
         first = "".join(json.loads(path.read_text())["cells"][0]["source"])
         assert f"<!-- BEGIN generated: figures/notebook_times/{path.stem}.md -->" in first, path.name
 

@@ -61,7 +61,9 @@ def test_published_copies_hold_outputs_but_nothing_that_changes_between_runs(bui
 
 def test_the_site_holds_no_remote_asset(built):
     _, index = built
-    for page in index.parent.glob("*.html"):
+    pages = sorted(index.parent.glob("*.html"))
+    assert index in pages
+    for page in pages:
         text = page.read_text()
         assert "src=\"http" not in text and "href=\"https://cdn" not in text, page.name
 

@@ -13,12 +13,13 @@ import numpy as np
 import pandas as pd
 
 from replication.coverage import MODES
-from replication.analysis.stats import MIN_BOOTSTRAP_RUNS, paired_effect, paired_percent_increase
+from replication.analysis.stats import (MIN_BOOTSTRAP_RUNS, mean_band, paired_effect,
+                                       paired_percent_increase)
 
 __all__ = ["PAPER_CARTPOLE", "COMPARISONS", "final_values", "headline", "verdict", "headline_tables", "headline_markdown",
            "sensitivity_table", "reference_tables", "outside_table", "flag_outside", "fit_size_table", "compare_headlines", "judgement", "interval_cell", "publish_headline",
            "number_cell",
-           "reproduction_markdown", "markdown_table", "start_drift"]
+           "reproduction_markdown", "markdown_table", "start_drift", "heldout_summary"]
 
 PAPER_CARTPOLE = {"apc": 19.5, "reward": 42.3}
 """The paper's reported increases (coverage vs original) at episode 1000, in percent."""
@@ -391,4 +392,18 @@ def start_drift(episodes_by_method: dict[str, pd.DataFrame], names: tuple[str, .
                      f"share <= {short} steps, last {share}": float(means[3]),
                      **{(f"abs start {c}" if c in angles else f"start {c}") + f", last {share}":
                         float(v) for c, v in zip(names, means[4:])}})
+    return rows
+
+
+def heldout_summary(evaluations: dict[str, pd.DataFrame]) -> list[dict]:
+    """Per method and kind of start: the mean greedy return over seeds (each seed's mean over its
+    starts) with a 95 % percentile-bootstrap interval over seeds."""
+    rows = []
+    for method, ev in evaluations.items():
+        for kind in ("default", "grid"):
+            per_seed = ev[ev["kind"] == kind].groupby("seed")["return"].mean().to_numpy()
+            band = mean_band(per_seed[:, None])
+            rows.append({"method": method, "starts": kind, "mean return": float(band["mean"][0]),
+                         "95 % CI low": float(band["low"][0]),
+                         "95 % CI high": float(band["high"][0]), "runs": len(per_seed)})
     return rows

@@ -16,17 +16,12 @@ import numpy as np
 import pandas as pd
 
 from replication.analysis import stats
+from replication.experiment.measure import final_apc
 from replication.protocol import ALPHA, COMPARISONS, ENDPOINTS, FAMILIES, PAPER, Endpoint, Protocol
 
 __all__ = ["final_apc", "best_checkpoint", "greedy_endpoints", "seed_endpoints", "verdict_rows", "verdict_markdown",
            "sign_verdict", "lattice_rows", "summary", "plain", "censoring", "NAMES",
            "PAPER_READING"]
-
-
-def final_apc(coverage: pd.DataFrame, mode: str) -> pd.Series:
-    """Per seed, the APC in `mode` after its last batch (seed -> APC)."""
-    rows = coverage[coverage["mode"] == mode].sort_values(["seed", "episode"], kind="stable")
-    return rows.groupby("seed")["apc"].last()
 
 
 def best_checkpoint(greedy: pd.DataFrame, selection_episodes: int) -> pd.Series:

@@ -16,7 +16,8 @@ import numpy as np
 import pandas as pd
 
 from replication.analysis import stats
-from replication.analysis.verdict import best_checkpoint, final_apc, sign_verdict
+from replication.analysis.verdict import best_checkpoint, sign_verdict
+from replication.experiment.measure import final_apc
 from replication.protocol2 import (ALPHA, COMPARISONS, ENDPOINTS, EQUIVALENCE, EQUIVALENCE_MARGIN,
                                    FAMILIES, PAPER, SENSITIVITY, Protocol2)
 

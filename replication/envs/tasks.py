@@ -96,8 +96,8 @@ class CartPoleTask:
 
 def cartpole_vector_step(env: Any, action: np.ndarray) -> tuple:
     """``env.step(action)`` of gymnasium's `CartPoleVectorEnv` `env` (Euler integrator, default
-    reward), returning and leaving behind the same arrays bit for bit, several times faster
-    (gymnasium's step makes some thirty numpy calls on arrays of n); gymnasium's own step where
+    reward), returning and leaving behind the same arrays bit for bit in fewer numpy calls
+    (gymnasium's step makes some thirty on arrays of n); gymnasium's own step where
     this rewrite is off (`replication.fast.proven`).
 
     The physics is gymnasium's, replayed: the same float64 operations in the same order in one

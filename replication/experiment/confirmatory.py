@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from replication.analysis.verdict import final_apc
 from replication.coverage import lattice_cells
 from replication.experiment.engine import RunTables, load, run_sweep
+from replication.experiment.measure import final_apc
 from replication.experiment.store import state_columns
 from replication.protocol import (COMPARISONS, CONFIRMATORY_SEEDS, METHODS, PROTOCOL, Protocol)
 

@@ -73,10 +73,10 @@ def _flushing() -> bool:
 def flushed_denormals():
     """Denormal floats flushed to zero for the block, the previous mode restored after.
 
-    Why: denormals (Adam's first moment of a dead unit decays through them: 14 % of its entries
-    after 150 CartPole episodes) make each kernel touching them about 4x slower; flushed, 25
-    seeds x 250 episodes train 22 % faster with every stored byte unchanged (their contributions
-    lie below float32's resolution of the weights; tested in tests/test_determinism.py). Scoped,
+    Why: denormals (Adam's first moment of a dead unit decays through them) make each kernel
+    touching them several times slower; flushed, training is faster with every stored byte
+    unchanged (their contributions lie below float32's resolution of the weights; tested in
+    tests/test_determinism.py; the speed-up measured in the commit that added it). Scoped,
     because the mode is process-wide CPU state other code (t-SNE, hypothesis) must not inherit.
     """
     import torch

@@ -21,7 +21,7 @@ from replication.seeding import rng
 if TYPE_CHECKING:
     from replication.experiment.config import TrainConfig
 
-__all__ = ["greedy_returns", "start_grid", "evaluate_run", "grid_means", "heldout_summary"]
+__all__ = ["greedy_returns", "start_grid", "evaluate_run", "grid_means"]
 
 
 def start_grid(low: np.ndarray, high: np.ndarray, n: int) -> np.ndarray:
@@ -98,19 +98,3 @@ def grid_means(evaluation: pd.DataFrame, grid: int) -> np.ndarray:
     if any(len(r) != grid * grid for r in per_seed):
         raise ValueError(f"every seed needs {grid * grid} grid returns")
     return np.mean(per_seed, axis=0).reshape(grid, grid)
-
-
-def heldout_summary(evaluations: dict[str, pd.DataFrame]) -> list[dict]:
-    """Per method and kind of start: the mean greedy return over seeds (each seed's mean over its
-    starts) with a 95 % percentile-bootstrap interval over seeds."""
-    from replication.analysis.stats import mean_band
-
-    rows = []
-    for method, ev in evaluations.items():
-        for kind in ("default", "grid"):
-            per_seed = ev[ev["kind"] == kind].groupby("seed")["return"].mean().to_numpy()
-            band = mean_band(per_seed[:, None])
-            rows.append({"method": method, "starts": kind, "mean return": float(band["mean"][0]),
-                         "95 % CI low": float(band["low"][0]),
-                         "95 % CI high": float(band["high"][0]), "runs": len(per_seed)})
-    return rows

@@ -180,8 +180,8 @@ class SelectorStarts:
 
 class _VisitedStates:
     """Each seed's visited states since its last batch, rows of one growing (N, capacity, d)
-    array: a step writes every active seed's row in one vectorized assignment, where a list per
-    seed took a Python append per seed and step (3 % of a 50-seed CartPole run)."""
+    array: a step writes every active seed's row in one vectorized assignment, not a Python
+    append per seed and step."""
 
     def __init__(self, n: int) -> None:
         self.count = np.zeros(n, dtype=np.int64)

@@ -22,9 +22,15 @@ from replication.seeding import rng
 from replication.experiment.store import ReferenceCache, RunStore, state_columns
 
 __all__ = ["reference_map", "ensure_reference_map", "reference_identity", "coverage_id", "measure_chunk",
-           "fit_size_sensitivity", "setting_sensitivity", "EMBEDDING_COLUMNS"]
+           "fit_size_sensitivity", "setting_sensitivity", "final_apc", "EMBEDDING_COLUMNS"]
 
 EMBEDDING_COLUMNS = ["seed", "episode", "mode", "x", "y", "q_first_action"]
+
+
+def final_apc(coverage: pd.DataFrame, mode: str) -> pd.Series:
+    """Per seed, the APC in `mode` after its last batch (seed -> APC)."""
+    rows = coverage[coverage["mode"] == mode].sort_values(["seed", "episode"], kind="stable")
+    return rows.groupby("seed")["apc"].last()
 
 
 def member_store(root: str | Path, train: TrainConfig, method: str) -> RunStore:
@@ -120,7 +126,7 @@ def _fit_reference(root: str | Path, train: TrainConfig, coverage: CoverageConfi
 _LOADED: dict[tuple[str, str], ReferenceMap] = {}
 """Reference maps this process has loaded, by cache file and its record (which holds the file's
 digest): a pool's worker measures chunk after chunk against the same map, and rebuilding one
-(its exact-neighbour affinities) costs 0.24 s for 5000 states."""
+recomputes its exact-neighbour affinities."""
 
 
 def reference_map(root: str | Path, train: TrainConfig, coverage: CoverageConfig,

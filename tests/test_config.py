@@ -1,0 +1,75 @@
+"""The configs: overrides, seeds, validation of budgets and cadences, and the identity (hash)
+that a field at its default leaves unchanged."""
+
+import pytest
+
+from replication.dqn import DQNConfig
+from replication.experiment.config import (CoverageConfig, TrainConfig, apply_overrides,
+                                           parse_seeds)
+from replication.methods import CoverageParams
+
+
+def test_overrides_are_typed_and_checked():
+    c = apply_overrides(TrainConfig(method="coverage"), ["episodes=20", "dqn.learning_rate=5e-4",
+                                                         "dqn.hidden=32,32", "starts.sigma=0.1"])
+    assert c.episodes == 20 and c.dqn.learning_rate == 5e-4 and c.dqn.hidden == (32, 32)
+    assert c.starts == CoverageParams(sigma=0.1)
+    with pytest.raises(ValueError, match="unknown field 'starts.sigma'"):
+        apply_overrides(TrainConfig(method="baseline"), ["starts.sigma=0.1"])
+    with pytest.raises(ValueError, match="unknown field 'dqn.lr'"):
+        apply_overrides(TrainConfig(), ["dqn.lr=1"])
+    with pytest.raises(ValueError, match="bad value for episodes"):
+        apply_overrides(TrainConfig(), ["episodes=many"])
+    with pytest.raises(ValueError, match="FIELD=VALUE"):
+        apply_overrides(TrainConfig(), ["episodes"])
+    with pytest.raises(ValueError, match="gamma"):
+        apply_overrides(TrainConfig(), ["dqn.gamma=2"])
+
+
+def test_parse_seeds():
+    assert parse_seeds("0-3") == [0, 1, 2, 3]
+    assert parse_seeds("5,1,2-3") == [1, 2, 3, 5]
+    for bad in ("3-1", "a", "", "-2"):
+        with pytest.raises(ValueError, match="seed range"):
+            parse_seeds(bad)
+
+
+def test_highway_defaults_follow_highway_env_recipe():
+    c = TrainConfig.default("highway", "coverage")
+    assert c.dqn.hidden == (256, 256) and c.dqn.gamma == 0.8 and c.dqn.batch_size == 32
+    assert TrainConfig.default("cartpole", "coverage").dqn == DQNConfig()
+
+
+def test_unknown_reference_is_refused():
+    with pytest.raises(ValueError, match="reference must be one of"):
+        CoverageConfig(reference="mine")
+    with pytest.raises(ValueError, match="pooled_methods"):
+        CoverageConfig(reference="pooled", pooled_methods=("nope",))
+
+
+def test_train_config_validates_the_budgets():
+    with pytest.raises(ValueError, match="env_steps"):
+        TrainConfig(env_steps=0)
+    with pytest.raises(ValueError, match="eval_every"):
+        TrainConfig(eval_every=-1)
+    with pytest.raises(ValueError, match="eval_episodes"):
+        TrainConfig(eval_episodes=0)
+    with pytest.raises(ValueError, match="set one cadence"):
+        TrainConfig(eval_every=5, eval_every_steps=100)
+    with pytest.raises(ValueError, match="eval_every_steps=100"):
+        TrainConfig(env="highway", eval_every=0, eval_every_steps=100)
+
+
+def test_the_step_cadences_leave_the_hash_of_configs_without_them_unchanged():
+    from replication.experiment.config import as_dict
+    from replication.experiment.provenance import config_hash
+
+    data = as_dict(TrainConfig())
+    del data["env_id"], data["eval_every_steps"], data["k_steps"], data["record_steps"]
+    del data["dqn"]["sb3_target_order"]
+    assert TrainConfig().hash == config_hash(data)
+    sb3_order = TrainConfig(dqn=DQNConfig(sb3_target_order=True))
+    assert sb3_order.hash != TrainConfig().hash
+    assert TrainConfig(eval_every=0, eval_every_steps=100).hash != TrainConfig(eval_every=0).hash
+    assert TrainConfig(k_steps=600).hash != TrainConfig().hash
+    assert TrainConfig(record_steps=True).hash != TrainConfig().hash
