@@ -55,7 +55,7 @@ def main() -> None:
         theirs, ours = compare(env_id, steps)
         print(f"| `{env_id}` ({steps} steps) | {theirs:.1f} | {ours:.1f} | **{ours / theirs:.2f}x** | yes |")
     print(f"\nRandom actions, default configs, one process, both envs stepped alternately "
-          f"(`benchmarks/highway.py`). Goal on `highway-fast-v0`: >= {TARGET:.0f}x (the third speed issue's; the first set 3x). Ours (`replication/envs/highway.py`): "
+          f"(`benchmarks/highway.py`). Goal on `highway-fast-v0`: >= {TARGET:.0f}x (the third speed issue's; the first set 3x). Ours (`replication/fast/highway.py`): "
           "`IndexedRoad` (neighbour search from per-lane tables computed once per simulation "
           "step; collision pre-checks of all pairs at once, only pairs provably apart skipped), "
           "`MemoStraightLane` (lane coordinates remembered by position within a step, and computed in Python floats where numpy's 2-vector dot rounds as a plain sum of products), "

@@ -38,7 +38,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from replication.fast.proven import enabled
+from replication.fast.neighbors import nearest_set
+from replication.fast.tsne_descent import tsne_class
 from replication.seeding import int_seed, rng
 from replication.validation import check_int, check_positive
 
@@ -254,11 +255,7 @@ def _fit_tsne(x: np.ndarray, perplexity: float, seed: int, tsne_kwargs: Mapping 
     openTSNE's ``TSNE.fit`` with its Barnes-Hut loop compiled (`replication.fast.tsne_descent`: the
     same embedding bit for bit), or openTSNE's own where that rewrite is off
     (`replication.fast.proven`)."""
-    if enabled("tsne_descent"):
-        from replication.fast.tsne_descent import TSNE
-    else:
-        from openTSNE import TSNE
-
+    TSNE = tsne_class()
     settings = {**DEFAULT_TSNE, **(tsne_kwargs or {})}
     settings.pop("perplexity", None)
     settings.pop("random_state", None)
@@ -402,27 +399,11 @@ class ReferenceMap:
         """Indices (n, k) of each row's `k` nearest reference states: the set openTSNE's exact
         index gives as the first `k` of its query for three times the perplexity (``to_new``'s).
 
-        Why not that query alone: it finds 90 neighbours of which the median reads 25, and a
-        k-d tree's query for k + 1 is far cheaper. The median
-        reads the set, not its order, and a set of k
-        nearest is unique unless the k-th and (k+1)-th distances tie; both trees compute each
-        distance directly (no expanded dot products), within a few units of rounding, so a gap
-        above `TIE_TOLERANCE` makes both sets the true one. Rows with a smaller gap, and maps
-        whose index is not a tree (sklearn's brute force for more than 15 features, whose
-        distances expand), are answered by openTSNE's query itself. Tested bitwise against
-        ``prepare_partial``, ties included."""
-        affinities = self._tsne.affinities
-        query_k = min(affinities.n_samples, int(3 * affinities.perplexity))
-        index = getattr(affinities.knn_index, "index", None)
-        if (k >= query_k or not enabled("knn_tree")
-                or getattr(index, "_fit_method", None) not in ("kd_tree", "ball_tree")):
-            return affinities.knn_index.query(x, query_k)[0][:, :k]
-        distance, nearest = self._reference_tree().query(x, k=k + 1)
-        neighbors = nearest[:, :k]
-        ambiguous = distance[:, k] - distance[:, k - 1] <= self.TIE_TOLERANCE * distance[:, k]
-        if ambiguous.any():
-            neighbors[ambiguous] = affinities.knn_index.query(x[ambiguous], query_k)[0][:, :k]
-        return neighbors
+        The set, not the query: `replication.fast.neighbors.nearest_set` finds it with a k-d
+        tree where the gap between the k-th and (k+1)-th distances exceeds `TIE_TOLERANCE`, and
+        asks openTSNE's index otherwise. Tested bitwise against ``prepare_partial``, ties
+        included."""
+        return nearest_set(self._tsne.affinities, self._reference_tree, x, k, self.TIE_TOLERANCE)
 
     def _median_placement(self, x: np.ndarray, k: int) -> np.ndarray:
         """openTSNE's ``prepare_partial(x, initialization="median", k=k)`` without the affinities

@@ -9,7 +9,7 @@ uses each seed's own norm. Random numbers come from numpy generators on each see
 streams, never from a shared generator.
 
 **Batch invariance.** Every operation computes a seed's rows exactly as it would for that seed
-alone (one torch thread; see `StackedDQN._adam` for the one place that needed care), so a seed's
+alone (one torch thread; see `replication.fast.torch.adam_update` for the one place that needed care), so a seed's
 trajectory is bitwise the same whatever other seeds share its batch and whenever they finish.
 
 The learner knows nothing of start states, coverage or environments: `replication.experiment.lockstep`
@@ -31,8 +31,7 @@ import math
 import numpy as np
 import torch
 
-from replication.fast.kernels import adam_moments, adam_step
-from replication.fast.proven import enabled
+from replication.fast.torch import adam_update, backward, hand_backward
 from replication.matmul import baddbmm, bmm, sqrt
 from replication.seeding import rng
 
@@ -204,23 +203,6 @@ def forward_saved(params: Params, x: torch.Tensor) -> tuple[torch.Tensor, list[t
             x = torch.relu_(x)
             inputs.append(x)
     return x, inputs
-
-
-def backward(params: Params, inputs: list[torch.Tensor], grad: torch.Tensor) -> Params:
-    """The gradients of every layer tensor of `params` given the gradient (N, B, actions) of the
-    output of `forward_saved` and its saved `inputs`: the kernels autograd runs for a linear layer
-    and ``relu`` (``derivatives.yaml``: ``grad @ W^T``, ``x^T @ grad``, the bias summed over the
-    batch, ``threshold_backward`` on the ReLU output; the products are `replication.matmul`'s, as
-    `_Linear` gives them to autograd), called directly, so the gradients are autograd's bit for
-    bit without building its graph (`tests/test_dqn.py`)."""
-    grads: Params = [torch.empty(0)] * len(params)
-    for j in range(len(params) - 2, -1, -2):
-        x = inputs[j // 2]
-        grads[j] = bmm(x.transpose(1, 2), grad)
-        grads[j + 1] = grad.sum(1, keepdim=True)
-        if j:
-            grad = torch.ops.aten.threshold_backward(bmm(grad, params[j].transpose(1, 2)), x, 0)
-    return grads
 
 
 class _Linear(torch.autograd.Function):
@@ -456,7 +438,7 @@ class StackedDQN:
         c = self.config
         b_obs, b_next, b_act, b_rew, b_term = batch
         y = self.targets(b_next, b_rew, b_term)
-        gradient = self._gradient if enabled("backward") else self._autograd_gradient
+        gradient = self._gradient if hand_backward() else self._autograd_gradient
         grad = gradient(b_obs, b_act[..., None], y, mask)
         with torch.no_grad():
             # per-seed gradient-norm clipping (SB3: clip_grad_norm_ of each model), one row each
@@ -487,36 +469,12 @@ class StackedDQN:
 
     def _adam(self, grad: torch.Tensor, scale: torch.Tensor | None = None) -> None:
         """One Adam update of `flat` by ``grad * scale`` (rows, P; `scale` (rows, 1) the clipping
-        factors, None: 1) (torch's algorithm, betas 0.9 / 0.999, no weight decay) written with
-        one IEEE operation at a time: every seed's rows then round as they would alone. The
-        elementwise work is two fused passes (`replication.fast.kernels`) around the square root
-        (`replication.matmul.sqrt`, correctly rounded); they do exactly the operations of the
-        torch kernels ``g = grad * scale``, ``m.mul_(b1).add_(g * (1 - b1))``,
-        ``v.mul_(b2).add_((g * g).mul_(1 - b2))``, ``denom = sqrt(v).div_(rc).add_(eps)``,
-        ``flat.sub_((m / denom).mul_(step))``.
-
-        Why not ``torch.optim``'s fused or foreach Adam: their kernels contract several
-        operations (fused multiply-adds) in the vectorized loop but not in the scalar loop that
-        handles a tensor's last few elements, so a seed's result depended on where its rows fell
-        in the stacked tensor (measured: seed 3 alone and among 5 seeds differed in one output
-        bias after 54 updates). Plain multiply, add, sqrt and divide are correctly rounded in both
-        loops.
-        """
-        c, b1, b2 = self.config, 0.9, 0.999
+        factors, None: 1): torch's algorithm, betas 0.9 / 0.999, no weight decay, one IEEE
+        operation at a time, so every seed's rows round as they would alone
+        (`replication.fast.torch.adam_update`)."""
+        b1, b2 = 0.9, 0.999
         self.adam_step += 1
-        step_size = c.lr(self.t) / (1 - b1 ** self.adam_step)
+        step_size = self.config.lr(self.t) / (1 - b1 ** self.adam_step)
         root_correction = math.sqrt(1 - b2 ** self.adam_step)
-        if not enabled("adam"):  # the torch kernels the numba passes replicate
-            g = grad if scale is None else grad * scale
-            self.adam_m.mul_(b1).add_(g * (1 - b1))
-            self.adam_v.mul_(b2).add_((g * g).mul_(1 - b2))
-            denom = sqrt(self.adam_v).div_(root_correction).add_(c.adam_eps)
-            self.flat.sub_((self.adam_m / denom).mul_(step_size))
-            return
-        f32 = np.float32
-        scale = np.ones(len(grad), f32) if scale is None else scale.numpy()[:, 0]
-        m, v, v_nonzero = self.adam_m.numpy(), self.adam_v.numpy(), torch.empty_like(self.adam_v)
-        adam_moments(grad.numpy(), scale, m, v, v_nonzero.numpy(), f32(b1), f32(1 - b1), f32(b2),
-                     f32(1 - b2))
-        adam_step(self.flat.numpy(), m, v, sqrt(v_nonzero).numpy(), f32(root_correction),
-                  f32(c.adam_eps), f32(step_size))
+        adam_update(self.flat, self.adam_m, self.adam_v, grad, scale, b1, b2, step_size,
+                    root_correction, self.config.adam_eps)

@@ -352,7 +352,7 @@ def _assert_same_cartpoles(ours, theirs):
 def test_cartpole_vector_step_is_gymnasiums_bit_for_bit():
     # 64 envs x 3000 steps from starts spread over the whole box (near every threshold), some
     # envs reset by hand as the trainer does, the others left to gymnasium's auto-reset
-    from replication.envs.tasks import cartpole_vector_step
+    from replication.fast.gymnasium import cartpole_vector_step
 
     ours, theirs = _twin_cartpoles(64, 3)
     r = np.random.default_rng(0)
@@ -371,7 +371,7 @@ def test_cartpole_vector_step_is_gymnasiums_bit_for_bit():
 
 
 def test_cartpole_vector_step_rejects_what_gymnasium_would():
-    from replication.envs.tasks import cartpole_vector_step
+    from replication.fast.gymnasium import cartpole_vector_step
 
     ours, _ = _twin_cartpoles(4, 0)
     with pytest.raises(ValueError, match="zeros and ones"):

@@ -9,7 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from replication.envs.highway import FAST_VEHICLES, FastKinematicObservation, IndexedRoad, make_highway
+from replication.envs.highway import make_highway
+from replication.fast.highway import FAST_VEHICLES, FastKinematicObservation, IndexedRoad
 
 
 def _same_trajectories(env_id: str, episodes: int, config: dict, all_fast: bool = True,
@@ -61,7 +62,7 @@ def test_collision_pre_check_keeps_every_pair_the_exact_check_could_keep():
     "apart": pairs placed at the bound itself, an ulp inside and outside, are all kept."""
     from highway_env.vehicle.kinematics import Vehicle
 
-    from replication.envs.highway import _near_pairs
+    from replication.fast.highway import _near_pairs
 
     env, _ = make_highway("highway-fast-v0")
     env.reset(seed=0)
@@ -108,7 +109,7 @@ def _memo_lane(lane) -> None:
     """Make `lane` a `MemoStraightLane` as our envs do, through a one-lane network."""
     from highway_env.road.road import RoadNetwork
 
-    from replication.envs import highway
+    from replication.fast import highway
 
     network = RoadNetwork()
     network.add_lane("a", "b", lane)
@@ -118,7 +119,7 @@ def _memo_lane(lane) -> None:
 def test_lane_coordinates_in_python_floats_are_numpys():
     from highway_env.road.lane import StraightLane
 
-    from replication.envs import highway
+    from replication.fast import highway
 
     assert highway._dot_is_plain()  # the pinned OpenBLAS kernel
     for lane, position in _lanes_and_positions(0):
@@ -140,7 +141,7 @@ def _fused_dot(a, b):
 def test_a_dot_product_that_rounds_otherwise_keeps_highway_envs_own_code(monkeypatch):
     from highway_env.road.lane import StraightLane
 
-    from replication.envs import highway
+    from replication.fast import highway
 
     monkeypatch.setattr(highway.np, "dot", _fused_dot)
     highway._dot_is_plain.cache_clear()

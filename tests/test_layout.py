@@ -61,3 +61,15 @@ def test_the_readme_map_lists_every_module():
                                                           and p.parent.name != "methods")]
     missing = [m for m in modules if f"`{m}`" not in readme]
     assert not missing, f"the README's map lacks {missing}"
+
+
+def test_every_rewrite_a_fingerprinted_module_calls_is_fingerprinted_too():
+    """A rewrite's code decides the bytes its caller stores: a result kind's fingerprint
+    (`provenance.CODE`) holds every `replication.fast` module its modules import."""
+    from replication.experiment.provenance import CODE
+
+    graph = {m.removeprefix("replication."): {d.removeprefix("replication.") for d in deps}
+             for m, deps in imports().items()}
+    for kind, modules in CODE.items():
+        called = {d for m in modules for d in graph[m] if d.startswith("fast.")}
+        assert called - {"fast.proven"} <= set(modules), (kind, called - set(modules))

@@ -49,8 +49,8 @@ def test_the_switch_turns_every_rewrite_off_and_changes_no_stored_byte(tmp_path,
         calls.append(name)
         return original(name)
 
-    for module in ("replication.coverage", "replication.dqn", "replication.envs.highway",
-                   "replication.envs.tasks"):
+    for module in ("replication.fast.torch", "replication.fast.highway", "replication.fast.gymnasium",
+                   "replication.fast.neighbors"):
         monkeypatch.setattr(f"{module}.enabled", spy, raising=False)
     monkeypatch.setattr(proven, "enabled", spy)
     on = sweep_digests(tmp_path / "on")

@@ -53,11 +53,11 @@ def cartpole_play(params: list[torch.Tensor], starts: np.ndarray, n: int,
                    max_steps: int = 500) -> np.ndarray:
     """Returns (S * n,) of greedy episodes: snapshot ``s`` plays rows ``s * n ... s * n + n - 1``
     of `starts` (full states, (S * n, 4)) in gymnasium's `CartPoleVectorEnv` (its time limit
-    `max_steps`), stepped by `replication.envs.tasks.cartpole_vector_step` (its step, bit for
+    `max_steps`), stepped by `replication.fast.gymnasium.cartpole_vector_step` (its step, bit for
     bit)."""
     from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
-    from replication.envs.tasks import cartpole_vector_step
+    from replication.fast.gymnasium import cartpole_vector_step
 
     env = CartPoleVectorEnv(num_envs=len(starts), max_episode_steps=max_steps)
     env.reset(seed=0)  # its own generator is never used: every start is set below

@@ -3,7 +3,7 @@
 A task steps the real environments (gymnasium's vectorized CartPole, highway-env instances) and
 lets the trainer reset any one sub-environment to a chosen start. Nothing of the physics is
 changed: CartPole's vector step is gymnasium's arithmetic replayed in one numba loop
-(`cartpole_vector_step`, tested bitwise against gymnasium's). Every sub-environment draws its
+(`replication.fast.gymnasium.cartpole_vector_step`, tested bitwise against gymnasium's). Every sub-environment draws its
 randomness from its own seed's streams, so seed ``s`` behaves the same whether it runs alone or
 beside 49 others.
 """
@@ -15,9 +15,10 @@ from typing import Any, Protocol
 import numpy as np
 
 from replication.envs.adapters import CLASSIC_IDS, CartPoleAdapter, classic_adapter
+from replication.fast.gymnasium import cartpole_vector_step
 from replication.seeding import int_seed, rng
 
-__all__ = ["Task", "CartPoleTask", "HighwayTask", "GymTask", "ClassicTask", "cartpole_vector_step"]
+__all__ = ["Task", "CartPoleTask", "HighwayTask", "GymTask", "ClassicTask"]
 
 
 class Task(Protocol):
@@ -92,46 +93,6 @@ class CartPoleTask:
     def step(self, actions: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, ...]:
         obs, reward, terminated, truncated, _ = cartpole_vector_step(self.env, actions)
         return obs, reward.astype(np.float64), terminated, truncated
-
-
-def cartpole_vector_step(env: Any, action: np.ndarray) -> tuple:
-    """``env.step(action)`` of gymnasium's `CartPoleVectorEnv` `env` (Euler integrator, default
-    reward), returning and leaving behind the same arrays bit for bit in fewer numpy calls
-    (gymnasium's step makes some thirty on arrays of n); gymnasium's own step where
-    this rewrite is off (`replication.fast.proven`).
-
-    The physics is gymnasium's, replayed: the same float64 operations in the same order in one
-    numba loop (`replication.fast.kernels.cartpole_euler`), with numpy's cosine and sine, then
-    gymnasium's NEXT_STEP auto-reset of the envs done at the previous step (drawn from the env's
-    own generator, as it draws them). Where gymnasium spent its time: about 30 numpy calls on
-    arrays of n and an ``action_space.contains`` check per step. Tested bitwise against
-    ``env.step`` (`tests/test_envs.py`)."""
-    from replication.fast.kernels import cartpole_euler
-    from replication.fast.proven import enabled
-
-    if not enabled("cartpole_step"):
-        return env.step(action)
-    if env.kinematics_integrator != "euler" or env._sutton_barto_reward:
-        raise ValueError("cartpole_vector_step replays the Euler integrator and default reward")
-    action = np.asarray(action)
-    if action.shape != (env.num_envs,) or not ((action == 0) | (action == 1)).all():
-        raise ValueError(f"CartPole actions must be {env.num_envs} zeros and ones, got {action!r}")
-    state, n = env.state, env.num_envs
-    terminated = np.empty(n, dtype=bool)
-    constants = np.array([env.gravity, env.masspole, env.total_mass, env.length,
-                          env.polemass_length, env.force_mag, env.tau, env.x_threshold,
-                          env.theta_threshold_radians])
-    cartpole_euler(state, action.astype(np.int64), np.cos(state[2]), np.sin(state[2]),
-                   env.steps, terminated, constants)
-    truncated = env.steps >= env.max_episode_steps
-    reward = np.ones(n, dtype=np.float32)
-    done = env.prev_done
-    if done.any():
-        state[:, done] = env.np_random.uniform(low=env.low, high=env.high, size=(4, done.sum()))
-        env.steps[done] = 0
-        reward[done], terminated[done], truncated[done] = 0.0, False, False
-    env.prev_done = np.logical_or(terminated, truncated)
-    return state.T.astype(np.float32), reward, terminated, truncated, {}
 
 
 class GymTask:

@@ -38,14 +38,16 @@ REPO = Path(__file__).resolve().parents[2]
 CODE = {
     "training": ("dqn", "envs.adapters", "envs.greedy", "envs.highway", "envs.tasks",
                   "experiment.codepaths", "experiment.config", "experiment.engine",
-                  "experiment.lockstep", "experiment.provenance", "experiment.store", "fast.kernels",
-                  "matmul", "methods", "methods.dessca", "seeding", "starts", "validation"),
+                  "experiment.lockstep", "experiment.provenance", "experiment.store",
+                  "fast.gymnasium", "fast.highway", "fast.kernels", "fast.torch", "matmul",
+                  "methods", "methods.dessca", "seeding", "starts", "validation"),
     "coverage": ("coverage", "envs.adapters", "envs.highway", "envs.rollouts", "envs.wrappers",
                   "experiment.codepaths", "experiment.config", "experiment.measure",
-                  "experiment.provenance", "experiment.store", "fast.tsne_descent", "seeding",
-                  "starts", "validation"),
+                  "experiment.provenance", "experiment.store", "fast.highway", "fast.neighbors",
+                  "fast.tsne_descent", "seeding", "starts", "validation"),
     "evaluation": ("dqn", "envs.adapters", "envs.greedy", "experiment.codepaths",
-                  "experiment.evaluation", "experiment.store", "matmul", "seeding"),
+                  "experiment.evaluation", "experiment.store", "fast.gymnasium", "fast.kernels",
+                  "fast.torch", "matmul", "seeding"),
 }
 """The modules of `replication` (dotted, below the package) whose source decides each kind of
 stored result. A result is reused only while the fingerprint of its kind's modules is unchanged."""

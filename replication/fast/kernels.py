@@ -1,5 +1,4 @@
-"""Numba kernels (one thread, no fast-math): the stacked DQN's optimizer step, and CartPole's
-vector step (`cartpole_euler`, for `replication.envs.tasks.cartpole_vector_step`).
+"""Numba kernels (one thread, no fast-math) of the stacked DQN's optimizer step.
 
 Adam's gradient scaling and update are eleven torch kernels over (rows, P) tensors that do not
 fit a core's cache together (grad, m, v and the weights), each streaming them once more; these
@@ -21,7 +20,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["adam_moments", "adam_step", "cartpole_euler"]
+__all__ = ["adam_moments", "adam_step"]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -59,33 +58,3 @@ def adam_step(weights: np.ndarray, m: np.ndarray, v: np.ndarray, root_v: np.ndar
             root = root_v[r, k] if v[r, k] != 0 else np.float32(0)
             denom = root / root_correction + eps
             weights[r, k] = weights[r, k] - (m[r, k] / denom) * step_size
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def cartpole_euler(state: np.ndarray, action: np.ndarray, costheta: np.ndarray,
-                   sintheta: np.ndarray, steps: np.ndarray, terminated: np.ndarray,
-                   constants: np.ndarray) -> None:
-    """In place, one Euler step of every CartPole of `state` (4, n) under `action` (n,), given
-    ``cos`` and ``sin`` of its angle (numpy's: its vectorized sine may round otherwise than
-    libm's), with gymnasium's ``CartPoleVectorEnv.step`` arithmetic in its order: `constants`
-    holds gravity, masspole, total_mass, length, polemass_length, force_mag, tau, x_threshold,
-    theta_threshold_radians. Counts the step in `steps` (int32) and writes `terminated`."""
-    gravity, masspole, total_mass, length = constants[0], constants[1], constants[2], constants[3]
-    polemass_length, force_mag, tau = constants[4], constants[5], constants[6]
-    x_threshold, theta_threshold = constants[7], constants[8]
-    for i in range(state.shape[1]):
-        x, x_dot, theta, theta_dot = state[0, i], state[1, i], state[2, i], state[3, i]
-        force = np.sign(action[i] - 0.5) * force_mag
-        c, s = costheta[i], sintheta[i]
-        temp = (force + polemass_length * (theta_dot * theta_dot) * s) / total_mass
-        thetaacc = (gravity * s - c * temp) / (
-            length * (4.0 / 3.0 - masspole * (c * c) / total_mass))
-        xacc = temp - polemass_length * thetaacc * c / total_mass
-        x = x + tau * x_dot
-        x_dot = x_dot + tau * xacc
-        theta = theta + tau * theta_dot
-        theta_dot = theta_dot + tau * thetaacc
-        state[0, i], state[1, i], state[2, i], state[3, i] = x, x_dot, theta, theta_dot
-        terminated[i] = (x < -x_threshold or x > x_threshold or theta < -theta_threshold
-                         or theta > theta_threshold)
-        steps[i] += 1

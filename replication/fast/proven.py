@@ -46,14 +46,15 @@ PROVEN = {
     "tsne_descent": Proof("openTSNE", "1.0.4", "openTSNE's Barnes-Hut gradient descent "
                           "(replication.fast.tsne_descent)", architecture="x86_64"),
     "highway": Proof("highway-env", "1.12.1", "highway-env's road, vehicles and kinematic "
-                     "observation (the fast classes of replication.envs.highway)"),
+                     "observation (replication.fast.highway)"),
     "cartpole_step": Proof("gymnasium", "1.4.0", "CartPoleVectorEnv.step "
-                           "(replication.envs.tasks.cartpole_vector_step)"),
-    "adam": Proof("torch", "2.13.0", "torch's Adam arithmetic (replication.fast.kernels)"),
+                           "(replication.fast.gymnasium.cartpole_vector_step)"),
+    "adam": Proof("torch", "2.13.0", "torch's Adam arithmetic (replication.fast.torch)"),
     "backward": Proof("torch", "2.13.0", "autograd's backward of the DQN "
-                      "(replication.dqn.backward, aten op signatures)"),
+                      "(replication.fast.torch.backward, aten op signatures)"),
     "knn_tree": Proof("scikit-learn", "1.9.1", "openTSNE's neighbour query in reference "
-                      "placement (a k-d tree; reads scikit-learn's private _fit_method)"),
+                      "placement (replication.fast.neighbors; reads scikit-learn's private "
+                      "_fit_method)"),
 }
 """rewrite -> what it was proven against."""
 

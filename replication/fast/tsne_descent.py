@@ -39,7 +39,7 @@ from numba import types
 from numba.extending import intrinsic
 from openTSNE.tsne import gradient_descent, kl_divergence_bh
 
-__all__ = ["BarnesHutDescent", "TSNE"]
+__all__ = ["BarnesHutDescent", "TSNE", "tsne_class"]
 
 EPSILON = float(np.finfo(np.float64).eps)
 """openTSNE's ``EPSILON``: added to every squared distance, to the normalizing sum, and the
@@ -410,3 +410,11 @@ class TSNE(openTSNE.TSNE):
         embedding = super().prepare_initial(X, affinities, initialization)
         embedding.optimizer = BarnesHutDescent()
         return embedding
+
+
+def tsne_class() -> type:
+    """The seam: our `TSNE` where the installed openTSNE (and architecture) is the proven one
+    (`replication.fast.proven`), openTSNE's own ``TSNE`` otherwise; either gives the same maps."""
+    from replication.fast.proven import enabled
+
+    return TSNE if enabled("tsne_descent") else openTSNE.TSNE

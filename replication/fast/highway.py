@@ -1,0 +1,504 @@
+"""The exact rewrites of highway-env 1.12.1's simulation step: the same floats, in fewer
+Python calls. The seam `speed_up` is what `replication.envs.highway` calls: it swaps the
+classes of an env's road, network, observation and vehicles for the rewrites here, in place
+(the same objects, state and generators), when `replication.fast.proven` says the installed
+highway-env is the proven one; otherwise it leaves highway-env's own code running.
+
+The rewrites: lanes that remember their local coordinates (`MemoStraightLane`), a network that
+finds a position's closest lane from a table (`FastRoadNetwork`), a road that finds neighbours
+and collision candidates from arrays (`IndexedRoad`), a kinematic observation in numpy
+(`FastKinematicObservation`), and highway-env's IDM and steering code with scalar clips and
+cached kinematics (`FAST_VEHICLES`). `tests/test_highway_exact.py` proves them step by step
+against highway-env's own env.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+from highway_env import utils as highway_utils
+from highway_env.envs.common.observation import KinematicObservation
+from highway_env.road.lane import AbstractLane, StraightLane
+from highway_env.road.road import Road, RoadNetwork
+from highway_env.vehicle.kinematics import Vehicle as HighwayVehicle
+from highway_env.vehicle.objects import Landmark
+
+from replication.fast.proven import enabled
+
+__all__ = ["speed_up", "MemoStraightLane", "FastRoadNetwork", "IndexedRoad",
+           "FastKinematicObservation", "FAST_VEHICLES"]
+
+
+class _LaneTable:
+    """Every candidate vehicle's coordinates in one lane, as Python lists: s, on-lane flags."""
+
+    def __init__(self, lane: Any, candidates: list) -> None:
+        self.s, self.on = [], []
+        straight = type(lane) is MemoStraightLane
+        if straight:  # ``AbstractLane.on_lane`` with margin 1 for a straight lane, inlined
+            half, low, high = lane.width / 2 + 1, -lane.VEHICLE_LENGTH, lane.length + lane.VEHICLE_LENGTH
+        for v in candidates:
+            s, lateral = lane.local_coordinates(v.position)
+            self.s.append(s)
+            if straight:
+                self.on.append(abs(lateral) <= half and low <= s < high)
+            else:
+                self.on.append(lane.on_lane(v.position, s, lateral, margin=1))
+
+
+def _lanes_offsets(road: Any, lane: Any, lane_index: tuple) -> list:
+    """The lanes ``Road.neighbour_vehicles`` searches, in its order, with offsets."""
+    lanes_offsets = [(lane, 0)]
+    if road.neighbour_vehicles_connected_lanes:
+        _from, _to, _id = lane_index
+        for next_lanes in road.network.graph.get(_to, {}).values():
+            if _id < len(next_lanes):
+                lanes_offsets.append((next_lanes[_id], lane.length))
+            elif next_lanes:
+                lanes_offsets.append((next_lanes[0], lane.length))
+        for to_dict in road.network.graph.values():
+            if _from in to_dict:
+                prev_lanes = to_dict[_from]
+                if _id < len(prev_lanes):
+                    prev_lane = prev_lanes[_id]
+                elif prev_lanes:
+                    prev_lane = prev_lanes[0]
+                else:
+                    continue
+                lanes_offsets.append((prev_lane, -prev_lane.length))
+    return lanes_offsets
+
+
+class MemoStraightLane(StraightLane):
+    """highway-env's ``StraightLane`` whose ``local_coordinates`` remembers its answers by
+    position (the exact float64 bytes) until `IndexedRoad` steps the vehicles. One
+    simulation step asks it the same questions many times: every vehicle's closest lane
+    (``Vehicle.on_state_update``, all lanes), the neighbour tables, steering and
+    ``lane_distance_to`` all ask for the same vehicle positions, which only move in
+    ``Road.step``. A remembered answer is the value computed for those same bytes, so
+    nothing changes. A new answer is computed in Python floats (`_coordinates`) where that
+    rounds as numpy does, else by ``StraightLane.local_coordinates``."""
+
+    _memo: dict
+    _frame: tuple
+    """(start, direction, lateral direction) as six Python floats."""
+
+    def local_coordinates(self, position: Any) -> tuple[float, float]:
+        if (type(position) is not np.ndarray or position.dtype != np.float64
+                or position.shape != (2,)):
+            return super().local_coordinates(position)
+        key = position.tobytes()
+        found = self._memo.get(key)
+        if found is None:
+            if self._frame is None:
+                found = super().local_coordinates(position)
+            else:
+                found = self._coordinates(*position.tolist())
+            self._memo[key] = found
+        return found
+
+    def _coordinates(self, p0: float, p1: float) -> tuple[float, float]:
+        """``StraightLane.local_coordinates`` in Python floats: ``position - start`` and the two
+        2-vector ``np.dot`` products, which round as ``a0 * b0 + a1 * b1`` where `_dot_is_plain`
+        (the pinned OpenBLAS kernel; ``tests/test_highway_exact.py`` checks whole trajectories)."""
+        s0, s1, u0, u1, v0, v1 = self._frame
+        d0, d1 = p0 - s0, p1 - s1
+        return d0 * u0 + d1 * u1, d0 * v0 + d1 * v1
+
+
+class FastRoadNetwork(RoadNetwork):
+    """highway-env's ``RoadNetwork`` whose ``get_closest_lane_index`` (every vehicle, every
+    simulation step, over every lane) computes ``AbstractLane.distance_with_heading`` inline
+    and takes the first smallest distance in Python instead of ``np.argmin`` of a list (the
+    same index: numpy's argmin is the first minimum too; with a NaN among the distances it
+    falls back to numpy's rule, the first NaN)."""
+
+    def get_closest_lane_index(self, position: Any, heading: float | None = None) -> tuple:
+        if heading is None:
+            return super().get_closest_lane_index(position, heading)
+        best_index, best = None, None
+        for _from, to_dict in self.graph.items():
+            for _to, lanes in to_dict.items():
+                for _id, lane in enumerate(lanes):
+                    s, r = lane.local_coordinates(position)
+                    angle = abs(lane.local_angle(heading, s))
+                    d = abs(r) + max(s - lane.length, 0) + max(0 - s, 0) + 1.0 * angle
+                    if d != d:
+                        return super().get_closest_lane_index(position, heading)
+                    if best is None or d < best:
+                        best_index, best = (_from, _to, _id), d
+        return best_index
+
+
+@functools.lru_cache(maxsize=None)
+def _dot_is_plain() -> bool:
+    """Whether numpy's ``np.dot`` of two float64 2-vectors rounds as ``a0 * b0 + a1 * b1`` in
+    this process (OpenBLAS's ``ddot``: so on its Haswell kernel, which
+    `replication.experiment.codepaths` pins; a kernel that fuses the second product differs in
+    about a quarter of random inputs, so 256 of them tell)."""
+    pairs = np.random.default_rng(0).normal(size=(256, 2, 2)) * [[[300.0], [1.0]]]
+    return all(float(np.dot(a, b)) == a[0] * b[0] + a[1] * b[1] for a, b in pairs)
+
+
+def _plain_frame(lane: Any) -> bool:
+    """Whether the lane's start and directions are 2-vectors that convert to float64 exactly
+    (as numpy converts them in ``position - start``)."""
+    arrays = (lane.start, lane.direction, lane.direction_lateral)
+    return all(isinstance(a, np.ndarray) and a.shape == (2,)
+               and (a.dtype == np.float64 or a.dtype == np.float32
+                    or (a.dtype.kind in "iu" and np.all(np.abs(a) < 2**53)))
+               for a in arrays)
+
+
+def _memo_lanes(network: Any) -> list:
+    """Every ``StraightLane`` of `network` made a `MemoStraightLane` (the same object)."""
+    lanes = []
+    for to_dict in network.graph.values():
+        for lane_list in to_dict.values():
+            for lane in lane_list:
+                if type(lane) is StraightLane:
+                    lane.__class__, lane._memo, lane._frame = MemoStraightLane, {}, None
+                    if _dot_is_plain() and _plain_frame(lane):
+                        lane._frame = tuple(float(x) for x in (
+                            *lane.start, *lane.direction, *lane.direction_lateral))
+                    lanes.append(lane)
+    return lanes
+
+
+def _collision_rules() -> tuple:
+    from highway_env.vehicle.objects import RoadObject
+
+    return RoadObject.handle_collisions, RoadObject._is_colliding
+
+
+_HANDLE, _IS_COLLIDING = _collision_rules()
+
+
+def _near_pairs(vehicles: list, dt: float) -> list[list[int]]:
+    """For each vehicle i, the later vehicles j (ascending) for which ``handle_collisions(i, j)``
+    might have an effect. It has none unless one of the two checks collisions and both are
+    collidable, or when ``RoadObject._is_colliding``'s spherical pre-check
+    ``|p_j - p_i| > (d_i + d_j) / 2 + v_i dt`` holds. Here the distances are computed for all
+    pairs at once, in plain float64 (numpy's ``norm`` of one pair rounds differently, by an ulp
+    or two), and a pair is dropped only when it is farther than the bound by a relative margin
+    of 1e-9, so every pair the exact check could keep is kept (and checked by highway-env's own
+    code), instead of highway-env's O(n^2) Python loop of pre-checks."""
+    n = len(vehicles)
+    if not all(type(v).handle_collisions is _HANDLE and type(v)._is_colliding is _IS_COLLIDING
+               for v in vehicles):  # a vehicle class with its own collision rule: check all
+        return [list(range(i + 1, n)) for i in range(n)]
+    checks = np.array([bool(v.check_collisions) for v in vehicles])
+    collidable = np.array([bool(v.collidable) for v in vehicles])
+    if not checks.any() or not collidable.any():  # every pair returns at its first test
+        return [[] for _ in range(n)]
+    position = np.array([v.position for v in vehicles], dtype=np.float64)
+    diagonal = np.array([v.diagonal for v in vehicles], dtype=np.float64)
+    speed = np.array([v.speed for v in vehicles], dtype=np.float64)
+    delta = position[None, :, :] - position[:, None, :]
+    distance = np.sqrt((delta * delta).sum(-1))
+    bound = (diagonal[:, None] + diagonal[None, :]) / 2 + speed[:, None] * dt
+    far = distance > bound * (1 + 1e-9) + 1e-9  # NaN compares false: kept
+    # handle_collisions returns at once unless one of the two checks collisions and both are
+    # collidable
+    tested = (checks[:, None] | checks[None, :]) & collidable[:, None] & collidable[None, :]
+    rows, cols = np.nonzero(np.triu(tested & ~far, 1))
+    near: list[list[int]] = [[] for _ in range(n)]
+    for i, j in zip(rows.tolist(), cols.tolist()):
+        near[i].append(j)
+    return near
+
+
+class IndexedRoad(Road):
+    """highway-env's ``Road`` whose ``neighbour_vehicles`` reads per-lane tables of every
+    vehicle's lane coordinates, computed once per lane and simulation step instead of once per
+    query (highway-env scans all vehicles for every query, its issue #36). Exact: the same ``local_coordinates`` and ``on_lane`` calls give the same
+    floats, and the selection keeps ``Road.neighbour_vehicles``'s rules (the nearest vehicle
+    at or ahead of s, the last of equals; the nearest behind, the first of equals; the first
+    lane a vehicle is on). Tables are dropped whenever positions change (``step``) or the
+    vehicles do (keyed by their counts)."""
+
+    memo_lanes: list = []
+    """The network's `MemoStraightLane` objects, whose answers `step` drops."""
+
+    def step(self, dt: float) -> None:
+        """``Road.step``: every vehicle steps, then every pair and object is checked for a
+        collision in ``Road.step``'s order, except the pairs `_near_pairs` proves apart."""
+        for vehicle in self.vehicles:
+            vehicle.step(dt)
+        near = _near_pairs(self.vehicles, dt)
+        for i, vehicle in enumerate(self.vehicles):
+            for j in near[i]:
+                vehicle.handle_collisions(self.vehicles[j], dt)
+            for other in self.objects:
+                vehicle.handle_collisions(other, dt)
+        for lane in self.memo_lanes:  # positions moved: old answers only take memory
+            lane._memo.clear()
+        self._tables = {}
+
+    def _candidates(self) -> tuple[list, dict]:
+        key = (len(self.vehicles), len(self.objects))
+        cache = getattr(self, "_tables", None)
+        if cache is None or cache.get("key") != key:
+            candidates = [v for v in self.vehicles + self.objects if not isinstance(v, Landmark)]
+            cache = self._tables = {"key": key, "candidates": candidates}
+        return cache["candidates"], cache
+
+    def neighbour_vehicles(self, vehicle: Any, lane_index: Any = None) -> tuple:
+        lane_index = lane_index or vehicle.lane_index
+        if not lane_index:
+            return None, None
+        lane = self.network.get_lane(lane_index)
+        s = lane.local_coordinates(vehicle.position)[0]
+        candidates, cache = self._candidates()
+        tables = []
+        for search_lane, offset in _lanes_offsets(self, lane, lane_index):
+            table = cache.get(id(search_lane))
+            if table is None:
+                table = cache[id(search_lane)] = _LaneTable(search_lane, candidates)
+            tables.append((table, offset))
+        s_front = s_rear = v_front = v_rear = None
+        for j, v in enumerate(candidates):  # Road.neighbour_vehicles's loop, on the tables
+            if v is vehicle:
+                continue
+            for table, offset in tables:
+                if not table.on[j]:
+                    continue
+                s_v = table.s[j] + offset
+                if s <= s_v and (s_front is None or s_v <= s_front):
+                    s_front, v_front = s_v, v
+                if s_v < s and (s_rear is None or s_v > s_rear):
+                    s_rear, v_rear = s_v, v
+                break
+        return v_front, v_rear
+
+
+class FastKinematicObservation(KinematicObservation):
+    """highway-env's ``KinematicObservation`` built in numpy instead of pandas (whose DataFrame
+    construction and normalization dominate highway-env's observation), for the
+    features that need no lane geometry (`SIMPLE`; others fall back to highway-env's own
+    code). Exact: the same values (``position``, ``velocity``, the ego's subtracted as in
+    ``Vehicle.to_dict``), the same ``lmap`` and clipping arithmetic in float64, the same rows,
+    padding, order and cast."""
+
+    SIMPLE = ("presence", "x", "y", "vx", "vy")
+
+    def _row(self, vehicle: Any, origin: Any) -> list[float]:
+        velocity = vehicle.velocity
+        d = {"presence": 1, "x": vehicle.position[0], "y": vehicle.position[1],
+             "vx": velocity[0], "vy": velocity[1]}
+        if origin is not None:
+            o_velocity = origin.velocity
+            for key, value in (("x", origin.position[0]), ("y", origin.position[1]),
+                               ("vx", o_velocity[0]), ("vy", o_velocity[1])):
+                d[key] -= value
+        return [d[f] for f in self.features]
+
+    def _ranges(self) -> dict:
+        if not self.features_range:  # as KinematicObservation.normalize_obs sets them
+            side_lanes = self.env.road.network.all_side_lanes(self.observer_vehicle.lane_index)
+            self.features_range = {
+                "x": [-5.0 * HighwayVehicle.MAX_SPEED, 5.0 * HighwayVehicle.MAX_SPEED],
+                "y": [-AbstractLane.DEFAULT_WIDTH * len(side_lanes),
+                      AbstractLane.DEFAULT_WIDTH * len(side_lanes)],
+                "vx": [-2 * HighwayVehicle.MAX_SPEED, 2 * HighwayVehicle.MAX_SPEED],
+                "vy": [-2 * HighwayVehicle.MAX_SPEED, 2 * HighwayVehicle.MAX_SPEED],
+            }
+        return self.features_range
+
+    def observe(self) -> np.ndarray:
+        if not self.env.road or set(self.features) - set(self.SIMPLE):
+            return super().observe()
+        from highway_env import utils
+
+        ego = self.observer_vehicle
+        close = self.env.road.close_objects_to(
+            ego, self.env.PERCEPTION_DISTANCE, count=self.vehicles_count - 1,
+            see_behind=self.see_behind, sort=self.order == "sorted",
+            vehicles_only=not self.include_obstacles)
+        origin = ego if not self.absolute else None
+        rows = [self._row(ego, None)]
+        if close:
+            rows += [self._row(v, origin) for v in close[-self.vehicles_count + 1:]]
+        data = np.array(rows, dtype=np.float64)
+        if self.normalize:
+            for feature, f_range in self._ranges().items():
+                if feature in self.features:
+                    j = self.features.index(feature)
+                    data[:, j] = utils.lmap(data[:, j], [f_range[0], f_range[1]], [-1, 1])
+                    if self.clip:
+                        data[:, j] = np.clip(data[:, j], -1, 1)
+        if len(data) < self.vehicles_count:
+            data = np.concatenate([data, np.zeros((self.vehicles_count - len(data),
+                                                   len(self.features)))])
+        obs = data.copy()
+        if self.order == "shuffled":
+            self.env.np_random.shuffle(obs[1:])
+        return obs.astype(self.space().dtype)
+
+
+def _clip(x: Any, low: float, high: float) -> Any:
+    """``np.clip`` of one scalar (``low <= high``), without its array machinery: the same value,
+    NaN included (every comparison with NaN is false, and ``np.clip`` returns the NaN too)."""
+    return float(low) if x < low else float(high) if x > high else x
+
+
+def _steering_control(self, target_lane_index: Any) -> float:
+    """``ControlledVehicle.steering_control`` with scalar clips."""
+    utils = highway_utils
+    target_lane = self.road.network.get_lane(target_lane_index)
+    lane_coords = target_lane.local_coordinates(self.position)
+    lane_next_coords = lane_coords[0] + self.speed * self.TAU_PURSUIT
+    lane_future_heading = target_lane.heading_at(lane_next_coords)
+    lateral_speed_command = -self.KP_LATERAL * lane_coords[1]
+    heading_command = np.arcsin(_clip(lateral_speed_command / utils.not_zero(self.speed), -1, 1))
+    heading_ref = lane_future_heading + _clip(heading_command, -np.pi / 4, np.pi / 4)
+    heading_rate_command = self.KP_HEADING * utils.wrap_to_pi(heading_ref - self.heading)
+    slip_angle = np.arcsin(_clip(
+        self.LENGTH / 2 / utils.not_zero(self.speed) * heading_rate_command, -1, 1))
+    steering_angle = np.arctan(2 * np.tan(slip_angle))
+    steering_angle = _clip(steering_angle, -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
+    return float(steering_angle)
+
+
+def _idm_act(self, action: Any = None) -> None:
+    """``IDMVehicle.act`` with scalar clips."""
+    if self.crashed:
+        return
+    action = {}
+    self.follow_road()
+    if self.enable_lane_change:
+        self.change_lane_policy()
+    action["steering"] = _clip(self.steering_control(self.target_lane_index),
+                               -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
+    front_vehicle, rear_vehicle = self.road.neighbour_vehicles(self, self.lane_index)
+    action["acceleration"] = self.acceleration(
+        ego_vehicle=self, front_vehicle=front_vehicle, rear_vehicle=rear_vehicle)
+    if self.lane_index != self.target_lane_index:
+        front_vehicle, rear_vehicle = self.road.neighbour_vehicles(self, self.target_lane_index)
+        target_idm_acceleration = self.acceleration(
+            ego_vehicle=self, front_vehicle=front_vehicle, rear_vehicle=rear_vehicle)
+        action["acceleration"] = min(action["acceleration"], target_idm_acceleration)
+    action["acceleration"] = _clip(action["acceleration"], -self.ACC_MAX, self.ACC_MAX)
+    HighwayVehicle.act(self, action)
+
+
+def _idm_acceleration(self, ego_vehicle: Any, front_vehicle: Any = None,
+                      rear_vehicle: Any = None) -> float:
+    """``IDMVehicle.acceleration`` with a scalar clip."""
+    utils = highway_utils
+    if not ego_vehicle or not isinstance(ego_vehicle, HighwayVehicle):
+        return 0
+    ego_target_speed = getattr(ego_vehicle, "target_speed", 0)
+    if ego_vehicle.lane and ego_vehicle.lane.speed_limit is not None:
+        ego_target_speed = _clip(ego_target_speed, 0, ego_vehicle.lane.speed_limit)
+    acceleration = self.COMFORT_ACC_MAX * (1 - np.power(
+        max(ego_vehicle.speed, 0) / abs(utils.not_zero(ego_target_speed)), self.DELTA))
+    if front_vehicle:
+        d = ego_vehicle.lane_distance_to(front_vehicle)
+        acceleration -= self.COMFORT_ACC_MAX * np.power(
+            self.desired_gap(ego_vehicle, front_vehicle) / utils.not_zero(d), 2)
+    return acceleration
+
+
+_ROOT_OF: dict = {}
+"""``np.sqrt(ab)`` of the IDM gap by ``ab`` (a constant of the class)."""
+
+
+def _idm_desired_gap(self, ego_vehicle: Any, front_vehicle: Any = None,
+                     projected: bool = True) -> float:
+    """``IDMVehicle.desired_gap`` with its constant square root remembered."""
+    d0 = self.DISTANCE_WANTED
+    tau = self.TIME_WANTED
+    ab = -self.COMFORT_ACC_MAX * self.COMFORT_ACC_MIN
+    dv = (np.dot(ego_vehicle.velocity - front_vehicle.velocity, ego_vehicle.direction)
+          if projected else ego_vehicle.speed - front_vehicle.speed)
+    root = _ROOT_OF.get(ab)
+    if root is None:
+        root = _ROOT_OF[ab] = np.sqrt(ab)
+    return d0 + ego_vehicle.speed * tau + ego_vehicle.speed * dv / (2 * root)
+
+
+def _cached_direction(self) -> np.ndarray:
+    heading = self.heading
+    if self._direction_of is not heading:
+        d = np.array([np.cos(heading), np.sin(heading)])
+        d.flags.writeable = False
+        self._direction_cache, self._direction_of = d, heading
+    return self._direction_cache
+
+
+def _cached_velocity(self) -> np.ndarray:
+    speed, heading = self.speed, self.heading
+    of = self._velocity_of
+    if of is None or of[0] is not speed or of[1] is not heading:
+        v = speed * self.direction
+        v.flags.writeable = False
+        self._velocity_cache, self._velocity_of = v, (speed, heading)
+    return self._velocity_cache
+
+
+class _CachedKinematics:
+    """The class attributes of the fast vehicles' ``direction`` and ``velocity``: highway-env
+    recomputes ``[cos h, sin h]`` and its product with the speed at every read (several per
+    vehicle and step); these keep them while the heading and speed objects stay the same ones, as
+    read-only arrays (a caller writing into one fails loudly)."""
+
+    direction, velocity = property(_cached_direction), property(_cached_velocity)
+    _direction_of = _velocity_of = None
+
+
+def _fast_vehicle_classes() -> dict:
+    """Subclasses of highway-env's ``IDMVehicle`` and ``MDPVehicle`` whose ``act``,
+    ``acceleration``, ``desired_gap`` and ``steering_control`` are highway-env 1.12.1's own code
+    (copied from ``highway_env/vehicle/behavior.py`` and ``controller.py``) with every scalar
+    ``np.clip`` replaced by `_clip` (numpy's clip of a Python float is slow, and the step makes
+    some ten such calls per vehicle) and the constant ``np.sqrt(ab)`` of the IDM gap remembered; their ``direction`` and
+    ``velocity`` are cached while heading and speed are unchanged (`_CachedKinematics`). Nothing
+    else changes (``np.arcsin``, ``np.power``, ``np.dot`` stay numpy's, so every float is the
+    same: numpy's power and dot differ from Python's ``**`` and a plain sum of products in some
+    inputs; `tests/test_highway_exact.py`). Keyed by the class each replaces. The attributes are
+    copied into each class body, not inherited from a mixin, so that ``__class__`` can be swapped
+    on highway-env's instances (a mixin base changes the layout Python checks)."""
+    from highway_env.vehicle.behavior import IDMVehicle
+    from highway_env.vehicle.controller import MDPVehicle
+
+    kinematics = {name: _CachedKinematics.__dict__[name]
+                  for name in ("direction", "velocity", "_direction_of", "_velocity_of")}
+    fast_idm = type("FastIDMVehicle", (IDMVehicle,), {
+        **kinematics, "__module__": __name__, "act": _idm_act, "acceleration": _idm_acceleration,
+        "desired_gap": _idm_desired_gap, "steering_control": _steering_control})
+    fast_mdp = type("FastMDPVehicle", (MDPVehicle,), {
+        **kinematics, "__module__": __name__, "steering_control": _steering_control})
+    return {IDMVehicle: fast_idm, MDPVehicle: fast_mdp}
+
+
+FAST_VEHICLES = _fast_vehicle_classes()
+
+
+
+def speed_up(env: Any, part: str) -> None:
+    """Swap `part` of highway-env env `env` for its rewrite, in place, where the installed
+    highway-env is the proven one (`enabled`): ``"observation"`` (a kinematic observation),
+    ``"road"`` (the road, its network and lanes: call after ``_create_road``) or ``"vehicles"``
+    (every vehicle of a class in `FAST_VEHICLES`: call after ``_create_vehicles``)."""
+    if part not in ("observation", "road", "vehicles"):
+        raise ValueError(f"unknown part {part!r}: choose observation, road or vehicles")
+    if not enabled("highway"):
+        return
+    if part == "observation":
+        if type(env.observation_type) is KinematicObservation:
+            env.observation_type.__class__ = FastKinematicObservation
+    elif part == "road":
+        road = env.road
+        env.road = IndexedRoad(network=road.network, vehicles=road.vehicles,
+                               road_objects=road.objects, np_random=road.np_random,
+                               record_history=road.record_history,
+                               neighbour_vehicles_connected_lanes=road.neighbour_vehicles_connected_lanes)
+        env.road.memo_lanes = _memo_lanes(road.network)
+        if type(road.network) is RoadNetwork:
+            road.network.__class__ = FastRoadNetwork
+    else:
+        for vehicle in env.road.vehicles:
+            vehicle.__class__ = FAST_VEHICLES.get(type(vehicle), type(vehicle))
