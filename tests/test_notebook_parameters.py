@@ -71,3 +71,51 @@ def test_bounds_may_name_other_parameters_or_compute_from_them():
     low = smallest("04_beyond", {"tasks": ["mountaincar"], "env_steps": 900})
     assert low["k_steps"] == 201 and low["env_steps"] == 201 and low["runs"] == 2
     assert smallest("04_beyond", {"tasks": ["acrobot"]})["k_steps"] == 501
+
+
+def test_a_declaration_beside_a_parameter_gives_its_rule_and_scales(tmp_path, monkeypatch):
+    import json
+
+    from replication.tools import notebook
+
+    cell = ('runs = 50  # seeds; the paper: 50  {quick: 4, tiny: 2, min: 2, max: len(SEEDS), '
+            'why: "intervals: need 2"}\n'
+            'k = 100  # batch  {min: 1}\n'
+            'episodes = 1000  # per run  {min: k, multiple_of: "k"}\n'
+            'mode = "a"  # {choices: ("a", "b")}\n')
+    nb = {"cells": [{"cell_type": "code", "metadata": {"tags": ["parameters"]},
+                     "source": cell}]}
+    (tmp_path / "09_x.ipynb").write_text(json.dumps(nb))
+    monkeypatch.setattr("replication.experiment.paths.NOTEBOOKS", tmp_path)
+    monkeypatch.setattr(notebook, "bound_names", lambda: {"SEEDS": range(50), "len": len})
+    assert notebook.scale_values("09_x", "quick") == {"runs": 4}
+    assert notebook.scale_values("09_x", "tiny") == {"runs": 2}
+    rules = notebook.rules("09_x")
+    assert rules["runs"].maximum == 50 and rules["runs"].why == "intervals: need 2"
+    assert rules["mode"].choices == ("a", "b")
+    with pytest.raises(ValueError, match=r"runs=1 is below its minimum 2: intervals: need 2"):
+        notebook.check_rules({"runs": 1, "k": 10, "episodes": 20, "mode": "a"}, "09_x")
+    with pytest.raises(ValueError, match="episodes=25 is not a multiple of k=10"):
+        notebook.check_rules({"runs": 2, "k": 10, "episodes": 25, "mode": "a"}, "09_x")
+    assert notebook.smallest("09_x", {})["episodes"] == 1
+    nb["cells"][0]["source"] = "runs = 5  # {minimum: 2}\n"
+    (tmp_path / "09_x.ipynb").write_text(json.dumps(nb))
+    with pytest.raises(ValueError, match=r"unknown key\(s\) \['minimum'\]"):
+        notebook.declarations("09_x")
+
+
+def test_the_parameter_guard_names_no_notebook():
+    """Rules, smoke and test values live in the notebooks: no string in the guard's code (its
+    docstrings aside) is a notebook's name."""
+    import ast
+    import re
+
+    from replication.experiment.paths import REPO
+
+    tree = ast.parse((REPO / "replication" / "tools" / "notebook.py").read_text())
+    docstrings = {id(node.body[0].value) for node in ast.walk(tree)
+                  if isinstance(node, (ast.Module, ast.FunctionDef, ast.ClassDef)) and node.body
+                  and isinstance(node.body[0], ast.Expr)}
+    names = [node.value for node in ast.walk(tree) if isinstance(node, ast.Constant)
+             and isinstance(node.value, str) and id(node) not in docstrings]
+    assert names and not [n for n in names if re.match(r"\d\d_[a-z]", n)]

@@ -9,39 +9,16 @@ import pytest
 from papermill.exceptions import PapermillExecutionError
 
 from replication.analysis import evidence
-from replication.tools.notebook import SCALE, quick_parameters, rules, smallest
+from replication.tools.notebook import SCALE, quick_parameters, rules, scale_values, smallest
 from replication.experiment.paths import NOTEBOOKS, REPO
 from replication.tools import verify
 from replication.tools.reproduce import KERNEL, notebooks
 
 ALL = notebooks()
 # Tiny parameters per notebook: the smoke scale of `make reproduce QUICK=1`, or smaller.
-TINY = {
-    "00_apc": {"episodes": 20, "k": 10, "max_embedded": 200, "reference_states": 300},
-    "01_cartpole": {"runs": 2, "episodes": 20, "k": 10, "states_per_batch": 200,
-                    "per_batch_fit_states": 40, "reference_states": 200, "eval_episodes": 5,
-                    "eval_grid": 3, "sensitivity_cell_sizes": [4.0], "workers": 1,
-                    "fit_sizes": [20, 40], "fit_size_seeds": 2, "fit_tsne_seeds": 2},
-    "02_highway": {"runs": 2, "episodes": 6, "k": 3, "states_per_batch": 100,
-                   "reference_states": 100, "per_batch_fit_states": 30, "workers": 1,
-                   "dqn_overrides": ["learning_starts=20", "hidden=32,32"]},
-    "03_learners": {"paper_runs": 2, "episodes": 20, "eval_every": 10, "main_runs": 2,
-                    "grid_runs": 2, "step_budget": 1200, "zoo_steps": 1030, "step_eval_every": 5,
-                    "tuning_runs": 2, "workers": 1},
-    "04_beyond": {"runs": 2, "env_steps": 1100, "k_steps": 550, "states_per_batch": 200,
-                  "per_batch_fit_states": 30, "reference_states": 300, "random_episodes": 2,
-                  "cost_visited": 100, "eval_every_steps": 400, "eval_episodes": 2, "workers": 1},
-    "05_verdict": {"runs": 10, "episodes": 20, "k": 10, "states_per_batch": 100,
-                   "per_batch_fit_states": 50, "map_states": 200, "map_seeds": 2,
-                   "eval_every": 10, "selection_episodes": 2, "fresh_episodes": 2,
-                   "early_episodes": 10, "lattice_states": 200, "permutations": 500,
-                   "resamples": 200, "workers": 1},
-    "06_agent_coverage": {"runs": 10, "episodes": 20, "k": 10, "states_per_batch": 100,
-                          "min_step": 3, "per_batch_fit_states": 50, "lattice_states": 200,
-                          "eval_every": 10, "selection_episodes": 2, "fresh_episodes": 2,
-                          "sensitivity_seeds": 10, "permutations": 500, "resamples": 200,
-                          "workers": 1},
-}
+def tiny(stem: str) -> dict:
+    """The notebook's test values, declared beside its parameters (``tiny``)."""
+    return scale_values(stem, "tiny")
 
 
 # Artifacts each notebook must produce (relative to the temporary data / figures folders).
@@ -97,7 +74,7 @@ def execute(notebook: Path, tmp_path: Path, **parameters) -> Path:
     out = tmp_path / "executed.ipynb"
     parameters = {
         **quick_parameters().get(notebook.stem, {}),
-        **TINY.get(notebook.stem, {}),
+        **tiny(notebook.stem),
         "data_dir": str(tmp_path / "data"),
         "figures_dir": str(tmp_path / "figures"),
         **parameters,
@@ -109,7 +86,8 @@ def execute(notebook: Path, tmp_path: Path, **parameters) -> Path:
 
 def test_every_notebook_has_tiny_parameters():
     assert ALL, "no notebooks found"
-    assert {p.stem for p in ALL} <= set(TINY) & set(quick_parameters()) & set(EXPECTED)
+    assert {p.stem for p in ALL} <= set(quick_parameters()) & set(EXPECTED)
+    assert all(tiny(p.stem) and scale_values(p.stem, "quick") for p in ALL)
 
 
 @pytest.mark.parametrize("notebook", ALL, ids=[p.stem for p in ALL])
@@ -153,7 +131,7 @@ def test_notebook_runs_to_the_end_at_the_smallest_scale_its_guard_accepts(notebo
     """Every scale parameter (runs, episodes, k, step budgets, k_steps) at the minimum its rule
     declares; the rest at the tiny values."""
     name = notebook.stem
-    scale = smallest(name, {**quick_parameters().get(name, {}), **TINY[name]})
+    scale = smallest(name, {**quick_parameters().get(name, {}), **tiny(name)})
     assert set(scale) & set(SCALE), "the notebook declares no scale parameter"
     execute(notebook, tmp_path, **scale)
 
@@ -162,7 +140,7 @@ def test_notebook_runs_to_the_end_at_the_smallest_scale_its_guard_accepts(notebo
 def test_a_scale_below_its_minimum_is_refused_before_anything_runs(notebook, tmp_path):
     stem = notebook.stem
     name, rule = next((n, r) for n, r in rules(stem).items() if n in SCALE and isinstance(r.minimum, int))
-    low = smallest(stem, {**quick_parameters().get(stem, {}), **TINY[stem]})
+    low = smallest(stem, {**quick_parameters().get(stem, {}), **tiny(stem)})
     with pytest.raises(PapermillExecutionError, match=f"{name}=.* below its minimum"):
         execute(notebook, tmp_path, **{**low, name: rule.minimum - 1})
     assert not (tmp_path / "data" / "runs").exists()

@@ -9,8 +9,9 @@ the notebook with a ValueError naming them.
 
 **Smoke scale without papermill** (``pytest --nbval-lax notebooks/``, or JupyterLab): with the
 environment variable ``COVERAGE_DRL_QUICK=1`` the guard sets every parameter that papermill did
-not inject to the notebook's smoke-scale value from ``notebooks/quick.json`` (the values of
-``make reproduce QUICK=1``, which also send outputs to ``data/quick`` and ``figures/quick``).
+not inject to the notebook's smoke-scale value, the ``quick`` value its parameters cell declares
+beside the default (`declarations`; the values of ``make reproduce QUICK=1``, which also send
+outputs to ``data/quick`` and ``figures/quick``).
 Values papermill injected still win.
 """
 
@@ -19,22 +20,25 @@ from __future__ import annotations
 import ast
 import json
 import os
+import re
 from dataclasses import dataclass
 from typing import Any, Callable
 
 __all__ = ["check_parameters", "QUICK_ENV", "quick_parameters", "Rule", "rules", "check_rules",
-           "smallest", "SCALE"]
+           "smallest", "SCALE", "declarations", "scale_values", "bound_names", "ANNOTATION",
+           "QUICK_DIRS"]
 
 INJECTED_HEADER = "# Parameters"
 QUICK_ENV = "COVERAGE_DRL_QUICK"
 
 
 def quick_parameters() -> dict[str, dict]:
-    """notebook stem -> its smoke-scale parameters (``notebooks/quick.json``)."""
+    """notebook stem -> its smoke-scale parameters: the ``quick`` values its parameters cell
+    declares (`declarations`), outputs under `QUICK_DIRS`."""
     from replication.experiment.paths import NOTEBOOKS
 
-    path = NOTEBOOKS / "quick.json"
-    return json.loads(path.read_text()) if path.exists() else {}
+    return {path.stem: {**scale_values(path.stem, "quick"), **QUICK_DIRS}
+            for path in sorted(NOTEBOOKS.glob("[0-9]*.ipynb"))}
 
 
 def _parameters_cell(notebook: str) -> str:
@@ -56,10 +60,10 @@ def _apply_quick(namespace: dict, notebook: str | None, known: list[str],
         raise ValueError(f"{QUICK_ENV} is set but check_parameters was not told the notebook")
     values = quick_parameters().get(notebook)
     if values is None:
-        raise ValueError(f"{QUICK_ENV} is set but notebooks/quick.json has no {notebook!r}")
+        raise ValueError(f"{QUICK_ENV} is set but there is no notebook {notebook!r}")
     unknown = sorted(set(values) - set(known))
     if unknown:
-        raise ValueError(f"notebooks/quick.json sets unknown parameter(s) {unknown} of {notebook}")
+        raise ValueError(f"{notebook}'s quick values set unknown parameter(s) {unknown}")
     namespace.update({k: v for k, v in values.items() if k not in injected})
 
 
@@ -153,88 +157,138 @@ def _violation(name: str, rule: Rule, params: dict) -> str | None:
 def check_rules(params: dict, notebook: str) -> None:
     """Refuse `params` that break one of the notebook's `rules`, naming the parameter, the value,
     the bound and why, before anything is trained."""
-    for name, rule in rules(notebook).items():
+    def depends(rule: Rule) -> bool:  # on other parameters: checked after those
+        return bool(rule.multiple_of) or callable(rule.minimum) or callable(rule.maximum)
+
+    for name, rule in sorted(rules(notebook).items(), key=lambda item: depends(item[1])):
         problem = _violation(name, rule, params)
         if problem:
             raise ValueError(problem + (f": {rule.why}" if rule.why else ""))
 
 
+ANNOTATION = re.compile(r"\{(?P<body>[^{}]*)\}\s*$")
+"""A parameter's declaration beside its default, at the end of its comment in the parameters
+cell: ``{quick: 4, tiny: 2, min: 2, max: runs, choices: METHODS, first: "baseline",
+contains: "reference", multiple_of: "k", why: "..."}``, every key optional. ``quick`` and ``tiny``
+are its smoke-scale and test values (literals); the bounds are Python expressions over the other
+parameters (by name) and `BOUND_NAMES`."""
+
+QUICK_DIRS = {"data_dir": "../data/quick", "figures_dir": "../figures/quick"}
+"""Where a smoke-scale run of any notebook writes (`quick_parameters`)."""
+
+RULE_KEYS = ("min", "max", "choices", "first", "contains", "multiple_of", "why")
+
+
 def _longest(tasks: list[str]) -> int:
+    """The longest episode, in env steps, of any of the registered `tasks`."""
     from replication.envs.registry import env_spec
 
-    return max(env_spec(t).longest_episode for t in tasks) + 1
+    return max(env_spec(t).longest_episode for t in tasks)
 
 
-def rules(notebook: str) -> dict[str, Rule]:
-    """Each notebook's parameter ranges: the one place they are declared (the guard applies
-    them; the notebook tests run every notebook at the smallest values they allow)."""
-    from replication.envs.adapters import CLASSIC_IDS, HIGHWAY_IDS
-    from replication.experiment.config import METHODS, REFERENCES
+def bound_names() -> dict[str, Any]:
+    """The names a declaration's bounds may use besides the parameters: the registered sets
+    and the statistics' and protocols' constants."""
     from replication.analysis.stats import MIN_BOOTSTRAP_RUNS
     from replication.coverage import MODES
+    from replication.envs.adapters import CLASSIC_IDS, HIGHWAY_IDS
+    from replication.experiment.config import METHODS, REFERENCES
     from replication.protocol import CONFIRMATORY_SEEDS
     from replication.protocol2 import SEEDS
 
-    runs = Rule(minimum=2, why="intervals over runs need at least 2 runs per method")
-    batch = {"k": Rule(minimum=1), "episodes": Rule(minimum="k", why="a run needs one batch of "
-                                                   "k episodes for APC")}
-    refs = Rule(choices=REFERENCES, first="box", why="the figures use the box map")
-    methods = Rule(choices=METHODS, first="baseline", why="the baseline is the control")
-    known: dict[str, dict[str, Rule]] = {
-        "00_apc": {"k": Rule(minimum=1), "episodes": Rule(minimum="k", multiple_of="k",
-                                                          why="batches of k episodes"),
-                   "max_embedded": Rule(minimum=10), "reference_states": Rule(minimum=10)},
-        "01_cartpole": {"runs": runs, **batch, "references": refs, "mode": Rule(choices=MODES),
-                        "figure_seed": Rule(minimum="seed", maximum=lambda p: p["seed"] + p["runs"] - 1,
-                                            why="the figures show one of the runs' seeds"),
-                        "fit_size_methods": methods, "fit_size_seeds": Rule(minimum=2),
-                        "fit_tsne_seeds": Rule(minimum=1), "eval_episodes": Rule(minimum=1),
-                        "eval_grid": Rule(minimum=1)},
-        "02_highway": {"runs": runs, **batch, "references": refs, "mode": Rule(choices=MODES),
-                       "env_id": Rule(choices=tuple(sorted(HIGHWAY_IDS)))},
-        "03_learners": {**{name: runs for name in ("paper_runs", "main_runs", "grid_runs",
-                                                   "tuning_runs")},
-                        "methods": methods, "episodes": Rule(minimum=1),
-                        "eval_every": Rule(minimum=1), "step_eval_every": Rule(minimum=1),
-                        **{name: Rule(minimum=lambda p: _longest(["cartpole"]) - 1,
-                                      why="a run must have room for CartPole's longest episode")
-                           for name in ("step_budget", "zoo_steps")}},
-        "04_beyond": {"runs": runs, "tasks": Rule(choices=tuple(CLASSIC_IDS)), "methods": methods,
-                      "k_steps": Rule(minimum=lambda p: _longest(p["tasks"]),
-                                      why="a batch must outlast the tasks' longest episode"),
-                      "env_steps": Rule(minimum=lambda p: p["k_steps"] if p["env_steps"] else 0,
-                                        why="0 (the zoo's budget) or at least one batch"),
-                      "eval_every_steps": Rule(minimum=1),
-                      "eval_episodes": Rule(minimum=1),
-                      "apc_modes": Rule(choices=MODES, contains="reference",
-                                        why="the tables use the pooled map")},
-        "05_verdict": {"runs": Rule(minimum=MIN_BOOTSTRAP_RUNS,
-                                    maximum=len(CONFIRMATORY_SEEDS),
-                                    why="the intervals need 10 seeds; the protocol has 50 fresh ones"),
-                       "k": Rule(minimum=10, why="a batch must hold enough states for a t-SNE fit"),
-                       "episodes": Rule(minimum="k", why="a run needs one batch of k episodes"),
-                       "eval_every": Rule(minimum=1, maximum="episodes"),
-                       **{name: Rule(minimum=1) for name in (
-                           "map_seeds", "selection_episodes", "fresh_episodes", "early_episodes",
-                           "permutations", "resamples")},
-                       **{name: Rule(minimum=50) for name in (
-                           "per_batch_fit_states", "map_states", "lattice_states",
-                           "states_per_batch")}},
-        "06_agent_coverage": {
-            "runs": Rule(minimum=MIN_BOOTSTRAP_RUNS, maximum=len(SEEDS),
-                         why="the intervals need 10 seeds; the protocol has 50 fresh ones"),
-            "k": Rule(minimum=10, why="a batch must hold enough states for a t-SNE fit"),
-            "episodes": Rule(minimum="k", why="a run needs one batch of k episodes"),
-            "eval_every": Rule(minimum=1, maximum="episodes"),
-            "sensitivity_seeds": Rule(minimum=MIN_BOOTSTRAP_RUNS, maximum="runs",
-                                      why="the sensitivity intervals need 10 of the runs' seeds"),
-            "min_step": Rule(minimum=0),
-            **{name: Rule(minimum=1) for name in (
-                "selection_episodes", "fresh_episodes", "permutations", "resamples")},
-            **{name: Rule(minimum=50) for name in (
-                "per_batch_fit_states", "lattice_states", "states_per_batch")}},
-    }
-    return known[notebook]
+    return {"MIN_BOOTSTRAP_RUNS": MIN_BOOTSTRAP_RUNS, "MODES": tuple(MODES),
+            "CLASSIC_IDS": tuple(CLASSIC_IDS), "HIGHWAY_IDS": tuple(sorted(HIGHWAY_IDS)),
+            "METHODS": tuple(METHODS), "REFERENCES": tuple(REFERENCES),
+            "CONFIRMATORY_SEEDS": CONFIRMATORY_SEEDS, "PROTOCOL2_SEEDS": SEEDS,
+            "longest": _longest, "len": len, "max": max, "min": min}
+
+
+def _as_keywords(body: str) -> str:
+    """``quick: 4, min: k`` as ``quick=4, min=k``: a name followed by a colon outside any
+    bracket becomes a keyword (tokens, so that colons inside strings stay)."""
+    import io
+    import tokenize
+
+    tokens = list(tokenize.generate_tokens(io.StringIO(body).readline))
+    depth, out = 0, []
+    for tok, after in zip(tokens, tokens[1:] + tokens[-1:]):
+        if tok.type == tokenize.OP and tok.string in "([{":
+            depth += 1
+        elif tok.type == tokenize.OP and tok.string in ")]}":
+            depth -= 1
+        if (tok.type == tokenize.OP and tok.string == ":" and depth == 0
+                and out and out[-1][0] == tokenize.NAME):
+            out.append((tokenize.OP, "="))
+        else:
+            out.append((tok.type, tok.string))
+    return tokenize.untokenize(out).strip()
+
+
+def declarations(notebook: str) -> dict[str, dict[str, str]]:
+    """parameter -> key -> the source of its value, from the annotations of the notebook's
+    parameters cell (`ANNOTATION`), in declaration order."""
+    import io
+    import tokenize
+
+    source = _parameters_cell(notebook)
+    comments = {tok.start[0]: tok.string for tok in
+                tokenize.generate_tokens(io.StringIO(source).readline)
+                if tok.type == tokenize.COMMENT}
+    out: dict[str, dict[str, str]] = {}
+    for node in ast.parse(source).body:
+        if not (isinstance(node, ast.Assign) and isinstance(node.targets[0], ast.Name)):
+            continue
+        found = ANNOTATION.search(comments.get(node.lineno, ""))
+        if not found:
+            continue
+        text = f"dict({_as_keywords(found['body'])})"
+        call = ast.parse(text, mode="eval").body
+        keys = {k.arg: ast.get_source_segment(text, k.value) for k in call.keywords}
+        unknown = set(keys) - set(RULE_KEYS) - {"quick", "tiny"}
+        if unknown:
+            raise ValueError(f"{notebook}: parameter {node.targets[0].id} declares unknown "
+                             f"key(s) {sorted(unknown)}; known: {['quick', 'tiny', *RULE_KEYS]}")
+        out[node.targets[0].id] = keys
+    return out
+
+
+def _value(expression: str, params: dict | None = None) -> Any:
+    return eval(expression, {"__builtins__": {}}, {**bound_names(), **(params or {})})  # noqa: S307
+
+
+def _bound_of(expression: str | None) -> Any:
+    """A bound: its value where it names no parameter, else a function of the parameters."""
+    if expression is None:
+        return None
+    try:
+        return _value(expression)
+    except NameError:
+        return lambda params, e=expression: _value(e, params)
+
+
+def rules(notebook: str) -> dict[str, Rule]:
+    """The notebook's parameter ranges, read from its parameters cell (`declarations`): the one
+    place they are declared (the guard applies them; the notebook tests run every notebook at
+    the smallest values they allow)."""
+    out = {}
+    for name, keys in declarations(notebook).items():
+        if not set(keys) & (set(RULE_KEYS) - {"why"}):
+            continue
+        fixed = {key: _value(keys[key]) for key in ("choices", "first", "contains", "multiple_of",
+                                                    "why") if key in keys}
+        out[name] = Rule(minimum=_bound_of(keys.get("min")), maximum=_bound_of(keys.get("max")),
+                         choices=tuple(fixed["choices"]) if "choices" in fixed else None,
+                         first=fixed.get("first"), contains=fixed.get("contains"),
+                         multiple_of=fixed.get("multiple_of"), why=fixed.get("why", ""))
+    return out
+
+
+def scale_values(notebook: str, which: str) -> dict[str, Any]:
+    """The notebook's ``quick`` or ``tiny`` values (`declarations`)."""
+    if which not in ("quick", "tiny"):
+        raise ValueError(f"which must be 'quick' or 'tiny', got {which!r}")
+    return {name: ast.literal_eval(keys[which]) for name, keys in declarations(notebook).items()
+            if which in keys}
 
 
 SCALE = ("runs", "paper_runs", "main_runs", "grid_runs", "tuning_runs", "episodes", "k",
@@ -245,12 +299,18 @@ SCALE = ("runs", "paper_runs", "main_runs", "grid_runs", "tuning_runs", "episode
 
 def smallest(notebook: str, params: dict) -> dict[str, Any]:
     """`params` (over the notebook's defaults) with each `SCALE` parameter at its minimum,
-    bounds that name other parameters resolved in declaration order (``k`` before
-    ``episodes``): the smallest scale the guard accepts."""
+    bounds that name other parameters resolved until none changes (``k`` before ``episodes``,
+    whatever the order of declaration): the smallest scale the guard accepts."""
     out = {**_literal_defaults(_parameters_cell(notebook)), **params}
-    for name, rule in rules(notebook).items():
-        if name in SCALE and rule.minimum is not None:
+    scale = {n: r for n, r in rules(notebook).items() if n in SCALE and r.minimum is not None}
+    for _ in range(len(scale) + 1):
+        before = dict(out)
+        for name, rule in scale.items():
             out[name] = _bound(rule.minimum, out)
+        if out == before:
+            break
+    else:
+        raise ValueError(f"{notebook}: the minimums of {sorted(scale)} do not settle")
     return {name: out[name] for name in {**params, **{n: 0 for n in rules(notebook) if n in SCALE}}}
 
 

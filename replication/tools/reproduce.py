@@ -5,8 +5,8 @@ Notebooks run in name order from ``notebooks/``. Each executed copy is saved in
 ``data/executed/<notebook>.ipynb``, never over the committed notebook; at paper scale its
 stripped copy is published as ``figures/notebooks/<notebook>.ipynb``
 (`replication.tools.executed`), the copy a reader opens. ``--quick`` passes the
-smoke-scale parameters of ``notebooks/quick.json``, which also send every output to
-``data/quick/`` and ``figures/quick/`` so that a smoke run never replaces paper-scale results.
+smoke-scale parameters each notebook declares (``quick``, `replication.tools.notebook`), which
+also send every output to ``data/quick/`` and ``figures/quick/`` so that a smoke run never replaces paper-scale results.
 The first failing notebook stops the run with exit status 1, naming the notebook and the failing
 cell; results already written stay as they are (every write is atomic).
 
@@ -177,9 +177,9 @@ def run_time_sentence(name: str, r: dict) -> str:
     return (f"**Run time.** At its defaults this notebook took {took} on "
             f"{r['cores']} cores (`make reproduce` at commit `{r['git_commit'][:12]}`, "
             f"{r['date']}; results already in the store are reused). For a smoke-scale run, start "
-            "JupyterLab with `COVERAGE_DRL_QUICK=1 make lab` (the values of "
-            "`notebooks/quick.json`, outputs to `data/quick` and `figures/quick`), or pass "
-            "smaller parameters.\n")
+            "JupyterLab with `COVERAGE_DRL_QUICK=1 make lab` (the `quick` values declared beside "
+            "each parameter, outputs to `data/quick` and `figures/quick`), or pass smaller "
+            "parameters.\n")
 
 
 def _write_run_times(record: dict[str, dict]) -> None:
