@@ -24,7 +24,7 @@ loss, gradient-norm clipping), so `benchmarks/dqn.py` can train SB3 with the sam
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import math
 
@@ -82,7 +82,7 @@ class DQNConfig:
     `learning_rate_steps` env steps, constant after. None: a constant learning rate."""
     learning_rate_steps: int = 100_000
     """Env steps over which the learning rate decays to `learning_rate_final`."""
-    sb3_target_order: bool = False
+    sb3_target_order: bool = field(default=False, metadata={"identity": "omit at default"})
     """At a step that is due both a gradient phase and a target update, update the target
     first, as stable-baselines3 does (its ``_on_step`` runs during the rollout, ``train`` after
     it; `tests/test_sb3_parity.py`). False: the gradient phase first, so the target holds that

@@ -73,3 +73,30 @@ def test_the_step_cadences_leave_the_hash_of_configs_without_them_unchanged():
     assert TrainConfig(eval_every=0, eval_every_steps=100).hash != TrainConfig(eval_every=0).hash
     assert TrainConfig(k_steps=600).hash != TrainConfig().hash
     assert TrainConfig(record_steps=True).hash != TrainConfig().hash
+
+
+def test_a_field_declared_omit_at_default_leaves_the_hash_and_any_other_field_changes_it():
+    import dataclasses
+
+    from replication.experiment.config import OMIT_AT_DEFAULT, identity
+
+    @dataclasses.dataclass(frozen=True)
+    class Toy:
+        a: int = 1
+        b: int = dataclasses.field(default=0, metadata=OMIT_AT_DEFAULT)
+
+    assert identity(Toy()) == {"a": 1} and identity(Toy(b=2)) == {"a": 1, "b": 2}
+    omitted = {f.name for f in dataclasses.fields(TrainConfig) if f.metadata == OMIT_AT_DEFAULT}
+    assert omitted == {"eval_every_steps", "k_steps", "record_steps"}
+    assert "min_step" not in identity(CoverageConfig()) and "sb3_target_order" not in identity(
+        TrainConfig())["dqn"]
+
+
+def test_the_first_studys_committed_config_hashes_are_the_codes():
+    import json
+
+    from replication.experiment.paths import FIGURES
+    from replication.protocol import METHODS, PROTOCOL
+
+    committed = json.loads((FIGURES / "verdict_rows.json").read_text())["train_config_hashes"]
+    assert committed == {m: PROTOCOL.train_config(m).hash for m in METHODS}

@@ -21,6 +21,7 @@ from replication.methods import registered as registered_methods
 from replication.experiment.provenance import config_hash
 
 __all__ = ["METHODS", "REFERENCES", "NO_EPISODE_LIMIT", "TrainConfig", "CoverageConfig", "apply_overrides", "as_dict",
+           "identity", "OMIT_AT_DEFAULT",
            "lockstep_key", "without_starts", "START_FIELDS",
            "parse_seeds"]
 
@@ -47,7 +48,7 @@ class TrainConfig:
     eval_every: int = 50
     """Training episodes between greedy evaluations (`replication.envs.greedy`; also one at the end);
     0: none (highway's default: there it would cost about a fifth of training)."""
-    eval_every_steps: int = 0
+    eval_every_steps: int = field(default=0, metadata={"identity": "omit at default"})
     """Env steps between greedy evaluations instead (0: by episodes, `eval_every`); the cadence of
     step-budget runs, where methods make different numbers of episodes in the same steps. Only
     one of `eval_every` and `eval_every_steps` may be set."""
@@ -55,13 +56,13 @@ class TrainConfig:
     """Greedy episodes per evaluation, from the env's default start distribution."""
     k: int = 100
     """Episodes per stored batch of visited states (the paper's k)."""
-    k_steps: int = 0
+    k_steps: int = field(default=0, metadata={"identity": "omit at default"})
     """Env steps per stored batch instead of `k` episodes (0: by episodes); for step-budget
     runs, so that every method stores as many states per env step however short its episodes
     (`replication.experiment.lockstep.StateRecorder`). Must exceed the env's longest episode."""
     states_per_batch: int = 2000
     """Visited states stored per batch of k episodes and seed, by a seeded subsample."""
-    record_steps: bool = False
+    record_steps: bool = field(default=False, metadata={"identity": "omit at default"})
     """Store each state's step in its episode (a ``step`` column; 0: the start state), so that
     an APC pass can measure the states the agent reached after its start
     (`CoverageConfig.min_step`; the second protocol, `replication.protocol2`)."""
@@ -128,14 +129,9 @@ class TrainConfig:
 
     @property
     def hash(self) -> str:
-        data = as_dict(self)
+        data = identity(self)
         if not env_spec(self.env).env_ids:
             data.pop("env_id")  # irrelevant, so not part of the identity
-        for name in ("eval_every_steps", "k_steps", "record_steps"):
-            if not getattr(self, name):
-                data.pop(name)  # at its default it is left out of the identity
-        if not self.dqn.sb3_target_order:
-            data["dqn"].pop("sb3_target_order")  # likewise
         return config_hash(data)
 
 
@@ -172,7 +168,7 @@ class CoverageConfig:
     """Seeds whose 2-D embeddings are stored for the figures."""
     extra_cell_sizes: tuple[float, ...] = ()
     """Reference mode: APC also at these cell sizes, from the same placements (sensitivity)."""
-    min_step: int = 0
+    min_step: int = field(default=0, metadata={"identity": "omit at default"})
     """Measure only the stored states at this step of their episode or later (0: every state):
     coverage by the agent after its start, not by where the episodes started. Needs runs
     trained with `TrainConfig.record_steps`; a batch with no such state adds nothing."""
@@ -204,10 +200,7 @@ class CoverageConfig:
 
     @property
     def hash(self) -> str:
-        data = as_dict(self)
-        if not self.min_step:
-            data.pop("min_step")  # at its default it is left out of the identity
-        return config_hash(data)
+        return config_hash(identity(self))
 
     def per_reference(self, references: typing.Sequence[str]) -> dict[str, "CoverageConfig"]:
         """reference map name -> the config that measures under it: this one for ``box`` (the
@@ -242,6 +235,25 @@ def lockstep_key(config: TrainConfig) -> str:
     """Configs with equal keys differ only in how starts are chosen, so their seeds can train
     side by side in one lockstep run."""
     return config_hash(without_starts(as_dict(config)))
+
+
+OMIT_AT_DEFAULT = {"identity": "omit at default"}
+"""A field's metadata for "left out of the config's identity while at its default": a field
+added after results were stored keeps their hashes (a field without it is always hashed)."""
+
+
+def identity(config: Any) -> dict:
+    """`as_dict` of a (nested) config without the fields at their default whose metadata is
+    `OMIT_AT_DEFAULT`: what a config hash is computed from."""
+    def convert(value: Any) -> Any:
+        if dataclasses.is_dataclass(value):
+            return {f.name: convert(getattr(value, f.name)) for f in dataclasses.fields(value)
+                    if not (f.metadata.get("identity") == OMIT_AT_DEFAULT["identity"]
+                            and getattr(value, f.name) == f.default)}
+        if isinstance(value, tuple):
+            return [convert(v) for v in value]
+        return value
+    return convert(config)
 
 
 def as_dict(config: Any) -> dict:
