@@ -296,3 +296,18 @@ def test_pipelined_sweep_on_a_dask_cluster(one_phase_after_the_other, tmp_path, 
     dirs = engine.run_sweep(configs, [0, 1, 2], coverage=COVERAGE, root=tmp_path,
                             executor=dask_client.get_executor(), chunk_size=2, progress=False)
     assert {h: merged(d) for h, d in dirs.items()} == expected
+
+
+def test_a_rerun_says_how_many_runs_it_reused_and_labels_the_map_fit(tmp_path, capsys):
+    engine.run_config(tiny("baseline"), [0, 1], coverage=COVERAGE, root=tmp_path, workers=2,
+                      progress=True)
+    first = capsys.readouterr().err
+    assert "fitting the reference map (once per store)" in first and "reused" not in first
+    engine.run_config(tiny("baseline"), [0, 1, 2], coverage=None, root=tmp_path, workers=2,
+                      progress=True)
+    assert "train (2 runs reused)" in capsys.readouterr().err
+    engine.run_config(tiny("baseline"), [0, 1], coverage=COVERAGE, root=tmp_path, workers=2,
+                      progress=True)
+    out = capsys.readouterr()
+    assert "train: all 2 runs reused from the store" in out.out + out.err
+    assert "fitting the reference map" not in out.err

@@ -334,9 +334,10 @@ def run_sweep(
     pool = executor or (_InProcess() if in_process else ProcessPoolExecutor(
         max_workers=workers, mp_context=get_context("spawn")))
     sweep = _Sweep(configs, seeds, coverage, root, reuse_stale, workers, chunk_size)
+    to_train = sum(len(s) for parts in jobs for _, s in parts)
     try:
-        sweep.run(pool, jobs, _Bars(progress, sum(len(s) for parts in jobs for _, s in parts),
-                                    per_episode=in_process))
+        sweep.run(pool, jobs, _Bars(progress, to_train, per_episode=in_process,
+                                    reused=len(configs) * len(seeds) - to_train))
     finally:
         if executor is None:
             pool.shutdown()
@@ -402,6 +403,7 @@ class _Sweep:
         """Train what is missing, measure it, merge: the whole plan on `pool`."""
         try:
             training, fits, ready = self._start(pool, jobs, bars)
+            bars.fitting(fits)
             running, merged = set(fits) | set(training), False
             while True:
                 if not training and not merged:  # training is over: merge while workers measure
@@ -423,6 +425,7 @@ class _Sweep:
                         if self.coverage is not None and not self._pooled:
                             ready += self._unmeasured(config, part)
                     bars.measured(future)
+                    bars.fitted(future)
         finally:
             bars.close()
         if self.coverage is not None:
@@ -430,14 +433,36 @@ class _Sweep:
 
 
 class _Bars:
-    """A sweep's progress: a bar of trained runs and one of measured runs (in this process,
-    ``per_episode``, training draws its own per-episode bar instead)."""
+    """A sweep's progress: a bar of trained runs (saying how many the store already held), one
+    of the reference maps being fitted, and one of measured runs (in this process,
+    ``per_episode``, training draws its own per-episode bar instead). A sweep with nothing to
+    train says so in one line instead of a bar at 0."""
 
-    def __init__(self, progress: bool, to_train: int, per_episode: bool = False) -> None:
+    def __init__(self, progress: bool, to_train: int, per_episode: bool = False,
+                 reused: int = 0) -> None:
         self._measure: dict = {}
-        self.per_episode = progress and per_episode
-        self.train = None if per_episode else _bar(progress, to_train, "run", "train")
+        self._fits: set = set()
+        self.progress, self.per_episode = progress, progress and per_episode
+        label = f"train ({reused} runs reused)" if reused else "train"
+        self.train = (None if per_episode or not to_train
+                      else _bar(progress, to_train, "run", label))
+        if progress and not to_train and reused:
+            _say(f"train: all {reused} runs reused from the store")
+        self.maps = None
         self.measure = _bar(progress, 0, "run", "measure", position=1)
+
+    def fitting(self, fits: list) -> None:
+        """The reference maps being fitted (each once per store, then cached)."""
+        self._fits = set(fits)
+        if fits:
+            self.maps = _bar(self.progress, len(fits), "map",
+                             "fitting the reference map (once per store)", position=2)
+
+    def fitted(self, future: Any) -> None:
+        if future in self._fits:
+            self._fits.discard(future)
+            if self.maps is not None:
+                self.maps.update(1)
 
     def trained(self, n: int) -> None:
         if self.train is not None:
@@ -456,9 +481,16 @@ class _Bars:
             self.measure.update(n)
 
     def close(self) -> None:
-        for bar in (self.train, self.measure):
+        for bar in (self.train, self.maps, self.measure):
             if bar is not None:
                 bar.close()
+
+
+def _say(line: str) -> None:
+    """One line beside the progress bars (tqdm's, so a bar is not torn)."""
+    from tqdm.auto import tqdm
+
+    tqdm.write(line)
 
 
 def _merge_coverage(configs: list[TrainConfig], seeds: list[int], coverage: CoverageConfig,

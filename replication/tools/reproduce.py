@@ -58,6 +58,8 @@ def execute_notebook(notebook: Path, parameters: dict, output: Path, kernel: str
         cwd=str(notebook.parent), progress_bar={"desc": f"  {notebook.stem}", "unit": "cell",
                                                 "leave": False},
         log_output=False,
+        # the kernel's own log: its warning that a local kernel's TCP is unencrypted is no error
+        extra_arguments=["--IPKernelApp.log_level=ERROR"],
     )
 
 
