@@ -89,28 +89,32 @@ class DQNConfig:
     phase's updates too; every committed result was trained so."""
 
     def __post_init__(self) -> None:
-        checks = {
-            "learning_rate": self.learning_rate > 0,
-            "adam_eps": self.adam_eps > 0,
-            "gamma": 0 <= self.gamma <= 1,
-            "buffer_size": self.buffer_size >= self.batch_size,
-            "batch_size": self.batch_size >= 1,
-            "learning_starts": self.learning_starts >= 0,
-            "train_freq": self.train_freq >= 1,
-            "gradient_steps": self.gradient_steps >= 0,
-            "target_update_interval": self.target_update_interval >= 1,
-            "exploration_initial_eps": 0 <= self.exploration_initial_eps <= 1,
-            "exploration_final_eps": 0 <= self.exploration_final_eps <= 1,
-            "exploration_steps": self.exploration_steps >= 1,
-            "max_grad_norm": self.max_grad_norm > 0,
-            "hidden": len(self.hidden) >= 1 and all(int(h) >= 1 for h in self.hidden),
-            "tau": 0 < self.tau <= 1,
-            "learning_rate_final": self.learning_rate_final is None or self.learning_rate_final > 0,
-            "learning_rate_steps": self.learning_rate_steps >= 1,
+        checks = {  # field -> (whether its value is allowed, the allowed range in words)
+            "learning_rate": (self.learning_rate > 0, "> 0"),
+            "adam_eps": (self.adam_eps > 0, "> 0"),
+            "gamma": (0 <= self.gamma <= 1, "in [0, 1]"),
+            "buffer_size": (self.buffer_size >= self.batch_size,
+                            f">= batch_size ({self.batch_size})"),
+            "batch_size": (self.batch_size >= 1, ">= 1"),
+            "learning_starts": (self.learning_starts >= 0, ">= 0"),
+            "train_freq": (self.train_freq >= 1, ">= 1"),
+            "gradient_steps": (self.gradient_steps >= 0, ">= 0"),
+            "target_update_interval": (self.target_update_interval >= 1, ">= 1"),
+            "exploration_initial_eps": (0 <= self.exploration_initial_eps <= 1, "in [0, 1]"),
+            "exploration_final_eps": (0 <= self.exploration_final_eps <= 1, "in [0, 1]"),
+            "exploration_steps": (self.exploration_steps >= 1, ">= 1"),
+            "max_grad_norm": (self.max_grad_norm > 0, "> 0"),
+            "hidden": (len(self.hidden) >= 1 and all(int(h) >= 1 for h in self.hidden),
+                       "one or more layer widths, each >= 1"),
+            "tau": (0 < self.tau <= 1, "in (0, 1]"),
+            "learning_rate_final": (self.learning_rate_final is None
+                                    or self.learning_rate_final > 0, "None or > 0"),
+            "learning_rate_steps": (self.learning_rate_steps >= 1, ">= 1"),
         }
-        for name, ok in checks.items():
+        for name, (ok, allowed) in checks.items():
             if not ok:
-                raise ValueError(f"DQNConfig.{name}={getattr(self, name)!r} is out of range")
+                raise ValueError(f"DQNConfig.{name}={getattr(self, name)!r} is out of range: "
+                                 f"it must be {allowed}")
 
     @classmethod
     def zoo_cartpole(cls) -> "DQNConfig":

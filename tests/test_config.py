@@ -100,3 +100,16 @@ def test_the_first_studys_committed_config_hashes_are_the_codes():
 
     committed = json.loads((FIGURES / "verdict_rows.json").read_text())["train_config_hashes"]
     assert committed == {m: PROTOCOL.train_config(m).hash for m in METHODS}
+
+
+def test_errors_give_the_allowed_range_and_read_right():
+    with pytest.raises(ValueError, match=r"DQNConfig.gamma=1.5 is out of range: it must be in "
+                                         r"\[0, 1\]"):
+        DQNConfig(gamma=1.5)
+    with pytest.raises(ValueError, match=r"buffer_size=10 is out of range: it must be >= "
+                                         r"batch_size \(64\)"):
+        DQNConfig(buffer_size=10, batch_size=64)
+    with pytest.raises(ValueError, match="'many' is not an int"):
+        apply_overrides(TrainConfig(), ["episodes=many"])
+    with pytest.raises(ValueError, match="'fast' is not a float"):
+        apply_overrides(TrainConfig(), ["dqn.learning_rate=fast"])

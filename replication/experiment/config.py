@@ -291,7 +291,9 @@ def _convert(text: str, annotation: Any, where: str) -> Any:
         pass
     else:
         raise ValueError(f"cannot set {where}: unsupported type {annotation}")
-    raise ValueError(f"bad value for {where}: {text!r} is not a {getattr(annotation, '__name__', annotation)}")
+    name = getattr(annotation, "__name__", str(annotation))
+    article = "an" if name[:1].lower() in "aeiou" else "a"
+    raise ValueError(f"bad value for {where}: {text!r} is not {article} {name}")
 
 
 def apply_overrides(config: Any, overrides: list[str], _prefix: str = "") -> Any:
