@@ -383,18 +383,23 @@ def figure_apc_by_mode(curves: dict[tuple[str, str], Any], episodes: Any,
 
 
 def figure_occupancy_maps(maps: dict[str, tuple[OccupancyGrid, Any, Any]],
-                          clim: tuple[float, float] = (-0.21, 0.21)):
-    """A panel per start distribution: its occupancy grid with the embedded states of its last
-    batch coloured by a state value (``maps[name] = (grid, embedding, values)``)."""
+                          clim: tuple[float, float] = (-0.21, 0.21),
+                          value: str = "pole angle θ [rad]"):
+    """A panel per start distribution: its occupancy grid (occupied cells grey) with the
+    embedded states of its last batch coloured by a state value, `value` naming it on the
+    shared colorbar (``maps[name] = (grid, embedding, values)``)."""
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
 
-    fig, axes = plt.subplots(1, len(maps), figsize=(4.5 * len(maps), 4), sharex=True,
+    fig, axes = plt.subplots(1, len(maps), figsize=(4.5 * len(maps) + 1, 4), sharex=True,
                              sharey=True, squeeze=False)
     for ax, (name, (grid, embedding, values)) in zip(axes[0], maps.items()):
         plot_occupancy(ax, grid)
         plot_embedding(ax, embedding, values, vmin=clim[0], vmax=clim[1], cmap="coolwarm")
-        ax.set_xlabel(name)
-    fig.tight_layout()
+        ax.set_xlabel(f"{name} (t-SNE map, no units)")
+    axes[0][0].legend(handles=[Patch(color="0.75", label="occupied cell")], fontsize=8,
+                      loc="lower left")
+    fig.colorbar(axes[0][-1].collections[-1], ax=list(axes[0]), label=value, shrink=0.9)
     return fig
 
 
