@@ -4,6 +4,7 @@ import pytest
 
 import replication.experiment.engine as engine
 from replication.analysis import learners
+from replication.experiment import learner_sweeps
 
 
 @pytest.mark.parametrize("n_learners, runs, workers, expected", [
@@ -14,13 +15,13 @@ from replication.analysis import learners
     (3, 7, 4, 4),     # fewer learners than workers: each split in ceil(4 / 3) = 2
 ])
 def test_learner_chunk_size(n_learners, runs, workers, expected):
-    assert learners.learner_chunk_size(n_learners, runs, workers) == expected
+    assert learner_sweeps.learner_chunk_size(n_learners, runs, workers) == expected
 
 
 @pytest.mark.parametrize("bad", [0, -1, 2.5, True])
 def test_learner_chunk_size_refuses_bad_counts(bad):
     with pytest.raises((TypeError, ValueError), match="learners must be"):
-        learners.learner_chunk_size(bad, 10, 2)
+        learner_sweeps.learner_chunk_size(bad, 10, 2)
 
 
 def test_studies_with_the_same_seeds_and_budget_train_together(monkeypatch, tmp_path):
@@ -31,7 +32,7 @@ def test_studies_with_the_same_seeds_and_budget_train_together(monkeypatch, tmp_
     methods = ("baseline", "coverage", "uniform")
     shape = {"episodes": 1000, "eval_every": 50, "step_eval_every": 20}
     configs = {s.label: {m: s.train_config(m, **shape) for m in methods} for s in plan}
-    learners.train_studies(plan, configs, tmp_path, workers=2)
+    learner_sweeps.train_studies(plan, configs, tmp_path, workers=2)
     # paper episodes (4 seeds) alone; classic + stable (3 seeds, 100k steps) together; the zoo
     # preset (2 seeds, its own 50k budget) alone; the four grid points (2 seeds, 100k) together
     assert calls == [
@@ -45,7 +46,7 @@ def test_train_learners_needs_the_same_methods_for_every_learner(tmp_path):
     configs = {a.label: {"baseline": a.train_config("baseline", **shape)},
                b.label: {m: b.train_config(m, **shape) for m in ("baseline", "coverage")}}
     with pytest.raises(ValueError, match="same methods"):
-        learners.train_learners(configs, [0, 1], tmp_path, workers=2)
+        learner_sweeps.train_learners(configs, [0, 1], tmp_path, workers=2)
 
 
 def test_study_plan_keeps_the_chosen_grid_points_in_their_order():

@@ -11,7 +11,8 @@ import replication.experiment.engine as engine
 from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.dqn import DQNConfig
 from replication.analysis.learning import effect_verdict, learning_effects
-from replication.analysis.report import headline, headline_markdown, headline_tables, verdict
+from replication.analysis.report import headline, headline_markdown, headline_tables
+from replication.analysis.report import headline_verdict as verdict
 from replication.analysis.stats import paired_effect
 
 

@@ -78,7 +78,7 @@ def test_a_degenerate_interval_never_reads_as_excluding_zero():
     row = stats.paired_percent_increase(equal + 1, equal)
     assert row["interval"] == "degenerate" and row["low"] == row["high"]
     assert report.judgement(row).startswith("no interval")
-    sentence = report.verdict({**row, "method": "coverage", "control": "baseline",
+    sentence = report.headline_verdict({**row, "method": "coverage", "control": "baseline",
                                "metric": "apc"})
     assert "excludes 0" not in sentence
 

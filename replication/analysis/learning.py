@@ -23,7 +23,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from replication.analysis.report import interval_cell, judgement, number_cell, too_few, verdict
+from replication.analysis.report import (headline_verdict, interval_cell, judgement, number_cell,
+                                        too_few)
 from replication.analysis.stats import paired_effect
 
 __all__ = ["SOLVED", "METRICS", "GREEDY_AXES", "METRIC_NAMES", "seed_metrics", "greedy_curve",
@@ -257,7 +258,7 @@ def task_verdicts(task: str, tables: dict[str, list[dict]], greedy_rows: list[di
         for r in rows:
             if "coverage" in (r["method"], r["control"]) and (r["metric"] == "apc" or
                                                                label == next(iter(tables))):
-                lines.append(f"- {verdict({**r, 'mode': label})}")
+                lines.append(f"- {headline_verdict({**r, 'mode': label})}")
     lines += [f"- {effect_verdict({**r, 'learner': task})}" for r in greedy_rows
               if "coverage" in (r["method"], r["control"])]
     lines += [f"- {score_verdict(r)}" for r in scores if "coverage" in (r["method"], r["control"])]

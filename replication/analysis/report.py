@@ -13,16 +13,18 @@ import numpy as np
 import pandas as pd
 
 from replication.coverage import MODES
+from replication.protocol import PAPER
 from replication.analysis.stats import (MIN_BOOTSTRAP_RUNS, mean_band, paired_effect,
                                        paired_percent_increase)
 
-__all__ = ["PAPER_CARTPOLE", "COMPARISONS", "final_values", "headline", "verdict", "headline_tables", "headline_markdown",
-           "sensitivity_table", "reference_tables", "outside_table", "flag_outside", "fit_size_table", "compare_headlines", "judgement", "interval_cell", "publish_headline",
+__all__ = ["PAPER_CARTPOLE", "HEADLINE_COMPARISONS", "final_values", "headline", "headline_verdict", "headline_tables", "headline_markdown",
+           "sensitivity_table", "reference_tables", "outside_table", "flag_outside", "fit_size_table", "judgement", "interval_cell", "publish_headline",
            "number_cell",
-           "reproduction_markdown", "markdown_table", "start_drift", "heldout_summary"]
+           "markdown_table", "start_drift", "heldout_summary"]
 
-PAPER_CARTPOLE = {"apc": 19.5, "reward": 42.3}
-"""The paper's reported increases (coverage vs original) at episode 1000, in percent."""
+PAPER_CARTPOLE = PAPER
+"""The paper's reported increases (coverage vs original) at episode 1000, in percent: the
+protocol's `replication.protocol.PAPER`, under the name the headline tables use."""
 
 
 def final_values(episodes: pd.DataFrame, coverage: pd.DataFrame, mode: str,
@@ -43,7 +45,7 @@ def final_values(episodes: pd.DataFrame, coverage: pd.DataFrame, mode: str,
     return out.rename_axis("seed").reset_index()
 
 
-COMPARISONS = (("coverage", "baseline"), ("uniform", "baseline"), ("dessca", "baseline"),
+HEADLINE_COMPARISONS = (("coverage", "baseline"), ("uniform", "baseline"), ("dessca", "baseline"),
                ("coverage", "uniform"), ("coverage", "dessca"))
 """(treatment, control) pairs of the headline: coverage vs uniform separates "the RRT helps" from
 "any spread of starts helps"; coverage vs dessca compares it with the peer method."""
@@ -55,7 +57,7 @@ LEFT_OUT_WHY = {"apc": "APC undefined: no batch large enough to embed",
 
 
 def headline(finals: dict[str, pd.DataFrame],
-             comparisons: tuple = COMPARISONS) -> list[dict[str, Any]]:
+             comparisons: tuple = HEADLINE_COMPARISONS) -> list[dict[str, Any]]:
     """Increase of APC and reward of each (treatment, control) pair of `comparisons` present in
     `finals` (method -> `final_values` frame), in percent, paired by seed on the seeds both
     measured (`replication.analysis.stats.paired_effect`: a paired bootstrap from 10 pairs, the pairs'
@@ -150,7 +152,7 @@ def pairs_note(r: dict) -> str:
     return f" (seeds left out, {why}: {seeds})"
 
 
-def verdict(r: dict) -> str:
+def headline_verdict(r: dict) -> str:
     """One sentence for a headline row, carried by its interval (never by the estimate alone)."""
     what = (f"{r['method']} vs {r.get('control', 'baseline')}, "
             + ("APC" if r["metric"] == "apc" else "reward per episode")
@@ -199,7 +201,7 @@ def headline_markdown(tables: dict[str, list[dict[str, Any]]], note: str,
                 cells.append(f"+{paper[r['metric']]:.1f} %"
                              if (r["method"], control) == ("coverage", "baseline") else "—")
             lines.append("| " + " | ".join(cells) + " |")
-            sentences.append("- " + verdict({**r, "mode": mode}))
+            sentences.append("- " + headline_verdict({**r, "mode": mode}))
     method = ("Intervals: paired percentile bootstrap over seeds (runs share seeds across "
               f"methods; 5000 resamples) where a method has at least {MIN_BOOTSTRAP_RUNS} runs; "
               "P(improvement): share of seeds whose run beats the control's run of the same seed.")
@@ -231,80 +233,6 @@ def publish_headline(rows: dict[str, list[dict]], note: str, name: str, summarie
     write_json(figures_dir / f"{name}_headline.json",
                {"rows": rows, "definition": note, "machine": machine()})
     return markdown
-
-
-def _keyed(tables: dict[str, list[dict]]) -> dict[tuple, dict]:
-    """(comparison, metric, mode) -> row; the reward, the same in every mode's table, once."""
-    out = {}
-    for mode, rows in tables.items():
-        for r in rows:
-            name = f"{r['method']} vs {r.get('control', 'baseline')}"
-            out.setdefault((name, r["metric"], mode if r["metric"] == "apc" else "—"), r)
-    return out
-
-
-def compare_headlines(committed: dict[str, list[dict]], fresh: dict[str, list[dict]],
-                      same_definition: bool = True) -> list[dict]:
-    """Each freshly measured headline number beside the committed one (rows of `headline` per
-    mode); ``identical`` when estimate and interval are the same floats; ``agrees`` is False
-    when either estimate lies outside the other's interval (None: nothing committed to compare
-    with, no number on one side, or, with ``same_definition=False``, numbers committed under
-    another definition -- other runs, episodes or env -- that a rerun is not expected to
-    reproduce; ``other_definition`` then says so)."""
-    old = _keyed(committed)
-    out = []
-    for key, r in _keyed(fresh).items():
-        c = old.get(key)
-        comparable = c is not None and same_definition and None not in (c["estimate"],
-                                                                          r["estimate"])
-        agrees = None if not comparable else bool(
-            c["low"] <= r["estimate"] <= c["high"] and r["low"] <= c["estimate"] <= r["high"])
-        identical = comparable and all(c[f] == r[f] for f in ("estimate", "low", "high"))
-        out.append({"comparison": key[0], "metric": key[1], "mode": key[2], "fresh": r,
-                    "committed": c, "agrees": agrees, "identical": identical,
-                    "other_definition": c is not None and not same_definition})
-    return out
-
-
-def _machine_line(machine: dict | None) -> str:
-    if not machine:
-        return "not recorded"
-    pinned = ", ".join(f"{k}={v}" for k, v in machine["pinned"].items() if v) or "none pinned"
-    kernels = ", ".join(f"{b['internal_api']} {b.get('architecture') or ''}".strip()
-                        for b in machine["blas"])
-    return (f"{machine['cpu']} ({machine['cores']} cores; torch kernels "
-            f"{machine['torch_cpu_capability']}; {kernels}; {pinned})")
-
-
-def reproduction_markdown(comparisons: dict[str, list[dict]], commit: str,
-                          machines: dict[str, dict] | None = None) -> str:
-    """A table per experiment of `compare_headlines` rows, disagreements flagged; `machines`
-    (``committed`` / ``now`` -> `replication.experiment.codepaths.machine` records) are named above it."""
-    fmt = lambda r: (interval_cell(r) if r.get("interval") == "none" else  # noqa: E731
-                     f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}]")
-    lines = [f"Reproduction report of `make reproduce` at commit `{commit[:12]}`: each headline "
-             "number measured now beside the one committed before this run. **identical**: the "
-             "same estimate and interval to the last bit. **DIFFERS**: one "
-             "estimate lies outside the other's 95 % interval. *other definition*: the committed "
-             "number was measured under other parameters (its table's definition line differs), "
-             "so the two are shown, not compared.", ""]
-    if machines:
-        same = machines.get("committed") == machines.get("now")
-        lines += [f"- committed numbers computed on: {_machine_line(machines.get('committed'))}",
-                  "- numbers now computed on: " + ("the same machine" if same else
-                                                  _machine_line(machines.get("now"))), ""]
-    for experiment, rows in comparisons.items():
-        lines += [f"**{experiment}**", "", "| comparison | metric | APC mode | committed | now | |",
-                  "|---|---|---|---|---|---|"]
-        for r in rows:
-            committed = fmt(r["committed"]) if r["committed"] else "—"
-            verdict = ("*other definition*" if r.get("other_definition") else
-                       "**identical**" if r.get("identical") else
-                       {True: "agrees", False: "**DIFFERS**", None: "new"}[r["agrees"]])
-            lines.append(f"| {r['comparison']} | {r['metric']} | {r['mode']} | {committed} | "
-                         f"{fmt(r['fresh'])} | {verdict} |")
-        lines.append("")
-    return "\n".join(lines)
 
 
 def reference_tables(runs: dict[str, dict], cell_size: float, last: int) -> dict[str, list[dict]]:

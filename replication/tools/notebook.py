@@ -22,7 +22,7 @@ import json
 import os
 import re
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 __all__ = ["check_parameters", "QUICK_ENV", "quick_parameters", "Rule", "rules", "check_rules",
            "smallest", "SCALE", "declarations", "scale_values", "bound_names", "ANNOTATION",

@@ -223,7 +223,7 @@ def _committed_headlines() -> dict[str, dict]:
 def _report(committed: dict[str, dict]) -> dict:
     """Fresh headline numbers beside the committed ones: ``figures/reproduction_report.md``."""
     from replication.experiment.provenance import atomic_write, git_commit
-    from replication.analysis.report import compare_headlines, reproduction_markdown
+    from replication.tools.reproduction import compare_headlines, reproduction_markdown
 
     comparisons, machines = {}, {}
     for name in HEADLINES:
