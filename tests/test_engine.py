@@ -286,7 +286,8 @@ def test_pipelined_sweep_on_a_process_pool(one_phase_after_the_other, tmp_path, 
     dirs = engine.run_sweep(configs, [0, 1, 2], coverage=COVERAGE, root=tmp_path, workers=2,
                             progress=False)
     assert {h: merged(d) for h, d in dirs.items()} == expected
-    monkeypatch.setattr(engine, "_job", lambda *a, **k: pytest.fail("recomputed"))
+    for job in ("_train_job", "_measure_job"):
+        monkeypatch.setattr(engine, job, lambda *a, **k: pytest.fail("recomputed"))
     engine.run_sweep(configs, [0, 1, 2], coverage=COVERAGE, root=tmp_path, workers=2,
                      progress=False)  # everything stored: nothing is submitted
 

@@ -16,7 +16,8 @@ import numpy as np
 import pandas as pd
 
 from replication.coverage import lattice_cells
-from replication.experiment.engine import RunTables, load, run_sweep
+from replication.experiment.engine import run_sweep
+from replication.experiment.results import RunTables, load
 from replication.experiment.measure import setting_sensitivity
 from replication.experiment.store import state_columns
 from replication.protocol2 import METHODS, PROTOCOL2, SENSITIVITY, SEEDS, TERMINATION_BOUNDS, Protocol2

@@ -27,7 +27,6 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Iterable
 
-import pandas as pd
 
 from replication.experiment.config import CoverageConfig, TrainConfig, as_dict, lockstep_key
 from replication.envs.greedy import evaluate_snapshots, greedy_frame
@@ -36,10 +35,12 @@ from replication.methods import make_selectors
 from replication.experiment.paths import store_root
 from replication.experiment.provenance import (code_fingerprint, config_hash, git_commit, package_versions,
                                     write_json)
-from replication.experiment.store import RunStore, episodes_frame, read_parquet, states_frame
+from replication.experiment.results import RunTables, load
+from replication.experiment.store import RunStore, episodes_frame, states_frame
 
 __all__ = ["run_sweep", "run_config", "train_dqn", "flushed_denormals", "train_chunk", "load", "RunTables",
-           "lockstep_key"]  # lockstep_key: re-exported from replication.experiment.config
+           "lockstep_key"]  # re-exported: lockstep_key (experiment.config), load and RunTables
+# (experiment.results), where notebooks and users have always found them
 
 Part = tuple[TrainConfig, list[int]]
 """A config and some of its seeds."""
@@ -176,16 +177,19 @@ def train_chunk(parts: list[Part], root: str | Path, progress: bool = False) -> 
     return parts
 
 
-def _job(parts: list[Part], root: str, progress: bool, coverage: CoverageConfig | None = None,
-         pool_seeds: list[int] | None = None) -> list[Part]:
-    """Train the parts (``coverage=None``) or measure them under `coverage`."""
+def _train_job(parts: list[Part], root: str, progress: bool) -> list[Part]:
+    """Train the parts as one lockstep chunk (a pool's task)."""
+    train_chunk(parts, root, progress=progress)
+    return parts
+
+
+def _measure_job(parts: list[Part], root: str, coverage: CoverageConfig,
+                 pool_seeds: list[int]) -> list[Part]:
+    """Measure the parts' stored runs under `coverage` (a pool's task)."""
     from replication.experiment.measure import measure_chunk
 
-    if coverage is None:
-        train_chunk(parts, root, progress=progress)
-    else:
-        for config, seeds in parts:
-            measure_chunk(root, config, coverage, seeds, pool_seeds)
+    for config, seeds in parts:
+        measure_chunk(root, config, coverage, seeds, pool_seeds)
     return parts
 
 
@@ -384,7 +388,7 @@ class _Sweep:
                 _write_coverage_config(config, self.seeds, self.coverage, self.root)
             fits = [pool.submit(ensure_reference_map, self.root, c, self.coverage)
                     for c in _reference_fits(self.configs, self.coverage, self.root)]
-        training = {pool.submit(_job, parts, self.root, bars.per_episode): parts
+        training = {pool.submit(_train_job, parts, self.root, bars.per_episode): parts
                     for parts in jobs}
         if self.coverage is not None and not self._pooled:
             being_trained = {(id(c), s) for parts in jobs for c, part in parts for s in part}
@@ -396,7 +400,7 @@ class _Sweep:
         # four measuring jobs per worker and wave: the last one to finish leaves the other
         # cores idle for less than with one job per worker
         size = self.chunk_size or max(1, math.ceil(len(ready) / (4 * self.workers)))
-        return {bars.measuring(pool.submit(_job, parts, self.root, False, self.coverage,
+        return {bars.measuring(pool.submit(_measure_job, parts, self.root, self.coverage,
                                            self.seeds), parts) for parts in _split(ready, size)}
 
     def run(self, pool: Executor, jobs: list[list[Part]], bars: "_Bars") -> None:
@@ -505,44 +509,3 @@ def _merge_coverage(configs: list[TrainConfig], seeds: list[int], coverage: Cove
 def run_config(config: TrainConfig, seeds: list[int], **kwargs: Any) -> Path:
     """`run_sweep` of one config; returns its run directory."""
     return run_sweep([config], seeds, **kwargs)[config.hash]
-
-
-@dataclass(frozen=True)
-class RunTables:
-    """The merged tables of a stored run (coverage tables only when a coverage config was given)."""
-
-    episodes: pd.DataFrame
-    states: pd.DataFrame
-    greedy: pd.DataFrame | None = None
-    """The common greedy evaluation (None when the config has no greedy cadence)."""
-    coverage: pd.DataFrame | None = None
-    embeddings: pd.DataFrame | None = None
-
-
-def load(root: str | Path, config: TrainConfig, coverage: CoverageConfig | None = None,
-         seeds: list[int] | None = None) -> RunTables:
-    """The merged tables of a stored run, restricted to `seeds` when given (a missing seed is an
-    error, never a silently smaller table). A pooled reference needs the `seeds` it pooled."""
-    from replication.experiment.measure import coverage_id
-
-    store = RunStore.of(root, config)
-    tables: dict[str, pd.DataFrame | None] = {}
-    kinds = [("episodes", store.dir), ("states", store.dir), ("greedy", store.dir)]
-    if coverage is not None:
-        folder = store.coverage_dir(coverage_id(root, config, coverage, seeds))
-        kinds += [("coverage", folder), ("embeddings", folder)]
-    for kind, folder in kinds:
-        path = folder / f"{kind}.parquet"
-        if not path.exists():
-            if kind in ("episodes", "states", "coverage"):
-                raise FileNotFoundError(f"{path} is missing: run run_sweep first")
-            tables[kind] = None
-            continue
-        frame = read_parquet(path)
-        if seeds is not None:
-            missing = sorted(set(seeds) - set(frame["seed"].unique()))
-            if missing and kind != "embeddings":
-                raise ValueError(f"{path} has no rows for seeds {missing}")
-            frame = frame[frame["seed"].isin(seeds)].reset_index(drop=True)
-        tables[kind] = frame
-    return RunTables(**tables)
