@@ -73,3 +73,45 @@ def test_every_rewrite_a_fingerprinted_module_calls_is_fingerprinted_too():
     for kind, modules in CODE.items():
         called = {d for m in modules for d in graph[m] if d.startswith("fast.")}
         assert called - {"fast.proven"} <= set(modules), (kind, called - set(modules))
+
+
+LAYERS = (
+    ("foundation", ("seeding", "validation", "matmul")),
+    ("fast", ("fast",)),
+    ("core", ("coverage", "starts", "dqn")),
+    ("envs, methods", ("envs", "methods")),
+    ("experiment", ("experiment", "protocol", "protocol2")),
+    ("analysis", ("analysis",)),
+    ("tools", ("tools", "__main__")),
+)
+"""The package's layers, lowest first: a module imports only its own layer and those below.
+The exact rewrites (`fast`) sit below the paper's core because the core calls their seams; the
+protocols sit with the experiment because they fix its configs (`TrainConfig`)."""
+
+
+def layer(module: str) -> int:
+    """The index in `LAYERS` of a `replication` module (dotted, with or without the prefix)."""
+    top = module.removeprefix("replication.").split(".")[0]
+    for index, (_, members) in enumerate(LAYERS):
+        if top in members:
+            return index
+    raise KeyError(f"{module} is in no layer of LAYERS")
+
+
+def upward(graph: dict[str, set[str]]) -> list[tuple[str, str]]:
+    """Every import, at module level or inside a function, that points to a higher layer
+    (the package root, which pins the code paths and re-exports the core, is exempt)."""
+    return sorted((m, d) for m, deps in graph.items() if m != "replication"
+                  for d in deps if d != "replication" and layer(d) > layer(m))
+
+
+def test_the_layer_check_finds_an_upward_import():
+    assert upward({"replication.coverage": {"replication.analysis.stats"},
+                   "replication.analysis.stats": set()}) == [
+        ("replication.coverage", "replication.analysis.stats")]
+    assert upward({"replication.tools.cli": {"replication.coverage"}}) == []
+
+
+def test_every_import_points_down_the_layers():
+    found = upward(imports())
+    assert not found, "imports up the layers: " + "; ".join(f"{m} -> {d}" for m, d in found)
