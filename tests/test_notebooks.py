@@ -122,7 +122,9 @@ def test_notebook_runs_and_writes_only_into_its_folders(notebook, tmp_path):
         assert verify.main(["--figures", str(tmp_path / "figures"), "--seeds", "100,101",
                             "--workers", "1"]) == 0
     if notebook.stem == "06_agent_coverage":  # the table rebuilt from the evidence it wrote
-        assert evidence.rebuild2(tmp_path / "figures") == (tmp_path / "figures/protocol2.md").read_text()
+        table, said = evidence.rebuild2(tmp_path / "figures")
+        assert table == (tmp_path / "figures/protocol2.md").read_text()
+        assert said == (tmp_path / "figures/protocol2_plain.md").read_text()
     assert {name: snapshot(REPO / name) for name in ("figures", "data")} == committed
 
 

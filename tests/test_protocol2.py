@@ -123,3 +123,22 @@ def test_equal_methods_are_shown_equivalent_and_the_plain_text_says_so():
     assert all(r["equivalent"] for r in eq)
     said = verdict2.plain(verdict2.rows(per_seed, p), eq)
     assert said.startswith("(Exploratory rows.)") and "on 3 of 3 endpoints" in said
+    assert "Uniform starts over the same box do as well" in said
+
+
+def test_the_committed_table_is_rebuilt_from_the_committed_evidence_byte_for_byte():
+    from replication.analysis import evidence
+
+    table, said = evidence.rebuild2(FIGURES)
+    assert table == (FIGURES / "protocol2.md").read_text()
+    assert said == (FIGURES / "protocol2_plain.md").read_text()
+
+
+def test_the_committed_runs_are_the_fixed_protocol_at_the_codes_config_hashes():
+    rows = json.loads((FIGURES / "protocol2_rows.json").read_text())
+    assert rows["confirmatory"] and all(r["confirmatory"] for r in rows["rows"])
+    assert rows["train_config_hashes"] == {m: protocol2.PROTOCOL2.train_config(m).hash
+                                           for m in protocol2.METHODS}
+    per_seed = pd.read_csv(FIGURES / "protocol2_per_seed.csv")
+    assert sorted(per_seed["seed"].unique()) == list(protocol2.SEEDS)
+    assert per_seed.groupby("method").size().to_dict() == {m: 50 for m in protocol2.METHODS}

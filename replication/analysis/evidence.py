@@ -150,8 +150,9 @@ def write2(figures_dir: str | Path, study: Any, per_seed: dict[str, pd.DataFrame
             for path in _write_csv(figures_dir, name, frame, provenance)]
 
 
-def rebuild2(figures_dir: str | Path) -> str:
-    """The second protocol's table, computed from its evidence files alone."""
+def rebuild2(figures_dir: str | Path) -> tuple[str, str]:
+    """The second protocol's table and its plain sentences, computed from its evidence files
+    alone."""
     from replication.analysis import verdict2
     from replication.experiment.confirmatory2 import notebook_protocol2
 
@@ -165,4 +166,5 @@ def rebuild2(figures_dir: str | Path) -> str:
     provenance = json.loads((figures_dir / f"{PER_SEED2}.json").read_text())
     protocol = notebook_protocol2(provenance["parameters"])
     rows = verdict2.rows(per_seed, protocol)
-    return verdict2.markdown(rows, verdict2.equivalence_rows(per_seed, protocol), NOTE2)
+    equivalence = verdict2.equivalence_rows(per_seed, protocol)
+    return verdict2.markdown(rows, equivalence, NOTE2), verdict2.plain(rows, equivalence)

@@ -204,27 +204,38 @@ def markdown(rows: list[dict], equivalence: list[dict], note: str) -> str:
 
 def plain(rows: list[dict], equivalence: list[dict]) -> str:
     """The second protocol in plain sentences, written from its rows."""
+    from replication.analysis.verdict import _p_cell
+
     def row(endpoint: str, pair: tuple[str, str]) -> dict:
         return next(r for r in rows if r["endpoint"] == endpoint
                     and (r["method"], r["control"]) == pair)
 
-    said = {"sign replicates": "higher", "opposite sign established": "lower",
-            "sign not established": "no difference established"}
+    def said(r: dict) -> str:
+        word = {"sign replicates": "higher", "opposite sign established": "lower",
+                "sign not established": "no difference established"}[r["sign"]]
+        return (f"{word} ({r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}], Holm p "
+                f"{_p_cell(r['p_holm'])})")
+
     kind = "" if all(r["confirmatory"] for r in rows) else "(Exploratory rows.) "
-    parts = []
-    for key, what in (("agent_lattice", "Counting only the states the agent reached after "
-                       f"its first {rows[0]['min_step']} steps, coverage maximization vs the "
-                       "env's own starts"),
-                      ("reward", "Under Double DQN, the paper's reward metric, coverage vs "
-                       "baseline")):
-        r = row(key, ("coverage", "baseline"))
-        parts.append(f"{what}: {said[r['sign']]} ({r['estimate']:+.1f} % "
-                     f"[{r['low']:+.1f}, {r['high']:+.1f}], Holm p {r['p_holm']:.3g}).")
-    shown = [r["endpoint"] for r in equivalence if r["equivalent"]]
-    parts.append("Coverage and uniform starts are shown equivalent within half the paper's "
-                 f"effect on {len(shown)} of {len(equivalence)} endpoints"
-                 + (f" ({', '.join(shown)})." if shown else "."))
-    return kind + " ".join(parts) + "\n"
+    late = rows[0]["min_step"]
+    lattice, apc = (row(k, ("coverage", "baseline")) for k in ("agent_lattice", "agent_apc"))
+    beats = all(r["sign"] == "sign replicates" for r in (lattice, apc))
+    text = (f"Counting only the states the agent reached from step {late} of its episodes on, "
+            f"coverage maximization {'beats' if beats else 'against'} the env's own starts: "
+            f"lattice cells {said(lattice)}, per-batch APC {said(apc)}.")
+    over_uniform = [row(k, ("coverage", "uniform")) for k in ("agent_lattice", "agent_apc")]
+    if not any(r["sign"] == "sign replicates" for r in over_uniform):
+        text += " Uniform starts over the same box do as well: the RRT adds nothing we could show."
+    reward = row("reward", ("coverage", "baseline"))
+    text += (f" Under Double DQN the +{PAPER['reward']:.1f} % reward claim does not replicate "
+             f"on the paper's metric: {said(reward)}." if reward["sign"] != "sign replicates"
+             else f" Under Double DQN the paper's reward metric is {said(reward)}.")
+    names = {e.key: e.name.split(": ", 1)[-1] for e in ENDPOINTS}
+    shown = [names[r["endpoint"]] for r in equivalence if r["equivalent"]]
+    text += (f" Coverage and uniform starts are shown equivalent, within half the paper's "
+             f"effect, on {len(shown)} of {len(equivalence)} endpoints"
+             + (f" ({'; '.join(shown)})." if shown else "."))
+    return kind + text + "\n"
 
 
 def sensitivity_markdown(rows: list[dict]) -> str:
