@@ -81,3 +81,17 @@ def test_a_run_under_a_minute_and_a_half_is_said_in_seconds():
     r = {"cores": 2, "git_commit": "0" * 40, "date": "2026-12-18"}
     assert "took 22 s on 2 cores" in run_time_sentence("00_apc", {**r, "seconds": 21.8})
     assert "took 54 min on 2 cores" in run_time_sentence("01", {**r, "seconds": 3249})
+
+
+def test_the_readme_says_the_recorded_paper_scale_time():
+    import json
+
+    from replication.experiment.paths import REPO
+    from replication.tools.reproduce import total_sentence
+
+    record = json.loads((REPO / "figures" / "reproduce_times.json").read_text())["notebooks"]
+    said = total_sentence(record)
+    total = sum(r["seconds"] for r in record.values())
+    assert f"about {total / 60:.0f} min" in said and ("above" in said) == (total > 3600)
+    assert said.strip() in (REPO / "README.md").read_text()
+    assert (REPO / "figures" / "reproduce_total.md").read_text() == said

@@ -184,11 +184,29 @@ def run_time_sentence(name: str, r: dict) -> str:
             "parameters.\n")
 
 
+def total_sentence(record: dict[str, dict]) -> str:
+    """How long `make reproduce` takes at paper scale, from the recorded runs, for the README's
+    commands (a sum of each notebook's latest run: the runs may come from different commits)."""
+    total = sum(r["seconds"] for r in record.values())
+    cores = sorted({r["cores"] for r in record.values()})
+    budget = "above" if total > 3600 else "within"
+    return (f"At paper scale `make reproduce` takes about {total / 60:.0f} min on "
+            f"{'/'.join(map(str, cores))} cores, {budget} the 60-minute target: the sum of each "
+            f"notebook's latest recorded run ({len(record)} notebooks, "
+            "[`figures/reproduce_times.md`](figures/reproduce_times.md), which also says where "
+            "the time goes).\n")
+
+
+TOTAL = "reproduce_total.md"
+"""The figures file of `total_sentence` (a generated block of the README)."""
+
+
 def _write_run_times(record: dict[str, dict]) -> None:
     folder = FIGURES / RUN_TIMES
     folder.mkdir(parents=True, exist_ok=True)
     for name, r in record.items():
         (folder / f"{name}.md").write_text(run_time_sentence(name, r))
+    (FIGURES / TOTAL).write_text(total_sentence(record))
 
 
 def _rewrite_tables() -> int:
