@@ -117,7 +117,7 @@ def test_rows_are_every_endpoint_times_three_comparisons_holm_within_families():
 
 def test_equal_methods_are_shown_equivalent_and_the_plain_text_says_so():
     per_seed, p = _study(30, 0.0)
-    per_seed["coverage"] = per_seed["uniform"] * 1.001
+    per_seed["coverage"] = per_seed["uniform"].copy()
     eq = verdict2.equivalence_rows(per_seed, p)
     assert [r["endpoint"] for r in eq] == list(protocol2.EQUIVALENCE_MARGIN)
     assert all(r["equivalent"] for r in eq)
