@@ -7,6 +7,7 @@ from pathlib import Path
 import nbformat
 import pytest
 
+from replication.experiment.paths import REPO
 from replication.tools import executed, site
 from replication.tools.notebook import quick_parameters
 from replication.tools.reproduce import execute_notebook
@@ -88,3 +89,30 @@ def test_every_page_loads_offline_with_its_images_and_no_console_error(built):
     finally:
         driver.quit()
     assert (tmp / "index.png").stat().st_size > 0
+
+
+def test_every_committed_figure_has_a_caption_from_the_notebook_that_draws_it():
+    from replication.tools.site import caption_of, figure_captions
+
+    captions = figure_captions()
+    figures = sorted((REPO / "figures").glob("*.png"))
+    assert figures
+    for png in figures:
+        caption = caption_of(png.stem, captions)
+        assert caption and caption != png.stem and caption.endswith(")") and len(caption) > 40, png.name
+
+
+def test_the_gallery_shows_each_figure_with_its_caption_in_the_browser(built):
+    _, index = built
+    driver = _browser()
+    try:
+        driver.get(index.as_uri())
+        shown = driver.execute_script(
+            "return Array.from(document.querySelectorAll('figure')).map(f => "
+            "[f.querySelector('img').getAttribute('src'), f.querySelector('figcaption').innerText])")
+    finally:
+        driver.quit()
+    assert shown
+    for src, caption in shown:
+        stem = src.rsplit("/", 1)[-1].removesuffix(".png")
+        assert caption.strip() and caption.strip() != stem, (src, caption)

@@ -61,6 +61,45 @@ def _notebook_page(notebook: Path, out: Path) -> Path:
     return target
 
 
+SAVED = re.compile(r"save_figure\(fig, f?\"([^\"]+)\"")
+
+
+def _paragraph(markdown: str) -> str:
+    """A markdown cell as a caption: its heading, then its first sentence, plain text."""
+    lines = [line.strip() for line in markdown.splitlines()]
+    heading = next((line.lstrip("#").strip() for line in lines if line.startswith("#")), "")
+    body = " ".join(line for line in lines if line and not line.startswith(("#", "<!--", "|")))
+    sentence = re.split(r"(?<=\.)\s", body, maxsplit=1)[0] if body else ""
+    text = ". ".join(part for part in (heading, sentence) if part)
+    return re.sub(r"[*`]", "", text)
+
+
+def figure_captions(notebooks: Path = REPO / "notebooks") -> dict[str, str]:
+    """figure name (or a pattern of names, ``{...}`` for a loop's variable) -> its caption: the
+    markdown cell above the code cell that saves it, in the notebook that draws it."""
+    import nbformat
+
+    captions: dict[str, str] = {}
+    for path in sorted(notebooks.glob("[0-9]*.ipynb")):
+        above = ""
+        for cell in nbformat.read(path, as_version=4).cells:
+            if cell.cell_type == "markdown":
+                above = cell.source
+            for name in SAVED.findall(cell.source) if cell.cell_type == "code" else ():
+                captions[name] = f"{_paragraph(above)} ({path.stem})"
+    return captions
+
+
+def caption_of(stem: str, captions: dict[str, str]) -> str | None:
+    """The caption of figure `stem`: its own entry, or that of the pattern it matches."""
+    if stem in captions:
+        return captions[stem]
+    for name, caption in captions.items():
+        if "{" in name and re.fullmatch(re.sub(r"\\\{[^}]*\\\}", ".+", re.escape(name)), stem):
+            return caption
+    return None
+
+
 def _index(pages: list[Path], figures: Path, out: Path) -> str:
     parts = ["<h1>coverage-drl: does <em>Assessing and Accelerating Coverage in Deep RL</em> "
              "replicate?</h1>"]
@@ -72,9 +111,11 @@ def _index(pages: list[Path], figures: Path, out: Path) -> str:
     parts.append("<h2>Notebooks, executed at paper scale</h2><ul>")
     parts += [f'<li><a href="{p.name}">{html.escape(p.stem)}</a></li>' for p in pages]
     parts.append('<li><a href="README.html">README</a></li></ul><h2>Figures</h2>')
-    parts += [f'<figure><img src="figures/{png.name}" alt="{html.escape(png.stem)}">'
-              f"<figcaption>{html.escape(png.stem)}</figcaption></figure>"
-              for png in sorted(figures.glob("*.png"))]
+    captions = figure_captions()
+    for png in sorted(figures.glob("*.png")):
+        caption = caption_of(png.stem, captions) or png.stem
+        parts.append(f'<figure><img src="figures/{png.name}" alt="{html.escape(caption)}">'
+                     f"<figcaption>{html.escape(caption)}</figcaption></figure>")
     return _page("coverage-drl report", "\n".join(parts))
 
 
