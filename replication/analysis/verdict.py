@@ -20,7 +20,7 @@ from replication.experiment.measure import final_apc
 from replication.protocol import ALPHA, COMPARISONS, ENDPOINTS, FAMILIES, PAPER, Endpoint, Protocol
 
 __all__ = ["final_apc", "best_checkpoint", "greedy_endpoints", "seed_endpoints", "verdict_rows", "verdict_markdown",
-           "sign_verdict", "lattice_rows", "summary", "plain", "censoring", "NAMES",
+           "sign_verdict", "row_cells", "lattice_rows", "summary", "plain", "censoring", "NAMES",
            "PAPER_READING"]
 
 
@@ -196,6 +196,18 @@ def _sentence(r: dict) -> str:
     return text
 
 
+def row_cells(r: dict) -> str:
+    """A table row's cells from its endpoint on: endpoint, comparison, paper, increase [CI],
+    difference [CI], Holm p, verdict (the cells every protocol's table shares)."""
+    unit = {"percentage points": "pp"}.get(r["unit"], r["unit"])
+    return (f"{NAMES.get(r['endpoint'], r['name'])} | {r['method']} vs {r['control']} | "
+            f"{'+%.1f %%' % r['paper'] if r['paper'] else '—'} | "
+            f"{r['estimate']:+.1f} % {_interval(r, 'low', 'high', '+.1f')} | "
+            f"{r['difference']:+.3g} {unit} "
+            f"{_interval(r, 'difference_low', 'difference_high', '+.3g')} | "
+            f"{_p_cell(r['p_holm'])} | {_sentence(r)} |")
+
+
 def verdict_markdown(rows: list[dict[str, Any]], note: str,
                      censored: dict[str, tuple[int, int]] | None = None) -> str:
     """The verdict table (claim, paper, ours [CI], Holm-adjusted p, verdict), then how it was
@@ -207,16 +219,8 @@ def verdict_markdown(rows: list[dict[str, Any]], note: str,
     lines = ["| claim | endpoint | comparison | paper | ours: increase [95 % CI] | "
              "difference [95 % CI] | p (Holm) | verdict |", "|" + "---|" * 8]
     for r in rows:
-        unit = {"percentage points": "pp"}.get(r["unit"], r["unit"])
-        lines.append(
-            f"| {'+19.5 % APC' if r['claim'] == 'apc' else '+42.3 % reward'} | "
-            f"{NAMES.get(r['endpoint'], r['name'])} | "
-            f"{r['method']} vs {r['control']} | "
-            f"{'+%.1f %%' % r['paper'] if r['paper'] else '—'} | "
-            f"{r['estimate']:+.1f} % {_interval(r, 'low', 'high', '+.1f')} | "
-            f"{r['difference']:+.3g} {unit} "
-            f"{_interval(r, 'difference_low', 'difference_high', '+.3g')} | "
-            f"{_p_cell(r['p_holm'])} | {_sentence(r)} |")
+        lines.append(f"| {'+19.5 % APC' if r['claim'] == 'apc' else '+42.3 % reward'} | "
+                     + row_cells(r))
     first = rows[0]
     how = (f"Each row: {first['seeds']} seeds per method, paired by seed. Intervals: paired "
            "percentile bootstrap over seeds; the balanced-map rows resample seeds and the "

@@ -162,23 +162,14 @@ PANELS = (("coverage", "Coverage by the agent (states from step 20)"),
 def markdown(rows: list[dict], equivalence: list[dict], note: str) -> str:
     """The second protocol's table (every row marked ``protocol 2``), the equivalence test, how
     both were computed, and `note`."""
-    from replication.analysis.verdict import NAMES, _interval, _p_cell, _sentence
+    from replication.analysis.verdict import row_cells
 
     head = ("" if all(r["confirmatory"] for r in rows) else
             "**Not the second protocol as fixed** (another scale or settings): exploratory "
             "rows, not a verdict.\n\n")
     lines = ["| protocol | question | endpoint | comparison | paper | ours: increase [95 % CI] | "
              "difference [95 % CI] | p (Holm) | verdict |", "|" + "---|" * 9]
-    for r in rows:
-        unit = {"percentage points": "pp"}.get(r["unit"], r["unit"])
-        lines.append(
-            f"| 2 | {CLAIMS[r['claim']]} | {NAMES.get(r['endpoint'], r['name'])} | "
-            f"{r['method']} vs {r['control']} | "
-            f"{'+%.1f %%' % r['paper'] if r['paper'] else '—'} | "
-            f"{r['estimate']:+.1f} % {_interval(r, 'low', 'high', '+.1f')} | "
-            f"{r['difference']:+.3g} {unit} "
-            f"{_interval(r, 'difference_low', 'difference_high', '+.3g')} | "
-            f"{_p_cell(r['p_holm'])} | {_sentence(r)} |")
+    lines += [f"| 2 | {CLAIMS[r['claim']]} | " + row_cells(r) for r in rows]
     eq = ["| endpoint | comparison | increase | interval | margin | equivalent? |",
           "|" + "---|" * 6]
     for r in equivalence:

@@ -255,9 +255,6 @@ def fit_size_sensitivity(root: str | Path, configs: dict[str, TrainConfig], seed
     """Per-batch APC after the last batch for fits of each of `sizes` states, per method, seed
     and t-SNE seed variant (`tsne_seeds` of them: the subsample and the fit's random state), and
     the seconds per fit. Cached beside the first config's run, keyed by everything it reads."""
-    from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
-
     from replication.experiment.store import read_parquet, write_parquet
 
     key = {"sizes": sorted(sizes), "tsne_seeds": tsne_seeds, "seeds": sorted(seeds),
@@ -270,14 +267,27 @@ def fit_size_sensitivity(root: str | Path, configs: dict[str, TrainConfig], seed
             for n in sorted(sizes) for j in range(tsne_seeds)]
     # the largest fits first, so that no worker is left with a 2000-state run at the end
     order = sorted(range(len(jobs)), key=lambda i: -jobs[i][3])
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-        done = pool.map(_fit_size_run, *zip(*[jobs[i] for i in order]))
-        rows: list = [None] * len(jobs)
-        for i, row in zip(order, done):
-            rows[i] = row
-    frame = pd.DataFrame(rows)
+    frame = pd.DataFrame(_on_pool(_fit_size_run, jobs, workers, order))
     write_parquet(path, frame)
     return frame
+
+
+def _on_pool(function: Any, jobs: list[tuple], workers: int | None,
+             order: list[int] | None = None, desc: str | None = None) -> list:
+    """``function(*job)`` for every job on a spawned process pool, submitted in `order` (default:
+    as given), the results in the jobs' order; with `desc`, a progress bar of that name."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from tqdm.auto import tqdm
+
+    order = list(range(len(jobs))) if order is None else order
+    results: list = [None] * len(jobs)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        done = pool.map(function, *zip(*[jobs[i] for i in order]))
+        for i, result in zip(order, tqdm(done, total=len(jobs), desc=desc, disable=desc is None)):
+            results[i] = result
+    return results
 
 
 def _setting_run(root: str, train: TrainConfig, seed: int, setting: Any) -> list[dict]:
@@ -312,11 +322,7 @@ def setting_sensitivity(root: str | Path, configs: dict[str, TrainConfig], seeds
     setting of `settings` (one row per method, seed, setting and cell side). Cached beside the
     first config's run, keyed by everything it reads; a failed or interrupted call writes
     nothing."""
-    from concurrent.futures import ProcessPoolExecutor
     from dataclasses import asdict
-    from multiprocessing import get_context
-
-    from tqdm.auto import tqdm
 
     from replication.experiment.store import read_parquet, write_parquet
 
@@ -328,10 +334,7 @@ def setting_sensitivity(root: str | Path, configs: dict[str, TrainConfig], seeds
         return read_parquet(path)
     jobs = [(str(root), c, s, setting) for setting in settings for c in configs.values()
             for s in sorted(seeds)]
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-        done = pool.map(_setting_run, *zip(*jobs))
-        rows = [row for part in tqdm(done, total=len(jobs), desc="sensitivity runs",
-                                     disable=not progress) for row in part]
-    frame = pd.DataFrame(rows)
+    parts = _on_pool(_setting_run, jobs, workers, desc="sensitivity runs" if progress else None)
+    frame = pd.DataFrame([row for part in parts for row in part])
     write_parquet(path, frame)
     return frame

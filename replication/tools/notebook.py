@@ -252,31 +252,32 @@ def declarations(notebook: str) -> dict[str, dict[str, str]]:
     return out
 
 
-def _value(expression: str, params: dict | None = None) -> Any:
-    return eval(expression, {"__builtins__": {}}, {**bound_names(), **(params or {})})  # noqa: S307
+def _value(expression: str, names: dict, params: dict | None = None) -> Any:
+    return eval(expression, {"__builtins__": {}}, {**names, **(params or {})})  # noqa: S307
 
 
-def _bound_of(expression: str | None) -> Any:
+def _bound_of(expression: str | None, names: dict) -> Any:
     """A bound: its value where it names no parameter, else a function of the parameters."""
     if expression is None:
         return None
     try:
-        return _value(expression)
+        return _value(expression, names)
     except NameError:
-        return lambda params, e=expression: _value(e, params)
+        return lambda params, e=expression: _value(e, names, params)
 
 
 def rules(notebook: str) -> dict[str, Rule]:
     """The notebook's parameter ranges, read from its parameters cell (`declarations`): the one
     place they are declared (the guard applies them; the notebook tests run every notebook at
     the smallest values they allow)."""
-    out = {}
+    out, names = {}, bound_names()
     for name, keys in declarations(notebook).items():
         if not set(keys) & (set(RULE_KEYS) - {"why"}):
             continue
-        fixed = {key: _value(keys[key]) for key in ("choices", "first", "contains", "multiple_of",
-                                                    "why") if key in keys}
-        out[name] = Rule(minimum=_bound_of(keys.get("min")), maximum=_bound_of(keys.get("max")),
+        fixed = {key: _value(keys[key], names) for key in ("choices", "first", "contains",
+                                                           "multiple_of", "why") if key in keys}
+        out[name] = Rule(minimum=_bound_of(keys.get("min"), names),
+                         maximum=_bound_of(keys.get("max"), names),
                          choices=tuple(fixed["choices"]) if "choices" in fixed else None,
                          first=fixed.get("first"), contains=fixed.get("contains"),
                          multiple_of=fixed.get("multiple_of"), why=fixed.get("why", ""))
