@@ -56,8 +56,6 @@ def test_train_config_validates_the_budgets():
         TrainConfig(eval_episodes=0)
     with pytest.raises(ValueError, match="set one cadence"):
         TrainConfig(eval_every=5, eval_every_steps=100)
-    with pytest.raises(ValueError, match="eval_every_steps=100"):
-        TrainConfig(env="highway", eval_every=0, eval_every_steps=100)
 
 
 def test_the_step_cadences_leave_the_hash_of_configs_without_them_unchanged():

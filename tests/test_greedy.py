@@ -75,10 +75,37 @@ def test_greedy_starts_are_paired_across_methods_and_differ_across_episodes():
 
 def test_greedy_evaluation_refuses_envs_without_it():
     with pytest.raises(ValueError, match="eval_every=0"):
-        evaluate_snapshots(env_spec("highway").greedy, [], 10)
-    with pytest.raises(ValueError, match="eval_every=7"):
-        TrainConfig(env="highway", eval_every=7)
-    assert TrainConfig.default("highway", "baseline").eval_every == 0
+        evaluate_snapshots(None, [], 10)
+    assert TrainConfig.default("highway", "baseline").eval_every == 0  # off unless asked for
+    assert TrainConfig.default("highway", "baseline", eval_every=7).eval_every == 7
+
+
+def test_highway_greedy_episodes_are_highway_env_episodes_from_the_paired_streams():
+    """Each greedy highway episode is the stacked network's argmax played on its own env,
+    reset with the seed of its paired stream: replayed here one env and one network at a time
+    through highway-env's own ``highway-fast-v0`` (not our sped-up subclass), it scores the same."""
+    import gymnasium as gym
+    import highway_env  # noqa: F401
+
+    from replication.dqn import forward, init_params
+    from replication.seeding import int_seed
+
+    taken = [{"index": i, "seed": s, "episode": 10 * i, "steps": 0,
+              "params": [p[:1] for p in init_params([s], [25, 16, 5])]}
+             for i, s in enumerate([3, 4])]
+    rows = evaluate_snapshots(env_spec("highway").greedy, taken, 2, env_id="highway-fast-v0")
+    for row in rows:
+        t = taken[row["index"]]
+        env = gym.make("highway-fast-v0")
+        obs, _ = env.reset(seed=int_seed(*_stream(t, row["eval"])))
+        total, done = 0.0, False
+        while not done:
+            with torch.no_grad():
+                q = forward(t["params"], torch.as_tensor(obs, dtype=torch.float32).reshape(1, 1, -1))
+            obs, reward, terminated, truncated, _ = env.step(int(q.argmax(-1).reshape(-1)[0]))
+            total, done = total + reward, terminated or truncated
+        assert row["return"] == total
+    assert len({r["return"] for r in rows}) > 1
 
 
 def test_step_snapshots_come_every_n_env_steps_for_every_seed_and_at_the_budget():

@@ -80,7 +80,7 @@ LAYERS = (
     ("fast", ("fast",)),
     ("core", ("coverage", "starts", "dqn")),
     ("envs, methods", ("envs", "methods")),
-    ("experiment", ("experiment", "protocol", "protocol2")),
+    ("experiment", ("experiment", "protocol", "protocol2", "protocol3")),
     ("analysis", ("analysis",)),
     ("tools", ("tools", "__main__")),
 )

@@ -63,6 +63,11 @@ EXPECTED = {
                           "figures/protocol2_sensitivity.md", "figures/protocol2_profiles.png",
                           "data/summaries/protocol2/sensitivity.json",
                           "data/summaries/protocol2/field.json"],
+    "07_highway_verdict": ["figures/protocol3.md", "figures/protocol3_plain.md",
+                           "figures/protocol3.png", "figures/protocol3_rows.json",
+                           "figures/protocol3_per_seed.csv", "figures/protocol3_balanced.csv",
+                           "figures/protocol3_apc_reward.png", "figures/protocol3_greedy.png",
+                           "figures/protocol3_profiles.png"],
 }
 
 
@@ -125,6 +130,10 @@ def test_notebook_runs_and_writes_only_into_its_folders(notebook, tmp_path):
         table, said = evidence.rebuild2(tmp_path / "figures")
         assert table == (tmp_path / "figures/protocol2.md").read_text()
         assert said == (tmp_path / "figures/protocol2_plain.md").read_text()
+    if notebook.stem == "07_highway_verdict":  # the table rebuilt from the evidence it wrote
+        table, said = evidence.rebuild3(tmp_path / "figures")
+        assert table == (tmp_path / "figures/protocol3.md").read_text()
+        assert said == (tmp_path / "figures/protocol3_plain.md").read_text()
     assert {name: snapshot(REPO / name) for name in ("figures", "data")} == committed
 
 

@@ -31,7 +31,8 @@ from replication.protocol import COMPARISONS, ENDPOINTS, Protocol
 
 __all__ = ["PER_SEED", "BALANCED", "CENSORING", "NOTE", "Evidence", "write", "read", "rebuild",
            "per_seed_columns", "evidence_columns", "PER_SEED2", "SENSITIVITY2", "LATTICE2",
-           "NOTE2", "write2", "rebuild2"]
+           "NOTE2", "write2", "rebuild2", "PER_SEED3", "BALANCED3", "NOTE3", "write3",
+           "rebuild3"]
 
 PER_SEED, BALANCED, CENSORING = "verdict_per_seed", "verdict_balanced", "verdict_censoring"
 """The evidence files' names (``.csv``, with a ``.json`` sidecar each) in the figures folder."""
@@ -168,3 +169,43 @@ def rebuild2(figures_dir: str | Path) -> tuple[str, str]:
     rows = verdict2.rows(per_seed, protocol)
     equivalence = verdict2.equivalence_rows(per_seed, protocol)
     return verdict2.markdown(rows, equivalence, NOTE2), verdict2.plain(rows, equivalence)
+
+
+# ----------------------------------------------------------------------------- the highway protocol
+
+PER_SEED3, BALANCED3 = "protocol3_per_seed", "protocol3_balanced"
+"""The highway protocol's evidence files (``.csv`` with a ``.json`` sidecar each)."""
+NOTE3 = ("Measured by `notebooks/07_highway_verdict.ipynb` under `replication.protocol3`, fixed "
+         "before these runs.")
+"""The sentence under the highway protocol's table."""
+
+
+def write3(figures_dir: str | Path, study: Any, per_seed: dict[str, pd.DataFrame],
+           provenance: dict[str, Any]) -> list[Path]:
+    """Write the highway protocol's evidence: per-seed endpoints and every balanced map's
+    per-seed APC."""
+    figures_dir = Path(figures_dir)
+    seeds = pd.concat(per_seed, names=["method"]).reset_index()
+    maps = pd.concat({m: f.stack().rename("apc") for m, f in study.balanced.items()},
+                     names=["method", "map", "seed"]).reset_index()
+    return [path for name, frame in ((PER_SEED3, seeds), (BALANCED3, maps))
+            for path in _write_csv(figures_dir, name, frame, provenance)]
+
+
+def rebuild3(figures_dir: str | Path) -> tuple[str, str]:
+    """The highway protocol's table and its plain sentences, computed from its evidence files
+    alone."""
+    from replication.analysis import verdict3
+    from replication.experiment.confirmatory3 import notebook_protocol3
+
+    figures_dir = Path(figures_dir)
+    if not (figures_dir / f"{PER_SEED3}.csv").exists():
+        raise FileNotFoundError(f"{figures_dir} holds no {PER_SEED3}.csv: run "
+                                "notebooks/07_highway_verdict.ipynb")
+    seeds = pd.read_csv(figures_dir / f"{PER_SEED3}.csv")
+    per_seed = {m: f.drop(columns="method").set_index("seed")
+                for m, f in seeds.groupby("method", sort=False)}
+    provenance = json.loads((figures_dir / f"{PER_SEED3}.json").read_text())
+    protocol = notebook_protocol3(provenance["parameters"])
+    rows = verdict3.rows(per_seed, protocol)
+    return verdict3.markdown(rows, NOTE3), verdict3.plain(rows)

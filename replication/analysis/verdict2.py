@@ -53,13 +53,14 @@ def seed_endpoints(study: Any) -> dict[str, pd.DataFrame]:
     return out
 
 
-def _row(e: Any, pair: tuple[str, str], t: np.ndarray, c: np.ndarray, protocol: Protocol2) -> dict:
+def _row(e: Any, pair: tuple[str, str], t: np.ndarray, c: np.ndarray, protocol: Any,
+         number: int = 2) -> dict:
     kw = dict(confidence=0.95, resamples=protocol.resamples, seed=protocol.stat_seed)
     percent = stats.paired_bootstrap(t, c, "percent", **kw)
     difference = stats.paired_bootstrap(t, c, "difference", **kw)
     test = stats.sign_flip_test(t - c, protocol.permutations, protocol.stat_seed)
     paper = PAPER[e.claim] if e.paper and pair == ("coverage", "baseline") else None
-    return {"protocol": 2, "claim": e.claim, "endpoint": e.key, "name": e.name,
+    return {"protocol": number, "claim": e.claim, "endpoint": e.key, "name": e.name,
             "question": e.question, "method": pair[0], "control": pair[1], "unit": e.difference,
             "higher_is_better": e.higher_is_better, "paper": paper,
             "estimate": percent["estimate"], "low": percent["low"], "high": percent["high"],
@@ -70,13 +71,16 @@ def _row(e: Any, pair: tuple[str, str], t: np.ndarray, c: np.ndarray, protocol: 
             "min_step": protocol.min_step}
 
 
-def rows(per_seed: dict[str, pd.DataFrame], protocol: Protocol2) -> list[dict[str, Any]]:
+def rows(per_seed: dict[str, pd.DataFrame], protocol: Any, endpoints: tuple = ENDPOINTS,
+         comparisons: tuple = COMPARISONS, families: tuple = FAMILIES,
+         number: int = 2) -> list[dict[str, Any]]:
     """Every primary endpoint for every comparison, Holm-adjusted within its family, with its
-    sign verdict and, on the paper's own metric, where the paper's estimate lies."""
+    sign verdict and, on the paper's own metric, where the paper's estimate lies; the second
+    protocol's unless another's `endpoints`, `comparisons`, `families` and `number` are given."""
     seeds = list(protocol.seeds)
     out = [_row(e, pair, *(per_seed[m].loc[seeds, e.key].to_numpy(np.float64) for m in pair),
-                protocol) for e in ENDPOINTS for pair in COMPARISONS]
-    for family in FAMILIES:
+                protocol, number) for e in endpoints for pair in comparisons]
+    for family in families:
         members = [r for r in out if r["claim"] == family]
         for r, p in zip(members, stats.holm([r["p"] for r in members])):
             r["p_holm"] = float(p)

@@ -25,8 +25,7 @@ from replication.dqn import forward
 from replication.seeding import int_seed, rng
 
 __all__ = ["evaluate_snapshots", "greedy_frame", "cartpole_play", "cartpole_returns",
-           "classic_returns"]
-"""Envs with a batched greedy evaluation (highway's would cost as much as its training)."""
+           "classic_returns", "highway_returns"]
 
 
 def _stack(taken: list[dict]) -> list[torch.Tensor]:
@@ -72,25 +71,27 @@ def cartpole_play(params: list[torch.Tensor], starts: np.ndarray, n: int,
     return total
 
 
-def _classic_play(name: str, params: list[torch.Tensor], seeds: list[int], n: int) -> np.ndarray:
-    """Returns (S * n,) of greedy episodes of a classic-control task (`CLASSIC_IDS`), sub-env
+def _play_envs(envs: list, params: list[torch.Tensor], seeds: list[int], n: int) -> np.ndarray:
+    """Returns (S * n,) of greedy episodes of gymnasium envs `envs` (one per episode): sub-env
     ``s * n + j`` reset with the seed ``seeds[s * n + j]`` (its default start), then stepped
-    greedily until it terminates or hits gymnasium's time limit."""
-    import gymnasium as gym
-
-    from replication.envs.adapters import CLASSIC_IDS
-
-    envs = [gym.make(CLASSIC_IDS[name]) for _ in seeds]
-    obs = np.stack([env.reset(seed=seed)[0] for env, seed in zip(envs, seeds)]).astype(np.float32)
+    greedily on its flattened float32 observation (as `replication.envs.tasks.GymTask` feeds
+    training) until it terminates or truncates."""
+    obs = np.stack([np.asarray(env.reset(seed=seed)[0], dtype=np.float32).ravel()
+                    for env, seed in zip(envs, seeds)])
 
     def step(actions: np.ndarray, alive: np.ndarray) -> tuple:
         reward, done = np.zeros(len(envs)), np.zeros(len(envs), dtype=bool)
         for i in np.flatnonzero(alive):
-            obs[i], reward[i], terminated, truncated, _ = envs[i].step(int(actions[i]))
+            ob, reward[i], terminated, truncated, _ = envs[i].step(int(actions[i]))
+            obs[i] = np.asarray(ob, dtype=np.float32).ravel()
             done[i] = terminated or truncated
         return obs, reward, done
 
-    return _greedy_loop(params, obs, n, step)
+    try:
+        return _greedy_loop(params, obs, n, step)
+    finally:
+        for env in envs:
+            env.close()
 
 
 def _stream(t: dict, j: int) -> tuple:
@@ -115,13 +116,29 @@ def classic_returns(name: str, params: list[torch.Tensor], taken: list[dict],
                     n: int) -> np.ndarray:
     """(S * n,) greedy returns on the classic-control task `name`: the env's own start draw,
     seeded from the same paired stream."""
+    import gymnasium as gym
+
+    from replication.envs.adapters import CLASSIC_IDS
+
     seeds = [int_seed(*_stream(t, j)) for t in taken for j in range(n)]
-    return _classic_play(name, params, seeds, n)
+    return _play_envs([gym.make(CLASSIC_IDS[name]) for _ in seeds], params, seeds, n)
 
 
-def evaluate_snapshots(play: Any, taken: list[dict], n_episodes: int) -> list[dict]:
-    """Greedy returns of every snapshot, played by `play` (an env's
-    ``EnvSpec.greedy``: `cartpole_returns` or `classic_returns`; None: the env has none): one
+def highway_returns(params: list[torch.Tensor], taken: list[dict], n: int,
+                    env_id: str = "highway-fast-v0") -> np.ndarray:
+    """(S * n,) greedy returns on highway-env's `env_id` (our exact, start-placing subclass;
+    highway-env's own start draw, seeded from the same paired stream as every env's)."""
+    from replication.envs.highway import make_highway
+
+    seeds = [int_seed(*_stream(t, j)) for t in taken for j in range(n)]
+    return _play_envs([make_highway(env_id)[0] for _ in seeds], params, seeds, n)
+
+
+def evaluate_snapshots(play: Any, taken: list[dict], n_episodes: int,
+                       env_id: str | None = None) -> list[dict]:
+    """Greedy returns of every snapshot, played by `play` (an env's ``EnvSpec.greedy``:
+    `cartpole_returns`, `classic_returns` or `highway_returns`, given `env_id` where the env has
+    variants; None: the env has none): one
     row per (snapshot, evaluation episode) with index (the snapshot's position in the lockstep
     run), seed, episode (the training episode of the snapshot), steps (training env steps then),
     eval (j) and return."""
@@ -131,7 +148,8 @@ def evaluate_snapshots(play: Any, taken: list[dict], n_episodes: int) -> list[di
         raise ValueError(f"n_episodes must be positive, got {n_episodes}")
     if not taken:
         return []
-    returns = play(_stack(taken), taken, n_episodes)
+    extra = {} if env_id is None else {"env_id": env_id}
+    returns = play(_stack(taken), taken, n_episodes, **extra)
     return [{"index": t["index"], "seed": t["seed"], "episode": t["episode"], "steps": t["steps"], "eval": j,
              "return": float(returns[s * n_episodes + j])}
             for s, t in enumerate(taken) for j in range(n_episodes)]

@@ -42,9 +42,10 @@ class EnvSpec:
     """The time limit of its episodes, in steps (a ``k_steps`` batch must outlast it)."""
     defaults: Callable[[str], dict] = lambda method: {}
     """``(method) -> TrainConfig field values`` that differ from `TrainConfig`'s defaults."""
-    greedy: Callable[[Any, list[dict], int], Any] | None = None
+    greedy: Callable[..., Any] | None = None
     """``(stacked params, snapshots, episodes per snapshot) -> returns`` of the common greedy
-    evaluation (`replication.envs.greedy`), or None where it is not implemented."""
+    evaluation (`replication.envs.greedy`), with an ``env_id`` argument where `env_ids` is not
+    empty; None where it is not implemented."""
     env_ids: tuple[str, ...] = ()
     """The values ``TrainConfig.env_id`` may take (empty: the env ignores it)."""
 
@@ -96,7 +97,8 @@ def _cartpole_greedy(params: Any, taken: list[dict], n: int) -> Any:
 def _highway_defaults(method: str) -> dict:
     """highway-env's documented SB3 DQN recipe (MLP 256x256, lr 5e-4, buffer 15000, learning
     starts 200, batch 32, gamma 0.8, train every step, target update every 50), the RRT step of
-    its 9-D box, and no greedy evaluation (it would cost about a fifth of training)."""
+    its 9-D box, and no greedy evaluation by default (`eval_every` turns it on: 10 episodes
+    every 50 cost about a fifth of training)."""
     from replication.dqn import DQNConfig
     from replication.methods import CoverageParams
 
@@ -113,6 +115,12 @@ def _highway_make(env_id: str | None) -> tuple[Any, Any]:
     from replication.envs.highway import make_highway
 
     return make_highway(env_id)
+
+
+def _highway_greedy(params: Any, taken: list[dict], n: int, env_id: str) -> Any:
+    from replication.envs.greedy import highway_returns
+
+    return highway_returns(params, taken, n, env_id)
 
 
 def _highway_task(seeds: list[int], env_id: str | None) -> Any:
@@ -173,6 +181,6 @@ def _time_limit(gym_id: str) -> int:
 register_env("cartpole", EnvSpec(_cartpole_make, _cartpole_task, _time_limit("CartPole-v1"),
                                  greedy=_cartpole_greedy))
 register_env("highway", EnvSpec(_highway_make, _highway_task, 40, _highway_defaults,
-                                env_ids=tuple(HIGHWAY_IDS)))
+                                greedy=_highway_greedy, env_ids=tuple(HIGHWAY_IDS)))
 for _name in CLASSIC_IDS:
     register_env(_name, _classic_spec(_name))

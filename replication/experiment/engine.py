@@ -141,8 +141,9 @@ def _train(parts: list[Part], progress: bool):
         progress=bar.update if bar is not None else None)
     if bar is not None:
         bar.close()
-    greedy = (evaluate_snapshots(env_spec(base.env).greedy, taken, base.eval_episodes)
-              if taken else [])
+    spec = env_spec(base.env)
+    greedy = (evaluate_snapshots(spec.greedy, taken, base.eval_episodes,
+                                 env_id=base.env_id if spec.env_ids else None) if taken else [])
     return task, result, batches, greedy
 
 

@@ -195,11 +195,13 @@ def bound_names() -> dict[str, Any]:
     from replication.experiment.config import METHODS, REFERENCES
     from replication.protocol import CONFIRMATORY_SEEDS
     from replication.protocol2 import SEEDS
+    from replication.protocol3 import SEEDS as SEEDS3
 
     return {"MIN_BOOTSTRAP_RUNS": MIN_BOOTSTRAP_RUNS, "MODES": tuple(MODES),
             "CLASSIC_IDS": tuple(CLASSIC_IDS), "HIGHWAY_IDS": tuple(sorted(HIGHWAY_IDS)),
             "METHODS": tuple(METHODS), "REFERENCES": tuple(REFERENCES),
             "CONFIRMATORY_SEEDS": CONFIRMATORY_SEEDS, "PROTOCOL2_SEEDS": SEEDS,
+            "PROTOCOL3_SEEDS": SEEDS3,
             "longest": _longest, "len": len, "max": max, "min": min}
 
 

@@ -1,0 +1,141 @@
+"""The highway protocol's rows (`replication.protocol3`), from a measured `Study3`.
+
+Primary rows: every endpoint for every comparison, paired by seed, percent of the control and
+absolute difference, each with a 95 % paired percentile bootstrap interval, a two-sided sign-flip
+p, Holm-adjusted within its family (the second protocol's row, `verdict2.rows`). The paper gives
+no number for highway-env, so a row's verdict is about the sign only.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pandas as pd
+
+from replication.analysis import verdict2
+from replication.analysis.verdict import best_checkpoint
+from replication.experiment.measure import final_apc
+from replication.protocol3 import COMPARISONS, ENDPOINTS, FAMILIES, Protocol3
+
+__all__ = ["seed_endpoints", "greedy_halves", "greedy_curves", "rows", "CLAIMS", "PANELS",
+           "PROFILES", "markdown", "plain"]
+
+
+def greedy_halves(greedy: pd.DataFrame, selection: int, early: int) -> pd.DataFrame:
+    """Per seed, the mean fresh greedy return (evaluation episodes from `selection` on) of the
+    checkpoints at training episode `early` or before (``greedy_early``) and after it
+    (``greedy_late``)."""
+    fresh = greedy[greedy["eval"] >= selection]
+    if fresh.empty:
+        raise ValueError("the greedy table has no fresh episodes (eval >= selection_episodes)")
+    late = fresh["episode"] > early
+    return pd.DataFrame({"greedy_early": fresh[~late].groupby("seed")["return"].mean(),
+                         "greedy_late": fresh[late].groupby("seed")["return"].mean()})
+
+
+def greedy_curves(runs: dict[str, Any], selection: int) -> dict[str, tuple]:
+    """method -> (checkpoint episodes (T,), fresh greedy return per seed and checkpoint
+    (runs, T)), for `replication.analysis.plots.figure_greedy_curves`."""
+    out = {}
+    for method, tables in runs.items():
+        fresh = tables.greedy[tables.greedy["eval"] >= selection]
+        table = fresh.groupby(["seed", "episode"])["return"].mean().unstack("episode")
+        out[method] = (table.columns.to_numpy(), table.to_numpy())
+    return out
+
+
+def seed_endpoints(study: Any) -> dict[str, pd.DataFrame]:
+    """method -> one row per seed, a column per endpoint of `ENDPOINTS` (APC in percent)."""
+    protocol: Protocol3 = study.protocol
+    out = {}
+    for method, tables in study.runs.items():
+        episodes = tables.episodes.sort_values(["seed", "episode"], kind="stable")
+        reward = episodes.groupby("seed")["return"].agg(lambda r: r.iloc[-protocol.last:].mean())
+        halves = greedy_halves(tables.greedy, protocol.selection_episodes, protocol.early_episodes)
+        frame = pd.DataFrame({
+            "apc_balanced": 100 * study.balanced[method].mean(axis=0).reindex(reward.index),
+            "agent_apc": 100 * final_apc(tables.coverage, "per-batch").reindex(reward.index),
+            "reward": reward,
+            "greedy_best": best_checkpoint(tables.greedy, protocol.selection_episodes),
+            "greedy_early": halves["greedy_early"], "greedy_late": halves["greedy_late"]})
+        # a run none of whose stored states reached step T has no agent APC: it covered nothing
+        out[method] = frame.fillna({"agent_apc": 0.0}).rename_axis("seed")
+    return out
+
+
+def rows(per_seed: dict[str, pd.DataFrame], protocol: Protocol3) -> list[dict[str, Any]]:
+    """Every primary endpoint for every comparison, Holm-adjusted within its family."""
+    return verdict2.rows(per_seed, protocol, ENDPOINTS, COMPARISONS, FAMILIES, number=3)
+
+
+PROFILES = {"reward": "training return, last 100 episodes",
+            "greedy_best": "best checkpoint, fresh greedy return",
+            "greedy_late": "fresh greedy return, second half"}
+"""The reward endpoints whose performance profiles the notebook draws, with their axis labels."""
+
+CLAIMS = {"coverage": "highway: coverage up", "reward": "highway: reward up"}
+"""How the table names each family: the two directions of the paper's sentence."""
+
+PANELS = (("coverage", "highway-env: does coverage rise?"),
+          ("reward", "highway-env: does the reward rise?"))
+"""The highway protocol's panels of `replication.analysis.plots.figure_verdict`."""
+
+
+def markdown(rows: list[dict], note: str) -> str:
+    """The highway protocol's table (every row marked ``protocol 3``), how it was computed, and
+    `note`."""
+    from replication.analysis.verdict import row_cells
+
+    head = ("" if all(r["confirmatory"] for r in rows) else
+            "**Not the highway protocol as fixed** (another scale or settings): exploratory "
+            "rows, not a verdict.\n\n")
+    lines = ["| protocol | question | endpoint | comparison | paper | ours: increase [95 % CI] | "
+             "difference [95 % CI] | p (Holm) | verdict |", "|" + "---|" * 9]
+    lines += [f"| 3 | {CLAIMS[r['claim']]} | " + row_cells(r) for r in rows]
+    first = rows[0]
+    how = (f"Each row: {first['seeds']} seeds per method (300-319, never used before), paired "
+           "by seed, highway-fast-v0, highway-env's DQN recipe. Intervals: paired percentile "
+           f"bootstrap over seeds. p: two-sided sign-flip permutation test ({first['test']}), "
+           "Holm-adjusted within each family "
+           f"({sum(r['claim'] == 'coverage' for r in rows)} coverage rows, "
+           f"{sum(r['claim'] == 'reward' for r in rows)} reward rows). The balanced-map rows "
+           "average each seed's APC over the maps. The paper reports no number for highway-env "
+           "(one run, its Figure 4), so the paper column is empty and the verdict is the sign.")
+    questions = "\n".join(f"- *{e.name}*: {e.question}" for e in ENDPOINTS)
+    return (head + "\n".join(lines) + "\n\n" + how + " " + note
+            + "\n\nThe question each endpoint answers:\n\n" + questions + "\n")
+
+
+def plain(rows: list[dict]) -> str:
+    """The highway protocol in plain sentences, written from its rows."""
+    from replication.analysis.verdict import _p_cell
+
+    def row(endpoint: str, pair: tuple[str, str]) -> dict:
+        return next(r for r in rows if r["endpoint"] == endpoint
+                    and (r["method"], r["control"]) == pair)
+
+    def said(r: dict) -> str:
+        word = {"sign replicates": "higher", "opposite sign established": "lower",
+                "sign not established": "no difference established"}[r["sign"]]
+        return (f"{word} ({r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}], Holm p "
+                f"{_p_cell(r['p_holm'])})")
+
+    kind = "" if all(r["confirmatory"] for r in rows) else "(Exploratory rows.) "
+    claim = ("coverage", "baseline")
+    balanced, agent = row("apc_balanced", claim), row("agent_apc", claim)
+    up = [r for r in (balanced, agent) if r["sign"] == "sign replicates"]
+    text = (f"On highway-env, coverage maximization against the env's own starts: APC under "
+            f"balanced maps {said(balanced)}; the agent's APC from step "
+            f"{rows[0]['min_step']} {said(agent)}. ")
+    text += ("The paper's coverage claim holds here on both measures." if len(up) == 2 else
+             "The paper's coverage claim holds on one of the two measures." if up else
+             "The paper's coverage claim is not supported on either measure.")
+    over_uniform = [row(k, ("coverage", "uniform")) for k in ("apc_balanced", "agent_apc")]
+    if not any(r["sign"] == "sign replicates" for r in over_uniform):
+        text += " Over uniform starts in the same box, the RRT adds no coverage we could show."
+    reward = [row(k, claim) for k in ("reward", "greedy_best", "greedy_early", "greedy_late")]
+    names = {e.key: e.name for e in ENDPOINTS}
+    text += (f" Reward: on the paper's metric (training return, last {100} episodes) "
+             f"{said(reward[0])}; " + "; ".join(f"{names[r['endpoint']]} {said(r)}"
+                                                 for r in reward[1:]) + ".")
+    return kind + text + "\n"
