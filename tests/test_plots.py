@@ -40,3 +40,18 @@ def test_figure_apc_reward_refuses_runs_without_apc():
     runs = {m: replace(t, coverage=t.coverage.iloc[0:0]) for m, t in _runs(("reference",)).items()}
     with pytest.raises(ValueError, match="at least one APC mode"):
         plots.figure_apc_reward(runs, cell_size=2.0)
+
+
+def test_the_verdict_plot_says_fewer_is_better_where_a_row_counts_episodes_to_a_level():
+    base = {"claim": "reward", "method": "coverage", "control": "baseline", "paper": None,
+            "estimate": -50.0, "low": -60.0, "high": -40.0}
+    rows = [{**base, "name": "episodes to 475", "higher_is_better": False},
+            {**base, "name": "training return", "higher_is_better": True, "estimate": 5.0,
+             "low": -1.0, "high": 9.0}]
+    fig = plots.figure_verdict(rows, (("reward", "reward"),))
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.get_yticklabels()]
+    assert labels == ["episodes to 475 (fewer is better)\ncoverage vs baseline",
+                      "training return\ncoverage vs baseline"]
+    notes = [t.get_text() for t in ax.texts]
+    assert notes == ["fewer is better"]  # one arrow, on the row where fewer is better

@@ -417,8 +417,13 @@ def plot_verdict(ax: Any, rows: list[dict], claim: str) -> Any:
         if r["paper"] is not None:
             ax.plot(r["paper"], yi, marker="*", color="C3", markersize=11, linestyle="none",
                     label="paper" if yi == max(y[[q["paper"] is not None for q in rows]]) else None)
+        if not r.get("higher_is_better", True):  # a time to a threshold: below 0 is better
+            ax.annotate("fewer is better", xy=(r["low"], yi), xytext=(-6, 5),
+                        textcoords="offset points", ha="right", fontsize=6, color=color,
+                        arrowprops={"arrowstyle": "<-", "color": color, "lw": 0.8})
     ax.axvline(0, color="k", linewidth=0.8)
-    ax.set_yticks(y, [f"{r['name']}\n{r['method']} vs {r['control']}" for r in rows], fontsize=7)
+    ax.set_yticks(y, [f"{r['name']}{'' if r.get('higher_is_better', True) else ' (fewer is better)'}"
+                      f"\n{r['method']} vs {r['control']}" for r in rows], fontsize=7)
     ax.set_xlabel("increase over the control [%], 95 % CI")
     return ax
 
