@@ -1,5 +1,6 @@
 # Two entry points, both safe as the very first command on a fresh clone:
-#   make reproduce [QUICK=1]   every notebook through papermill -> data/ and figures/
+#   make reproduce [QUICK=1] [SCHEDULER=tcp://HOST:8786]
+#                              every notebook through papermill -> data/ and figures/
 #   make test                  the whole pytest suite (notebooks at reduced scale)
 #   make verify [SEEDS=100,101] [FULL=1]   the committed verdict checked on this machine
 SHELL := /bin/bash
@@ -37,7 +38,7 @@ $(STAMP): environment.txt pyproject.toml
 env: $(STAMP)
 
 reproduce: $(STAMP)
-	$(PY) -m replication.tools.reproduce $(if $(filter 1,$(QUICK)),--quick,)
+	$(PY) -m replication.tools.reproduce $(if $(filter 1,$(QUICK)),--quick,) $(if $(SCHEDULER),--scheduler $(SCHEDULER),)
 	$(if $(filter 1,$(QUICK)),,$(PY) -m replication.tools.readme)
 
 readme: $(STAMP)

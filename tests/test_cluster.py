@@ -13,6 +13,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from replication.experiment.cluster import ClusterError, default, use_scheduler
 from replication.experiment.codepaths import PINNED
 from replication.experiment.paths import REPO
 from replication.tools.cli import main as cli
@@ -87,7 +88,7 @@ def test_a_cluster_run_merges_the_bytes_of_a_local_run_and_survives_a_killed_wor
     assert not episodes.duplicated(["seed", "episode"]).any()
 
 
-def test_unpinned_workers_are_refused_by_name(tmp_path):
+def test_unpinned_workers_are_refused_by_name(tmp_path, capsys):
     address = f"tcp://127.0.0.1:{free_port()}"
     bare = {k: v for k, v in os.environ.items() if k not in PINNED}
     processes = [start("scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
@@ -97,9 +98,42 @@ def test_unpinned_workers_are_refused_by_name(tmp_path):
                                "--no-nanny", env=bare))
         with distributed.Client(address, timeout="60s") as client:
             client.wait_for_workers(1, timeout=120)
-        with pytest.raises(SystemExit, match="refused: dask workers without the pinned code "
-                                             "paths.*OPENBLAS_CORETYPE"):
-            cli([*RUN, "--out", str(tmp_path), "--scheduler", address])
+        assert cli([*RUN, "--out", str(tmp_path), "--scheduler", address]) == 1
+        said = capsys.readouterr().err
+        assert said.startswith("error: refused: dask workers without the pinned code paths")
+        assert "OPENBLAS_CORETYPE" in said and said.count("\n") == 1
+        with pytest.raises(ClusterError, match="refused: .*OPENBLAS_CORETYPE"):
+            use_scheduler(address)  # a notebook's scheduler parameter: refused the same way
+        assert default() == (None, None)
     finally:
         for process in processes:
             stop(process)
+
+
+def test_a_notebook_with_a_scheduler_writes_the_tables_and_figures_of_a_local_run(cluster,
+                                                                                  tmp_path):
+    """``make reproduce SCHEDULER=...`` passes the address to every notebook that declares a
+    ``scheduler`` parameter; the highway study at its tiny scale, run on the two-worker cluster,
+    writes the same evidence, tables and figure pixels as on this machine."""
+    import papermill
+
+    from replication.experiment.paths import NOTEBOOKS
+    from replication.tools.notebook import scale_values
+    from replication.tools.reproduce import KERNEL, _scheduler
+
+    address, _ = cluster
+    assert _scheduler("07_highway_verdict", address) == {"scheduler": address}
+    assert _scheduler("00_apc", address) == {} and _scheduler("07_highway_verdict", "") == {}
+    written = {}
+    for where, extra in (("local", {}), ("cluster", {"scheduler": address, "workers": 0})):
+        params = {**scale_values("07_highway_verdict", "tiny"), **extra,
+                  "data_dir": str(tmp_path / where / "data"),
+                  "figures_dir": str(tmp_path / where / "figures")}
+        papermill.execute_notebook(str(NOTEBOOKS / "07_highway_verdict.ipynb"),
+                                   str(tmp_path / f"{where}.ipynb"), parameters=params,
+                                   kernel_name=KERNEL, cwd=str(NOTEBOOKS), progress_bar=False)
+        figures = tmp_path / where / "figures"
+        written[where] = {p.name: p.read_bytes() for p in sorted(figures.glob("*"))
+                          if p.suffix in (".csv", ".md", ".png")}
+    assert "on the dask cluster at " + address in (tmp_path / "cluster.ipynb").read_text()
+    assert written["cluster"] == written["local"] and len(written["local"]) >= 8

@@ -30,6 +30,7 @@ from typing import Any, Iterable
 
 from replication.experiment.config import CoverageConfig, TrainConfig, as_dict, lockstep_key
 from replication.envs.greedy import evaluate_snapshots, greedy_frame
+from replication.experiment import cluster
 from replication.envs.registry import env_spec
 from replication.methods import make_selectors
 from replication.experiment.paths import store_root
@@ -319,8 +320,9 @@ def run_sweep(
     chunks that train in lockstep, configs that differ only in their start method side by side;
     by default the runs of each lockstep group are split evenly over `workers` processes
     (default: the machine's cores), or `chunk_size` runs per chunk. Chunks run on `executor`
-    (any ``concurrent.futures.Executor``) or on a local process pool; ``workers=1`` without an
-    executor runs in this process with a per-episode progress bar. ``coverage=None`` skips APC.
+    (any ``concurrent.futures.Executor``), else on the process's dask cluster
+    (`replication.experiment.cluster.use_scheduler`), else on a local process pool; ``workers=1``
+    without either runs in this process with a per-episode progress bar. ``coverage=None`` skips APC.
     Results made by other code are recomputed unless ``reuse_stale=True``. `root` defaults to
     ``data/runs``. Returns ``{config hash: run dir}``.
     """
@@ -331,6 +333,9 @@ def run_sweep(
     if len({c.hash for c in configs}) != len(configs):
         raise ValueError("run_sweep got the same config twice")
     root = str(root if root is not None else store_root())
+    if executor is None:  # the process's dask cluster, where `cluster.use_scheduler` set one
+        executor, threads = cluster.default()
+        workers = workers or threads
     workers = workers or os.cpu_count() or 1
     jobs = []
     for pairs in _plan_training(configs, seeds, root, reuse_stale).values():

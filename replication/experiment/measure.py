@@ -274,16 +274,23 @@ def fit_size_sensitivity(root: str | Path, configs: dict[str, TrainConfig], seed
 
 def _on_pool(function: Any, jobs: list[tuple], workers: int | None,
              order: list[int] | None = None, desc: str | None = None) -> list:
-    """``function(*job)`` for every job on a spawned process pool, submitted in `order` (default:
-    as given), the results in the jobs' order; with `desc`, a progress bar of that name."""
+    """``function(*job)`` for every job on the process's dask cluster
+    (`replication.experiment.cluster.use_scheduler`) or a spawned process pool, submitted in
+    `order` (default: as given), the results in the jobs' order; with `desc`, a progress bar of
+    that name."""
+    import contextlib
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context
 
     from tqdm.auto import tqdm
 
+    from replication.experiment import cluster
+
     order = list(range(len(jobs))) if order is None else order
     results: list = [None] * len(jobs)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+    executor, _ = cluster.default()
+    with (contextlib.nullcontext(executor) if executor is not None else ProcessPoolExecutor(
+            max_workers=workers, mp_context=get_context("spawn"))) as pool:
         done = pool.map(function, *zip(*[jobs[i] for i in order]))
         for i, result in zip(order, tqdm(done, total=len(jobs), desc=desc, disable=desc is None)):
             results[i] = result

@@ -11,13 +11,13 @@ the line of Python that loads them.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import sys
 import tempfile
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 from replication.envs.registry import envs
+from replication.experiment.cluster import ClusterError, connect
 from replication.experiment.config import CoverageConfig, TrainConfig, apply_overrides, parse_seeds
 from replication.methods import registered
 
@@ -55,38 +55,6 @@ def build_parser() -> argparse.ArgumentParser:
                           "its workers must run with the pinned code paths: start each as "
                           "`env $(python -m replication.experiment.codepaths) dask worker ADDRESS`")
     return parser
-
-
-@contextlib.contextmanager
-def _cluster(address: str | None) -> Iterator[tuple[Any, int | None]]:
-    """(executor, worker threads) of the dask cluster at `address`, or (None, None) for the local
-    pool. A worker whose code paths are not pinned (`replication.experiment.codepaths`) would
-    compute other bytes than this machine, so the cluster is refused, naming the worker."""
-    if address is None:
-        yield None, None
-        return
-    from distributed import Client
-
-    from replication.experiment.codepaths import pin
-
-    try:
-        client = Client(address, timeout=f"{SCHEDULER_TIMEOUT_S}s")
-    except (OSError, TimeoutError) as err:
-        raise _Failure(f"cannot reach the dask scheduler at {address} within "
-                       f"{SCHEDULER_TIMEOUT_S} s ({err.__class__.__name__}): is it running, and "
-                       "is the address right?") from None
-    with client:
-        unpinned = {worker: problems for worker, problems in client.run(pin).items() if problems}
-        if unpinned:
-            said = "; ".join(f"{w}: {'; '.join(p)}" for w, p in unpinned.items())
-            raise SystemExit(f"refused: dask workers without the pinned code paths would compute "
-                             f"other numbers ({said}). Start each worker as `env $(python -m "
-                             f"replication.experiment.codepaths) dask worker {address}`.")
-        yield client.get_executor(), sum(client.nthreads().values())
-
-
-SCHEDULER_TIMEOUT_S = 10
-"""How long the CLI waits for a dask scheduler before it says it cannot reach it."""
 
 
 class _Failure(Exception):
@@ -201,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         _checked_out(args.out)
         reused = _reused(config, seeds, root, args.reuse_stale)
-        with _cluster(args.scheduler) as (executor, threads):
+        with connect(args.scheduler) as (executor, threads):
             out = run_config(config, seeds, coverage=coverage, root=root, executor=executor,
                              workers=args.workers or threads, chunk_size=args.chunk_size,
                              reuse_stale=args.reuse_stale)
@@ -210,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"interrupted: {kept} of {len(seeds)} runs are stored in {root} and a rerun "
               "reuses them; the chunks in flight were not kept", file=sys.stderr)
         return 130
-    except (_Failure, PermissionError) as err:
+    except (_Failure, ClusterError, PermissionError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
     print(_summary(config, coverage, seeds, root, out, reused))

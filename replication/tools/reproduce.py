@@ -1,5 +1,5 @@
 """Run every notebook through papermill: ``python -m replication.tools.reproduce [--quick] [--only NAME]
-[--tables] [--report]``.
+[--scheduler ADDRESS] [--tables] [--report]``.
 
 Notebooks run in name order from ``notebooks/``. Each executed copy is saved in
 ``data/executed/<notebook>.ipynb``, never over the committed notebook; at paper scale its
@@ -7,6 +7,8 @@ stripped copy is published as ``figures/notebooks/<notebook>.ipynb``
 (`replication.tools.executed`), the copy a reader opens. ``--quick`` passes the
 smoke-scale parameters each notebook declares (``quick``, `replication.tools.notebook`), which
 also send every output to ``data/quick/`` and ``figures/quick/`` so that a smoke run never replaces paper-scale results.
+``--scheduler tcp://HOST:8786`` runs the sweeps of every notebook that declares a ``scheduler``
+parameter on that dask cluster (`replication.experiment.cluster`; the same bytes as a local run).
 The first failing notebook stops the run with exit status 1, naming the notebook and the failing
 cell; results already written stay as they are (every write is atomic).
 
@@ -278,6 +280,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smoke-scale parameters")
     parser.add_argument("--only", nargs="+", metavar="NAME", help="run only these notebooks")
+    parser.add_argument("--scheduler", metavar="ADDRESS", default="",
+                        help="a dask scheduler (tcp://HOST:8786): every notebook with a "
+                             "scheduler parameter runs its sweeps on that cluster")
     parser.add_argument("--tables", action="store_true",
                         help="run nothing: rewrite figures/reproduce_times.md from data/reproduce.json, "
                              "taking missing per-cell times from the executed copies")
@@ -301,8 +306,17 @@ def main(argv: list[str] | None = None) -> int:
     _warn_if_dirty(args.quick)
     committed = {} if args.quick else _committed_headlines()
     times: dict[str, float] = {}
+    if args.scheduler:
+        from replication.experiment.cluster import ClusterError, connect
+
+        try:  # refused here, in one line, before any notebook starts
+            with connect(args.scheduler):
+                pass
+        except ClusterError as err:
+            print(f"[reproduce] {err}", file=sys.stderr)
+            return 1
     for notebook in todo:
-        params = quick.get(notebook.stem, {})
+        params = {**quick.get(notebook.stem, {}), **_scheduler(notebook.stem, args.scheduler)}
         output = executed_path(DATA / "quick" if args.quick else DATA, notebook.stem)
         print(f"[reproduce] {notebook.name} {params or '(paper scale)'} ...", flush=True)
         start = time.perf_counter()
@@ -328,6 +342,15 @@ def main(argv: list[str] | None = None) -> int:
     _record_times(times, args.quick, report)
     _where(args.quick, times)
     return 0
+
+
+def _scheduler(notebook: str, address: str) -> dict[str, str]:
+    """The ``scheduler`` parameter for `notebook` when it declares one and `address` is set."""
+    from replication.tools.notebook import _literal_defaults, _parameters_cell
+
+    if not address or "scheduler" not in _literal_defaults(_parameters_cell(notebook)):
+        return {}
+    return {"scheduler": address}
 
 
 def _where(quick: bool, times: dict[str, float]) -> None:
