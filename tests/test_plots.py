@@ -55,3 +55,26 @@ def test_the_verdict_plot_says_fewer_is_better_where_a_row_counts_episodes_to_a_
                       "training return\ncoverage vs baseline"]
     notes = [t.get_text() for t in ax.texts]
     assert notes == ["fewer is better"]  # one arrow, on the row where fewer is better
+
+
+def test_the_apc_and_reward_figure_has_one_legend_off_the_panels_naming_shading_and_dashes():
+    fig = plots.figure_apc_reward(_runs(("reference",)), cell_size=2.0)
+    assert all(ax.get_legend() is None for ax in fig.axes)
+    (legend,) = fig.legends
+    labels = [t.get_text() for t in legend.get_texts()]
+    assert labels == ["baseline (n=3)", "coverage (n=3)",
+                      "95 % bootstrap CI of the mean (shaded)", "±1 sd over runs (dashed)"]
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    panels_bottom = min(ax.get_tightbbox(renderer).y0 for ax in fig.axes)  # tick labels included
+    assert legend.get_window_extent(renderer).y1 <= panels_bottom  # below every panel
+
+
+def test_start_histograms_have_units_on_their_axes_and_a_colorbar_for_the_counts():
+    episodes = pd.DataFrame({"seed": [0] * 4, "episode": [1, 2, 3, 4], "start_x": [0.0, 1, -1, 2],
+                             "start_theta": [0.0, 0.1, -0.1, 0.05], "explored": [1.0, 0, 1, 0]})
+    fig = plots.figure_starts({"coverage": episodes}, ("x", "theta"), (-2.4, -0.2), (2.4, 0.2))
+    ax = fig.axes[0]
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("cart position x [m]", "pole angle θ [rad]")
+    assert [a.get_ylabel() for a in fig.axes if a.get_ylabel() == "starts per bin"]
+    assert plots.axis_label("v2_dx") == "v2_dx: gap to the ego [m]"

@@ -9,7 +9,7 @@ import numpy as np
 
 from replication.coverage import OccupancyGrid
 
-__all__ = ["plot_reached", "figure_reached", "plot_occupancy", "plot_embedding", "plot_band", "plot_effects", "plot_heatmap", "plot_apc_curves",
+__all__ = ["plot_reached", "figure_reached", "plot_occupancy", "plot_embedding", "plot_band", "band_legend", "axis_label", "plot_effects", "plot_heatmap", "plot_apc_curves",
            "plot_return_curves", "figure_apc_reward", "figure_embeddings", "figure_heldout",
            "figure_sensitivity", "figure_frames", "figure_starts", "figure_fit_size",
            "plot_forest", "figure_forest", "figure_greedy_curves", "plot_verdict", "figure_verdict",
@@ -56,6 +56,18 @@ def plot_band(ax: Any, x: Any, values: Any, label: str, color: str | None = None
     return ax
 
 
+def band_legend(handles_of: Any, where: Any, **legend: Any) -> Any:
+    """A legend on `where` (an axes or a figure) of the lines of `handles_of` (an axes drawn by
+    `plot_band`) and of what every band's shading and dashes mean."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles, labels = handles_of.get_legend_handles_labels()
+    handles += [Patch(color="0.5", alpha=0.3, lw=0), Line2D([], [], color="0.5", ls="--", lw=0.7)]
+    labels += ["95 % bootstrap CI of the mean (shaded)", "±1 sd over runs (dashed)"]
+    return where.legend(handles, labels, **legend)
+
+
 def plot_effects(ax: Any, rows: list[dict], x: str, estimate: str, label: Any) -> Any:
     """One line with brackets ``[low, high]`` per method of `rows` (effect rows of
     `replication.analysis.report`), against ``row[x]`` on a log axis; ``label(row)`` names each line.
@@ -72,9 +84,27 @@ def plot_effects(ax: Any, rows: list[dict], x: str, estimate: str, label: Any) -
     return ax
 
 
+def axis_label(name: str) -> str:
+    """An axis label with its unit for a start-state component named `name` (the adapters'
+    names: CartPole's ``x``, ``theta``; highway's ``ego_lane``, ``v<i>_dx``, ``v<i>_lane``;
+    MountainCar's and Acrobot's by their gymnasium meaning); other names as given."""
+    fixed = {"x": "cart position x [m]", "theta": "pole angle θ [rad]",
+             "ego_lane": "ego lane (index)", "position": "car position [m]",
+             "velocity": "car velocity"}
+    if name in fixed:
+        return fixed[name]
+    if name.endswith("_dx"):
+        return f"{name}: gap to the ego [m]"
+    if name.endswith("_lane"):
+        return f"{name} (index)"
+    if name.startswith("theta"):
+        return f"{name} [rad]"
+    return name
+
+
 def plot_heatmap(ax: Any, values: Any, low: Any, high: Any, *, cmap: str = "viridis",
                  vmin: float | None = None, vmax: float | None = None,
-                 labels: tuple[str, str] = ("cart position x", "pole angle θ [rad]")) -> Any:
+                 labels: tuple[str, str] = (axis_label("x"), axis_label("theta"))) -> Any:
     """`values` (nx, ny) over the box [low, high] of (x, theta) as an image."""
     values = np.asarray(values, dtype=np.float64)
     ax.imshow(values.T, origin="lower", aspect="auto", cmap=cmap, vmin=vmin, vmax=vmax,
@@ -138,7 +168,7 @@ def plot_return_curves(ax: Any, episodes_by_method: dict, window: int = 1,
         ax.set_title(f"reward per episode, mean per {step_bin} env steps")
     ax.set_xlabel("episode" if step_bin is None else "env step")
     ax.set_ylabel("return")
-    ax.legend(fontsize=8)
+    band_legend(ax, ax, fontsize=8)
     return ax
 
 
@@ -160,7 +190,9 @@ def figure_apc_reward(runs: dict, cell_size: float, window: int = 1,
         ax.set_title(f"({letter}) " + ax.get_title(), fontsize=10)
     plot_return_curves(axes[-1], {m: t.episodes for m, t in runs.items()}, window, batch_steps)
     axes[-1].set_title(f"({'abc'[len(modes)]}) " + axes[-1].get_title(), fontsize=10)
-    fig.tight_layout()
+    axes[-1].get_legend().remove()  # one legend for every panel, below them, off the data
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
+    band_legend(axes[-1], fig, loc="lower center", ncol=len(runs) + 2, fontsize=8, frameon=False)
     return fig
 
 
@@ -261,14 +293,18 @@ def figure_starts(episodes_by_method: dict, names: tuple[str, ...], low: Any, hi
         starts = episodes_by_method[method][columns].to_numpy(np.float64)
         if two_d:
             ax = axes[0, row]
-            ax.hist2d(starts[:, 0], starts[:, 1], bins=30, range=[[low[0], high[0]], [low[1], high[1]]],
-                      cmap="viridis")
-            ax.set(title=f"{method}: starts", xlabel=names[0], ylabel=names[1])
+            *_, image = ax.hist2d(starts[:, 0], starts[:, 1], bins=30,
+                                  range=[[low[0], high[0]], [low[1], high[1]]], cmap="viridis")
+            ax.set(title=f"{method}: starts", xlabel=axis_label(names[0]),
+                   ylabel=axis_label(names[1]))
+            fig.colorbar(image, ax=ax, label="starts per bin")
             continue
         for j, name in enumerate(names):
             ax = axes[row, j]
             ax.hist(starts[:, j][np.isfinite(starts[:, j])], bins=20, range=(low[j], high[j]))
-            ax.set_title(f"{method}: {name}" if j == 0 else name, fontsize=8)
+            ax.set_title(method if j == 0 else "", fontsize=8, loc="left")
+            ax.set_xlabel(axis_label(name), fontsize=6)
+            ax.set_ylabel("starts" if j == 0 else "", fontsize=6)
             ax.tick_params(labelsize=6)
     share_ax = axes[0, -1] if two_d else axes[-1, 0]
     for method, episodes in episodes_by_method.items():
@@ -355,7 +391,7 @@ def figure_greedy_curves(curves: dict[str, dict[str, tuple]], ncols: int = 3,
         ax.set(title=learner, xlabel=xlabel, ylabel="greedy return")
         if ylim is not None:
             ax.set_ylim(*ylim)
-        ax.legend(fontsize=6)
+        band_legend(ax, ax, fontsize=6)
     for ax in list(axes.flat)[n:]:
         ax.axis("off")
     fig.tight_layout()
