@@ -4,7 +4,7 @@ fair protocol: ``python benchmarks/dqn.py [--reps 3] [--parity-seeds 20] [--marg
 What is compared: **N seeds trained together by one process (ours) against one seed at a time
 (SB3)**, in env steps per second per seed-step. Everything runs in this process's child
 processes one after another, each pinned to the same single core (``os.sched_setaffinity``) with
-one torch thread and denormals flushed (ours sets that in `train_dqn`; SB3 gets the same), so no
+one torch thread and denormals flushed (ours sets that in `train_learner`; SB3 gets the same), so no
 two timed trainings ever compete for a core. The one exception is untimed: the SB3 seeds of the
 parity test, whose returns alone are used, train one per core at once (a seed's returns do not
 depend on its speed).
@@ -89,11 +89,11 @@ def ours_run(seeds: list[int], episodes: int | None, steps: int | None,
     """Our batched DQN on `seeds`: (returns per seed, env steps of all seeds, seconds)."""
     _pin()
     from replication.experiment.config import NO_EPISODE_LIMIT
-    from replication.experiment.engine import train_dqn
+    from replication.experiment.engine import train_learner
     from replication.envs.tasks import CartPoleTask
 
     start = time.perf_counter()
-    result, _, _ = train_dqn(CartPoleTask(seeds), seeds, episodes or NO_EPISODE_LIMIT, config,
+    result, _, _ = train_learner(CartPoleTask(seeds), seeds, episodes or NO_EPISODE_LIMIT, config,
                              k=100, states_per_batch=2000, max_steps=steps)
     seconds = time.perf_counter() - start
     returns = {s: [e["return"] for e in result.episodes if e["seed"] == s] for s in seeds}

@@ -64,14 +64,14 @@ def test_it_prefers_regions_not_yet_visited():
 
 def test_visited_states_and_scores_reach_it_in_training():
     from replication.dqn import DQNConfig
-    from replication.experiment.engine import train_dqn
+    from replication.experiment.engine import train_learner
     from replication.methods import make_selectors
     from replication.experiment.config import TrainConfig
     from replication.envs.tasks import CartPoleTask
 
     task = CartPoleTask([0, 1])
     selectors = make_selectors(TrainConfig(method="dessca"), task.adapter, [0, 1])
-    result, _, _ = train_dqn(task, [0, 1], 6, DQNConfig(hidden=(8,), learning_starts=10**6), k=3,
+    result, _, _ = train_learner(task, [0, 1], 6, DQNConfig(hidden=(8,), learning_starts=10**6), k=3,
                           states_per_batch=50, selectors=selectors)
     for i, s in enumerate(selectors):
         fed = sum(min(e["length"], s.states_per_episode) for e in result.episodes

@@ -83,8 +83,8 @@ def test_cli_in_a_fresh_process_gives_the_same_bytes(reference, tmp_path):
 
 
 def test_flushing_denormals_changes_no_byte(reference, tmp_path, monkeypatch):
-    """`train_dqn` flushes denormal floats to zero for speed; a run with them kept (the flag
-    cleared again right after `train_dqn` set it) stores the same bytes."""
+    """`train_learner` flushes denormal floats to zero for speed; a run with them kept (the flag
+    cleared again right after `train_learner` set it) stores the same bytes."""
     import torch
 
     from replication.experiment import engine as eng
@@ -100,10 +100,10 @@ def test_flushing_denormals_changes_no_byte(reference, tmp_path, monkeypatch):
 def test_training_leaves_the_denormal_mode_as_it_found_it():
     import numpy as np
 
-    from replication.experiment.engine import _flushing, train_dqn
+    from replication.experiment.engine import _flushing, train_learner
     from replication.envs.tasks import CartPoleTask
 
     assert not _flushing()
-    train_dqn(CartPoleTask([0]), [0], 2, DQN, k=1, states_per_batch=10)
+    train_learner(CartPoleTask([0]), [0], 2, DQN, k=1, states_per_batch=10)
     assert not _flushing()
     assert np.float32(1e-39) != 0  # subnormals representable again (hypothesis needs them)

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from replication.dqn import DQNConfig, q_values
-from replication.experiment.engine import train_dqn
+from replication.experiment.engine import train_learner
 from replication.envs.registry import make_task
 from replication.envs.tasks import CartPoleTask
 
@@ -18,7 +18,7 @@ class Trained:
     """A lockstep DQN run as the tests read it."""
 
     def __init__(self, task, seeds, episodes, config, k, states_per_batch=5000):
-        self.result, self.batches, _ = train_dqn(task, seeds, episodes, config, k=k,
+        self.result, self.batches, _ = train_learner(task, seeds, episodes, config, k=k,
                                               states_per_batch=states_per_batch)
         self.episodes, self.final_params = self.result.episodes, self.result.final_params
 

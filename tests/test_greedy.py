@@ -7,7 +7,7 @@ import torch
 from replication.envs.adapters import CartPoleAdapter
 from replication.experiment.config import TrainConfig
 from replication.dqn import DQNConfig
-from replication.experiment.engine import train_dqn
+from replication.experiment.engine import train_learner
 from replication.experiment.evaluation import greedy_returns
 from replication.envs.greedy import _stream, evaluate_snapshots
 from replication.envs.registry import env_spec
@@ -20,7 +20,7 @@ FAST = DQNConfig(hidden=(16,), learning_starts=100, exploration_steps=1_000, buf
 
 def test_step_budget_stops_every_seed_at_exactly_that_many_steps():
     seeds = [0, 1, 2]
-    result, batches, taken = train_dqn(CartPoleTask(seeds), seeds, 10_000, FAST, k=5,
+    result, batches, taken = train_learner(CartPoleTask(seeds), seeds, 10_000, FAST, k=5,
                                        states_per_batch=10_000, max_steps=700, eval_every=4)
     for i, seed in enumerate(seeds):
         rows = [r for r in result.episodes if r["seed"] == seed]
@@ -36,13 +36,13 @@ def test_step_budget_stops_every_seed_at_exactly_that_many_steps():
 
 
 def test_episode_budget_binds_when_it_comes_first():
-    result, _, _ = train_dqn(CartPoleTask([0]), [0], 5, FAST, k=5, states_per_batch=100,
+    result, _, _ = train_learner(CartPoleTask([0]), [0], 5, FAST, k=5, states_per_batch=100,
                              max_steps=10**6)
     assert [r["episode"] for r in result.episodes] == [1, 2, 3, 4, 5]
 
 
 def test_snapshots_are_taken_every_eval_every_episodes_and_at_the_end():
-    _, _, taken = train_dqn(CartPoleTask([0, 1]), [0, 1], 10, FAST, k=5, states_per_batch=100,
+    _, _, taken = train_learner(CartPoleTask([0, 1]), [0, 1], 10, FAST, k=5, states_per_batch=100,
                             eval_every=4)
     assert sorted((t["seed"], t["episode"]) for t in taken) == [
         (0, 4), (0, 8), (0, 10), (1, 4), (1, 8), (1, 10)]
@@ -50,7 +50,7 @@ def test_snapshots_are_taken_every_eval_every_episodes_and_at_the_end():
 
 def test_batched_greedy_evaluation_equals_each_network_alone():
     seeds = [0, 1, 2]
-    _, _, taken = train_dqn(CartPoleTask(seeds), seeds, 30, FAST, k=10, states_per_batch=100,
+    _, _, taken = train_learner(CartPoleTask(seeds), seeds, 30, FAST, k=10, states_per_batch=100,
                             eval_every=10)
     rows = evaluate_snapshots(env_spec("cartpole").greedy, taken, 4)
     adapter = CartPoleAdapter()
@@ -110,11 +110,11 @@ def test_highway_greedy_episodes_are_highway_env_episodes_from_the_paired_stream
 
 def test_step_snapshots_come_every_n_env_steps_for_every_seed_and_at_the_budget():
     seeds = [0, 1]
-    _, _, taken = train_dqn(CartPoleTask(seeds), seeds, 10_000, FAST, k=5, states_per_batch=100,
+    _, _, taken = train_learner(CartPoleTask(seeds), seeds, 10_000, FAST, k=5, states_per_batch=100,
                             max_steps=700, eval_every_steps=200)
     assert sorted((t["seed"], t["steps"]) for t in taken) == [
         (s, t) for s in seeds for t in (200, 400, 600, 700)]
-    _, _, on_budget = train_dqn(CartPoleTask(seeds), seeds, 10_000, FAST, k=5,
+    _, _, on_budget = train_learner(CartPoleTask(seeds), seeds, 10_000, FAST, k=5,
                                 states_per_batch=100, max_steps=600, eval_every_steps=200)
     assert sorted((t["seed"], t["steps"]) for t in on_budget) == [
         (s, t) for s in seeds for t in (200, 400, 600)]  # the end is not taken twice
@@ -123,9 +123,9 @@ def test_step_snapshots_come_every_n_env_steps_for_every_seed_and_at_the_budget(
 
 def test_a_step_snapshot_is_the_network_of_a_run_stopped_at_that_step():
     seeds = [0, 1]
-    _, _, taken = train_dqn(CartPoleTask(seeds), seeds, 10_000, FAST, k=5, states_per_batch=100,
+    _, _, taken = train_learner(CartPoleTask(seeds), seeds, 10_000, FAST, k=5, states_per_batch=100,
                             max_steps=700, eval_every_steps=400)
-    stopped, _, _ = train_dqn(CartPoleTask(seeds), seeds, 10_000, FAST, k=5, states_per_batch=100,
+    stopped, _, _ = train_learner(CartPoleTask(seeds), seeds, 10_000, FAST, k=5, states_per_batch=100,
                               max_steps=400)
     for i, seed in enumerate(seeds):
         snap = next(t for t in taken if t["seed"] == seed and t["steps"] == 400)
@@ -147,7 +147,7 @@ def test_step_snapshots_pair_by_step_across_methods_whatever_their_episode_count
 
 def test_step_batches_store_as_many_states_per_step_whatever_the_episode_lengths():
     seeds = [0, 1]
-    result, batches, _ = train_dqn(CartPoleTask(seeds), seeds, 10_000, FAST, k=5,
+    result, batches, _ = train_learner(CartPoleTask(seeds), seeds, 10_000, FAST, k=5,
                                    states_per_batch=10_000, max_steps=1000, k_steps=300)
     for seed in seeds:
         mine = [b for b in batches if b["seed"] == seed]
@@ -158,14 +158,14 @@ def test_step_batches_store_as_many_states_per_step_whatever_the_episode_lengths
         assert labels == sorted(set(labels))  # one batch per label, increasing
         assert labels[-1] == finished[-1]["episode"]
         assert sum(sizes) <= 1000
-    _, capped, _ = train_dqn(CartPoleTask([0]), [0], 10_000, FAST, k=5, states_per_batch=100,
+    _, capped, _ = train_learner(CartPoleTask([0]), [0], 10_000, FAST, k=5, states_per_batch=100,
                              max_steps=600, k_steps=300)
     assert [len(b["states"]) for b in capped] == [100, 100]  # the subsample cap applies
 
 
 def test_a_step_batch_shorter_than_an_episode_is_refused():
     with pytest.raises(ValueError, match="k_steps=3: seed 0 finished no episode"):
-        train_dqn(CartPoleTask([0]), [0], 10_000, FAST, k=5, states_per_batch=100,
+        train_learner(CartPoleTask([0]), [0], 10_000, FAST, k=5, states_per_batch=100,
                   max_steps=100, k_steps=3)
     with pytest.raises(ValueError, match="k_steps=500 must exceed the longest acrobot episode"):
         TrainConfig.default("acrobot", "baseline", k_steps=500)

@@ -39,7 +39,7 @@ from replication.experiment.provenance import (code_fingerprint, config_hash, gi
 from replication.experiment.results import RunTables, load
 from replication.experiment.store import RunStore, episodes_frame, states_frame
 
-__all__ = ["run_sweep", "run_config", "train_dqn", "flushed_denormals", "train_chunk", "load", "RunTables",
+__all__ = ["run_sweep", "run_config", "train_learner", "flushed_denormals", "train_chunk", "load", "RunTables",
            "lockstep_key"]  # re-exported: lockstep_key (experiment.config), load and RunTables
 # (experiment.results), where notebooks and users have always found them
 
@@ -91,7 +91,7 @@ def flushed_denormals():
         torch.set_flush_denormal(before)
 
 
-def train_dqn(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: int,
+def train_learner(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: int,
               states_per_batch: int, k_steps: int = 0, record_steps: bool = False,
               selectors: list | None = None,
               max_steps: int | None = None, eval_every: int = 0, eval_every_steps: int = 0,
@@ -134,7 +134,7 @@ def _train(parts: list[Part], progress: bool):
     total = len(seeds) * base.episodes if base.env_steps is None else None
     bar = _bar(progress, total, "episode", ", ".join(f"{c.method} {min(p)}-{max(p)}"
                                                       for c, p in parts))
-    result, batches, taken = train_dqn(
+    result, batches, taken = train_learner(
         task, seeds, base.episodes, base.dqn, k=base.k, states_per_batch=base.states_per_batch,
         k_steps=base.k_steps, record_steps=base.record_steps,
         selectors=selectors, max_steps=base.env_steps, eval_every=base.eval_every,
