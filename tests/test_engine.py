@@ -312,3 +312,34 @@ def test_a_rerun_says_how_many_runs_it_reused_and_labels_the_map_fit(tmp_path, c
     out = capsys.readouterr()
     assert "train: all 2 runs reused from the store" in out.out + out.err
     assert "fitting the reference map" not in out.err
+
+
+def test_every_chunk_records_its_tasks_wall_time_and_id_for_the_scaling_benchmark(
+        tiny_train, tiny_store):
+    import json
+    import sys
+
+    from replication.experiment.config import CoverageConfig
+    from replication.experiment.engine import run_sweep
+
+    configs = [tiny_train("baseline"), tiny_train("coverage")]
+    coverage = CoverageConfig(modes=("per-batch",), per_batch_fit_states=30)
+    run_sweep(configs, [0, 1], coverage=coverage, root=tiny_store, workers=1, progress=False)
+    training = [json.loads(p.read_text()) for p in tiny_store.glob("*/*/*/chunks/*.json")]
+    measuring = [json.loads(p.read_text())
+                 for p in tiny_store.glob("*/*/*/coverage/*/chunks/*.json")]
+    assert len(training) == 2 and len(measuring) == 4  # a manifest per run and per measured seed
+    assert all(m["timing"]["seconds"] > 0 for m in training + measuring)
+    assert len({m["timing"]["job"] for m in training}) == 1  # both methods: one lockstep task
+    from replication.experiment.paths import REPO
+
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    import scaling
+
+    costs = scaling.task_costs(tiny_store)
+    assert len(costs.train) == 4 and len(costs.groups) == 1
+    assert sum(costs.train.values()) == pytest.approx(training[0]["timing"]["seconds"])
+    one, two = scaling.predict(costs, 1), scaling.predict(costs, 2)
+    assert scaling.critical_path(costs) <= two <= one
+    assert one == pytest.approx(sum(costs.train.values()) + sum(
+        s for per_run in costs.measure.values() for s in per_run.values()))

@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import time
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from multiprocessing import get_context
@@ -162,7 +163,9 @@ def train_chunk(parts: list[Part], root: str | Path, progress: bool = False) -> 
     # whose batch invariance is tested. Left at 1 (restoring it would race between chunks
     # that run as threads of one process, e.g. on a threaded dask cluster).
     torch.set_num_threads(1)
+    start = time.perf_counter()
     task, result, batches, greedy = _train(parts, progress)
+    timing = {"seconds": time.perf_counter() - start, "job": _job_id(parts)}
     code, offset = code_fingerprint("training"), 0
     for config, part_seeds in parts:
         indices = set(range(offset, offset + len(part_seeds)))
@@ -175,8 +178,14 @@ def train_chunk(parts: list[Part], root: str | Path, progress: bool = False) -> 
             networks[f"p{j}"] = torch.cat([result.final_params[i][j] for i in sorted(indices)])
         RunStore.of(root, config).write_chunk(
             part_seeds, code, episodes_frame(rows, list(task.adapter.names)),
-            states_frame(chunk_batches), networks, chunk_greedy)
+            states_frame(chunk_batches), networks, chunk_greedy, timing=timing)
     return parts
+
+
+def _job_id(parts: list[Part]) -> str:
+    """The id of one pool task, the same in the manifest of each part it wrote: the parts' config
+    hashes and seeds (`benchmarks/scaling.py` groups a task's parts by it)."""
+    return config_hash([[config.hash, sorted(int(s) for s in seeds)] for config, seeds in parts])
 
 
 def _train_job(parts: list[Part], root: str, progress: bool) -> list[Part]:
@@ -191,7 +200,7 @@ def _measure_job(parts: list[Part], root: str, coverage: CoverageConfig,
     from replication.experiment.measure import measure_chunk
 
     for config, seeds in parts:
-        measure_chunk(root, config, coverage, seeds, pool_seeds)
+        measure_chunk(root, config, coverage, seeds, pool_seeds, job=_job_id(parts))
     return parts
 
 

@@ -116,10 +116,14 @@ def _reference_states(root: str | Path, train: TrainConfig, coverage: CoverageCo
 
 def _fit_reference(root: str | Path, train: TrainConfig, coverage: CoverageConfig,
                    seeds: list[int] | None, key: dict, cache: ReferenceCache) -> ReferenceMap:
+    import time
+
+    start = time.perf_counter()
     states = _reference_states(root, train, coverage, seeds)
     fitted = ReferenceMap.fit(states, seed=coverage.reference_seed)
     cache.save(fitted.to_arrays(), {"key": key, "git_commit": git_commit(),
-                                    "versions": package_versions()})
+                                    "versions": package_versions(),
+                                    "seconds": time.perf_counter() - start})
     return fitted
 
 
@@ -208,10 +212,15 @@ def _measure_seed(seed: int, frame: pd.DataFrame, train: TrainConfig, coverage: 
 
 
 def measure_chunk(root: str | Path, train: TrainConfig, coverage: CoverageConfig,
-                  seeds: list[int], pool_seeds: list[int] | None = None) -> list[int]:
+                  seeds: list[int], pool_seeds: list[int] | None = None,
+                  job: str | None = None) -> list[int]:
     """APC of every stored batch of `seeds`, in each mode of `coverage`, written as a chunk
     (`pool_seeds`: the seeds a pooled reference pools, by default `seeds`). Each row also holds
-    ``outside``: the share of the batch's states outside the reference cloud (reference mode)."""
+    ``outside``: the share of the batch's states outside the reference cloud (reference mode).
+    The manifest records the wall time and `job`, the pool task's id (`benchmarks/scaling.py`)."""
+    import time
+
+    start = time.perf_counter()
     store = RunStore.of(root, train)
     states, digests = store.states(seeds)
     pool_seeds = pool_seeds or seeds
@@ -226,7 +235,8 @@ def measure_chunk(root: str | Path, train: TrainConfig, coverage: CoverageConfig
                        else pd.DataFrame(columns=EMBEDDING_COLUMNS))
     store.write_coverage_chunk(coverage_id(root, train, coverage, pool_seeds), seeds,
                                code_fingerprint("coverage"),
-                               pd.DataFrame(rows), embedding_frame, digests)
+                               pd.DataFrame(rows), embedding_frame, digests,
+                               timing={"seconds": time.perf_counter() - start, "job": job})
     return seeds
 
 

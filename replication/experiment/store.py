@@ -232,7 +232,10 @@ class RunStore:
         return {s for meta in self.complete(code, reuse_stale).values() for s in meta["seeds"]}
 
     def write_chunk(self, seeds: list[int], code: str, episodes: pd.DataFrame,
-                    states: pd.DataFrame, networks: dict[str, Any], greedy: pd.DataFrame) -> str:
+                    states: pd.DataFrame, networks: dict[str, Any], greedy: pd.DataFrame,
+                    timing: dict[str, Any] | None = None) -> str:
+        """Write a training chunk; `timing` (``seconds``: the pool task's wall time, ``job``:
+        its id) goes into the manifest, for `benchmarks/scaling.py` only: no result reads it."""
         import torch
 
         return self._training.write(seeds, code, {
@@ -240,7 +243,7 @@ class RunStore:
             "states.parquet": lambda p: write_parquet(p, states),
             "networks.pt": lambda p: atomic_write(p, lambda tmp: torch.save(networks, tmp)),
             "greedy.parquet": lambda p: write_parquet(p, greedy),
-        })
+        }, **({"timing": timing} if timing else {}))
 
     def merge(self, code: str, reuse_stale: bool = False) -> None:
         """Merge every complete chunk into ``episodes.parquet``, ``states.parquet`` and
@@ -300,11 +303,14 @@ class RunStore:
 
     def write_coverage_chunk(self, coverage_hash: str, seeds: list[int], code: str,
                              coverage: pd.DataFrame, embeddings: pd.DataFrame,
-                             states_digests: dict[int, str]) -> str:
+                             states_digests: dict[int, str],
+                             timing: dict[str, Any] | None = None) -> str:
+        """Write a coverage chunk; `timing` as in `write_chunk`."""
         return self._coverage(coverage_hash).write(seeds, code, {
             "coverage.parquet": lambda p: write_parquet(p, coverage),
             "embeddings.parquet": lambda p: write_parquet(p, embeddings),
-        }, states={str(s): states_digests[s] for s in seeds})
+        }, states={str(s): states_digests[s] for s in seeds},
+            **({"timing": timing} if timing else {}))
 
     def merge_coverage(self, coverage_hash: str, code: str, reuse_stale: bool = False) -> None:
         chunks = self._coverage(coverage_hash)

@@ -1,0 +1,192 @@
+"""How a sweep scales with workers, predicted from the times its store records, and checked:
+``python benchmarks/scaling.py [--store PATH] [--validate] [--out FILE]``.
+
+Every training and coverage chunk's manifest records the wall time of the pool task that wrote it
+and the task's id (`replication.experiment.engine.train_chunk`, `measure_chunk`); every
+reference map's ``map.json`` its fit time. From those, `task_costs` gives each run's cost: its
+training chunk's time shared over the chunk's runs by their env steps, and its share of each
+coverage pass; `predict` replays the engine's schedule for W workers by list scheduling: the
+reference fits first, the training of each lockstep group split into W chunks as
+`replication.experiment.engine.run_sweep` splits it, a run's measuring ready when its chunk is
+done and the fits are (a pooled map's pass when all training is), each free worker taking the
+earliest ready task. The floor is the critical path: the longest chain of a run's training and
+measuring, with one run per chunk.
+
+``--validate`` runs a small CartPole sweep from an empty store with 1 and with 2 workers on this
+machine, predicts each wall time from the other run's store, and prints predicted / measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import heapq
+import json
+import math
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+WORKERS = (1, 2, 4, 8, 16, 64)
+
+
+@dataclass
+class Costs:
+    """Per run (a run dir and seed): training seconds; per coverage pass: measuring seconds per
+    run and whether it waits for all training (a pooled map); the fits' seconds; and which runs
+    train in one lockstep group."""
+
+    train: dict[tuple[str, int], float] = field(default_factory=dict)
+    measure: dict[str, dict[tuple[str, int], float]] = field(default_factory=dict)
+    pooled: set[str] = field(default_factory=set)
+    fits: list[float] = field(default_factory=list)
+    groups: list[list[tuple[str, int]]] = field(default_factory=list)
+    steps: dict[tuple[str, int], float] = field(default_factory=dict)
+
+
+def _manifests(folder: Path) -> list[dict]:
+    return [json.loads(p.read_text()) for p in sorted(folder.glob("*.json"))] if folder.exists() else []
+
+
+def task_costs(root: Path) -> Costs:
+    """Each run's recorded costs in the store at `root` (chunks without timing are refused)."""
+    costs, jobs = Costs(), {}
+    for run_dir in sorted(p.parent for p in root.glob("*/*/*/config.json")):
+        steps = pd.read_parquet(run_dir / "episodes.parquet").groupby("seed")["length"].sum()
+        for meta in _manifests(run_dir / "chunks"):
+            if "timing" not in meta:
+                raise ValueError(f"{run_dir}/chunks: a chunk without timing (written before the "
+                                 "store recorded it): rerun the sweep into an empty store")
+            job = jobs.setdefault(meta["timing"]["job"], {"seconds": meta["timing"]["seconds"],
+                                                          "runs": []})
+            job["runs"] += [(str(run_dir), int(s)) for s in meta["seeds"]]
+        for pass_dir in sorted((run_dir / "coverage").glob("*")):
+            config = json.loads((pass_dir / "config.json").read_text())["coverage"]
+            if config["reference"] == "pooled":
+                costs.pooled.add(pass_dir.name)
+            per_run = costs.measure.setdefault(pass_dir.name, {})
+            for meta in _manifests(pass_dir / "chunks"):
+                for s in meta["seeds"]:
+                    per_run[(str(run_dir), int(s))] = meta["timing"]["seconds"] / len(meta["seeds"])
+        costs.steps.update({(str(run_dir), int(s)): float(n) for s, n in steps.items()})
+    for job in jobs.values():
+        total = sum(costs.steps[r] for r in job["runs"])
+        for r in job["runs"]:
+            costs.train[r] = job["seconds"] * costs.steps[r] / total
+        costs.groups.append(job["runs"])
+    costs.groups = _merged_groups(costs.groups)
+    costs.fits = [json.loads(p.read_text()).get("seconds", 0.0)
+                  for p in sorted(root.glob("*/reference/*/map.json"))]
+    return costs
+
+
+def _merged_groups(groups: list[list]) -> list[list]:
+    """Runs that ever trained in one task belong to one lockstep group."""
+    merged: list[set] = []
+    for runs in groups:
+        touching = [g for g in merged if g & set(runs)]
+        union = set(runs).union(*touching)
+        merged = [g for g in merged if g not in touching] + [union]
+    return [sorted(g) for g in merged]
+
+
+def _interleaved(runs: list[tuple[str, int]]) -> list[tuple[str, int]]:
+    """The runs in the order `replication.experiment.engine._split` cuts them: by each seed's
+    rank within its run's config, so that every chunk holds a share of every method."""
+    dirs = sorted({d for d, _ in runs})
+    by_dir = {d: sorted(s for e, s in runs if e == d) for d in dirs}
+    return [r for _, _, r in sorted(((2 * i + 1) / (2 * len(by_dir[d])), dirs.index(d), (d, s))
+                                    for d in dirs for i, s in enumerate(by_dir[d]))]
+
+
+def predict(costs: Costs, workers: int) -> float:
+    """The makespan of the engine's schedule on `workers` workers (list scheduling)."""
+    tasks: list[tuple[str, float, tuple]] = [("fit", s, ()) for s in costs.fits]
+    for runs in costs.groups:
+        runs = _interleaved(runs)
+        size = max(1, math.ceil(len(runs) / workers))
+        for start in range(0, len(runs), size):
+            chunk = tuple(runs[start:start + size])
+            tasks.append(("train", sum(costs.train[r] for r in chunk), chunk))
+    free = [0.0] * workers
+    done_at: dict = {}
+    fits_done = 0.0
+    for kind, seconds, chunk in tasks:  # fits and training, in submission order
+        start = heapq.heappop(free)
+        heapq.heappush(free, start + seconds)
+        if kind == "fit":
+            fits_done = max(fits_done, start + seconds)
+        for r in chunk:
+            done_at[r] = start + seconds
+    trained = max(done_at.values(), default=0.0)
+    ready = sorted((max(done_at[r], fits_done, trained if name in costs.pooled else 0.0), s)
+                   for name, per_run in costs.measure.items() for r, s in per_run.items())
+    for at, seconds in ready:
+        start = max(heapq.heappop(free), at)
+        heapq.heappush(free, start + seconds)
+    return max(free)
+
+
+def critical_path(costs: Costs) -> float:
+    """The floor of any worker count: the longest training-then-measuring chain of one run."""
+    trained = max(costs.train.values(), default=0.0)
+    chains = [costs.train[r] + s + (0.0 if name not in costs.pooled else trained - costs.train[r])
+              for name, per_run in costs.measure.items() for r, s in per_run.items()]
+    return max(chains + [max(costs.fits, default=0.0)] + [trained])
+
+
+def _small_sweep(root: Path, workers: int) -> float:
+    from replication.dqn import DQNConfig
+    from replication.experiment.config import CoverageConfig, TrainConfig
+    from replication.experiment.engine import run_sweep
+
+    dqn = DQNConfig(hidden=(32, 32), learning_starts=200)
+    configs = [TrainConfig(method=m, episodes=150, k=50, states_per_batch=500, dqn=dqn,
+                           eval_every=50) for m in ("baseline", "coverage", "uniform")]
+    coverage = CoverageConfig(reference_states=1000, per_batch_fit_states=200)
+    start = time.perf_counter()
+    run_sweep(configs, range(8), coverage=coverage, root=root, workers=workers, progress=False)
+    return time.perf_counter() - start
+
+
+def validate() -> list[dict]:
+    """Measured and predicted wall times of the small sweep at 1 and 2 workers."""
+    with tempfile.TemporaryDirectory() as tmp:
+        measured = {w: _small_sweep(Path(tmp) / f"w{w}", w) for w in (1, 2)}
+        costs = {w: task_costs(Path(tmp) / f"w{w}") for w in (1, 2)}
+    return [{"workers": w, "measured": measured[w], "from": other,
+             "predicted": predict(costs[other], w)}
+            for w in (1, 2) for other in (1, 2)]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--store", type=Path, help="a store whose sweep to predict")
+    parser.add_argument("--validate", action="store_true", help="measure at 1 and 2 workers")
+    parser.add_argument("--out", type=Path, help="also write the tables to this file")
+    args = parser.parse_args()
+    text = ""
+    if args.validate:
+        rows = validate()
+        text += ("| workers | measured (s) | predicted from the store of the run with | "
+                 "predicted (s) | predicted / measured |\n|---|---|---|---|---|\n")
+        text += "".join(f"| {r['workers']} | {r['measured']:.1f} | {r['from']} worker(s) | "
+                        f"{r['predicted']:.1f} | {r['predicted'] / r['measured']:.2f} |\n"
+                        for r in rows)
+        text += ("\nThe small sweep: CartPole, baseline, coverage and uniform, 8 seeds each, "
+                 "150 episodes, per-batch and reference APC, from an empty store "
+                 "(`python benchmarks/scaling.py --validate`).\n")
+    if args.store:
+        costs = task_costs(args.store)
+        text += "\n| workers | predicted wall time (min) |\n|---|---|\n"
+        text += "".join(f"| {w} | {predict(costs, w) / 60:.1f} |\n" for w in WORKERS)
+        text += f"\nCritical path (the floor): {critical_path(costs) / 60:.1f} min.\n"
+    print(text, end="")
+    if args.out:
+        args.out.write_text(text)
+
+
+if __name__ == "__main__":
+    main()
