@@ -13,7 +13,8 @@ earliest ready task. The floor is the critical path: the longest chain of a run'
 measuring, with one run per chunk.
 
 ``--validate`` runs a small CartPole sweep from an empty store with 1 and with 2 workers on this
-machine, predicts each wall time from the other run's store, and prints predicted / measured.
+machine, predicts each wall time from both runs' stores (plus `startup`, the measured start of a
+spawned pool), and prints predicted / measured.
 """
 
 from __future__ import annotations
@@ -137,14 +138,34 @@ def critical_path(costs: Costs) -> float:
     return max(chains + [max(costs.fits, default=0.0)] + [trained])
 
 
+def startup(workers: int) -> float:
+    """Seconds until a fresh spawned pool of `workers` processes has imported the engine in each
+    (what a sweep pays before its first task; none in process, at one worker)."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    if workers == 1:
+        return 0.0
+    start = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        list(pool.map(_import_engine, [0.5] * workers))  # a task each (the sleep spreads them)
+    return time.perf_counter() - start - 0.5
+
+
+def _import_engine(then_sleep: float) -> None:
+    import replication.experiment.engine  # noqa: F401  (a worker's first task imports it)
+
+    time.sleep(then_sleep)
+
+
 def _small_sweep(root: Path, workers: int) -> float:
     from replication.dqn import DQNConfig
     from replication.experiment.config import CoverageConfig, TrainConfig
     from replication.experiment.engine import run_sweep
 
     dqn = DQNConfig(hidden=(32, 32), learning_starts=200)
-    configs = [TrainConfig(method=m, episodes=150, k=50, states_per_batch=500, dqn=dqn,
-                           eval_every=50) for m in ("baseline", "coverage", "uniform")]
+    configs = [TrainConfig(method=m, episodes=400, k=100, states_per_batch=500, dqn=dqn,
+                           eval_every=100) for m in ("baseline", "coverage", "uniform")]
     coverage = CoverageConfig(reference_states=1000, per_batch_fit_states=200)
     start = time.perf_counter()
     run_sweep(configs, range(8), coverage=coverage, root=root, workers=workers, progress=False)
@@ -156,8 +177,9 @@ def validate() -> list[dict]:
     with tempfile.TemporaryDirectory() as tmp:
         measured = {w: _small_sweep(Path(tmp) / f"w{w}", w) for w in (1, 2)}
         costs = {w: task_costs(Path(tmp) / f"w{w}") for w in (1, 2)}
+    overhead = {w: startup(w) for w in (1, 2)}
     return [{"workers": w, "measured": measured[w], "from": other,
-             "predicted": predict(costs[other], w)}
+             "predicted": predict(costs[other], w) + overhead[w]}
             for w in (1, 2) for other in (1, 2)]
 
 
@@ -176,8 +198,10 @@ def main() -> None:
                         f"{r['predicted']:.1f} | {r['predicted'] / r['measured']:.2f} |\n"
                         for r in rows)
         text += ("\nThe small sweep: CartPole, baseline, coverage and uniform, 8 seeds each, "
-                 "150 episodes, per-batch and reference APC, from an empty store "
-                 "(`python benchmarks/scaling.py --validate`).\n")
+                 "400 episodes, per-batch and reference APC, from an empty store "
+                 "(`python benchmarks/scaling.py --validate`). A prediction is the list "
+                 "schedule of the recorded task times plus the measured start of a spawned pool "
+                 "(`startup`: none at one worker, which trains in process).\n")
     if args.store:
         costs = task_costs(args.store)
         text += "\n| workers | predicted wall time (min) |\n|---|---|\n"
