@@ -25,8 +25,9 @@ def _outside_code(text: str) -> str:
 
 def test_the_readme_fits_a_front_page_and_opens_with_the_verdict():
     text = (REPO / "README.md").read_text()
-    # two confirmatory tables (one per protocol) and a module map that names every module;
-    # everything exploratory, and the second protocol's power and sensitivity, live elsewhere
+    # the first and the highway protocols' tables and a module map that names every module;
+    # everything exploratory, and the second protocol's table, power and sensitivity, live
+    # elsewhere (its plain sentences stay on the first screen)
     assert len(text.splitlines()) <= 380
     headings = re.findall(r"^## (.+)$", text, re.M)
     assert headings[0] == "The verdict"
@@ -36,9 +37,12 @@ def test_the_readme_fits_a_front_page_and_opens_with_the_verdict():
     assert verdict.split("\n")[2] == "<!-- BEGIN generated: figures/verdict_plain.md -->"
     assert verdict.index("verdict_plain.md") < verdict.index("verdict_summary.md")
     assert "[glossary](#glossary)" in verdict[:verdict.index("verdict_summary.md")]
-    # the second protocol's plain sentences on the first screen, above the dense tables
+    # the other protocols' plain sentences on the first screen, above the dense tables
     assert verdict.index("protocol2_plain.md") < verdict.index("verdict_summary.md")
-    assert "generated: figures/protocol2.md" in verdict[:verdict.index("## Three commands")]
+    assert verdict.index("protocol3_plain.md") < verdict.index("verdict_summary.md")
+    # the highway claim's rows in the verdict section; the second protocol's one click away
+    assert "generated: figures/protocol3.md" in verdict[:verdict.index("## Three commands")]
+    assert "generated: figures/protocol2.md" in (REPO / "figures/README.md").read_text()
 
 
 @pytest.mark.parametrize("page", PAGES)

@@ -92,3 +92,28 @@ def test_rows_are_every_endpoint_times_three_comparisons_holm_within_families():
     table = verdict3.markdown(rows, "note")
     assert table.startswith("**Not the highway protocol as fixed**")
     assert table.count("\n| 3 | highway: ") == len(rows)
+
+
+def test_the_committed_table_is_rebuilt_from_the_committed_evidence_byte_for_byte():
+    from replication.analysis import evidence
+    from replication.experiment.paths import FIGURES
+
+    table, said = evidence.rebuild3(FIGURES)
+    assert table == (FIGURES / "protocol3.md").read_text()
+    assert said == (FIGURES / "protocol3_plain.md").read_text()
+
+
+def test_the_committed_runs_are_the_fixed_protocol_at_the_codes_config_hashes():
+    from replication.experiment.paths import FIGURES
+
+    rows = json.loads((FIGURES / "protocol3_rows.json").read_text())
+    assert rows["confirmatory"] and all(r["confirmatory"] for r in rows["rows"])
+    assert rows["train_config_hashes"] == {m: protocol3.PROTOCOL3.train_config(m).hash
+                                           for m in protocol3.METHODS}
+    per_seed = pd.read_csv(FIGURES / "protocol3_per_seed.csv")
+    assert sorted(per_seed["seed"].unique()) == list(protocol3.SEEDS)
+    assert per_seed.groupby("method").size().to_dict() == {m: 20 for m in protocol3.METHODS}
+    maps = pd.read_csv(FIGURES / "protocol3_balanced.csv")
+    assert sorted(maps["map"].unique()) == list(protocol3.PROTOCOL3.map_seeds)
+    sidecar = json.loads((FIGURES / "protocol3_per_seed.json").read_text())
+    assert sidecar["git_dirty"] is False  # from a clean commit
