@@ -172,15 +172,25 @@ def _small_sweep(root: Path, workers: int) -> float:
     return time.perf_counter() - start
 
 
-def validate() -> list[dict]:
-    """Measured and predicted wall times of the small sweep at 1 and 2 workers."""
+def validate() -> tuple[list[dict], Costs]:
+    """Measured and predicted wall times of the small sweep at 1 and 2 workers, and the task
+    costs recorded by the 2-worker run."""
     with tempfile.TemporaryDirectory() as tmp:
         measured = {w: _small_sweep(Path(tmp) / f"w{w}", w) for w in (1, 2)}
         costs = {w: task_costs(Path(tmp) / f"w{w}") for w in (1, 2)}
     overhead = {w: startup(w) for w in (1, 2)}
     return [{"workers": w, "measured": measured[w], "from": other,
              "predicted": predict(costs[other], w) + overhead[w]}
-            for w in (1, 2) for other in (1, 2)]
+            for w in (1, 2) for other in (1, 2)], costs[2]
+
+
+def prediction_table(costs: Costs, pool_start: float = 0.0) -> str:
+    """Predicted wall time per worker count of `WORKERS` and the critical path."""
+    text = "| workers | predicted wall time (s) |\n|---|---|\n"
+    text += "".join(f"| {w} | {predict(costs, w) + (pool_start if w > 1 else 0.0):.1f} |\n"
+                    for w in WORKERS)
+    return text + (f"\nCritical path (the floor at any worker count, one run per chunk): "
+                   f"{critical_path(costs):.1f} s.\n")
 
 
 def main() -> None:
@@ -191,7 +201,7 @@ def main() -> None:
     args = parser.parse_args()
     text = ""
     if args.validate:
-        rows = validate()
+        rows, recorded = validate()
         text += ("| workers | measured (s) | predicted from the store of the run with | "
                  "predicted (s) | predicted / measured |\n|---|---|---|---|---|\n")
         text += "".join(f"| {r['workers']} | {r['measured']:.1f} | {r['from']} worker(s) | "
@@ -202,11 +212,11 @@ def main() -> None:
                  "(`python benchmarks/scaling.py --validate`). A prediction is the list "
                  "schedule of the recorded task times plus the measured start of a spawned pool "
                  "(`startup`: none at one worker, which trains in process).\n")
+        text += ("\nThe same sweep on more workers, predicted from the task times the 2-worker "
+                 "run recorded (plus the measured pool start):\n\n"
+                 + prediction_table(recorded, startup(2)))
     if args.store:
-        costs = task_costs(args.store)
-        text += "\n| workers | predicted wall time (min) |\n|---|---|\n"
-        text += "".join(f"| {w} | {predict(costs, w) / 60:.1f} |\n" for w in WORKERS)
-        text += f"\nCritical path (the floor): {critical_path(costs) / 60:.1f} min.\n"
+        text += "\n" + prediction_table(task_costs(args.store))
     print(text, end="")
     if args.out:
         args.out.write_text(text)
