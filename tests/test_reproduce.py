@@ -131,3 +131,36 @@ def test_report_alone_compares_the_headlines_in_figures_with_the_committed_ones(
     text = (figures / "reproduction_report.md").read_text()
     assert "| +20.0 % [+19.0, +21.0] | +10.0 % [+9.0, +11.0] | **DIFFERS** |" in text
     assert "| +5.0 % [+4.0, +6.0] | +30.0 % [+29.0, +31.0] | *other definition* |" in text
+
+
+def test_on_a_cluster_notebooks_run_side_by_side_each_after_those_it_reads(tmp_path, monkeypatch,
+                                                                         capsys):
+    import contextlib
+    import threading
+    import time
+
+    notebooks = tmp_path / "notebooks"
+    notebooks.mkdir()
+    for name in ("05_verdict", "06_agent_coverage", "07_other"):
+        nbformat.write(nbformat.v4.new_notebook(), notebooks / f"{name}.ipynb")
+    events, lock = [], threading.Lock()
+
+    def fake(notebook, params, output, kernel=None, progress=True):
+        with lock:
+            events.append(("start", notebook.stem))
+        time.sleep(0.3)
+        with lock:
+            events.append(("end", notebook.stem))
+
+    monkeypatch.setattr(reproduce, "NOTEBOOKS", notebooks)
+    monkeypatch.setattr(reproduce, "DATA", tmp_path / "data")
+    monkeypatch.setattr(reproduce, "FIGURES", tmp_path / "figures")
+    monkeypatch.setattr(reproduce, "execute_notebook", fake)
+    monkeypatch.setattr(reproduce, "publish", lambda *a: None)
+    monkeypatch.setattr(reproduce, "_scheduler", lambda name, address: {"scheduler": address})
+    monkeypatch.setattr("replication.experiment.cluster.connect",
+                        lambda address: contextlib.nullcontext((None, 2)))
+    assert reproduce.main(["--scheduler", "tcp://127.0.0.1:1"]) == 0
+    assert events.index(("start", "06_agent_coverage")) > events.index(("end", "05_verdict"))
+    assert events.index(("start", "07_other")) < events.index(("end", "05_verdict"))  # beside
+    assert "3 of 3 notebooks side by side on tcp://127.0.0.1:1" in capsys.readouterr().out

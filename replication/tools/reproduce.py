@@ -8,7 +8,8 @@ stripped copy is published as ``figures/notebooks/<notebook>.ipynb``
 smoke-scale parameters each notebook declares (``quick``, `replication.tools.notebook`), which
 also send every output to ``data/quick/`` and ``figures/quick/`` so that a smoke run never replaces paper-scale results.
 ``--scheduler tcp://HOST:8786`` runs the sweeps of every notebook that declares a ``scheduler``
-parameter on that dask cluster (`replication.experiment.cluster`; the same bytes as a local run).
+parameter on that dask cluster (`replication.experiment.cluster`; the same bytes as a local run),
+and the notebooks side by side, each once those it reads are done (`DEPENDS`).
 The first failing notebook stops the run with exit status 1, naming the notebook and the failing
 cell; results already written stay as they are (every write is atomic).
 
@@ -50,15 +51,17 @@ def notebooks(only: list[str] | None = None) -> list[Path]:
     return found
 
 
-def execute_notebook(notebook: Path, parameters: dict, output: Path, kernel: str = KERNEL) -> None:
-    """Run `notebook` through papermill with `parameters`, saving the executed copy at `output`."""
+def execute_notebook(notebook: Path, parameters: dict, output: Path, kernel: str = KERNEL,
+                     progress: bool = True) -> None:
+    """Run `notebook` through papermill with `parameters`, saving the executed copy at `output`
+    (with a cell counter unless `progress` is False)."""
     import papermill
 
     output.parent.mkdir(parents=True, exist_ok=True)
     papermill.execute_notebook(
         str(notebook), str(output), parameters=parameters, kernel_name=kernel,
-        cwd=str(notebook.parent), progress_bar={"desc": f"  {notebook.stem}", "unit": "cell",
-                                                "leave": False},
+        cwd=str(notebook.parent), progress_bar=progress and {
+            "desc": f"  {notebook.stem}", "unit": "cell", "leave": False},
         log_output=False,
         # the kernel's own log: its warning that a local kernel's TCP is unencrypted is no error
         extra_arguments=["--IPKernelApp.log_level=ERROR"],
@@ -315,6 +318,8 @@ def main(argv: list[str] | None = None) -> int:
         except ClusterError as err:
             print(f"[reproduce] {err}", file=sys.stderr)
             return 1
+    if args.scheduler:
+        return _side_by_side(todo, quick, args.quick, args.scheduler)
     for notebook in todo:
         params = {**quick.get(notebook.stem, {}), **_scheduler(notebook.stem, args.scheduler)}
         output = executed_path(DATA / "quick" if args.quick else DATA, notebook.stem)
@@ -342,6 +347,55 @@ def main(argv: list[str] | None = None) -> int:
     _record_times(times, args.quick, report)
     _where(args.quick, times)
     return 0
+
+
+DEPENDS = {"06_agent_coverage": ("05_verdict",)}
+"""notebook -> the notebooks whose outputs it reads (06's power table reads 05's per-seed
+evidence); every other notebook reads only its own. On a cluster a notebook starts once those of
+this run it reads are done, the others side by side; on one machine all run in name order."""
+
+
+def _side_by_side(todo: list[Path], quick: dict, is_quick: bool, address: str) -> int:
+    """Run `todo` on the cluster at `address`, each notebook as soon as the ones it reads
+    (`DEPENDS`) are done. Their times are printed, not recorded: the committed times are those
+    of one machine's runs in sequence."""
+    from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+
+    from papermill.exceptions import PapermillExecutionError
+
+    waiting, running, times = {p.stem: p for p in todo}, {}, {}
+    start = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=len(todo)) as threads:
+        while waiting or running:
+            for name in [n for n in waiting if all(d not in waiting and d not in running.values()
+                                                   for d in DEPENDS.get(n, ()))]:
+                notebook = waiting.pop(name)
+                output = executed_path(DATA / "quick" if is_quick else DATA, name)
+                params = {**quick.get(name, {}), **_scheduler(name, address)}
+                print(f"[reproduce] {notebook.name} started on {address}", flush=True)
+                running[threads.submit(_timed, notebook, params, output)] = name
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
+                name = running.pop(future)
+                try:
+                    times[name] = future.result()
+                except PapermillExecutionError as err:
+                    print(f"[reproduce] FAILED: {name}.ipynb, cell {err.exec_count} "
+                          f"({err.ename}: {err.evalue}); the others finish", file=sys.stderr)
+                    waiting = {n: p for n, p in waiting.items() if name not in DEPENDS.get(n, ())}
+                    continue
+                print(f"[reproduce] {name}.ipynb done in {times[name]:.0f} s", flush=True)
+                if not is_quick:
+                    publish(executed_path(DATA, name), FIGURES / "notebooks" / f"{name}.ipynb")
+    print(f"[reproduce] {len(times)} of {len(todo)} notebooks side by side on {address} in "
+          f"{(time.perf_counter() - start) / 60:.1f} min (wall)")
+    return 0 if len(times) == len(todo) else 1
+
+
+def _timed(notebook: Path, params: dict, output: Path) -> float:
+    start = time.perf_counter()
+    execute_notebook(notebook, params, output, progress=False)
+    return time.perf_counter() - start
 
 
 def _scheduler(notebook: str, address: str) -> dict[str, str]:
