@@ -99,12 +99,13 @@ FAMILIES = ("apc", "reward")
 """Holm families: one per claim, over its endpoints times `COMPARISONS`."""
 
 
-def endpoint(key: str) -> Endpoint:
-    """The endpoint named `key`, or a ValueError naming the known ones."""
-    for e in ENDPOINTS:
+def endpoint(key: str, endpoints: tuple[Endpoint, ...] = ENDPOINTS) -> Endpoint:
+    """The endpoint named `key` among `endpoints` (this protocol's by default), or a ValueError
+    naming the known ones."""
+    for e in endpoints:
         if e.key == key:
             return e
-    raise ValueError(f"unknown endpoint {key!r}; known: {[e.key for e in ENDPOINTS]}")
+    raise ValueError(f"unknown endpoint {key!r}; known: {[e.key for e in endpoints]}")
 
 
 @dataclass(frozen=True)

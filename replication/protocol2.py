@@ -30,6 +30,7 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 from replication.protocol import ALPHA, CONFIDENCE, PAPER, Endpoint
+from replication.protocol import endpoint as find_endpoint
 
 if TYPE_CHECKING:
     from replication.experiment.config import CoverageConfig, TrainConfig
@@ -124,10 +125,7 @@ paper's +19.5 % survive each setting?"""
 
 def endpoint(key: str) -> Endpoint:
     """The endpoint named `key`, or a ValueError naming the known ones."""
-    for e in ENDPOINTS:
-        if e.key == key:
-            return e
-    raise ValueError(f"unknown endpoint {key!r}; known: {[e.key for e in ENDPOINTS]}")
+    return find_endpoint(key, ENDPOINTS)
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,7 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 from replication.protocol import ALPHA, CONFIDENCE, Endpoint
+from replication.protocol import endpoint as find_endpoint
 
 if TYPE_CHECKING:
     from replication.experiment.config import CoverageConfig, TrainConfig
@@ -87,10 +88,7 @@ FAMILIES = ("coverage", "reward")
 
 def endpoint(key: str) -> Endpoint:
     """The endpoint named `key`, or a ValueError naming the known ones."""
-    for e in ENDPOINTS:
-        if e.key == key:
-            return e
-    raise ValueError(f"unknown endpoint {key!r}; known: {[e.key for e in ENDPOINTS]}")
+    return find_endpoint(key, ENDPOINTS)
 
 
 @dataclass(frozen=True)

@@ -113,8 +113,9 @@ def test_unpinned_workers_are_refused_by_name(tmp_path, capsys):
 def test_a_notebook_with_a_scheduler_writes_the_tables_and_figures_of_a_local_run(cluster,
                                                                                   tmp_path):
     """``make reproduce SCHEDULER=...`` passes the address to every notebook that declares a
-    ``scheduler`` parameter; the highway study at its tiny scale, run on the two-worker cluster,
-    writes the same evidence, tables and figure pixels as on this machine."""
+    ``scheduler`` parameter; the confirmatory study (training, the per-batch pass, balanced
+    pooled maps) at its tiny scale, run on the two-worker cluster, writes the same evidence,
+    tables and figure pixels as on this machine."""
     import papermill
 
     from replication.experiment.paths import NOTEBOOKS
@@ -122,14 +123,14 @@ def test_a_notebook_with_a_scheduler_writes_the_tables_and_figures_of_a_local_ru
     from replication.tools.reproduce import KERNEL, _scheduler
 
     address, _ = cluster
-    assert _scheduler("07_highway_verdict", address) == {"scheduler": address}
-    assert _scheduler("00_apc", address) == {} and _scheduler("07_highway_verdict", "") == {}
+    assert _scheduler("05_verdict", address) == {"scheduler": address}
+    assert _scheduler("00_apc", address) == {} and _scheduler("05_verdict", "") == {}
     written = {}
     for where, extra in (("local", {}), ("cluster", {"scheduler": address, "workers": 0})):
-        params = {**scale_values("07_highway_verdict", "tiny"), **extra,
+        params = {**scale_values("05_verdict", "tiny"), **extra,
                   "data_dir": str(tmp_path / where / "data"),
                   "figures_dir": str(tmp_path / where / "figures")}
-        papermill.execute_notebook(str(NOTEBOOKS / "07_highway_verdict.ipynb"),
+        papermill.execute_notebook(str(NOTEBOOKS / "05_verdict.ipynb"),
                                    str(tmp_path / f"{where}.ipynb"), parameters=params,
                                    kernel_name=KERNEL, cwd=str(NOTEBOOKS), progress_bar=False)
         figures = tmp_path / where / "figures"

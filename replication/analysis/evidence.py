@@ -151,20 +151,27 @@ def write2(figures_dir: str | Path, study: Any, per_seed: dict[str, pd.DataFrame
             for path in _write_csv(figures_dir, name, frame, provenance)]
 
 
+def _per_seed(figures_dir: str | Path, name: str,
+              notebook: str) -> tuple[dict[str, pd.DataFrame], dict[str, Any]]:
+    """method -> its per-seed endpoints, from the evidence file `name` of `figures_dir`, and that
+    file's sidecar (the notebook's parameters); a FileNotFoundError naming `notebook` if absent."""
+    figures_dir = Path(figures_dir)
+    if not (figures_dir / f"{name}.csv").exists():
+        raise FileNotFoundError(f"{figures_dir} holds no {name}.csv: run "
+                                f"notebooks/{notebook}.ipynb")
+    seeds = pd.read_csv(figures_dir / f"{name}.csv")
+    per_seed = {m: f.drop(columns="method").set_index("seed")
+                for m, f in seeds.groupby("method", sort=False)}
+    return per_seed, json.loads((figures_dir / f"{name}.json").read_text())
+
+
 def rebuild2(figures_dir: str | Path) -> tuple[str, str]:
     """The second protocol's table and its plain sentences, computed from its evidence files
     alone."""
     from replication.analysis import verdict2
     from replication.experiment.confirmatory2 import notebook_protocol2
 
-    figures_dir = Path(figures_dir)
-    if not (figures_dir / f"{PER_SEED2}.csv").exists():
-        raise FileNotFoundError(f"{figures_dir} holds no {PER_SEED2}.csv: run "
-                                "notebooks/06_agent_coverage.ipynb")
-    seeds = pd.read_csv(figures_dir / f"{PER_SEED2}.csv")
-    per_seed = {m: f.drop(columns="method").set_index("seed")
-                for m, f in seeds.groupby("method", sort=False)}
-    provenance = json.loads((figures_dir / f"{PER_SEED2}.json").read_text())
+    per_seed, provenance = _per_seed(figures_dir, PER_SEED2, "06_agent_coverage")
     protocol = notebook_protocol2(provenance["parameters"])
     rows = verdict2.rows(per_seed, protocol)
     equivalence = verdict2.equivalence_rows(per_seed, protocol)
@@ -198,14 +205,7 @@ def rebuild3(figures_dir: str | Path) -> tuple[str, str]:
     from replication.analysis import verdict3
     from replication.experiment.confirmatory3 import notebook_protocol3
 
-    figures_dir = Path(figures_dir)
-    if not (figures_dir / f"{PER_SEED3}.csv").exists():
-        raise FileNotFoundError(f"{figures_dir} holds no {PER_SEED3}.csv: run "
-                                "notebooks/07_highway_verdict.ipynb")
-    seeds = pd.read_csv(figures_dir / f"{PER_SEED3}.csv")
-    per_seed = {m: f.drop(columns="method").set_index("seed")
-                for m, f in seeds.groupby("method", sort=False)}
-    provenance = json.loads((figures_dir / f"{PER_SEED3}.json").read_text())
+    per_seed, provenance = _per_seed(figures_dir, PER_SEED3, "07_highway_verdict")
     protocol = notebook_protocol3(provenance["parameters"])
     rows = verdict3.rows(per_seed, protocol)
     return verdict3.markdown(rows, NOTE3), verdict3.plain(rows)

@@ -23,7 +23,7 @@ from replication.protocol2 import (ALPHA, COMPARISONS, ENDPOINTS, EQUIVALENCE, E
 
 __all__ = ["seed_endpoints", "rows", "equivalence_rows", "sensitivity_rows", "lattice_rows",
            "field_rows", "REWARD_ENDPOINTS", "CLAIMS", "PANELS", "markdown", "plain",
-           "sensitivity_markdown", "PROFILES"]
+           "sensitivity_markdown", "PROFILES", "row_of", "said"]
 
 REWARD_ENDPOINTS = tuple(e.key for e in ENDPOINTS if e.claim == "reward")
 
@@ -197,19 +197,26 @@ def markdown(rows: list[dict], equivalence: list[dict], note: str) -> str:
             + "\n\nThe question each endpoint answers:\n\n" + questions + "\n")
 
 
-def plain(rows: list[dict], equivalence: list[dict]) -> str:
-    """The second protocol in plain sentences, written from its rows."""
+def row_of(rows: list[dict], endpoint: str, pair: tuple[str, str]) -> dict:
+    """The row of `endpoint` for the comparison `pair` (treatment, control)."""
+    return next(r for r in rows if r["endpoint"] == endpoint
+                and (r["method"], r["control"]) == pair)
+
+
+def said(r: dict) -> str:
+    """A row's sign, increase, interval and Holm p, as a sentence's words."""
     from replication.analysis.verdict import _p_cell
 
-    def row(endpoint: str, pair: tuple[str, str]) -> dict:
-        return next(r for r in rows if r["endpoint"] == endpoint
-                    and (r["method"], r["control"]) == pair)
+    word = {"sign replicates": "higher", "opposite sign established": "lower",
+            "sign not established": "no difference established"}[r["sign"]]
+    return (f"{word} ({r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}], Holm p "
+            f"{_p_cell(r['p_holm'])})")
 
-    def said(r: dict) -> str:
-        word = {"sign replicates": "higher", "opposite sign established": "lower",
-                "sign not established": "no difference established"}[r["sign"]]
-        return (f"{word} ({r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}], Holm p "
-                f"{_p_cell(r['p_holm'])})")
+
+def plain(rows: list[dict], equivalence: list[dict]) -> str:
+    """The second protocol in plain sentences, written from its rows."""
+    def row(endpoint: str, pair: tuple[str, str]) -> dict:
+        return row_of(rows, endpoint, pair)
 
     kind = "" if all(r["confirmatory"] for r in rows) else "(Exploratory rows.) "
     late = rows[0]["min_step"]

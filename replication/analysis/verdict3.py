@@ -108,17 +108,10 @@ def markdown(rows: list[dict], note: str) -> str:
 
 def plain(rows: list[dict]) -> str:
     """The highway protocol in plain sentences, written from its rows."""
-    from replication.analysis.verdict import _p_cell
+    from replication.analysis.verdict2 import said
 
     def row(endpoint: str, pair: tuple[str, str]) -> dict:
-        return next(r for r in rows if r["endpoint"] == endpoint
-                    and (r["method"], r["control"]) == pair)
-
-    def said(r: dict) -> str:
-        word = {"sign replicates": "higher", "opposite sign established": "lower",
-                "sign not established": "no difference established"}[r["sign"]]
-        return (f"{word} ({r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}], Holm p "
-                f"{_p_cell(r['p_holm'])})")
+        return verdict2.row_of(rows, endpoint, pair)
 
     kind = "" if all(r["confirmatory"] for r in rows) else "(Exploratory rows.) "
     claim = ("coverage", "baseline")
