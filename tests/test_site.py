@@ -1,5 +1,6 @@
 """`make site` at smoke scale, opened in a real headless browser (Debian's chromium)."""
 
+import json
 import os
 import shutil
 from pathlib import Path
@@ -113,6 +114,29 @@ def test_the_gallery_shows_each_figure_with_its_caption_in_the_browser(built):
     finally:
         driver.quit()
     assert shown
+    tmp, _ = built
     for src, caption in shown:
         stem = src.rsplit("/", 1)[-1].removesuffix(".png")
         assert caption.strip() and caption.strip() != stem, (src, caption)
+        sidecar = json.loads((tmp / "figures" / f"{stem}.json").read_text())
+        # a plot whose colours encode values has a colorbar that says which
+        assert not sidecar["color_scales"] or sidecar["colorbars"] >= 1, (stem, sidecar)
+
+
+def test_the_sidecar_names_the_colour_scales_and_counts_the_colorbars():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from replication.experiment.provenance import colour_scales
+
+    fig, (a, b) = plt.subplots(1, 2)
+    a.plot([0, 1])
+    a.imshow(np.eye(3) > 0)  # occupied or not: two categories, no scale
+    b.set_title("values")
+    image = b.imshow(np.arange(4.0).reshape(2, 2))
+    assert colour_scales(fig) == {"color_scales": ["values"], "colorbars": 0}
+    fig.colorbar(image, ax=b)
+    assert colour_scales(fig) == {"color_scales": ["values"], "colorbars": 1}

@@ -9,7 +9,7 @@ import numpy as np
 
 from replication.coverage import OccupancyGrid
 
-__all__ = ["plot_reached", "figure_reached", "plot_occupancy", "plot_embedding", "plot_band", "band_legend", "axis_label", "plot_effects", "plot_heatmap", "plot_apc_curves",
+__all__ = ["plot_reached", "figure_reached", "plot_occupancy", "plot_embedding", "plot_band", "band_legend", "axis_label", "occupancy_legend", "plot_effects", "plot_heatmap", "plot_apc_curves",
            "plot_return_curves", "figure_apc_reward", "figure_embeddings", "figure_heldout",
            "figure_sensitivity", "figure_frames", "figure_starts", "figure_fit_size",
            "plot_forest", "figure_forest", "figure_greedy_curves", "plot_verdict", "figure_verdict",
@@ -28,6 +28,16 @@ def plot_occupancy(ax: Any, grid: OccupancyGrid, points: Any = None, **scatter: 
     ax.set_xlim(grid.extent[:2])
     ax.set_ylim(grid.extent[2:])
     return ax
+
+
+def occupancy_legend(ax: Any, **legend: Any) -> Any:
+    """A legend saying what `plot_occupancy`'s grey shading is (an occupied cell), beside the
+    lines and points `ax` already labels."""
+    from matplotlib.patches import Patch
+
+    handles, labels = ax.get_legend_handles_labels()
+    return ax.legend(handles=[*handles, Patch(color="0.75", label="occupied cell")],
+                     fontsize=8, **legend)
 
 
 def plot_embedding(ax: Any, embedding: Any, values: Any, *, vmin: float | None = None,
@@ -425,7 +435,6 @@ def figure_occupancy_maps(maps: dict[str, tuple[OccupancyGrid, Any, Any]],
     embedded states of its last batch coloured by a state value, `value` naming it on the
     shared colorbar (``maps[name] = (grid, embedding, values)``)."""
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Patch
 
     fig, axes = plt.subplots(1, len(maps), figsize=(4.5 * len(maps) + 1, 4), sharex=True,
                              sharey=True, squeeze=False)
@@ -433,8 +442,7 @@ def figure_occupancy_maps(maps: dict[str, tuple[OccupancyGrid, Any, Any]],
         plot_occupancy(ax, grid)
         plot_embedding(ax, embedding, values, vmin=clim[0], vmax=clim[1], cmap="coolwarm")
         ax.set_xlabel(f"{name} (t-SNE map, no units)")
-    axes[0][0].legend(handles=[Patch(color="0.75", label="occupied cell")], fontsize=8,
-                      loc="lower left")
+    occupancy_legend(axes[0][0], loc="lower left")
     fig.colorbar(axes[0][-1].collections[-1], ax=list(axes[0]), label=value, shrink=0.9)
     return fig
 

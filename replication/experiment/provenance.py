@@ -159,7 +159,27 @@ def save_figure(fig: Any, name: str, figures_dir: str | os.PathLike, sidecar: di
         atomic_write(target, lambda tmp, e=ext, k=kwargs: fig.savefig(tmp, format=e,
                                                                      bbox_inches="tight", **k))
         paths.append(target)
-    meta = {"figure": name, **sidecar, "git_commit": git_commit().removesuffix("-dirty"),
-            "git_dirty": git_dirty(), "versions": package_versions(), "machine": machine()}
+    meta = {"figure": name, **sidecar, **colour_scales(fig),
+            "git_commit": git_commit().removesuffix("-dirty"), "git_dirty": git_dirty(),
+            "versions": package_versions(), "machine": machine()}
     paths.append(write_json(figures_dir / f"{name}.json", meta))
     return paths
+
+
+def colour_scales(fig: Any) -> dict[str, Any]:
+    """What a reader needs a colorbar for: the panels (titles or labels) whose images or
+    collections map values to colours (``color_scales``), and how many colorbars the figure has
+    (``colorbars``); a test of the site reads them from the figure's sidecar."""
+    import numpy as np
+    from matplotlib.cm import ScalarMappable
+
+    def scale(m: Any) -> bool:  # two values (occupied or not) are categories: a legend's job
+        values = None if not isinstance(m, ScalarMappable) else m.get_array()
+        return values is not None and np.unique(np.ma.compressed(np.ma.masked_invalid(
+            np.ma.asarray(values, dtype=float)))).size > 2
+
+    bars = [ax for ax in fig.axes if ax.get_label() == "<colorbar>"]
+    scaled = [ax.get_title() or ax.get_xlabel() or f"panel {i}"
+              for i, ax in enumerate(fig.axes)
+              if ax not in bars and any(scale(m) for m in (*ax.images, *ax.collections))]
+    return {"color_scales": scaled, "colorbars": len(bars)}
