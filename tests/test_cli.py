@@ -80,6 +80,31 @@ def test_ctrl_c_exits_130_and_keeps_what_was_stored(tmp_path):
     assert "Traceback" not in err and "interrupted: 0 of 2 runs are stored" in err
 
 
+def test_ctrl_c_on_a_pool_lets_the_chunks_in_flight_finish_and_keeps_them(tmp_path):
+    argv = [sys.executable, "-m", "replication", "run", "--env", "cartpole", "--method",
+            "baseline", "--seeds", "0-9", "--episodes", "120", "--k", "60", "--workers", "2",
+            "--chunk-size", "1", "--no-coverage", "--out", str(tmp_path)]
+    proc = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+
+    def stored() -> int:
+        return len(list(tmp_path.glob("cartpole/baseline/*/chunks/*.json")))
+
+    deadline = time.time() + 120
+    while not stored() and time.time() < deadline:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the run and its workers
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "the chunks in flight finish and are kept" in err and "Traceback" not in err
+    kept = stored()
+    # the running chunks finished (and the few the pool had queued); those not started did not
+    assert 1 < kept < 10
+    assert (f"interrupted: {kept} of 10 runs are stored in {tmp_path} and a rerun reuses them; "
+            "the chunks in flight finished first") in err
+
+
 def test_a_run_ends_with_what_it_did_and_a_rerun_reuses_it(tmp_path, capsys):
     assert cli([*BASE, *SMALL, "--out", str(tmp_path)]) == 0
     first = capsys.readouterr().out

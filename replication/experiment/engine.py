@@ -40,7 +40,7 @@ from replication.experiment.provenance import (code_fingerprint, config_hash, gi
 from replication.experiment.results import RunTables, load
 from replication.experiment.store import RunStore, episodes_frame, states_frame
 
-__all__ = ["run_sweep", "run_config", "train_learner", "flushed_denormals", "train_chunk", "load", "RunTables",
+__all__ = ["run_sweep", "run_config", "Interrupted", "train_learner", "flushed_denormals", "train_chunk", "load", "RunTables",
            "lockstep_key"]  # re-exported: lockstep_key (experiment.config), load and RunTables
 # (experiment.results), where notebooks and users have always found them
 
@@ -351,16 +351,54 @@ def run_sweep(
         jobs += _split(pairs, chunk_size or max(1, math.ceil(len(pairs) / workers)))
     in_process = executor is None and workers == 1
     pool = executor or (_InProcess() if in_process else ProcessPoolExecutor(
-        max_workers=workers, mp_context=get_context("spawn")))
+        max_workers=workers, mp_context=get_context("spawn"), initializer=_ignore_interrupt))
     sweep = _Sweep(configs, seeds, coverage, root, reuse_stale, workers, chunk_size)
     to_train = sum(len(s) for parts in jobs for _, s in parts)
     try:
         sweep.run(pool, jobs, _Bars(progress, to_train, per_episode=in_process,
                                     reused=len(configs) * len(seeds) - to_train))
+    except KeyboardInterrupt:
+        if executor is None and not in_process:
+            raise Interrupted(_finish_in_flight(pool)) from None
+        raise
     finally:
         if executor is None:
             pool.shutdown()
     return {config.hash: RunStore.of(root, config).dir for config in configs}
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C during a sweep on a local pool; `kept_in_flight`: whether the chunks running then
+    were let finish (and are stored: a rerun reuses them) or abandoned by a second Ctrl-C."""
+
+    def __init__(self, kept_in_flight: bool) -> None:
+        super().__init__(kept_in_flight)
+        self.kept_in_flight = kept_in_flight
+
+
+def _ignore_interrupt() -> None:
+    """A pool worker's initializer: Ctrl-C reaches the sweep's own process only, which decides
+    what its workers finish (`_finish_in_flight`)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _finish_in_flight(pool: ProcessPoolExecutor) -> bool:
+    """After a Ctrl-C: cancel the chunks not started, let the running ones finish and write
+    their results (True); a second Ctrl-C terminates the workers instead (False)."""
+    import multiprocessing
+    import sys
+
+    print("interrupted: the chunks in flight finish and are kept; Ctrl-C again to abandon them",
+          file=sys.stderr, flush=True)
+    try:
+        pool.shutdown(wait=True, cancel_futures=True)
+        return True
+    except KeyboardInterrupt:
+        for child in multiprocessing.active_children():
+            child.terminate()
+        return False
 
 
 def _merge_training(configs: list[TrainConfig], root: str, reuse_stale: bool) -> None:

@@ -3,7 +3,8 @@
 Every input is checked before any work: unknown envs, methods or fields, bad values, bad seed
 ranges and flags that contradict each other are refused with a message naming them and the
 ``run`` usage (exit status 2). What stops a started run is said in one line, without a traceback
-(exit status 1; 130 on Ctrl-C), and every chunk already stored is kept: a rerun reuses it. A run
+(exit status 1; 130 on Ctrl-C), and every chunk already stored is kept: a rerun reuses it (on a
+process pool, Ctrl-C lets the chunks in flight finish first; a second Ctrl-C abandons them). A run
 ends with what it did: runs trained and reused, per-seed summaries, where the results are and
 the line of Python that loads them.
 """
@@ -173,10 +174,12 @@ def main(argv: list[str] | None = None) -> int:
             out = run_config(config, seeds, coverage=coverage, root=root, executor=executor,
                              workers=args.workers or threads, chunk_size=args.chunk_size,
                              reuse_stale=args.reuse_stale)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as err:
         kept = _reused(config, seeds, root, args.reuse_stale)
+        flight = ("the chunks in flight finished first" if getattr(err, "kept_in_flight", False)
+                  else "the chunks in flight were not kept")
         print(f"interrupted: {kept} of {len(seeds)} runs are stored in {root} and a rerun "
-              "reuses them; the chunks in flight were not kept", file=sys.stderr)
+              f"reuses them; {flight}", file=sys.stderr)
         return 130
     except (_Failure, ClusterError, PermissionError) as err:
         print(f"error: {err}", file=sys.stderr)
