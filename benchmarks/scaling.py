@@ -41,7 +41,9 @@ class Costs:
 
     train: dict[tuple[str, int], float] = field(default_factory=dict)
     measure: dict[str, dict[tuple[str, int], float]] = field(default_factory=dict)
-    pooled: set[str] = field(default_factory=set)
+    pooled: dict[str, float] = field(default_factory=dict)
+    """pooled pass -> the seconds the sweep's own process spent fitting its map (after all
+    training, before its measuring: each pooled pass is its own sweep, one after another)."""
     fits: list[float] = field(default_factory=list)
     groups: list[list[tuple[str, int]]] = field(default_factory=list)
     steps: dict[tuple[str, int], float] = field(default_factory=dict)
@@ -53,7 +55,13 @@ def _manifests(folder: Path) -> list[dict]:
 
 def task_costs(root: Path) -> Costs:
     """Each run's recorded costs in the store at `root` (chunks without timing are refused)."""
-    costs, jobs = Costs(), {}
+    costs, jobs, maps = Costs(), {}, {}
+    for path in sorted(root.glob("*/reference/*/map.json")):
+        meta = json.loads(path.read_text())
+        if meta["key"].get("reference") == "pooled":
+            maps[(meta["key"]["seed"], meta["key"]["states"])] = meta.get("seconds", 0.0)
+        else:
+            costs.fits.append(meta.get("seconds", 0.0))
     for run_dir in sorted(p.parent for p in root.glob("*/*/*/config.json")):
         steps = pd.read_parquet(run_dir / "episodes.parquet").groupby("seed")["length"].sum()
         for meta in _manifests(run_dir / "chunks"):
@@ -66,7 +74,8 @@ def task_costs(root: Path) -> Costs:
         for pass_dir in sorted((run_dir / "coverage").glob("*")):
             config = json.loads((pass_dir / "config.json").read_text())["coverage"]
             if config["reference"] == "pooled":
-                costs.pooled.add(pass_dir.name)
+                costs.pooled[pass_dir.name] = maps.get(
+                    (config["reference_seed"], config["reference_states"]), 0.0)
             per_run = costs.measure.setdefault(pass_dir.name, {})
             for meta in _manifests(pass_dir / "chunks"):
                 for s in meta["seeds"]:
@@ -78,8 +87,6 @@ def task_costs(root: Path) -> Costs:
             costs.train[r] = job["seconds"] * costs.steps[r] / total
         costs.groups.append(job["runs"])
     costs.groups = _merged_groups(costs.groups)
-    costs.fits = [json.loads(p.read_text()).get("seconds", 0.0)
-                  for p in sorted(root.glob("*/reference/*/map.json"))]
     return costs
 
 
@@ -121,21 +128,28 @@ def predict(costs: Costs, workers: int) -> float:
             fits_done = max(fits_done, start + seconds)
         for r in chunk:
             done_at[r] = start + seconds
-    trained = max(done_at.values(), default=0.0)
-    ready = sorted((max(done_at[r], fits_done, trained if name in costs.pooled else 0.0), s)
-                   for name, per_run in costs.measure.items() for r, s in per_run.items())
+    ready = sorted((max(done_at[r], fits_done), s) for name, per_run in costs.measure.items()
+                   if name not in costs.pooled for r, s in per_run.items())
     for at, seconds in ready:
         start = max(heapq.heappop(free), at)
         heapq.heappush(free, start + seconds)
-    return max(free)
+    end = max(free)
+    for name, fit in costs.pooled.items():  # one sweep each, after the training's
+        free = [end + fit] * workers
+        for seconds in costs.measure[name].values():
+            heapq.heappush(free, heapq.heappop(free) + seconds)
+        end = max(free)
+    return end
 
 
 def critical_path(costs: Costs) -> float:
     """The floor of any worker count: the longest training-then-measuring chain of one run."""
-    trained = max(costs.train.values(), default=0.0)
-    chains = [costs.train[r] + s + (0.0 if name not in costs.pooled else trained - costs.train[r])
-              for name, per_run in costs.measure.items() for r, s in per_run.items()]
-    return max(chains + [max(costs.fits, default=0.0)] + [trained])
+    fits = max(costs.fits, default=0.0)
+    chains = [max(costs.train[r], fits) + s for name, per_run in costs.measure.items()
+              if name not in costs.pooled for r, s in per_run.items()]
+    first = max(chains + [fits, max(costs.train.values(), default=0.0)])
+    return first + sum(fit + max(costs.measure[name].values(), default=0.0)
+                       for name, fit in costs.pooled.items())
 
 
 def startup(workers: int) -> float:
