@@ -17,7 +17,7 @@ from replication.protocol import PAPER
 from replication.analysis.stats import (MIN_BOOTSTRAP_RUNS, mean_band, paired_effect,
                                        paired_percent_increase)
 
-__all__ = ["PAPER_CARTPOLE", "HEADLINE_COMPARISONS", "final_values", "headline", "headline_verdict", "headline_tables", "headline_markdown",
+__all__ = ["PAPER_CARTPOLE", "HEADLINE_COMPARISONS", "last_returns", "final_values", "headline", "headline_verdict", "headline_tables", "headline_markdown",
            "sensitivity_table", "reference_tables", "outside_table", "flag_outside", "fit_size_table", "judgement", "interval_cell", "publish_headline",
            "number_cell",
            "markdown_table", "start_drift", "heldout_summary"]
@@ -25,6 +25,12 @@ __all__ = ["PAPER_CARTPOLE", "HEADLINE_COMPARISONS", "final_values", "headline",
 PAPER_CARTPOLE = PAPER
 """The paper's reported increases (coverage vs original) at episode 1000, in percent: the
 protocol's `replication.protocol.PAPER`, under the name the headline tables use."""
+
+
+def last_returns(episodes: pd.DataFrame, last: int) -> pd.Series:
+    """Per seed, the mean return of its last `last` episodes (seed -> return)."""
+    ordered = episodes.sort_values(["seed", "episode"], kind="stable")
+    return ordered.groupby("seed")["return"].agg(lambda r: r.iloc[-last:].mean())
 
 
 def final_values(episodes: pd.DataFrame, coverage: pd.DataFrame, mode: str,
@@ -35,8 +41,7 @@ def final_values(episodes: pd.DataFrame, coverage: pd.DataFrame, mode: str,
     (`LEFT_OUT_WHY`)."""
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}: choose one of {MODES}")
-    ordered = episodes.sort_values(["seed", "episode"], kind="stable")
-    reward = ordered.groupby("seed")["return"].agg(lambda r: r.iloc[-last:].mean())
+    reward = last_returns(episodes, last)
     cov = coverage[(coverage["mode"] == mode) & np.isclose(coverage["cell_size"], cell_size)]
     # each run's last batch (step-budget runs end at different episodes)
     final = cov.sort_values(["seed", "episode"], kind="stable").groupby("seed")["apc"].agg(

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from replication.analysis import stats
+from replication.analysis.report import last_returns
 from replication.experiment.measure import final_apc
 from replication.protocol import ALPHA, COMPARISONS, ENDPOINTS, FAMILIES, PAPER, Endpoint, Protocol
 
@@ -70,8 +71,7 @@ def seed_endpoints(runs: dict, lattice: dict[str, pd.DataFrame],
     endpoints. `runs`: method -> `RunTables` with the per-batch pass as coverage."""
     out = {}
     for method, tables in runs.items():
-        episodes = tables.episodes.sort_values(["seed", "episode"], kind="stable")
-        reward = episodes.groupby("seed")["return"].agg(lambda r: r.iloc[-protocol.last:].mean())
+        reward = last_returns(tables.episodes, protocol.last)
         per_batch = final_apc(tables.coverage, "per-batch")
         frame = pd.DataFrame({"apc_per_batch": 100 * per_batch, "reward": reward,
                               "lattice": lattice[method][protocol.lattice_primary]})

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from replication.analysis import stats
+from replication.analysis.report import last_returns
 from replication.analysis.verdict import best_checkpoint, sign_verdict
 from replication.experiment.measure import final_apc
 from replication.protocol2 import (ALPHA, COMPARISONS, ENDPOINTS, EQUIVALENCE, EQUIVALENCE_MARGIN,
@@ -23,7 +24,7 @@ from replication.protocol2 import (ALPHA, COMPARISONS, ENDPOINTS, EQUIVALENCE, E
 
 __all__ = ["seed_endpoints", "rows", "equivalence_rows", "sensitivity_rows", "lattice_rows",
            "field_rows", "REWARD_ENDPOINTS", "CLAIMS", "PANELS", "markdown", "plain",
-           "sensitivity_markdown", "PROFILES", "row_of", "said"]
+           "sensitivity_markdown", "PROFILES", "row_of", "said", "protocol_table"]
 
 REWARD_ENDPOINTS = tuple(e.key for e in ENDPOINTS if e.claim == "reward")
 
@@ -40,8 +41,7 @@ def seed_endpoints(study: Any) -> dict[str, pd.DataFrame]:
     protocol: Protocol2 = study.protocol
     out = {}
     for method, tables in study.runs.items():
-        episodes = tables.episodes.sort_values(["seed", "episode"], kind="stable")
-        reward = episodes.groupby("seed")["return"].agg(lambda r: r.iloc[-protocol.last:].mean())
+        reward = last_returns(tables.episodes, protocol.last)
         frame = pd.DataFrame({
             "agent_lattice": study.lattice[method][1.0],
             "agent_apc": 100 * final_apc(tables.coverage, "per-batch").reindex(reward.index),
@@ -163,17 +163,25 @@ PANELS = (("coverage", "Coverage by the agent (states from step 20)"),
 """The second protocol's panels of `replication.analysis.plots.figure_verdict`."""
 
 
-def markdown(rows: list[dict], equivalence: list[dict], note: str) -> str:
-    """The second protocol's table (every row marked ``protocol 2``), the equivalence test, how
-    both were computed, and `note`."""
+def protocol_table(rows: list[dict], claims: dict[str, str], which: str) -> str:
+    """A numbered protocol's rows as a table (its number, the question of each row's family by
+    `claims`, then the cells every protocol's table shares), headed as exploratory unless every
+    row is `which` protocol as fixed."""
     from replication.analysis.verdict import row_cells
 
     head = ("" if all(r["confirmatory"] for r in rows) else
-            "**Not the second protocol as fixed** (another scale or settings): exploratory "
-            "rows, not a verdict.\n\n")
+            f"**Not {which} as fixed** (another scale or settings): exploratory rows, not a "
+            "verdict.\n\n")
     lines = ["| protocol | question | endpoint | comparison | paper | ours: increase [95 % CI] | "
              "difference [95 % CI] | p (Holm) | verdict |", "|" + "---|" * 9]
-    lines += [f"| 2 | {CLAIMS[r['claim']]} | " + row_cells(r) for r in rows]
+    lines += [f"| {r['protocol']} | {claims[r['claim']]} | " + row_cells(r) for r in rows]
+    return head + "\n".join(lines)
+
+
+def markdown(rows: list[dict], equivalence: list[dict], note: str) -> str:
+    """The second protocol's table (every row marked ``protocol 2``), the equivalence test, how
+    both were computed, and `note`."""
+    table = protocol_table(rows, CLAIMS, "the second protocol")
     eq = ["| endpoint | comparison | increase | interval | margin | equivalent? |",
           "|" + "---|" * 6]
     for r in equivalence:
@@ -192,7 +200,7 @@ def markdown(rows: list[dict], equivalence: list[dict], note: str) -> str:
               "on an endpoint when the interval lies inside the margin, half the paper's "
               "claimed effect; 'not shown' is not evidence of a difference.")
     questions = "\n".join(f"- *{e.name}*: {e.question}" for e in ENDPOINTS)
-    return (head + "\n".join(lines) + "\n\n" + how + " " + note + "\n\n"
+    return (table + "\n\n" + how + " " + note + "\n\n"
             + "\n".join(eq) + "\n\n" + eq_how
             + "\n\nThe question each endpoint answers:\n\n" + questions + "\n")
 

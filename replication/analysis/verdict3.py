@@ -13,6 +13,7 @@ from typing import Any
 import pandas as pd
 
 from replication.analysis import verdict2
+from replication.analysis.report import last_returns
 from replication.analysis.verdict import best_checkpoint
 from replication.experiment.measure import final_apc
 from replication.protocol3 import COMPARISONS, ENDPOINTS, FAMILIES, Protocol3
@@ -49,8 +50,7 @@ def seed_endpoints(study: Any) -> dict[str, pd.DataFrame]:
     protocol: Protocol3 = study.protocol
     out = {}
     for method, tables in study.runs.items():
-        episodes = tables.episodes.sort_values(["seed", "episode"], kind="stable")
-        reward = episodes.groupby("seed")["return"].agg(lambda r: r.iloc[-protocol.last:].mean())
+        reward = last_returns(tables.episodes, protocol.last)
         halves = greedy_halves(tables.greedy, protocol.selection_episodes, protocol.early_episodes)
         frame = pd.DataFrame({
             "apc_balanced": 100 * study.balanced[method].mean(axis=0).reindex(reward.index),
@@ -84,14 +84,7 @@ PANELS = (("coverage", "highway-env: does coverage rise?"),
 def markdown(rows: list[dict], note: str) -> str:
     """The highway protocol's table (every row marked ``protocol 3``), how it was computed, and
     `note`."""
-    from replication.analysis.verdict import row_cells
-
-    head = ("" if all(r["confirmatory"] for r in rows) else
-            "**Not the highway protocol as fixed** (another scale or settings): exploratory "
-            "rows, not a verdict.\n\n")
-    lines = ["| protocol | question | endpoint | comparison | paper | ours: increase [95 % CI] | "
-             "difference [95 % CI] | p (Holm) | verdict |", "|" + "---|" * 9]
-    lines += [f"| 3 | {CLAIMS[r['claim']]} | " + row_cells(r) for r in rows]
+    table = verdict2.protocol_table(rows, CLAIMS, "the highway protocol")
     first = rows[0]
     how = (f"Each row: {first['seeds']} seeds per method (300-319, never used before), paired "
            "by seed, highway-fast-v0, highway-env's DQN recipe. Intervals: paired percentile "
@@ -102,7 +95,7 @@ def markdown(rows: list[dict], note: str) -> str:
            "average each seed's APC over the maps. The paper reports no number for highway-env "
            "(one run, its Figure 4), so the paper column is empty and the verdict is the sign.")
     questions = "\n".join(f"- *{e.name}*: {e.question}" for e in ENDPOINTS)
-    return (head + "\n".join(lines) + "\n\n" + how + " " + note
+    return (table + "\n\n" + how + " " + note
             + "\n\nThe question each endpoint answers:\n\n" + questions + "\n")
 
 

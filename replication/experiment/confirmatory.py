@@ -17,12 +17,14 @@ import pandas as pd
 
 from replication.coverage import lattice_cells
 from replication.experiment.engine import run_sweep
-from replication.experiment.results import RunTables, load
+from replication.experiment.config import CoverageConfig, TrainConfig
+from replication.experiment.results import RunTables, load, load_coverage
 from replication.experiment.measure import final_apc
 from replication.experiment.store import state_columns
 from replication.protocol import (COMPARISONS, CONFIRMATORY_SEEDS, METHODS, PROTOCOL, Protocol)
 
-__all__ = ["Study", "run_study", "notebook_protocol", "lattice_standardization", "lattice_table"]
+__all__ = ["Study", "run_study", "notebook_protocol", "lattice_standardization", "lattice_table",
+           "trained_and_measured", "final_reference_apc"]
 
 
 @dataclass(frozen=True)
@@ -74,27 +76,39 @@ def lattice_table(states: pd.DataFrame, center: np.ndarray, scale: np.ndarray,
     return pd.DataFrame.from_dict(rows, orient="index").rename_axis("seed")
 
 
+def trained_and_measured(configs: dict[str, TrainConfig], seeds: list[int],
+                         measure: CoverageConfig, root: str | Path, workers: int | None,
+                         progress: bool) -> dict[str, RunTables]:
+    """Train `configs` (method -> config) on `seeds` and measure them under `measure` (cached
+    in the store at `root`); method -> its tables, with that pass as ``coverage``."""
+    run_sweep(configs.values(), seeds, coverage=measure, root=root, workers=workers,
+              progress=progress)
+    return {m: load(root, c, measure, seeds) for m, c in configs.items()}
+
+
+def final_reference_apc(configs: dict[str, TrainConfig], seeds: list[int],
+                        maps: list[CoverageConfig], map_seeds: tuple[int, ...], root: str | Path,
+                        workers: int | None, progress: bool) -> dict[str, pd.DataFrame]:
+    """Each map's reference-mode pass over the trained `configs` (one sweep per map), then
+    method -> final APC, a row per map of `map_seeds` and a column per seed."""
+    for measure in maps:
+        run_sweep(configs.values(), seeds, coverage=measure, root=root, workers=workers,
+                  progress=progress)
+    return {m: pd.DataFrame([final_apc(load_coverage(root, c, measure, seeds), "reference")
+                             for measure in maps], index=pd.Index(map_seeds, name="map"))
+            for m, c in configs.items()}
+
+
 def run_study(protocol: Protocol, root: str | Path, workers: int | None = None,
               progress: bool = True) -> Study:
     """Train and measure the confirmatory study of `protocol` (cached in the store at `root`)."""
     seeds = list(protocol.seeds)
     configs = {m: protocol.train_config(m) for m in METHODS}
-    per_batch = protocol.per_batch()
-    run_sweep(configs.values(), seeds, coverage=per_batch, root=root, workers=workers,
-              progress=progress)
-    runs = {m: load(root, c, per_batch, seeds) for m, c in configs.items()}
-    balanced = {}
-    for pair in COMPARISONS:
-        maps = protocol.balanced_maps(*pair)
-        pair_configs = [configs[m] for m in pair]
-        for measure in maps:
-            run_sweep(pair_configs, seeds, coverage=measure, root=root, workers=workers,
-                      progress=progress)
-        balanced[pair] = {m: pd.DataFrame([final_apc(load(root, configs[m], measure, seeds)
-                                                      .coverage, "reference")
-                                           for measure in maps],
-                                          index=pd.Index(protocol.map_seeds, name="map"))
-                          for m in pair}
+    runs = trained_and_measured(configs, seeds, protocol.per_batch(), root, workers, progress)
+    balanced = {pair: final_reference_apc({m: configs[m] for m in pair}, seeds,
+                                          protocol.balanced_maps(*pair), protocol.map_seeds,
+                                          root, workers, progress)
+                for pair in COMPARISONS}
     center, scale = lattice_standardization(protocol)
     lattice = {m: lattice_table(t.states, center, scale, protocol.lattice_cells)
                for m, t in runs.items()}

@@ -16,8 +16,8 @@ import numpy as np
 import pandas as pd
 
 from replication.coverage import lattice_cells
-from replication.experiment.engine import run_sweep
-from replication.experiment.results import RunTables, load
+from replication.experiment.confirmatory import trained_and_measured
+from replication.experiment.results import RunTables
 from replication.experiment.measure import setting_sensitivity
 from replication.experiment.store import state_columns
 from replication.protocol2 import METHODS, PROTOCOL2, SENSITIVITY, SEEDS, TERMINATION_BOUNDS, Protocol2
@@ -88,10 +88,7 @@ def run_study2(protocol: Protocol2, root: str | Path, workers: int | None = None
     """Train and measure the second study of `protocol` (cached in the store at `root`)."""
     seeds = list(protocol.seeds)
     configs = {m: protocol.train_config(m) for m in METHODS}
-    apc = protocol.agent_apc()
-    run_sweep(configs.values(), seeds, coverage=apc, root=root, workers=workers,
-              progress=progress)
-    runs = {m: load(root, c, apc, seeds) for m, c in configs.items()}
+    runs = trained_and_measured(configs, seeds, protocol.agent_apc(), root, workers, progress)
     unit = agent_lattice_unit(protocol)
     lattice = {m: agent_lattice(t.states, unit, protocol.min_step) for m, t in runs.items()}
     paired = {m: configs[m] for m in ("coverage", "baseline")}

@@ -14,9 +14,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from replication.experiment.engine import run_sweep
-from replication.experiment.measure import final_apc
-from replication.experiment.results import RunTables, load
+from replication.experiment.confirmatory import final_reference_apc, trained_and_measured
+from replication.experiment.results import RunTables
 from replication.protocol3 import METHODS, PROTOCOL3, SEEDS, Protocol3
 
 __all__ = ["Study3", "run_study3", "notebook_protocol3"]
@@ -51,16 +50,7 @@ def run_study3(protocol: Protocol3, root: str | Path, workers: int | None = None
     """Train and measure the highway study of `protocol` (cached in the store at `root`)."""
     seeds = list(protocol.seeds)
     configs = {m: protocol.train_config(m) for m in METHODS}
-    apc = protocol.agent_apc()
-    run_sweep(configs.values(), seeds, coverage=apc, root=root, workers=workers,
-              progress=progress)
-    runs = {m: load(root, c, apc, seeds) for m, c in configs.items()}
-    maps = protocol.balanced_maps()
-    for measure in maps:
-        run_sweep(configs.values(), seeds, coverage=measure, root=root, workers=workers,
-                  progress=progress)
-    balanced = {m: pd.DataFrame([final_apc(load(root, c, measure, seeds).coverage, "reference")
-                                 for measure in maps],
-                                index=pd.Index(protocol.map_seeds, name="map"))
-                for m, c in configs.items()}
+    runs = trained_and_measured(configs, seeds, protocol.agent_apc(), root, workers, progress)
+    balanced = final_reference_apc(configs, seeds, protocol.balanced_maps(), protocol.map_seeds,
+                                   root, workers, progress)
     return Study3(protocol, runs, balanced)

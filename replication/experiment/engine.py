@@ -199,8 +199,9 @@ def _measure_job(parts: list[Part], root: str, coverage: CoverageConfig,
     """Measure the parts' stored runs under `coverage` (a pool's task)."""
     from replication.experiment.measure import measure_chunk
 
+    job = _job_id(parts)
     for config, seeds in parts:
-        measure_chunk(root, config, coverage, seeds, pool_seeds, job=_job_id(parts))
+        measure_chunk(root, config, coverage, seeds, pool_seeds, job=job)
     return parts
 
 

@@ -12,7 +12,7 @@ import pandas as pd
 from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.experiment.store import RunStore, read_parquet
 
-__all__ = ["RunTables", "load"]
+__all__ = ["RunTables", "load", "load_coverage"]
 
 
 @dataclass(frozen=True)
@@ -34,23 +34,35 @@ def load(root: str | Path, config: TrainConfig, coverage: CoverageConfig | None 
     from replication.experiment.measure import coverage_id
 
     store = RunStore.of(root, config)
-    tables: dict[str, pd.DataFrame | None] = {}
     kinds = [("episodes", store.dir), ("states", store.dir), ("greedy", store.dir)]
     if coverage is not None:
         folder = store.coverage_dir(coverage_id(root, config, coverage, seeds))
         kinds += [("coverage", folder), ("embeddings", folder)]
-    for kind, folder in kinds:
-        path = folder / f"{kind}.parquet"
-        if not path.exists():
-            if kind in ("episodes", "states", "coverage"):
-                raise FileNotFoundError(f"{path} is missing: run run_sweep first")
-            tables[kind] = None
-            continue
-        frame = read_parquet(path)
-        if seeds is not None:
-            missing = sorted(set(seeds) - set(frame["seed"].unique()))
-            if missing and kind != "embeddings":
-                raise ValueError(f"{path} has no rows for seeds {missing}")
-            frame = frame[frame["seed"].isin(seeds)].reset_index(drop=True)
-        tables[kind] = frame
-    return RunTables(**tables)
+    return RunTables(**{kind: _read(folder / f"{kind}.parquet", kind, seeds)
+                        for kind, folder in kinds})
+
+
+def load_coverage(root: str | Path, config: TrainConfig, coverage: CoverageConfig,
+                  seeds: list[int] | None = None) -> pd.DataFrame:
+    """`load(...).coverage` alone: the APC table of a stored run under `coverage`, without
+    reading its training tables (a balanced map's pass needs nothing else)."""
+    from replication.experiment.measure import coverage_id
+
+    folder = RunStore.of(root, config).coverage_dir(coverage_id(root, config, coverage, seeds))
+    return _read(folder / "coverage.parquet", "coverage", seeds)
+
+
+def _read(path: Path, kind: str, seeds: list[int] | None) -> pd.DataFrame | None:
+    """A merged table restricted to `seeds` (a missing seed is an error, but in the optional
+    embeddings); None for a missing optional table (greedy, embeddings)."""
+    if not path.exists():
+        if kind in ("episodes", "states", "coverage"):
+            raise FileNotFoundError(f"{path} is missing: run run_sweep first")
+        return None
+    frame = read_parquet(path)
+    if seeds is not None:
+        missing = sorted(set(seeds) - set(frame["seed"].unique()))
+        if missing and kind != "embeddings":
+            raise ValueError(f"{path} has no rows for seeds {missing}")
+        frame = frame[frame["seed"].isin(seeds)].reset_index(drop=True)
+    return frame

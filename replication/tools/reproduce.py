@@ -318,10 +318,9 @@ def main(argv: list[str] | None = None) -> int:
         except ClusterError as err:
             print(f"[reproduce] {err}", file=sys.stderr)
             return 1
-    if args.scheduler:
         return _side_by_side(todo, quick, args.quick, args.scheduler)
     for notebook in todo:
-        params = {**quick.get(notebook.stem, {}), **_scheduler(notebook.stem, args.scheduler)}
+        params = quick.get(notebook.stem, {})
         output = executed_path(DATA / "quick" if args.quick else DATA, notebook.stem)
         print(f"[reproduce] {notebook.name} {params or '(paper scale)'} ...", flush=True)
         start = time.perf_counter()
