@@ -54,7 +54,7 @@ def _effect(learner, low, high):
 
 
 def test_claim_summary_reports_a_learner_that_never_learned_apart_and_does_not_count_it():
-    from replication.analysis.learning import claim_summary
+    from replication.analysis.render import learners_summary as claim_summary
 
     rows = [_effect("classic", -10.0, 5.0), _effect("target 100", 2.0, 9.0)]
     counted = claim_summary(rows)

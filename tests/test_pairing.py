@@ -10,9 +10,11 @@ from hypothesis import strategies as st
 import replication.experiment.engine as engine
 from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.dqn import DQNConfig
-from replication.analysis.learning import effect_verdict, learning_effects
-from replication.analysis.report import headline, headline_markdown, headline_tables
-from replication.analysis.report import headline_verdict as verdict
+from replication.analysis.learning import learning_effects
+from replication.analysis.render import effect_verdict
+from replication.analysis.render import headline_markdown
+from replication.analysis.render import headline_verdict as verdict
+from replication.analysis.report import headline, headline_tables
 from replication.analysis.stats import paired_effect
 
 

@@ -43,11 +43,18 @@ def test_figure_apc_reward_refuses_runs_without_apc():
 
 
 def test_the_verdict_plot_says_fewer_is_better_where_a_row_counts_episodes_to_a_level():
-    base = {"claim": "reward", "method": "coverage", "control": "baseline", "paper": None,
-            "estimate": -50.0, "low": -60.0, "high": -40.0}
-    rows = [{**base, "name": "episodes to 475", "higher_is_better": False},
-            {**base, "name": "training return", "higher_is_better": True, "estimate": 5.0,
-             "low": -1.0, "high": 9.0}]
+    from dataclasses import replace
+
+    from replication.analysis.effects import Effect
+
+    base = Effect(claim="reward", endpoint="e", name="", question="", method="coverage",
+                  control="baseline", unit="episodes", higher_is_better=True, paper=None,
+                  estimate=-50.0, low=-60.0, high=-40.0, interval="percentile", difference=0.0,
+                  difference_low=0.0, difference_high=0.0, treatment_mean=1.0, control_mean=1.0,
+                  seeds=10, maps=1, p=0.5, test="t", p_holm=0.5, sign="sign not established",
+                  magnitude=None, confirmatory=False)
+    rows = [replace(base, name="episodes to 475", higher_is_better=False),
+            replace(base, name="training return", estimate=5.0, low=-1.0, high=9.0)]
     fig = plots.figure_verdict(rows, (("reward", "reward"),))
     ax = fig.axes[0]
     labels = [t.get_text() for t in ax.get_yticklabels()]

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from replication import protocol
-from replication.analysis import report, stats, verdict
+from replication.analysis import effects, render, stats, verdict
 from replication.coverage import lattice_cells
 
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
@@ -77,8 +77,8 @@ def test_a_degenerate_interval_never_reads_as_excluding_zero():
     equal = np.full(12, 7.0)
     row = stats.paired_percent_increase(equal + 1, equal)
     assert row["interval"] == "degenerate" and row["low"] == row["high"]
-    assert report.judgement(row).startswith("no interval")
-    sentence = report.headline_verdict({**row, "method": "coverage", "control": "baseline",
+    assert render.judgement(row).startswith("no interval")
+    sentence = render.headline_verdict({**row, "method": "coverage", "control": "baseline",
                                "metric": "apc"})
     assert "excludes 0" not in sentence
 
@@ -115,7 +115,7 @@ def test_greedy_endpoints_choose_on_selection_episodes_and_score_on_fresh_ones()
     (5.0, 0.2, True, "sign not established"), (-5.0, 0.01, False, "sign replicates"),
 ])
 def test_sign_verdict(estimate, p, better, said):
-    assert verdict.sign_verdict(estimate, p, better) == said
+    assert effects.sign_verdict(estimate, p, better) == said
 
 
 def _study(n: int, effect: float):
@@ -135,26 +135,26 @@ def _study(n: int, effect: float):
 def test_verdict_rows_are_every_endpoint_times_every_comparison_holm_within_claims():
     per_seed, balanced, p = _study(12, 20.0)
     rows = verdict.verdict_rows(per_seed, balanced, p)
-    assert [(r["endpoint"], (r["method"], r["control"])) for r in rows] == [
+    assert [(r.endpoint, (r.method, r.control)) for r in rows] == [
         (e.key, pair) for e in protocol.ENDPOINTS for pair in protocol.COMPARISONS]
     for claim in protocol.FAMILIES:
-        members = [r for r in rows if r["claim"] == claim]
-        assert [r["p_holm"] for r in members] == pytest.approx(
-            list(stats.holm([r["p"] for r in members])))
-    cov = {r["endpoint"]: r for r in rows if r["control"] == "baseline"}
-    assert cov["reward"]["sign"] == "sign replicates"
-    assert cov["episodes_to_solve"]["sign"] == "opposite sign established"  # more is worse
-    assert cov["reward"]["paper"] == protocol.PAPER["reward"] and cov["lattice"]["paper"] is None
-    assert not any(r["confirmatory"] for r in rows)
-    text = verdict.verdict_markdown(rows, "note", {"baseline": (3, 12), "coverage": (12, 12)})
+        members = [r for r in rows if r.claim == claim]
+        assert [r.p_holm for r in members] == pytest.approx(
+            list(stats.holm([r.p for r in members])))
+    cov = {r.endpoint: r for r in rows if r.control == "baseline"}
+    assert cov["reward"].sign == "sign replicates"
+    assert cov["episodes_to_solve"].sign == "opposite sign established"  # more is worse
+    assert cov["reward"].paper == protocol.PAPER["reward"] and cov["lattice"].paper is None
+    assert not any(r.confirmatory for r in rows)
+    text = render.verdict_markdown(rows, "note", {"baseline": (3, 12), "coverage": (12, 12)})
     assert text.startswith("**Not the confirmatory protocol**")
     assert "baseline: 9 of 12 runs never reached it, coverage: 0 of 12" in text
-    assert "Claim 1" in verdict.summary(rows) and "exploratory" in verdict.summary(rows)
+    assert "Claim 1" in render.verdict_summary(rows) and "exploratory" in render.verdict_summary(rows)
 
 
 def test_the_summary_counts_every_established_sign_both_ways_for_every_comparison():
     per_seed, balanced, p = _study(12, 20.0)
-    said = verdict.summary(verdict.verdict_rows(per_seed, balanced, p))
+    said = render.verdict_summary(verdict.verdict_rows(per_seed, balanced, p))
     # more episodes to 475 is worse: an established sign the other way, named
     assert "coverage vs baseline: better on 3 of 4 endpoints, worse on 1 (episodes to the " in said
     assert "coverage vs uniform: better on 0 of 3 endpoints" in said
@@ -162,10 +162,10 @@ def test_the_summary_counts_every_established_sign_both_ways_for_every_compariso
 
 def test_the_paper_is_compared_only_on_its_own_measure_and_in_both_readings():
     per_seed, balanced, p = _study(12, 20.0)
-    rows = {(r["endpoint"], r["control"]): r for r in verdict.verdict_rows(per_seed, balanced, p)}
-    assert rows[("apc_balanced", "baseline")]["paper"] is None  # reference mode, not per-batch
-    assert rows[("apc_per_batch", "baseline")]["paper"] == protocol.PAPER["apc"]
-    line = next(l for l in verdict.verdict_markdown(list(rows.values()), "").splitlines()
+    rows = {(r.endpoint, r.control): r for r in verdict.verdict_rows(per_seed, balanced, p)}
+    assert rows[("apc_balanced", "baseline")].paper is None  # reference mode, not per-batch
+    assert rows[("apc_per_batch", "baseline")].paper == protocol.PAPER["apc"]
+    line = next(l for l in render.verdict_markdown(list(rows.values()), "").splitlines()
                 if "per-batch" in l and "vs baseline" in l)
     assert "our 95 % CI" in line and "read as +19.5 pp, our difference's CI" in line
     assert "smaller than the paper's" not in line
@@ -203,9 +203,9 @@ def test_the_notebooks_defaults_are_the_fixed_protocol():
 def test_the_plain_verdict_says_what_the_rows_say_in_words():
     per_seed, balanced, p = _study(12, 20.0)
     rows = verdict.verdict_rows(per_seed, balanced, p)
-    said = verdict.plain(rows)
+    said = render.verdict_plain(rows)
     assert said.startswith("(Exploratory rows.) Coverage maximization raises APC")
     assert "uniformly over the same box does as well" in said  # uniform = coverage here
     assert "+42.3 % reward claim replicates in sign" in said
     flat, _, _ = _study(12, 0.0)
-    assert "does not raise APC" in verdict.plain(verdict.verdict_rows(flat, balanced, p))
+    assert "does not raise APC" in render.verdict_plain(verdict.verdict_rows(flat, balanced, p))

@@ -8,7 +8,7 @@ import pytest
 from scipy.stats import trim_mean, ttest_1samp
 
 from replication import protocol, protocol2
-from replication.analysis import power, stats, verdict2
+from replication.analysis import power, render, stats, verdict2
 from replication.analysis.learners import TUNING_SEEDS, candidates
 from replication.experiment.paths import FIGURES, NOTEBOOKS
 
@@ -101,27 +101,27 @@ def _study(n: int, effect: float):
 def test_rows_are_every_endpoint_times_three_comparisons_holm_within_families():
     per_seed, p = _study(12, 20.0)
     rows = verdict2.rows(per_seed, p)
-    assert [(r["endpoint"], (r["method"], r["control"])) for r in rows] == [
+    assert [(r.endpoint, (r.method, r.control)) for r in rows] == [
         (e.key, pair) for e in protocol2.ENDPOINTS for pair in protocol2.COMPARISONS]
     for family in protocol2.FAMILIES:
-        members = [r for r in rows if r["claim"] == family]
-        assert [r["p_holm"] for r in members] == pytest.approx(
-            list(stats.holm([r["p"] for r in members])))
-    with_paper = [(r["endpoint"], r["method"], r["control"]) for r in rows if r["paper"]]
+        members = [r for r in rows if r.claim == family]
+        assert [r.p_holm for r in members] == pytest.approx(
+            list(stats.holm([r.p for r in members])))
+    with_paper = [(r.endpoint, r.method, r.control) for r in rows if r.paper]
     assert with_paper == [("reward", "coverage", "baseline")]
-    by = {(r["endpoint"], r["control"]): r["sign"] for r in rows if r["method"] == "coverage"}
+    by = {(r.endpoint, r.control): r.sign for r in rows if r.method == "coverage"}
     assert by[("reward", "baseline")] == "sign replicates"
     assert by[("reward", "uniform")] == "sign not established"
-    assert all(not r["confirmatory"] for r in rows)
+    assert all(not r.confirmatory for r in rows)
 
 
 def test_equal_methods_are_shown_equivalent_and_the_plain_text_says_so():
     per_seed, p = _study(30, 0.0)
     per_seed["coverage"] = per_seed["uniform"].copy()
     eq = verdict2.equivalence_rows(per_seed, p)
-    assert [r["endpoint"] for r in eq] == list(protocol2.EQUIVALENCE_MARGIN)
-    assert all(r["equivalent"] for r in eq)
-    said = verdict2.plain(verdict2.rows(per_seed, p), eq)
+    assert [r.endpoint for r in eq] == list(protocol2.EQUIVALENCE_MARGIN)
+    assert all(r.equivalent for r in eq)
+    said = render.protocol2_plain(verdict2.rows(per_seed, p), eq)
     assert said.startswith("(Exploratory rows.)") and "on 3 of 3 endpoints" in said
     assert "Uniform starts over the same box do as well" in said
 

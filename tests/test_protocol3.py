@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from replication import protocol, protocol2, protocol3
-from replication.analysis import stats, verdict3
+from replication.analysis import render, stats, verdict3
 from replication.analysis.learners import TUNING_SEEDS
 from replication.experiment.config import TrainConfig
 from replication.experiment.paths import NOTEBOOKS
@@ -76,20 +76,20 @@ def _study(n: int, effect: float):
 def test_rows_are_every_endpoint_times_three_comparisons_holm_within_families():
     per_seed, p = _study(12, 20.0)
     rows = verdict3.rows(per_seed, p)
-    assert [(r["endpoint"], (r["method"], r["control"])) for r in rows] == [
+    assert [(r.endpoint, (r.method, r.control)) for r in rows] == [
         (e.key, pair) for e in protocol3.ENDPOINTS for pair in protocol3.COMPARISONS]
     for family in protocol3.FAMILIES:
-        members = [r for r in rows if r["claim"] == family]
-        assert [r["p_holm"] for r in members] == pytest.approx(
-            list(stats.holm([r["p"] for r in members])))
-    assert all(r["protocol"] == 3 and r["paper"] is None and not r["confirmatory"] for r in rows)
-    by = {(r["endpoint"], r["control"]): r["sign"] for r in rows if r["method"] == "coverage"}
+        members = [r for r in rows if r.claim == family]
+        assert [r.p_holm for r in members] == pytest.approx(
+            list(stats.holm([r.p for r in members])))
+    assert all(r.protocol == 3 and r.paper is None and not r.confirmatory for r in rows)
+    by = {(r.endpoint, r.control): r.sign for r in rows if r.method == "coverage"}
     assert by[("apc_balanced", "baseline")] == "sign replicates"
     assert by[("reward", "uniform")] == "sign not established"
-    said = verdict3.plain(rows)
+    said = render.protocol3_plain(rows)
     assert said.startswith("(Exploratory rows.)") and "holds here on both measures" in said
     assert "the RRT adds no coverage we could show" in said
-    table = verdict3.markdown(rows, "note")
+    table = render.protocol3_markdown(rows, "note")
     assert table.startswith("**Not the highway protocol as fixed**")
     assert table.count("\n| 3 | highway: ") == len(rows)
 

@@ -1,6 +1,6 @@
 """The reproduction report compares fresh headline numbers with the committed ones."""
 
-from replication.analysis.report import headline_markdown
+from replication.analysis.render import headline_markdown
 from replication.tools.reproduction import compare_headlines, reproduction_markdown
 
 
@@ -37,7 +37,7 @@ def test_headline_markdown_has_a_paper_column_only_when_given():
 
 
 def test_verdicts_follow_the_intervals():
-    from replication.analysis.report import headline_verdict as verdict
+    from replication.analysis.render import headline_verdict as verdict
 
     assert "higher" in verdict(row("coverage", "apc", 5, 1, 9))
     assert "no difference established" in verdict(row("coverage", "reward", 5, -1, 9))
@@ -47,7 +47,7 @@ def test_verdicts_follow_the_intervals():
 
 def test_a_map_most_states_fall_outside_of_gives_no_verdict():
     from replication.analysis.report import flag_outside
-    from replication.analysis.report import headline_verdict as verdict
+    from replication.analysis.render import headline_verdict as verdict
 
     tables = {"reference, default map": [{**row("coverage", "apc", -50, -52, -48), "control": "baseline"}]}
     outside = [{"reference": "default", "method": "coverage", "mean share outside": 0.95},

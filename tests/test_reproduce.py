@@ -1,5 +1,8 @@
 """`make reproduce` stops at a failing notebook and names it and its cell."""
 
+import os
+from pathlib import Path
+
 import nbformat
 
 from replication.experiment.paths import REPO
@@ -164,3 +167,24 @@ def test_on_a_cluster_notebooks_run_side_by_side_each_after_those_it_reads(tmp_p
     assert events.index(("start", "06_agent_coverage")) > events.index(("end", "05_verdict"))
     assert events.index(("start", "07_other")) < events.index(("end", "05_verdict"))  # beside
     assert "3 of 3 notebooks side by side on tcp://127.0.0.1:1" in capsys.readouterr().out
+
+
+def test_the_kernels_get_a_private_runtime_dir_so_sdl_prints_no_false_error(monkeypatch):
+    import stat
+    import subprocess
+    import sys
+
+    monkeypatch.delenv("XDG_RUNTIME_DIR", raising=False)
+    render = ("from replication.envs.highway import render_highway_start; "
+              "render_highway_start()")
+    bare = subprocess.run([sys.executable, "-c", render], capture_output=True, text=True,
+                          env={k: v for k, v in os.environ.items() if k != "XDG_RUNTIME_DIR"})
+    assert "XDG_RUNTIME_DIR" in bare.stderr  # what a kernel printed before
+    reproduce._runtime_dir()
+    made = Path(os.environ["XDG_RUNTIME_DIR"])
+    assert stat.S_IMODE(made.stat().st_mode) == 0o700
+    fixed = subprocess.run([sys.executable, "-c", render], capture_output=True, text=True,
+                           env=dict(os.environ))
+    assert fixed.returncode == 0 and "XDG_RUNTIME_DIR" not in fixed.stderr
+    reproduce._runtime_dir()  # one already set is kept
+    assert os.environ["XDG_RUNTIME_DIR"] == str(made)

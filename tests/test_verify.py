@@ -7,7 +7,7 @@ import shutil
 import pandas as pd
 import pytest
 
-from replication.analysis import evidence, verdict
+from replication.analysis import evidence, render, verdict
 from replication.experiment.confirmatory import notebook_protocol, run_study
 from replication.experiment.paths import REPO
 from replication.tools import verify
@@ -27,7 +27,7 @@ def figures(tmp_path_factory):
     per_seed = verdict.seed_endpoints(study.runs, study.lattice, protocol)
     rows = verdict.verdict_rows(per_seed, study.balanced, protocol)
     evidence.write(out, per_seed, study.balanced, {"parameters": TINY})
-    (out / "verdict.md").write_text(verdict.verdict_markdown(rows, evidence.NOTE,
+    (out / "verdict.md").write_text(render.verdict_markdown(rows, evidence.NOTE,
                                                               verdict.censoring(per_seed)))
     return out
 

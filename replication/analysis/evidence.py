@@ -27,6 +27,7 @@ from typing import Any
 
 import pandas as pd
 
+from replication.analysis import render, verdict, verdict2, verdict3
 from replication.protocol import COMPARISONS, ENDPOINTS, Protocol
 
 __all__ = ["PER_SEED", "BALANCED", "CENSORING", "NOTE", "Evidence", "write", "read", "rebuild",
@@ -121,12 +122,10 @@ def read(figures_dir: str | Path) -> Evidence:
 
 def rebuild(figures_dir: str | Path) -> tuple[str, str]:
     """The verdict table and its summary, computed from the evidence files of `figures_dir`."""
-    from replication.analysis import verdict
-
     evidence = read(figures_dir)
     rows = verdict.verdict_rows(evidence.per_seed, evidence.balanced, evidence.protocol)
-    return (verdict.verdict_markdown(rows, NOTE, verdict.censoring(evidence.per_seed)),
-            verdict.summary(rows))
+    return (render.verdict_markdown(rows, NOTE, verdict.censoring(evidence.per_seed)),
+            render.verdict_summary(rows))
 
 
 # ----------------------------------------------------------------------------- the second protocol
@@ -168,14 +167,13 @@ def _per_seed(figures_dir: str | Path, name: str,
 def rebuild2(figures_dir: str | Path) -> tuple[str, str]:
     """The second protocol's table and its plain sentences, computed from its evidence files
     alone."""
-    from replication.analysis import verdict2
     from replication.experiment.confirmatory2 import notebook_protocol2
 
     per_seed, provenance = _per_seed(figures_dir, PER_SEED2, "06_agent_coverage")
     protocol = notebook_protocol2(provenance["parameters"])
     rows = verdict2.rows(per_seed, protocol)
     equivalence = verdict2.equivalence_rows(per_seed, protocol)
-    return verdict2.markdown(rows, equivalence, NOTE2), verdict2.plain(rows, equivalence)
+    return render.protocol2_markdown(rows, equivalence, NOTE2), render.protocol2_plain(rows, equivalence)
 
 
 # ----------------------------------------------------------------------------- the highway protocol
@@ -202,10 +200,9 @@ def write3(figures_dir: str | Path, study: Any, per_seed: dict[str, pd.DataFrame
 def rebuild3(figures_dir: str | Path) -> tuple[str, str]:
     """The highway protocol's table and its plain sentences, computed from its evidence files
     alone."""
-    from replication.analysis import verdict3
     from replication.experiment.confirmatory3 import notebook_protocol3
 
     per_seed, provenance = _per_seed(figures_dir, PER_SEED3, "07_highway_verdict")
     protocol = notebook_protocol3(provenance["parameters"])
     rows = verdict3.rows(per_seed, protocol)
-    return verdict3.markdown(rows, NOTE3), verdict3.plain(rows)
+    return render.protocol3_markdown(rows, NOTE3), render.protocol3_plain(rows)

@@ -23,13 +23,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from replication.analysis.report import (headline_verdict, interval_cell, judgement, number_cell,
-                                        too_few)
 from replication.analysis.stats import paired_effect
 
-__all__ = ["SOLVED", "METRICS", "GREEDY_AXES", "METRIC_NAMES", "seed_metrics", "greedy_curve",
-           "learning_effects", "solved_table", "learned_by_learner", "score_effects", "score_markdown", "effect_verdict", "effects_markdown", "task_verdicts",
-           "claim_summary", "solved_markdown", "learned_table"]
+__all__ = ["SOLVED", "METRICS", "GREEDY_AXES", "seed_metrics", "greedy_curve",
+           "learning_effects", "solved_table", "learned_by_learner", "score_effects",
+           "learned_table"]
 
 SOLVED = 475.0
 """CartPole-v1's reward threshold (``gymnasium.envs.registry["CartPole-v1"].reward_threshold``)."""
@@ -137,44 +135,6 @@ def solved_table(metrics: dict[str, pd.DataFrame]) -> list[dict[str, Any]]:
     return rows
 
 
-METRIC_NAMES = {"reward": "reward per episode (last 100 training episodes)",
-                "greedy_final": "final greedy return", "auc_train": "AUC of training return",
-                "auc_greedy": "AUC of greedy return"}
-"""How each metric is named in tables and verdicts."""
-
-
-def effect_verdict(r: dict) -> str:
-    """One sentence for an effect row, carried by its interval."""
-    what = f"{r['learner']}: {r['method']} vs {r['control']}, {METRIC_NAMES[r['metric']]}"
-    said = judgement(r)
-    if said == "too few runs":
-        return too_few(what, r)
-    return f"{what}: {said}, {interval_cell(r)}."
-
-
-def effects_markdown(rows: list[dict], note: str) -> str:
-    """A markdown table of `learning_effects` rows (each with ``learner``), the interval method
-    under it, then a verdict per coverage-vs-baseline row."""
-    header = ["learner", "comparison", "metric", "increase [95 % CI]", "P(improvement)",
-              "means (method / control)", "runs"]
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for r in rows:
-        lines.append("| " + " | ".join([
-            r["learner"], f"{r['method']} vs {r['control']}", METRIC_NAMES[r["metric"]], interval_cell(r),
-            number_cell(r["probability_of_improvement"], "{:.2f}"),
-            f"{number_cell(r['treatment_mean'], '{:.4g}')} / "
-            f"{number_cell(r['control_mean'], '{:.4g}')}", str(r["n_treatment"])]) + " |")
-    method = ("Intervals: paired percentile bootstrap over seeds (5000 resamples; every method of "
-              "a learner trains the same seeds); † fewer than 10 runs: the range over seeds of the "
-              "per-seed increase, not a confidence interval. P(improvement): share of seeds whose "
-              "run beats the control's run of the same seed.")
-    sentences = [f"- {effect_verdict(r)}" for r in rows
-                 if (r["method"], r["control"]) == ("coverage", "baseline")]
-    return ("\n".join(lines) + "\n\n" + note + " " + method + "\n\n**Verdicts, coverage vs "
-            "baseline** (written by code from the intervals above):\n\n" + "\n".join(sentences)
-            + "\n")
-
-
 def learned_by_learner(metrics: dict[str, dict[str, pd.DataFrame]],
                        random_returns: Any) -> dict[str, bool]:
     """learner -> whether it learned the task under at least one method (`learned_table`: the
@@ -182,52 +142,6 @@ def learned_by_learner(metrics: dict[str, dict[str, pd.DataFrame]],
     learns under none says nothing about start methods, so `claim_summary` reports it apart."""
     return {label: any(r["learned"] for r in learned_table(by_method, random_returns))
             for label, by_method in metrics.items()}
-
-
-def claim_summary(rows: list[dict], learned: dict[str, bool] | None = None) -> str:
-    """Under which learners the paper's claim (coverage raises the reward per episode over the
-    baseline) holds, by its interval, for the paper's reward and the final greedy return.
-    Learners that `learned` marks False are listed apart and not counted as evidence."""
-    learned = learned or {}
-    apart = sorted({r["learner"] for r in rows if learned.get(r["learner"]) is False})
-    rows = [r for r in rows if r["learner"] not in apart]
-    lines = []
-    for metric in ("reward", "greedy_final"):
-        part = [r for r in rows if (r["method"], r["control"], r["metric"])
-                == ("coverage", "baseline", metric)]
-        groups: dict[str, list[str]] = {}
-        for r in part:
-            groups.setdefault(judgement(r), []).append(f"{r['learner']} ({interval_cell(r)})")
-        said = "; ".join(f"**{k}** under {', '.join(v)}" for k, v in groups.items() if v)
-        lines.append(f"- Coverage vs baseline, {METRIC_NAMES[metric]}: {said}.")
-    if apart:
-        lines.append(f"- Not counted: {', '.join(apart)}, which did not learn under any method "
-                     "(no method's final greedy return has a 95 % interval above the random "
-                     "policy's mean return).")
-    judged = [r for r in rows if (r["method"], r["control"], r["metric"]) ==
-              ("coverage", "baseline", "reward") and judgement(r) in (
-                  "higher", "lower", "no difference established")]
-    holds = [r["learner"] for r in judged if r["low"] > 0]
-    head = ("Too few runs per learner for a verdict on the paper's reward claim." if not judged else
-            f"The paper's reward claim holds (a paired 95 % interval above zero) under: "
-            f"{', '.join(holds)}." if holds else
-            "The paper's reward claim holds under none of these learners: no paired 95 % interval "
-            "of coverage vs baseline lies above zero.")
-    return head + "\n\n" + "\n".join(lines) + "\n"
-
-
-def solved_markdown(rows: list[dict]) -> str:
-    """`solved_table` rows (each with ``learner``) as a markdown table."""
-    lines = ["| learner | method | reached / runs | median episodes | median env steps |",
-             "|---|---|---|---|---|"]
-    for r in rows:
-        bound = " (lower bound)" if r["median is a lower bound"] else ""
-        lines.append(f"| {r['learner']} | {r['method']} | {r['reached']} / {r['runs']} | "
-                     f"{r['median episodes to reach']:.0f}{bound} | "
-                     f"{r['median env steps to reach']:.0f}{bound} |")
-    return "\n".join(lines) + ("\n\nThe threshold: a 100-episode mean training return of "
-                               f"{SOLVED:.0f} (CartPole-v1's reward threshold); a run that never "
-                               "reached it counts as its whole budget.\n")
 
 
 def learned_table(metrics: dict[str, pd.DataFrame], random_returns: Any) -> list[dict[str, Any]]:
@@ -245,33 +159,6 @@ def learned_table(metrics: dict[str, pd.DataFrame], random_returns: Any) -> list
                      "95 % CI low": low, "95 % CI high": high, "random policy": floor,
                      "learned": bool(low > floor)})
     return rows
-
-
-def task_verdicts(task: str, tables: dict[str, list[dict]], greedy_rows: list[dict],
-                  scores: list[dict] = ()) -> str:
-    """The verdicts of one task: APC and reward rows of `tables` (`reference_tables` output) and
-    the final-greedy rows of `replication.analysis.learning.learning_effects` and the normalized
-    scores of `score_effects`, for every comparison involving coverage, each carried by its
-    interval."""
-    lines = [f"**{task}**", ""]
-    for label, rows in tables.items():
-        for r in rows:
-            if "coverage" in (r["method"], r["control"]) and (r["metric"] == "apc" or
-                                                               label == next(iter(tables))):
-                lines.append(f"- {headline_verdict({**r, 'mode': label})}")
-    lines += [f"- {effect_verdict({**r, 'learner': task})}" for r in greedy_rows
-              if "coverage" in (r["method"], r["control"])]
-    lines += [f"- {score_verdict(r)}" for r in scores if "coverage" in (r["method"], r["control"])]
-    return "\n".join(lines) + "\n"
-
-
-def score_verdict(r: dict) -> str:
-    """One sentence for a `score_effects` row, carried by the normalized score's interval."""
-    s = r["score"]
-    said = judgement({**s, "n_treatment": r["runs"]})
-    return (f"{r['method']} vs {r['control']}, {METRIC_NAMES[r['metric']]} (normalized score): "
-            f"{said}, {s['estimate']:+.3f} [{s['low']:+.3f}, {s['high']:+.3f}]"
-            + (" (a range: too few runs for an interval)." if s["interval"] == "range" else "."))
 
 
 SCORED = ("reward", "greedy_final")
@@ -312,16 +199,3 @@ def score_effects(metrics: dict[str, pd.DataFrame], comparisons: tuple, random: 
     return rows
 
 
-def score_markdown(rows: list[dict[str, Any]], random: float, solved: float) -> str:
-    """`score_effects` rows as a markdown table with how they were computed."""
-    cell = lambda r, fmt: (f"{r['estimate']:{fmt}} [{r['low']:{fmt}}, {r['high']:{fmt}}]"  # noqa: E731
-                           + (" †" if r["interval"] == "range" else ""))
-    lines = ["| comparison | metric | difference in return [95 % CI] | difference in normalized "
-             "score [95 % CI] | runs |", "|---|---|---|---|---|"]
-    lines += [f"| {r['method']} vs {r['control']} | {METRIC_NAMES[r['metric']]} | "
-              f"{cell(r['raw'], '+.1f')} | {cell(r['score'], '+.3f')} | {r['runs']} |"
-              for r in rows]
-    return ("\n".join(lines) + f"\n\nNormalized score: (return - {random:.1f}) / "
-            f"({solved:.1f} - {random:.1f}), the random policy's mean return 0 and the env's "
-            "solved threshold 1. Intervals: paired percentile bootstrap over seeds; † fewer than "
-            "10 runs: the range of the per-seed differences.\n")

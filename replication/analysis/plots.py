@@ -448,26 +448,26 @@ def figure_occupancy_maps(maps: dict[str, tuple[OccupancyGrid, Any, Any]],
 
 
 
-def plot_verdict(ax: Any, rows: list[dict], claim: str) -> Any:
-    """One claim's primary rows (`replication.analysis.verdict.verdict_rows`): each comparison's
+def plot_verdict(ax: Any, rows: list[Effect], claim: str) -> Any:
+    """One claim's primary rows (`replication.analysis.effects.Effect`): each comparison's
     percent increase with its 95 % interval, and the paper's number where it applies."""
-    rows = [r for r in rows if r["claim"] == claim]
+    rows = [r for r in rows if r.claim == claim]
     y = np.arange(len(rows))[::-1]
     for yi, r in zip(y, rows):
         color = {("coverage", "baseline"): "C0", ("uniform", "baseline"): "C1"}.get(
-            (r["method"], r["control"]), "C2")
-        ax.errorbar(r["estimate"], yi, xerr=[[r["estimate"] - r["low"]], [r["high"] - r["estimate"]]],
+            (r.method, r.control), "C2")
+        ax.errorbar(r.estimate, yi, xerr=[[r.estimate - r.low], [r.high - r.estimate]],
                     fmt="o", color=color, capsize=3)
-        if r["paper"] is not None:
-            ax.plot(r["paper"], yi, marker="*", color="C3", markersize=11, linestyle="none",
-                    label="paper" if yi == max(y[[q["paper"] is not None for q in rows]]) else None)
-        if not r.get("higher_is_better", True):  # a time to a threshold: below 0 is better
-            ax.annotate("fewer is better", xy=(r["low"], yi), xytext=(-6, 5),
+        if r.paper is not None:
+            ax.plot(r.paper, yi, marker="*", color="C3", markersize=11, linestyle="none",
+                    label="paper" if yi == max(y[[q.paper is not None for q in rows]]) else None)
+        if not r.higher_is_better:  # a time to a threshold: below 0 is better
+            ax.annotate("fewer is better", xy=(r.low, yi), xytext=(-6, 5),
                         textcoords="offset points", ha="right", fontsize=6, color=color,
                         arrowprops={"arrowstyle": "<-", "color": color, "lw": 0.8})
     ax.axvline(0, color="k", linewidth=0.8)
-    ax.set_yticks(y, [f"{r['name']}{'' if r.get('higher_is_better', True) else ' (fewer is better)'}"
-                      f"\n{r['method']} vs {r['control']}" for r in rows], fontsize=7)
+    ax.set_yticks(y, [f"{r.name}{'' if r.higher_is_better else ' (fewer is better)'}"
+                      f"\n{r.method} vs {r.control}" for r in rows], fontsize=7)
     ax.set_xlabel("increase over the control [%], 95 % CI")
     return ax
 
@@ -476,16 +476,16 @@ VERDICT_PANELS = (("apc", "Claim 1: +19.5 % APC"), ("reward", "Claim 2: +42.3 % 
 """The first protocol's panels: (claim, title)."""
 
 
-def figure_verdict(rows: list[dict], panels: tuple = VERDICT_PANELS):
+def figure_verdict(rows: list[Effect], panels: tuple = VERDICT_PANELS):
     """Each claim's primary rows side by side (`plot_verdict`), one panel per (claim, title)."""
     import matplotlib.pyplot as plt
 
-    height = max(4.2, 0.45 * max(sum(r["claim"] == c for r in rows) for c, _ in panels))
+    height = max(4.2, 0.45 * max(sum(r.claim == c for r in rows) for c, _ in panels))
     fig, axes = plt.subplots(1, len(panels), figsize=(11, height))
     for ax, (claim, title) in zip(np.atleast_1d(axes), panels):
         plot_verdict(ax, rows, claim)
         ax.set_title(title, fontsize=10)
-        if any(r["paper"] is not None for r in rows if r["claim"] == claim):
+        if any(r.paper is not None for r in rows if r.claim == claim):
             ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
     return fig

@@ -1,4 +1,5 @@
-"""The headline comparison, from stored results: pure functions, then markdown.
+"""The headline comparison, from stored results: pure functions (its markdown and verdicts:
+`replication.analysis.render`), and `publish_headline`, which writes both.
 
 "At episode 1000" is defined as: APC after the last batch (episodes 901-1000 folded in), and the
 reward per episode as the mean return of the last `last` episodes (901-1000) of each run.
@@ -14,13 +15,12 @@ import pandas as pd
 
 from replication.coverage import MODES
 from replication.protocol import PAPER
-from replication.analysis.stats import (MIN_BOOTSTRAP_RUNS, mean_band, paired_effect,
-                                       paired_percent_increase)
+from replication.analysis.render import headline_markdown
+from replication.analysis.stats import mean_band, paired_effect, paired_percent_increase
 
-__all__ = ["PAPER_CARTPOLE", "HEADLINE_COMPARISONS", "last_returns", "final_values", "headline", "headline_verdict", "headline_tables", "headline_markdown",
-           "sensitivity_table", "reference_tables", "outside_table", "flag_outside", "fit_size_table", "judgement", "interval_cell", "publish_headline",
-           "number_cell",
-           "markdown_table", "start_drift", "heldout_summary"]
+__all__ = ["PAPER_CARTPOLE", "HEADLINE_COMPARISONS", "last_returns", "final_values", "headline",
+           "headline_tables", "sensitivity_table", "reference_tables", "outside_table",
+           "flag_outside", "fit_size_table", "publish_headline", "start_drift", "heldout_summary"]
 
 PAPER_CARTPOLE = PAPER
 """The paper's reported increases (coverage vs original) at episode 1000, in percent: the
@@ -54,11 +54,6 @@ HEADLINE_COMPARISONS = (("coverage", "baseline"), ("uniform", "baseline"), ("des
                ("coverage", "uniform"), ("coverage", "dessca"))
 """(treatment, control) pairs of the headline: coverage vs uniform separates "the RRT helps" from
 "any spread of starts helps"; coverage vs dessca compares it with the peer method."""
-
-
-LEFT_OUT_WHY = {"apc": "APC undefined: no batch large enough to embed",
-                "reward": "no training episodes"}
-"""Why a seed can lack a metric in `final_values` (named in the rows' notes)."""
 
 
 def headline(finals: dict[str, pd.DataFrame],
@@ -96,13 +91,6 @@ def sensitivity_table(runs: dict, cell_sizes: list[float], last: int) -> list[di
     return rows
 
 
-OUTSIDE_LIMIT = 0.5
-"""A reference-mode APC comparison is called not interpretable when most (more than this share)
-of a compared method's stored states lie outside the reference cloud
-(`ReferenceMap.outside_share`): most of its APC then measures where median placement put states
-the map does not contain."""
-
-
 def flag_outside(tables: dict[str, list[dict]], outside: list[dict]) -> dict[str, list[dict]]:
     """`tables` (`reference_tables` output) with ``outside`` added to each reference-mode APC
     row: the larger mean share outside the map of the two compared methods (`outside_table`)."""
@@ -115,109 +103,6 @@ def flag_outside(tables: dict[str, list[dict]], outside: list[dict]) -> dict[str
                       if r["metric"] == "apc" and label.startswith("reference") else r
                       for r in rows]
     return out
-
-
-def interval_cell(r: dict) -> str:
-    """An effect row as ``+x.x % [low, high]``, † when the bracket is a range (too few runs),
-    or why there is no number."""
-    if r.get("interval") == "none":
-        return f"no number ({r.get('why', 'no paired runs')})"
-    mark = " †" if r.get("interval") == "range" else ""
-    return f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}]{mark}"
-
-
-def judgement(r: dict) -> str:
-    """What an effect row's interval says: ``too few runs`` (a range or no number), ``no
-    interval`` (a degenerate one: a zero width is no evidence of a difference), ``higher`` / ``lower`` (the interval excludes 0) or ``no difference established``."""
-    if r.get("interval") in ("range", "none"):
-        return "too few runs"
-    if r.get("interval") == "degenerate":
-        return "no interval (every resample gave the same value)"
-    return "higher" if r["low"] > 0 else "lower" if r["high"] < 0 else "no difference established"
-
-
-def paired_runs(n: int) -> str:
-    return f"{n} paired run" + ("" if n == 1 else "s")
-
-
-def too_few(what: str, r: dict) -> str:
-    """The sentence of a row whose runs are too few for an interval (`judgement`)."""
-    number = "no number" if r.get("interval") == "none" else f"{r['estimate']:+.1f} %"
-    return (f"{what}: {number} from {paired_runs(r['n_treatment'])}, too few for an interval; "
-            f"no verdict.{pairs_note(r)}")
-
-
-def pairs_note(r: dict) -> str:
-    """`` (n pairs; seeds ... left out: ...)`` when a comparison could not pair every seed."""
-    if not r.get("left_out"):
-        return ""
-    seeds = ", ".join(f"{r['method'] if role == 'treatment' else r['control']} lacks "
-                      f"{', '.join(map(str, s))}" for role, s in r["left_out"].items())
-    why = LEFT_OUT_WHY.get(r["metric"], "not measured")
-    return f" (seeds left out, {why}: {seeds})"
-
-
-def headline_verdict(r: dict) -> str:
-    """One sentence for a headline row, carried by its interval (never by the estimate alone)."""
-    what = (f"{r['method']} vs {r.get('control', 'baseline')}, "
-            + ("APC" if r["metric"] == "apc" else "reward per episode")
-            + (f" ({r['mode']})" if r["metric"] == "apc" and "mode" in r else ""))
-    said = judgement(r)
-    if said == "too few runs":
-        return too_few(what, r)
-    if r.get("outside", 0.0) > OUTSIDE_LIMIT:
-        return (f"{what}: not interpretable, {interval_cell(r)}: {100 * r['outside']:.0f} % of a "
-                "compared method's stored states lie outside this reference map, and median "
-                "placement puts them beside their nearest reference states instead.")
-    if said.startswith("no interval"):
-        return f"{what}: {said}, {interval_cell(r)}.{pairs_note(r)}"
-    bracket = "includes" if said == "no difference established" else "excludes"
-    return f"{what}: {said}, {interval_cell(r)} (the interval {bracket} 0).{pairs_note(r)}"
-
-
-def number_cell(value: float | None, fmt: str) -> str:
-    """`value` through `fmt`, or a dash for a number that does not exist."""
-    return "—" if value is None else fmt.format(value)
-
-
-def headline_markdown(tables: dict[str, list[dict[str, Any]]], note: str,
-                      paper: dict[str, float] | None = None) -> str:
-    """A markdown table of `headline` rows per embedding mode, the intervals' method stated under
-    it, then one generated verdict per row; a column with the paper's numbers (coverage vs
-    baseline) only when `paper` is given."""
-    header = ["comparison", "metric", "APC mode (map)", "ours: increase [95 % CI]", "P(improvement)",
-              "means (method / control)", "runs"] + (["paper"] if paper else [])
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    sentences, few = [], False
-    for position, (mode, rows) in enumerate(tables.items()):
-        for r in rows:
-            if r["metric"] == "reward" and position > 0:
-                continue  # the reward does not depend on the APC mode: listed once
-            few |= r.get("interval") in ("range", "none")
-            control = r.get("control", "baseline")
-            cells = [f"{r['method']} vs {control}",
-                     "APC" if r["metric"] == "apc" else "reward per episode",
-                     mode if r["metric"] == "apc" else "—", interval_cell(r),
-                     number_cell(r["probability_of_improvement"], "{:.2f}"),
-                     f"{number_cell(r['treatment_mean'], '{:.4g}')} / "
-                     f"{number_cell(r['control_mean'], '{:.4g}')}",
-                     f"{r['n_treatment']} / {r['n_control']}"]
-            if paper:
-                cells.append(f"+{paper[r['metric']]:.1f} %"
-                             if (r["method"], control) == ("coverage", "baseline") else "—")
-            lines.append("| " + " | ".join(cells) + " |")
-            sentences.append("- " + headline_verdict({**r, "mode": mode}))
-    method = ("Intervals: paired percentile bootstrap over seeds (runs share seeds across "
-              f"methods; 5000 resamples) where a method has at least {MIN_BOOTSTRAP_RUNS} runs; "
-              "P(improvement): share of seeds whose run beats the control's run of the same seed.")
-    if few:
-        method += (f" † fewer than {MIN_BOOTSTRAP_RUNS} runs: the bracket is the range over seeds "
-                   "of the per-seed increase, not a confidence interval.")
-    if any(r.get("left_out") for rows in tables.values() for r in rows):
-        method += (" Runs: the seeds paired (a seed one method did not measure is left out of "
-                   "that row, and its verdict names it).")
-    return ("\n".join(lines) + "\n\n" + note + " " + method + "\n\n**Verdicts** (written by code "
-            "from the intervals above):\n\n" + "\n".join(sentences) + "\n")
 
 
 def publish_headline(rows: dict[str, list[dict]], note: str, name: str, summaries: Path,
@@ -282,17 +167,6 @@ def fit_size_table(frame: pd.DataFrame, control: str = "baseline") -> list[dict]
                          **inc, "fit_noise": float(noise),
                          "seconds_per_fit": float(part["seconds_per_fit"].mean())})
     return rows
-
-
-def markdown_table(rows: list[dict], floatfmt: str = "{:.3g}") -> str:
-    """`rows` (dicts with the same keys) as a markdown table, floats through `floatfmt`."""
-    if not rows:
-        raise ValueError("markdown_table needs at least one row")
-    keys = list(rows[0])
-    cell = lambda v: floatfmt.format(v) if isinstance(v, float) else str(v)  # noqa: E731
-    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-    lines += ["| " + " | ".join(cell(r[k]) for k in keys) + " |" for r in rows]
-    return "\n".join(lines) + "\n"
 
 
 def start_drift(episodes_by_method: dict[str, pd.DataFrame], names: tuple[str, ...],

@@ -3,7 +3,8 @@
 Primary rows: every endpoint for every comparison, paired by seed, percent of the control and
 absolute difference, each with a 95 % paired percentile bootstrap interval, a two-sided sign-flip
 p, Holm-adjusted within its family (the second protocol's row, `verdict2.rows`). The paper gives
-no number for highway-env, so a row's verdict is about the sign only.
+no number for highway-env, so a row's verdict is about the sign only. The table and its
+sentences: `replication.analysis.render`.
 """
 
 from __future__ import annotations
@@ -13,13 +14,13 @@ from typing import Any
 import pandas as pd
 
 from replication.analysis import verdict2
+from replication.analysis.effects import NumberedEffect
 from replication.analysis.report import last_returns
 from replication.analysis.verdict import best_checkpoint
 from replication.experiment.measure import final_apc
 from replication.protocol3 import COMPARISONS, ENDPOINTS, FAMILIES, Protocol3
 
-__all__ = ["seed_endpoints", "greedy_halves", "greedy_curves", "rows", "CLAIMS", "PANELS",
-           "PROFILES", "markdown", "plain"]
+__all__ = ["seed_endpoints", "greedy_halves", "greedy_curves", "rows", "PANELS", "PROFILES"]
 
 
 def greedy_halves(greedy: pd.DataFrame, selection: int, early: int) -> pd.DataFrame:
@@ -63,7 +64,7 @@ def seed_endpoints(study: Any) -> dict[str, pd.DataFrame]:
     return out
 
 
-def rows(per_seed: dict[str, pd.DataFrame], protocol: Protocol3) -> list[dict[str, Any]]:
+def rows(per_seed: dict[str, pd.DataFrame], protocol: Protocol3) -> list[NumberedEffect]:
     """Every primary endpoint for every comparison, Holm-adjusted within its family."""
     return verdict2.rows(per_seed, protocol, ENDPOINTS, COMPARISONS, FAMILIES, number=3)
 
@@ -73,55 +74,9 @@ PROFILES = {"reward": "training return, last 100 episodes",
             "greedy_late": "fresh greedy return, second half"}
 """The reward endpoints whose performance profiles the notebook draws, with their axis labels."""
 
-CLAIMS = {"coverage": "highway: coverage up", "reward": "highway: reward up"}
-"""How the table names each family: the two directions of the paper's sentence."""
 
 PANELS = (("coverage", "highway-env: does coverage rise?"),
           ("reward", "highway-env: does the reward rise?"))
 """The highway protocol's panels of `replication.analysis.plots.figure_verdict`."""
 
 
-def markdown(rows: list[dict], note: str) -> str:
-    """The highway protocol's table (every row marked ``protocol 3``), how it was computed, and
-    `note`."""
-    table = verdict2.protocol_table(rows, CLAIMS, "the highway protocol")
-    first = rows[0]
-    how = (f"Each row: {first['seeds']} seeds per method (300-319, never used before), paired "
-           "by seed, highway-fast-v0, highway-env's DQN recipe. Intervals: paired percentile "
-           f"bootstrap over seeds. p: two-sided sign-flip permutation test ({first['test']}), "
-           "Holm-adjusted within each family "
-           f"({sum(r['claim'] == 'coverage' for r in rows)} coverage rows, "
-           f"{sum(r['claim'] == 'reward' for r in rows)} reward rows). The balanced-map rows "
-           "average each seed's APC over the maps. The paper reports no number for highway-env "
-           "(one run, its Figure 4), so the paper column is empty and the verdict is the sign.")
-    questions = "\n".join(f"- *{e.name}*: {e.question}" for e in ENDPOINTS)
-    return (table + "\n\n" + how + " " + note
-            + "\n\nThe question each endpoint answers:\n\n" + questions + "\n")
-
-
-def plain(rows: list[dict]) -> str:
-    """The highway protocol in plain sentences, written from its rows."""
-    from replication.analysis.verdict2 import said
-
-    def row(endpoint: str, pair: tuple[str, str]) -> dict:
-        return verdict2.row_of(rows, endpoint, pair)
-
-    kind = "" if all(r["confirmatory"] for r in rows) else "(Exploratory rows.) "
-    claim = ("coverage", "baseline")
-    balanced, agent = row("apc_balanced", claim), row("agent_apc", claim)
-    up = [r for r in (balanced, agent) if r["sign"] == "sign replicates"]
-    text = (f"On highway-env, coverage maximization against the env's own starts: APC under "
-            f"balanced maps {said(balanced)}; the agent's APC from step "
-            f"{rows[0]['min_step']} {said(agent)}. ")
-    text += ("The paper's coverage claim holds here on both measures." if len(up) == 2 else
-             "The paper's coverage claim holds on one of the two measures." if up else
-             "The paper's coverage claim is not supported on either measure.")
-    over_uniform = [row(k, ("coverage", "uniform")) for k in ("apc_balanced", "agent_apc")]
-    if not any(r["sign"] == "sign replicates" for r in over_uniform):
-        text += " Over uniform starts in the same box, the RRT adds no coverage we could show."
-    reward = [row(k, claim) for k in ("reward", "greedy_best", "greedy_early", "greedy_late")]
-    names = {e.key: e.name for e in ENDPOINTS}
-    text += (f" Reward: on the paper's metric (training return, last {100} episodes) "
-             f"{said(reward[0])}; " + "; ".join(f"{names[r['endpoint']]} {said(r)}"
-                                                 for r in reward[1:]) + ".")
-    return kind + text + "\n"

@@ -28,6 +28,7 @@ import argparse
 import json
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -58,6 +59,7 @@ def execute_notebook(notebook: Path, parameters: dict, output: Path, kernel: str
     import papermill
 
     output.parent.mkdir(parents=True, exist_ok=True)
+    _runtime_dir()
     papermill.execute_notebook(
         str(notebook), str(output), parameters=parameters, kernel_name=kernel,
         cwd=str(notebook.parent), progress_bar=progress and {
@@ -66,6 +68,14 @@ def execute_notebook(notebook: Path, parameters: dict, output: Path, kernel: str
         # the kernel's own log: its warning that a local kernel's TCP is unencrypted is no error
         extra_arguments=["--IPKernelApp.log_level=ERROR"],
     )
+
+
+def _runtime_dir() -> None:
+    """Give the kernels a private ``XDG_RUNTIME_DIR`` where none is set (a headless machine, CI):
+    SDL, which highway-env's renderer starts, prints "error: XDG_RUNTIME_DIR is invalid" to
+    stderr otherwise, a line that reads as a failure and is none."""
+    if not os.environ.get("XDG_RUNTIME_DIR"):
+        os.environ["XDG_RUNTIME_DIR"] = tempfile.mkdtemp(prefix="coverage-drl-runtime-")
 
 
 MIN_CELL_SECONDS = 20

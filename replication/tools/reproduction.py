@@ -3,7 +3,7 @@ one committed before the run (`compare_headlines`), as markdown (`reproduction_m
 
 from __future__ import annotations
 
-from replication.analysis.report import interval_cell
+from replication.analysis.render import interval_cell
 
 __all__ = ["compare_headlines", "reproduction_markdown"]
 

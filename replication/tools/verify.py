@@ -109,10 +109,10 @@ def _full(evidence, figures: Path) -> bool:
                                 study.balanced, study.protocol)
     ok = True
     for old, new in zip(committed, rows):
-        same = (old["sign"], old["magnitude"]) == (new["sign"], new["magnitude"])
-        inside = old["low"] <= new["estimate"] <= old["high"]
+        same = (old["sign"], old["magnitude"]) == (new.sign, new.magnitude)
+        inside = old["low"] <= new.estimate <= old["high"]
         ok &= same and inside
-        print(f"  {new['name']}, {new['method']} vs {new['control']}: {new['estimate']:+.1f} % "
+        print(f"  {new.name}, {new.method} vs {new.control}: {new.estimate:+.1f} % "
               f"({'same verdict' if same else 'verdict differs'}, "
               f"{'inside' if inside else 'outside'} the committed [{old['low']:+.1f}, "
               f"{old['high']:+.1f}])")
