@@ -51,7 +51,7 @@ def test_the_notebook_redefines_no_endpoint_seed_or_paper_number():
 
 def test_the_committed_power_table_is_what_the_code_computes_from_the_first_study():
     first = pd.read_csv(FIGURES / "verdict_per_seed.csv")
-    table = power.power_markdown(power.power_rows(first, 50), "figures/verdict_per_seed.csv")
+    table = render.power_markdown(power.power_rows(first, 50), "figures/verdict_per_seed.csv")
     assert (FIGURES / "protocol2_power.md").read_text() == table
 
 

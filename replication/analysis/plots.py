@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from replication.analysis.effects import Effect
 from replication.coverage import OccupancyGrid
 
 __all__ = ["plot_reached", "figure_reached", "plot_occupancy", "plot_embedding", "plot_band", "band_legend", "axis_label", "occupancy_legend", "plot_effects", "plot_heatmap", "plot_apc_curves",

@@ -5,19 +5,17 @@ two-sided paired test at n seeds detects with probability 0.8 at the strictest H
 its family (alpha / m, the level the smallest p must pass), from the sd of the per-seed
 differences of the first study's closest endpoint (``figures/verdict_per_seed.csv``). The first
 study used the classic DQN and counted every state; so these are planning numbers, and the table
-says which first-study endpoint stands in for each.
+says which first-study endpoint stands in for each (`replication.analysis.render.power_markdown`).
 """
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import pandas as pd
 
 from replication.analysis import stats
 from replication.protocol2 import ALPHA, COMPARISONS, ENDPOINTS, FAMILIES
 
-__all__ = ["ANALOGUE", "POWER", "power_rows", "power_markdown"]
+__all__ = ["ANALOGUE", "POWER", "power_rows"]
 
 ANALOGUE = {"agent_lattice": "lattice", "agent_apc": "apc_per_batch", "reward": "reward",
             "greedy_best": "greedy_best", "greedy_final": "greedy_best"}
@@ -48,19 +46,3 @@ def power_rows(first_study: pd.DataFrame, n: int) -> list[dict]:
                          "sd of differences": sd, "alpha": alpha, "seeds": n,
                          "detectable": mde, "detectable %": 100 * mde / abs(float(c.mean()))})
     return rows
-
-
-def power_markdown(rows: list[dict], source: str | Path) -> str:
-    """The power table with what it assumes."""
-    lines = ["| endpoint | comparison | first-study stand-in | sd of paired differences | "
-             "level (Holm's strictest) | detectable effect (80 % power) |", "|" + "---|" * 6]
-    for r in rows:
-        lines.append(f"| {r['endpoint']} | {r['comparison']} | {r['stand-in']} | "
-                     f"{r['sd of differences']:.3g} | {r['alpha']:.4f} | {r['detectable']:.3g} "
-                     f"({r['detectable %']:.1f} % of the control's mean {r['control mean']:.3g}) |")
-    return ("\n".join(lines) + f"\n\nAt n = {rows[0]['seeds']} seeds per method, paired, "
-            "two-sided, t approximation (`replication.analysis.stats.minimum_detectable_effect`); "
-            "level: alpha / m, the level Holm's smallest p must pass in a family of m rows "
-            f"(coverage 6, reward 9). sd: the first study's per-seed differences ({source}), "
-            "under the classic DQN and every stored state: planning numbers for endpoints that "
-            "count only the agent's states under Double DQN.\n")

@@ -9,6 +9,7 @@ wording has one owner and can be checked against the numbers it quotes.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from replication.analysis.effects import Effect, Equivalence, NumberedEffect, row_of
@@ -21,8 +22,8 @@ from replication.protocol3 import ENDPOINTS as ENDPOINTS3
 __all__ = ["verdict_markdown", "verdict_summary", "verdict_plain", "row_cells", "NAMES",
            "PAPER_READING", "CLAIMS2", "CLAIMS3", "protocol_table", "protocol2_markdown",
            "protocol2_plain", "protocol3_markdown", "protocol3_plain", "said",
-           "sensitivity2_markdown", "interval_cell", "judgement", "too_few", "pairs_note",
-           "headline_verdict", "number_cell", "headline_markdown", "markdown_table",
+           "sensitivity2_markdown", "power_markdown", "interval_cell", "judgement", "too_few",
+           "pairs_note", "headline_verdict", "number_cell", "headline_markdown", "markdown_table",
            "OUTSIDE_LIMIT", "LEFT_OUT_WHY", "METRIC_NAMES", "effect_verdict", "effects_markdown",
            "learners_summary", "solved_markdown", "task_verdicts", "score_verdict",
            "score_markdown"]
@@ -299,6 +300,22 @@ def sensitivity2_markdown(rows: list[dict]) -> str:
                      f"{r['estimate']:+.1f} % [{r['low']:+.1f}, {r['high']:+.1f}] | "
                      f"{r['p']:.3g} | {PAPER_READING[r['paper']]} |")
     return "\n".join(lines) + "\n"
+
+
+def power_markdown(rows: list[dict], source: str | Path) -> str:
+    """The power table with what it assumes."""
+    lines = ["| endpoint | comparison | first-study stand-in | sd of paired differences | "
+             "level (Holm's strictest) | detectable effect (80 % power) |", "|" + "---|" * 6]
+    for r in rows:
+        lines.append(f"| {r['endpoint']} | {r['comparison']} | {r['stand-in']} | "
+                     f"{r['sd of differences']:.3g} | {r['alpha']:.4f} | {r['detectable']:.3g} "
+                     f"({r['detectable %']:.1f} % of the control's mean {r['control mean']:.3g}) |")
+    return ("\n".join(lines) + f"\n\nAt n = {rows[0]['seeds']} seeds per method, paired, "
+            "two-sided, t approximation (`replication.analysis.stats.minimum_detectable_effect`); "
+            "level: alpha / m, the level Holm's smallest p must pass in a family of m rows "
+            f"(coverage 6, reward 9). sd: the first study's per-seed differences ({source}), "
+            "under the classic DQN and every stored state: planning numbers for endpoints that "
+            "count only the agent's states under Double DQN.\n")
 
 
 # --------------------------------------------------------------------- the highway protocol (3)
