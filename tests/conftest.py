@@ -43,3 +43,30 @@ def dask_client():
                                   dashboard_address=None) as cluster:
         with distributed.Client(cluster) as client:
             yield client
+
+
+@pytest.fixture(scope="session")
+def tiny_runs(tmp_path_factory):
+    """``run(stem)``: the notebook executed once per test session at the tests' scale (its
+    ``tiny`` values over its ``quick`` ones, as ``reproduce --tiny`` passes them) into a folder
+    of its own, returned with whether the run left the committed ``figures/`` and ``data/``
+    untouched. Shared by the notebook tests and the cluster test that compares with them."""
+    from replication.experiment.paths import NOTEBOOKS, REPO
+    from replication.tools.reproduce import execute_notebook, plan
+
+    done: dict[str, tuple] = {}
+
+    def snapshot(folder):
+        return {str(p): p.stat().st_mtime_ns for p in folder.rglob("*") if p.is_file()}
+
+    def run(stem: str):
+        if stem not in done:
+            folder = tmp_path_factory.mktemp(stem)
+            params = plan("tiny", folder).parameters[stem]
+            committed = {name: snapshot(REPO / name) for name in ("figures", "data")}
+            execute_notebook(NOTEBOOKS / f"{stem}.ipynb", params, folder / "executed.ipynb",
+                             progress=False)
+            untouched = {name: snapshot(REPO / name) for name in ("figures", "data")} == committed
+            done[stem] = folder, untouched
+        return done[stem]
+    return run

@@ -1,8 +1,10 @@
-"""The CLI on an existing dask cluster (`--scheduler`): a scheduler and two workers started as
-separate processes on localhost store the same merged bytes as a local run, and a worker killed
-mid-chunk loses nothing (its chunk is redone elsewhere; nothing is merged twice)."""
+"""The CLI and `make reproduce` on an existing dask cluster (`--scheduler`): a scheduler and two
+workers started as separate processes on localhost store the same merged bytes, tables and
+figures as a local run, and a worker killed mid-chunk or mid-notebook loses nothing (its chunk
+is redone elsewhere; nothing is merged twice)."""
 
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -110,31 +112,65 @@ def test_unpinned_workers_are_refused_by_name(tmp_path, capsys):
             stop(process)
 
 
-def test_a_notebook_with_a_scheduler_writes_the_tables_and_figures_of_a_local_run(cluster,
-                                                                                  tmp_path):
-    """``make reproduce SCHEDULER=...`` passes the address to every notebook that declares a
-    ``scheduler`` parameter; the confirmatory study (training, the per-batch pass, balanced
-    pooled maps) at its tiny scale, run on the two-worker cluster, writes the same evidence,
-    tables and figure pixels as on this machine."""
-    import papermill
+TIMINGS = ("dessca_cost.md", "seconds")
+"""What measures time, and so differs between any two runs: the DESSCA cost table, and any
+displayed table with a column of seconds."""
 
-    from replication.experiment.paths import NOTEBOOKS
-    from replication.tools.notebook import scale_values
-    from replication.tools.reproduce import KERNEL, _scheduler
 
-    address, _ = cluster
+def outputs(folder: Path, run: Path) -> dict[str, bytes]:
+    """Every table and figure a run wrote (by name), and every executed copy's displayed results
+    (markdown, images, tables; not its streams and progress bars, which hold timings and where the
+    work ran), by notebook, with the run's folder and scheduler address written as placeholders;
+    `TIMINGS` left out."""
+    import nbformat
+
+    from replication.tools.executed import WIDGET
+
+    found = {p.name: p.read_bytes() for p in sorted((folder / "figures").glob("*"))
+             if p.suffix in (".csv", ".md", ".png", ".pdf") and p.name not in TIMINGS}
+    for copy in sorted(folder.rglob("*.ipynb")):
+        shown = [repr(o.get("data", {})) for c in nbformat.read(copy, as_version=4).cells
+                 if c.cell_type == "code" for o in c.outputs
+                 if o.output_type in ("display_data", "execute_result")
+                 and WIDGET not in o.get("data", {})]
+        shown = [re.sub(r"'scheduler': '[^']*'", "'scheduler': ''", s.replace(str(run), "<run>"))
+                 for s in shown if TIMINGS[1] not in s]
+        found[f"{copy.parent.name}/{copy.name}"] = repr(shown).encode()
+    return found
+
+
+def test_make_reproduce_on_a_cluster_writes_the_bytes_of_local_runs_despite_a_killed_worker(
+        cluster, tiny_runs, tmp_path):
+    """``make reproduce SCHEDULER=...`` at the tests' scale: every notebook side by side on the
+    two-worker cluster, worker w0 killed once it computes (a replacement joins), writes every
+    table, figure and displayed result of the notebooks run one by one on this machine."""
+    from replication.tools.reproduce import _scheduler, notebooks
+
+    address, processes = cluster
     assert _scheduler("05_verdict", address) == {"scheduler": address}
     assert _scheduler("00_apc", address) == {} and _scheduler("05_verdict", "") == {}
-    written = {}
-    for where, extra in (("local", {}), ("cluster", {"scheduler": address, "workers": 0})):
-        params = {**scale_values("05_verdict", "tiny"), **extra,
-                  "data_dir": str(tmp_path / where / "data"),
-                  "figures_dir": str(tmp_path / where / "figures")}
-        papermill.execute_notebook(str(NOTEBOOKS / "05_verdict.ipynb"),
-                                   str(tmp_path / f"{where}.ipynb"), parameters=params,
-                                   kernel_name=KERNEL, cwd=str(NOTEBOOKS), progress_bar=False)
-        figures = tmp_path / where / "figures"
-        written[where] = {p.name: p.read_bytes() for p in sorted(figures.glob("*"))
-                          if p.suffix in (".csv", ".md", ".png")}
-    assert "on the dask cluster at " + address in (tmp_path / "cluster.ipynb").read_text()
-    assert written["cluster"] == written["local"] and len(written["local"]) >= 8
+    run = subprocess.Popen([sys.executable, "-m", "replication.tools.reproduce", "--tiny",
+                            "--into", str(tmp_path), "--scheduler", address], cwd=REPO,
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    with distributed.Client(address, timeout="60s") as client:
+        deadline = time.monotonic() + 300
+        while not any(tasks and client.scheduler_info()["workers"].get(w, {}).get("name") == "w0"
+                      for w, tasks in client.processing().items()):
+            assert time.monotonic() < deadline and run.poll() is None, "w0 never got a task"
+            time.sleep(0.05)
+    stop(processes[1])  # w0, mid-notebook
+    processes.append(start("worker", address, "--nthreads", "1", "--no-dashboard", "--name",
+                           "w2", "--no-nanny", env={**os.environ, **PINNED}))
+    said, _ = run.communicate(timeout=1200)
+    assert run.returncode == 0, said
+    stems = [p.stem for p in notebooks()]
+    assert f"{len(stems)} of {len(stems)} notebooks side by side on {address}" in said
+    local: dict[str, bytes] = {}
+    for stem in stems:
+        folder, _ = tiny_runs(stem)
+        for name, content in outputs(folder, folder).items():
+            local[name.replace(f"{folder.name}/executed.ipynb", f"executed/{stem}.ipynb")] = content
+    remote = outputs(tmp_path, tmp_path)
+    assert sorted(remote) == sorted(local) and len(local) > 80
+    differ = [name for name in local if remote[name] != local[name]]
+    assert not differ, f"differ on the cluster: {differ}"

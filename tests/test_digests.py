@@ -62,15 +62,22 @@ def test_numpy_runs_no_loop_above_the_avx2_level():
 
 
 @pytest.fixture(scope="module")
-def pinned_here():
-    """The fast parts' digests on this machine under the pinned values."""
-    return _fast_digests(**codepaths.PINNED)
+def fast_digests():
+    """The fast parts' digests on this machine under the pinned values (``None``) and with each
+    pinned variable of `OTHER` at its other value, each in a fresh process, as many at once as
+    there are cores (each process computes on one thread)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    runs = {None: codepaths.PINNED, **{name: {name: value} for name, (value, _) in OTHER.items()}}
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        futures = {name: pool.submit(_fast_digests, **env) for name, env in runs.items()}
+    return {name: future.result() for name, future in futures.items()}
 
 
 @pytest.mark.parametrize("name", sorted(OTHER))
-def test_changing_a_pinned_variable_by_hand_changes_the_digests_it_holds(name, pinned_here):
+def test_changing_a_pinned_variable_by_hand_changes_the_digests_it_holds(name, fast_digests):
     value, holds = OTHER[name]
-    got = _fast_digests(**{name: value})
+    got, pinned_here = fast_digests[name], fast_digests[None]
     changed = [k for k in got if got[k] != pinned_here[k]]
     assert bool(changed) == holds, (name, value, changed)
 

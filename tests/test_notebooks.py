@@ -9,8 +9,9 @@ import pytest
 from papermill.exceptions import PapermillExecutionError
 
 from replication.analysis import evidence
-from replication.tools.notebook import SCALE, quick_parameters, rules, scale_values, smallest
-from replication.experiment.paths import NOTEBOOKS, REPO
+from replication.tools.notebook import (SCALE, _parameters_cell, check_parameters,
+                                        quick_parameters, rules, scale_values, smallest)
+from replication.experiment.paths import NOTEBOOKS
 from replication.tools import verify
 from replication.tools.reproduce import KERNEL, notebooks
 
@@ -71,10 +72,6 @@ EXPECTED = {
 }
 
 
-def snapshot(folder: Path) -> dict[str, float]:
-    return {str(p): p.stat().st_mtime_ns for p in folder.rglob("*") if p.is_file()}
-
-
 def execute(notebook: Path, tmp_path: Path, **parameters) -> Path:
     out = tmp_path / "executed.ipynb"
     parameters = {
@@ -96,9 +93,8 @@ def test_every_notebook_has_tiny_parameters():
 
 
 @pytest.mark.parametrize("notebook", ALL, ids=[p.stem for p in ALL])
-def test_notebook_runs_and_writes_only_into_its_folders(notebook, tmp_path):
-    committed = {name: snapshot(REPO / name) for name in ("figures", "data")}
-    execute(notebook, tmp_path)
+def test_notebook_runs_and_writes_only_into_its_folders(notebook, tiny_runs):
+    tmp_path, untouched = tiny_runs(notebook.stem)
     figures = sorted((tmp_path / "figures").glob("*.png"))
     assert figures, "the notebook wrote no figure"
     for png in figures:
@@ -134,7 +130,7 @@ def test_notebook_runs_and_writes_only_into_its_folders(notebook, tmp_path):
         table, said = evidence.rebuild3(tmp_path / "figures")
         assert table == (tmp_path / "figures/protocol3.md").read_text()
         assert said == (tmp_path / "figures/protocol3_plain.md").read_text()
-    assert {name: snapshot(REPO / name) for name in ("figures", "data")} == committed
+    assert untouched, "the notebook wrote into the committed figures/ or data/"
 
 
 @pytest.mark.parametrize("notebook", ALL, ids=[p.stem for p in ALL])
@@ -147,20 +143,55 @@ def test_notebook_runs_to_the_end_at_the_smallest_scale_its_guard_accepts(notebo
     execute(notebook, tmp_path, **scale)
 
 
-@pytest.mark.parametrize("notebook", ALL, ids=[p.stem for p in ALL])
-def test_a_scale_below_its_minimum_is_refused_before_anything_runs(notebook, tmp_path):
-    stem = notebook.stem
-    name, rule = next((n, r) for n, r in rules(stem).items() if n in SCALE and isinstance(r.minimum, int))
+def guarded(stem: str, **injected) -> dict:
+    """The notebook's guard (`check_parameters`, as its cell after the parameters calls it) on
+    its own parameters cell with `injected` as papermill injects them, without a kernel."""
+    from papermill.translators import translate_parameters
+
+    own = _parameters_cell(stem)
+    cell = translate_parameters("python", "python", injected, "Parameters")
+    namespace: dict = {}
+    exec(own + "\n" + cell, namespace)  # noqa: S102 -- the notebook's own literal cell
+    return check_parameters(namespace, history=[own, cell, "check"], notebook=stem)
+
+
+def below_minimum(stem: str) -> tuple[str, dict]:
+    """A scale parameter's name and the smallest accepted scale with it one below its minimum."""
+    name, rule = next((n, r) for n, r in rules(stem).items()
+                      if n in SCALE and isinstance(r.minimum, int))
     low = smallest(stem, {**quick_parameters().get(stem, {}), **tiny(stem)})
-    with pytest.raises(PapermillExecutionError, match=f"{name}=.* below its minimum"):
-        execute(notebook, tmp_path, **{**low, name: rule.minimum - 1})
-    assert not (tmp_path / "data" / "runs").exists()
+    return name, {**low, name: rule.minimum - 1}
 
 
 @pytest.mark.parametrize("notebook", ALL, ids=[p.stem for p in ALL])
-def test_unknown_parameter_is_rejected_by_name(notebook, tmp_path):
+def test_every_notebook_runs_its_guard_right_after_its_parameters_cell(notebook):
+    cells = [c for c in json.loads(notebook.read_text())["cells"] if c["cell_type"] == "code"]
+    at = next(i for i, c in enumerate(cells) if "parameters" in c["metadata"].get("tags", []))
+    guard = "".join(cells[at + 1]["source"])
+    assert f'check_parameters(globals(), notebook="{notebook.stem}")' in guard
+
+
+@pytest.mark.parametrize("notebook", ALL, ids=[p.stem for p in ALL])
+def test_a_scale_below_its_minimum_and_an_unknown_parameter_are_refused_by_name(notebook):
+    stem = notebook.stem
+    name, low = below_minimum(stem)
+    with pytest.raises(ValueError, match=f"{name}=.* below its minimum"):
+        guarded(stem, **low)
+    with pytest.raises(ValueError, match=r"unknown parameter\(s\) \['no_such_parameter'\]"):
+        guarded(stem, no_such_parameter=3)
+    assert guarded(stem, **smallest(stem, tiny(stem)))  # the smallest accepted scale passes
+
+
+def test_in_a_kernel_the_guard_stops_a_notebook_before_anything_runs(tmp_path):
+    """The guard as papermill meets it (the first training notebook): a refused parameter fails
+    the cell after the parameters cell, and no store is created."""
+    notebook = NOTEBOOKS / "01_cartpole.ipynb"
+    name, low = below_minimum(notebook.stem)
+    with pytest.raises(PapermillExecutionError, match=f"{name}=.* below its minimum"):
+        execute(notebook, tmp_path, **low)
     with pytest.raises(PapermillExecutionError, match="no_such_parameter"):
         execute(notebook, tmp_path, no_such_parameter=3)
+    assert not (tmp_path / "data" / "runs").exists()
 
 
 def test_committed_notebooks_are_stripped():

@@ -4,6 +4,7 @@ import os
 from pathlib import Path
 
 import nbformat
+import pytest
 
 from replication.experiment.paths import REPO
 
@@ -188,3 +189,32 @@ def test_the_kernels_get_a_private_runtime_dir_so_sdl_prints_no_false_error(monk
     assert fixed.returncode == 0 and "XDG_RUNTIME_DIR" not in fixed.stderr
     reproduce._runtime_dir()  # one already set is kept
     assert os.environ["XDG_RUNTIME_DIR"] == str(made)
+
+
+def test_papermill_s_notices_about_annotated_parameters_are_not_shown(caplog):
+    import logging
+
+    reproduce._quiet_parameter_parsing()
+    with caplog.at_level(logging.WARNING):
+        logging.getLogger("papermill.translators").warning(
+            "Unable to parse line 16 'fit_sizes = [300]  # sizes  {quick: [50]}'.")
+        logging.getLogger("papermill").warning("Passed unknown parameter: fit_sizes")
+        logging.getLogger("papermill").warning("Input notebook has no parameters cell")
+    assert [r.getMessage() for r in caplog.records] == ["Input notebook has no parameters cell"]
+
+
+def test_a_tiny_run_passes_the_tests_parameters_into_one_folder(tmp_path):
+    from replication.tools.notebook import quick_parameters, scale_values
+
+    run = reproduce.plan("tiny", tmp_path)
+    stem = "05_verdict"
+    assert run.parameters[stem] == {**quick_parameters()[stem], **scale_values(stem, "tiny"),
+                                    "data_dir": str(tmp_path / "data"),
+                                    "figures_dir": str(tmp_path / "figures")}
+    assert (run.data, run.figures, run.paper) == (tmp_path / "data", tmp_path / "figures", False)
+    assert reproduce.plan("quick").figures == reproduce.FIGURES / "quick"
+    assert reproduce.plan("paper") == reproduce.Plan("paper", {}, reproduce.DATA, reproduce.FIGURES)
+    with pytest.raises(ValueError, match="--into is for --quick and --tiny runs"):
+        reproduce.plan("paper", tmp_path)
+    with pytest.raises(ValueError, match="'huge'"):
+        reproduce.plan("huge")

@@ -1,5 +1,5 @@
-"""Run every notebook through papermill: ``python -m replication.tools.reproduce [--quick] [--only NAME]
-[--scheduler ADDRESS] [--tables] [--report]``.
+"""Run every notebook through papermill: ``python -m replication.tools.reproduce [--quick | --tiny]
+[--into DIR] [--only NAME] [--scheduler ADDRESS] [--tables] [--report]``.
 
 Notebooks run in name order from ``notebooks/``. Each executed copy is saved in
 ``data/executed/<notebook>.ipynb``, never over the committed notebook; at paper scale its
@@ -7,6 +7,8 @@ stripped copy is published as ``figures/notebooks/<notebook>.ipynb``
 (`replication.tools.executed`), the copy a reader opens. ``--quick`` passes the
 smoke-scale parameters each notebook declares (``quick``, `replication.tools.notebook`), which
 also send every output to ``data/quick/`` and ``figures/quick/`` so that a smoke run never replaces paper-scale results.
+``--tiny`` runs the tests' scale (the ``tiny`` values over the quick ones) into ``data/tiny/``;
+``--into DIR`` sends a quick or tiny run's data and figures to ``DIR/data`` and ``DIR/figures``.
 ``--scheduler tcp://HOST:8786`` runs the sweeps of every notebook that declares a ``scheduler``
 parameter on that dask cluster (`replication.experiment.cluster`; the same bytes as a local run),
 and the notebooks side by side, each once those it reads are done (`DEPENDS`).
@@ -26,17 +28,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from replication.tools.executed import publish
-from replication.tools.notebook import quick_parameters
+from replication.tools.notebook import quick_parameters, scale_values
 from replication.experiment.paths import DATA, FIGURES, NOTEBOOKS, REPO, executed_path
 
-__all__ = ["notebooks", "quick_parameters", "execute_notebook", "main", "KERNEL"]
+__all__ = ["notebooks", "quick_parameters", "execute_notebook", "main", "KERNEL", "Plan", "plan"]
 
 KERNEL = "coverage-drl"
 
@@ -60,6 +64,7 @@ def execute_notebook(notebook: Path, parameters: dict, output: Path, kernel: str
 
     output.parent.mkdir(parents=True, exist_ok=True)
     _runtime_dir()
+    _quiet_parameter_parsing()
     papermill.execute_notebook(
         str(notebook), str(output), parameters=parameters, kernel_name=kernel,
         cwd=str(notebook.parent), progress_bar=progress and {
@@ -68,6 +73,24 @@ def execute_notebook(notebook: Path, parameters: dict, output: Path, kernel: str
         # the kernel's own log: its warning that a local kernel's TCP is unencrypted is no error
         extra_arguments=["--IPKernelApp.log_level=ERROR"],
     )
+
+
+class _ParameterNotices(logging.Filter):
+    """Drops papermill's notices about the parameters cell: it cannot parse a line that carries
+    a ``{quick: ..., tiny: ...}`` annotation and then calls that parameter unknown. Neither is
+    an error: each notebook's own guard rejects an unknown parameter by name."""
+
+    NOTICES = ("Unable to parse line", "Passed unknown parameter")
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not str(record.msg).startswith(self.NOTICES)
+
+
+def _quiet_parameter_parsing() -> None:
+    for name in ("papermill", "papermill.translators"):
+        logger = logging.getLogger(name)
+        if not any(isinstance(f, _ParameterNotices) for f in logger.filters):
+            logger.addFilter(_ParameterNotices())
 
 
 def _runtime_dir() -> None:
@@ -143,12 +166,12 @@ def _with_cells(record: dict[str, dict], data: Path) -> dict[str, dict]:
     return record
 
 
-def _record_times(times: dict[str, float], quick: bool, report: dict) -> None:
+def _record_times(times: dict[str, float], run: Plan, report: dict) -> None:
     import datetime
 
     from replication.experiment.provenance import git_commit, git_dirty, write_json
 
-    data = DATA / "quick" if quick else DATA
+    data, quick = run.data, not run.paper
     commit = git_commit().removesuffix("-dirty")
     path = data / "reproduce.json"
     previous = {} if quick else _committed_times()
@@ -164,7 +187,7 @@ def _record_times(times: dict[str, float], quick: bool, report: dict) -> None:
 
     write_json(path, {"seconds": times, "total_seconds": sum(times.values()),
                       "git_commit": commit, "git_dirty": git_dirty(), "cores": os.cpu_count(),
-                      "machine": machine(), "quick": quick, "reproduction": report,
+                      "machine": machine(), "quick": quick, "scale": run.scale, "reproduction": report,
                       "notebooks": record})
     if not quick:
         write_json(FIGURES / TIMES, {"notebooks": record})
@@ -289,9 +312,55 @@ def _warn_if_dirty(quick: bool) -> None:
               f"results anyone can trace.\n{bar}", file=sys.stderr, flush=True)
 
 
-def main(argv: list[str] | None = None) -> int:
+@dataclass(frozen=True)
+class Plan:
+    """What a run executes and where it writes: per notebook its parameters (none at paper
+    scale), the folder of its executed copies and times (`data`) and of its figures."""
+
+    scale: str
+    """``paper``, ``quick`` (smoke) or ``tiny`` (the tests' scale: quick, then the tiny values)."""
+    parameters: dict[str, dict]
+    """notebook stem -> the parameters papermill passes (outputs folders included)."""
+    data: Path
+    """Where the executed copies and ``reproduce.json`` go."""
+    figures: Path
+    """Where the notebooks' figures and tables go."""
+
+    @property
+    def paper(self) -> bool:
+        return self.scale == "paper"
+
+
+def plan(scale: str = "paper", into: Path | None = None) -> Plan:
+    """The `Plan` of a run at `scale`; `into`: one folder for everything a smoke or tiny run
+    writes (``into/data``, ``into/figures``) instead of ``data/quick`` and ``figures/quick``."""
+    if scale not in ("paper", "quick", "tiny"):
+        raise ValueError(f"scale must be 'paper', 'quick' or 'tiny', got {scale!r}")
+    if scale == "paper":
+        if into is not None:
+            raise ValueError("--into is for --quick and --tiny runs: a paper-scale run writes "
+                             "data/ and figures/, where the README and the site read them")
+        return Plan(scale, {}, DATA, FIGURES)
+    if scale == "tiny" and into is None:
+        into = DATA / "tiny"
+    params = {stem: {**p, **(scale_values(stem, "tiny") if scale == "tiny" else {})}
+              for stem, p in quick_parameters().items()}
+    if into is None:
+        return Plan(scale, params, DATA / "quick", FIGURES / "quick")
+    into = Path(into).resolve()
+    dirs = {"data_dir": str(into / "data"), "figures_dir": str(into / "figures")}
+    return Plan(scale, {stem: {**p, **dirs} for stem, p in params.items()}, into / "data",
+                into / "figures")
+
+
+def _parse(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="smoke-scale parameters")
+    scale = parser.add_mutually_exclusive_group()
+    scale.add_argument("--quick", action="store_true", help="smoke-scale parameters")
+    scale.add_argument("--tiny", action="store_true",
+                       help="the tests' scale (smaller than --quick), into data/tiny/ or --into")
+    parser.add_argument("--into", metavar="DIR", type=Path,
+                        help="with --quick or --tiny: write data and figures under DIR")
     parser.add_argument("--only", nargs="+", metavar="NAME", help="run only these notebooks")
     parser.add_argument("--scheduler", metavar="ADDRESS", default="",
                         help="a dask scheduler (tcp://HOST:8786): every notebook with a "
@@ -303,22 +372,26 @@ def main(argv: list[str] | None = None) -> int:
                         help="run nothing: rewrite figures/reproduction_report.md, the headlines now in "
                              "figures/ beside those committed at HEAD (after --only runs, which skip it)")
     args = parser.parse_args(argv)
+    try:
+        args.plan = plan("quick" if args.quick else "tiny" if args.tiny else "paper", args.into)
+    except ValueError as err:
+        parser.error(str(err))
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parse(argv)
     if args.tables:
         return _rewrite_tables()
     if args.report:
         _report(_committed_headlines())
         return 0
-    from jupyter_client.kernelspec import NoSuchKernel
-    from papermill.exceptions import PapermillExecutionError
-
-    quick = quick_parameters() if args.quick else {}
     todo = notebooks(args.only)
     if not todo:
         print("no notebooks to run")
         return 0
-    _warn_if_dirty(args.quick)
-    committed = {} if args.quick else _committed_headlines()
-    times: dict[str, float] = {}
+    run = args.plan
+    _warn_if_dirty(not run.paper)
     if args.scheduler:
         from replication.experiment.cluster import ClusterError, connect
 
@@ -328,34 +401,46 @@ def main(argv: list[str] | None = None) -> int:
         except ClusterError as err:
             print(f"[reproduce] {err}", file=sys.stderr)
             return 1
-        return _side_by_side(todo, quick, args.quick, args.scheduler)
+        return _side_by_side(todo, run, args.scheduler)
+    committed = _committed_headlines() if run.paper else {}
+    times: dict[str, float] = {}
     for notebook in todo:
-        params = quick.get(notebook.stem, {})
-        output = executed_path(DATA / "quick" if args.quick else DATA, notebook.stem)
-        print(f"[reproduce] {notebook.name} {params or '(paper scale)'} ...", flush=True)
-        start = time.perf_counter()
-        try:
-            execute_notebook(notebook, params, output)
-        except PapermillExecutionError as err:
-            print(
-                f"[reproduce] FAILED: {notebook.name}, cell {err.exec_count} "
-                f"({err.ename}: {err.evalue}).\n  The executed copy with the traceback: {output}",
-                file=sys.stderr,
-            )
+        if (seconds := _one(notebook, run)) is None:
             return 1
-        except NoSuchKernel:
-            print(f"[reproduce] no Jupyter kernel named {KERNEL!r}: run `make reproduce`, which "
-                  "registers it", file=sys.stderr)
-            return 1
-        times[notebook.stem] = time.perf_counter() - start
-        print(f"[reproduce] {notebook.name} done in {times[notebook.stem]:.0f} s -> {output}")
-        if not args.quick:  # a smoke run never replaces the paper-scale copy a reader opens
-            print(f"[reproduce] published -> {publish(output, FIGURES / 'notebooks' / notebook.name)}")
-        _record_times({notebook.stem: times[notebook.stem]}, args.quick, {})  # kept if a later one fails
-    report = {} if args.quick or args.only else _report(committed)
-    _record_times(times, args.quick, report)
-    _where(args.quick, times)
+        times[notebook.stem] = seconds
+        _record_times({notebook.stem: seconds}, run, {})  # kept if a later one fails
+    report = _report(committed) if run.paper and not args.only else {}
+    _record_times(times, run, report)
+    _where(run, times)
     return 0
+
+
+def _one(notebook: Path, run: Plan) -> float | None:
+    """Run one notebook of `run` in sequence, publishing its copy at paper scale: its seconds,
+    or None after saying, in one line, why it failed."""
+    from jupyter_client.kernelspec import NoSuchKernel
+    from papermill.exceptions import PapermillExecutionError
+
+    params = run.parameters.get(notebook.stem, {})
+    output = executed_path(run.data, notebook.stem)
+    print(f"[reproduce] {notebook.name} {params or '(paper scale)'} ...", flush=True)
+    start = time.perf_counter()
+    try:
+        execute_notebook(notebook, params, output)
+    except PapermillExecutionError as err:
+        print(f"[reproduce] FAILED: {notebook.name}, cell {err.exec_count} "
+              f"({err.ename}: {err.evalue}).\n  The executed copy with the traceback: {output}",
+              file=sys.stderr)
+        return None
+    except NoSuchKernel:
+        print(f"[reproduce] no Jupyter kernel named {KERNEL!r}: run `make reproduce`, which "
+              "registers it", file=sys.stderr)
+        return None
+    seconds = time.perf_counter() - start
+    print(f"[reproduce] {notebook.name} done in {seconds:.0f} s -> {output}")
+    if run.paper:  # a smoke run never replaces the paper-scale copy a reader opens
+        print(f"[reproduce] published -> {publish(output, FIGURES / 'notebooks' / notebook.name)}")
+    return seconds
 
 
 DEPENDS = {"06_agent_coverage": ("05_verdict",)}
@@ -364,7 +449,7 @@ evidence); every other notebook reads only its own. On a cluster a notebook star
 this run it reads are done, the others side by side; on one machine all run in name order."""
 
 
-def _side_by_side(todo: list[Path], quick: dict, is_quick: bool, address: str) -> int:
+def _side_by_side(todo: list[Path], run: Plan, address: str) -> int:
     """Run `todo` on the cluster at `address`, each notebook as soon as the ones it reads
     (`DEPENDS`) are done. Their times are printed, not recorded: the committed times are those
     of one machine's runs in sequence."""
@@ -379,8 +464,8 @@ def _side_by_side(todo: list[Path], quick: dict, is_quick: bool, address: str) -
             for name in [n for n in waiting if all(d not in waiting and d not in running.values()
                                                    for d in DEPENDS.get(n, ()))]:
                 notebook = waiting.pop(name)
-                output = executed_path(DATA / "quick" if is_quick else DATA, name)
-                params = {**quick.get(name, {}), **_scheduler(name, address)}
+                output = executed_path(run.data, name)
+                params = {**run.parameters.get(name, {}), **_scheduler(name, address)}
                 print(f"[reproduce] {notebook.name} started on {address}", flush=True)
                 running[threads.submit(_timed, notebook, params, output)] = name
             done, _ = wait(running, return_when=FIRST_COMPLETED)
@@ -394,7 +479,7 @@ def _side_by_side(todo: list[Path], quick: dict, is_quick: bool, address: str) -
                     waiting = {n: p for n, p in waiting.items() if name not in DEPENDS.get(n, ())}
                     continue
                 print(f"[reproduce] {name}.ipynb done in {times[name]:.0f} s", flush=True)
-                if not is_quick:
+                if run.paper:
                     publish(executed_path(DATA, name), FIGURES / "notebooks" / f"{name}.ipynb")
     print(f"[reproduce] {len(times)} of {len(todo)} notebooks side by side on {address} in "
           f"{(time.perf_counter() - start) / 60:.1f} min (wall)")
@@ -416,10 +501,9 @@ def _scheduler(notebook: str, address: str) -> dict[str, str]:
     return {"scheduler": address}
 
 
-def _where(quick: bool, times: dict[str, float]) -> None:
+def _where(run: Plan, times: dict[str, float]) -> None:
     """Where this run's outputs are, for the last lines of the command."""
-    data = DATA / "quick" if quick else DATA
-    figures = FIGURES / "quick" if quick else FIGURES
+    data, figures, quick = run.data, run.figures, not run.paper
     print(f"[reproduce] {len(times)} notebooks in {sum(times.values()) / 60:.1f} min. Figures and "
           f"tables: {figures}/; executed copies: {data / 'executed'}/"
           + ("" if quick else f" (published in {FIGURES / 'notebooks'}/); wall times: "
