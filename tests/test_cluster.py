@@ -174,3 +174,23 @@ def test_make_reproduce_on_a_cluster_writes_the_bytes_of_local_runs_despite_a_ki
     assert sorted(remote) == sorted(local) and len(local) > 80
     differ = [name for name in local if remote[name] != local[name]]
     assert not differ, f"differ on the cluster: {differ}"
+
+
+def test_a_worker_that_leaves_while_asked_for_its_code_paths_is_not_refused():
+    from distributed.comm.core import CommClosedError
+
+    from replication.experiment.cluster import _refuse_unpinned
+
+    class Client:
+        def __init__(self, answers):
+            self.answers = answers
+
+        def run(self, function, on_error="raise"):
+            assert on_error == "return"
+            return self.answers
+
+    _refuse_unpinned(Client({"w0": [], "w1": CommClosedError("Address removed.")}), "tcp://x")
+    with pytest.raises(ClusterError, match="w0: MKL_CBWR"):
+        _refuse_unpinned(Client({"w0": ["MKL_CBWR is unset"], "w1": []}), "tcp://x")
+    with pytest.raises(ZeroDivisionError):
+        _refuse_unpinned(Client({"w0": ZeroDivisionError("in pin")}), "tcp://x")

@@ -52,7 +52,7 @@ def test_make_lab_serves_the_notebooks_as_any_user_through_jupyterlabs_api(tmp_p
                             start_new_session=True, env={**os.environ, "HOME": str(tmp_path)})
     url = f"http://127.0.0.1:{port}/api/contents/05_verdict.ipynb?token={token}&content=0"
     try:
-        deadline, answer = time.time() + 90, None
+        deadline, answer = time.time() + 180, None  # a loaded CI machine starts it slowly
         while time.time() < deadline and proc.poll() is None:
             try:
                 with urllib.request.urlopen(url, timeout=5) as response:

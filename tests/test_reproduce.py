@@ -142,6 +142,7 @@ def test_on_a_cluster_notebooks_run_side_by_side_each_after_those_it_reads(tmp_p
     import contextlib
     import threading
     import time
+    from concurrent.futures import ThreadPoolExecutor
 
     notebooks = tmp_path / "notebooks"
     notebooks.mkdir()
@@ -160,6 +161,7 @@ def test_on_a_cluster_notebooks_run_side_by_side_each_after_those_it_reads(tmp_p
     monkeypatch.setattr(reproduce, "DATA", tmp_path / "data")
     monkeypatch.setattr(reproduce, "FIGURES", tmp_path / "figures")
     monkeypatch.setattr(reproduce, "execute_notebook", fake)
+    monkeypatch.setattr(reproduce, "_notebook_pool", ThreadPoolExecutor)  # the fake, in process
     monkeypatch.setattr(reproduce, "publish", lambda *a: None)
     monkeypatch.setattr(reproduce, "_scheduler", lambda name, address: {"scheduler": address})
     monkeypatch.setattr("replication.experiment.cluster.connect",

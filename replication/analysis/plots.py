@@ -186,7 +186,7 @@ def plot_return_curves(ax: Any, episodes_by_method: dict, window: int = 1,
 def figure_apc_reward(runs: dict, cell_size: float, window: int = 1,
                       batch_steps: int | None = None):
     """The paper's Figure 3 / Figure 5: APC in each mode the runs were measured in (reference,
-    per-batch) and the reward, per method. `runs`: method -> `replication.experiment.engine.RunTables` (with
+    per-batch) and the reward, per method. `runs`: method -> `replication.experiment.results.RunTables` (with
     coverage); `batch_steps`: step-batched runs (`TrainConfig.k_steps`), plotted over env steps."""
     import matplotlib.pyplot as plt
 

@@ -75,7 +75,7 @@ def headline(finals: dict[str, pd.DataFrame],
 
 def headline_tables(runs: dict, modes: tuple[str, ...], cell_size: float,
                     last: int) -> dict[str, list[dict]]:
-    """`headline` rows per APC mode; `runs`: method -> `replication.experiment.engine.RunTables`."""
+    """`headline` rows per APC mode; `runs`: method -> `replication.experiment.results.RunTables`."""
     return {mode: headline({m: final_values(t.episodes, t.coverage, mode, cell_size, last=last)
                             for m, t in runs.items()}) for mode in modes}
 

@@ -53,7 +53,14 @@ def _client(address: str) -> Any:
 def _refuse_unpinned(client: Any, address: str) -> None:
     from replication.experiment.codepaths import pin
 
-    unpinned = {worker: problems for worker, problems in client.run(pin).items() if problems}
+    answers = client.run(pin, on_error="return")
+    # a worker that left while it was asked (its connection closed) computes nothing: not refused
+    failed = [a for a in answers.values()
+              if isinstance(a, BaseException) and not isinstance(a, OSError)]
+    if failed:
+        raise failed[0]
+    unpinned = {worker: problems for worker, problems in answers.items()
+                if problems and not isinstance(problems, OSError)}
     if unpinned:
         said = "; ".join(f"{w}: {'; '.join(p)}" for w, p in unpinned.items())
         raise ClusterError(f"refused: dask workers without the pinned code paths would compute "

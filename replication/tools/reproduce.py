@@ -35,6 +35,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from replication.tools.executed import publish
 from replication.tools.notebook import quick_parameters, scale_values
@@ -453,13 +454,13 @@ def _side_by_side(todo: list[Path], run: Plan, address: str) -> int:
     """Run `todo` on the cluster at `address`, each notebook as soon as the ones it reads
     (`DEPENDS`) are done. Their times are printed, not recorded: the committed times are those
     of one machine's runs in sequence."""
-    from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+    from concurrent.futures import FIRST_COMPLETED, wait
 
     from papermill.exceptions import PapermillExecutionError
 
     waiting, running, times = {p.stem: p for p in todo}, {}, {}
     start = time.perf_counter()
-    with ThreadPoolExecutor(max_workers=len(todo)) as threads:
+    with _notebook_pool(len(todo)) as pool:
         while waiting or running:
             for name in [n for n in waiting if all(d not in waiting and d not in running.values()
                                                    for d in DEPENDS.get(n, ()))]:
@@ -467,7 +468,7 @@ def _side_by_side(todo: list[Path], run: Plan, address: str) -> int:
                 output = executed_path(run.data, name)
                 params = {**run.parameters.get(name, {}), **_scheduler(name, address)}
                 print(f"[reproduce] {notebook.name} started on {address}", flush=True)
-                running[threads.submit(_timed, notebook, params, output)] = name
+                running[pool.submit(_timed, notebook, params, output)] = name
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             for future in done:
                 name = running.pop(future)
@@ -484,6 +485,16 @@ def _side_by_side(todo: list[Path], run: Plan, address: str) -> int:
     print(f"[reproduce] {len(times)} of {len(todo)} notebooks side by side on {address} in "
           f"{(time.perf_counter() - start) / 60:.1f} min (wall)")
     return 0 if len(times) == len(todo) else 1
+
+
+def _notebook_pool(size: int) -> Any:
+    """Where side-by-side notebooks run: a process each, not a thread, because papermill starts
+    a kernel in its notebook's folder by changing the process's working directory, which
+    threads would share (a kernel could start in another notebook's directory)."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    return ProcessPoolExecutor(max_workers=size, mp_context=get_context("spawn"))
 
 
 def _timed(notebook: Path, params: dict, output: Path) -> float:
