@@ -13,7 +13,7 @@ from replication.tools.notebook import (SCALE, _parameters_cell, check_parameter
                                         quick_parameters, rules, scale_values, smallest)
 from replication.experiment.paths import NOTEBOOKS
 from replication.tools import verify
-from replication.tools.reproduce import KERNEL, notebooks
+from replication.tools.reproduce import KERNEL, notebooks, plan
 
 ALL = notebooks()
 # Tiny parameters per notebook: the smoke scale of `make reproduce QUICK=1`, or smaller.
@@ -72,15 +72,15 @@ EXPECTED = {
 }
 
 
+def scale_of_the_tests(stem: str, folder: Path) -> dict:
+    """The notebook's parameters at the tests' scale, its outputs under `folder`
+    (what ``reproduce --tiny --into folder`` passes it)."""
+    return plan("tiny", folder).parameters[stem]
+
+
 def execute(notebook: Path, tmp_path: Path, **parameters) -> Path:
     out = tmp_path / "executed.ipynb"
-    parameters = {
-        **quick_parameters().get(notebook.stem, {}),
-        **tiny(notebook.stem),
-        "data_dir": str(tmp_path / "data"),
-        "figures_dir": str(tmp_path / "figures"),
-        **parameters,
-    }
+    parameters = {**scale_of_the_tests(notebook.stem, tmp_path), **parameters}
     papermill.execute_notebook(str(notebook), str(out), parameters=parameters,
                                kernel_name=KERNEL, cwd=str(NOTEBOOKS), progress_bar=False)
     return out
@@ -138,7 +138,7 @@ def test_notebook_runs_to_the_end_at_the_smallest_scale_its_guard_accepts(notebo
     """Every scale parameter (runs, episodes, k, step budgets, k_steps) at the minimum its rule
     declares; the rest at the tiny values."""
     name = notebook.stem
-    scale = smallest(name, {**quick_parameters().get(name, {}), **tiny(name)})
+    scale = smallest(name, scale_of_the_tests(name, tmp_path))
     assert set(scale) & set(SCALE), "the notebook declares no scale parameter"
     execute(notebook, tmp_path, **scale)
 
@@ -155,11 +155,12 @@ def guarded(stem: str, **injected) -> dict:
     return check_parameters(namespace, history=[own, cell, "check"], notebook=stem)
 
 
-def below_minimum(stem: str) -> tuple[str, dict]:
-    """A scale parameter's name and the smallest accepted scale with it one below its minimum."""
+def below_minimum(stem: str, folder: Path) -> tuple[str, dict]:
+    """A scale parameter's name and the smallest accepted scale (outputs under `folder`) with it
+    one below its minimum."""
     name, rule = next((n, r) for n, r in rules(stem).items()
                       if n in SCALE and isinstance(r.minimum, int))
-    low = smallest(stem, {**quick_parameters().get(stem, {}), **tiny(stem)})
+    low = smallest(stem, scale_of_the_tests(stem, folder))
     return name, {**low, name: rule.minimum - 1}
 
 
@@ -172,9 +173,10 @@ def test_every_notebook_runs_its_guard_right_after_its_parameters_cell(notebook)
 
 
 @pytest.mark.parametrize("notebook", ALL, ids=[p.stem for p in ALL])
-def test_a_scale_below_its_minimum_and_an_unknown_parameter_are_refused_by_name(notebook):
+def test_a_scale_below_its_minimum_and_an_unknown_parameter_are_refused_by_name(notebook,
+                                                                              tmp_path):
     stem = notebook.stem
-    name, low = below_minimum(stem)
+    name, low = below_minimum(stem, tmp_path)
     with pytest.raises(ValueError, match=f"{name}=.* below its minimum"):
         guarded(stem, **low)
     with pytest.raises(ValueError, match=r"unknown parameter\(s\) \['no_such_parameter'\]"):
@@ -186,7 +188,7 @@ def test_in_a_kernel_the_guard_stops_a_notebook_before_anything_runs(tmp_path):
     """The guard as papermill meets it (the first training notebook): a refused parameter fails
     the cell after the parameters cell, and no store is created."""
     notebook = NOTEBOOKS / "01_cartpole.ipynb"
-    name, low = below_minimum(notebook.stem)
+    name, low = below_minimum(notebook.stem, tmp_path)
     with pytest.raises(PapermillExecutionError, match=f"{name}=.* below its minimum"):
         execute(notebook, tmp_path, **low)
     with pytest.raises(PapermillExecutionError, match="no_such_parameter"):

@@ -87,9 +87,9 @@ class Effect:
 class NumberedEffect(Effect):
     """A row of a numbered protocol (`replication.protocol2`, `replication.protocol3`)."""
 
-    protocol: int = 2
+    protocol: int
     """The protocol's number."""
-    min_step: int = 0
+    min_step: int
     """The step of an episode from which the agent's stored states count as its coverage."""
 
 

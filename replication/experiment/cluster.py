@@ -53,14 +53,13 @@ def _client(address: str) -> Any:
 def _refuse_unpinned(client: Any, address: str) -> None:
     from replication.experiment.codepaths import pin
 
-    answers = client.run(pin, on_error="return")
-    # a worker that left while it was asked (its connection closed) computes nothing: not refused
-    failed = [a for a in answers.values()
-              if isinstance(a, BaseException) and not isinstance(a, OSError)]
-    if failed:
-        raise failed[0]
-    unpinned = {worker: problems for worker, problems in answers.items()
-                if problems and not isinstance(problems, OSError)}
+    # a worker that left while it was asked (its connection closed) computes nothing: skipped
+    answers = {worker: answer for worker, answer in client.run(pin, on_error="return").items()
+               if not isinstance(answer, OSError)}
+    for answer in answers.values():
+        if isinstance(answer, BaseException):
+            raise answer
+    unpinned = {worker: problems for worker, problems in answers.items() if problems}
     if unpinned:
         said = "; ".join(f"{w}: {'; '.join(p)}" for w, p in unpinned.items())
         raise ClusterError(f"refused: dask workers without the pinned code paths would compute "

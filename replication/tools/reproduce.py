@@ -188,7 +188,7 @@ def _record_times(times: dict[str, float], run: Plan, report: dict) -> None:
 
     write_json(path, {"seconds": times, "total_seconds": sum(times.values()),
                       "git_commit": commit, "git_dirty": git_dirty(), "cores": os.cpu_count(),
-                      "machine": machine(), "quick": quick, "scale": run.scale, "reproduction": report,
+                      "machine": machine(), "scale": run.scale, "reproduction": report,
                       "notebooks": record})
     if not quick:
         write_json(FIGURES / TIMES, {"notebooks": record})
@@ -481,7 +481,7 @@ def _side_by_side(todo: list[Path], run: Plan, address: str) -> int:
                     continue
                 print(f"[reproduce] {name}.ipynb done in {times[name]:.0f} s", flush=True)
                 if run.paper:
-                    publish(executed_path(DATA, name), FIGURES / "notebooks" / f"{name}.ipynb")
+                    publish(executed_path(run.data, name), FIGURES / "notebooks" / f"{name}.ipynb")
     print(f"[reproduce] {len(times)} of {len(todo)} notebooks side by side on {address} in "
           f"{(time.perf_counter() - start) / 60:.1f} min (wall)")
     return 0 if len(times) == len(todo) else 1
