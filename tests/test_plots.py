@@ -85,3 +85,19 @@ def test_start_histograms_have_units_on_their_axes_and_a_colorbar_for_the_counts
     assert (ax.get_xlabel(), ax.get_ylabel()) == ("cart position x [m]", "pole angle θ [rad]")
     assert [a.get_ylabel() for a in fig.axes if a.get_ylabel() == "starts per bin"]
     assert plots.axis_label("v2_dx") == "v2_dx: gap to the ego [m]"
+
+
+def test_methods_that_always_explore_stay_visible_where_their_shares_coincide():
+    always = pd.DataFrame({"seed": [0] * 4, "episode": [1, 2, 3, 4], "start_x": [0.0, 1, -1, 2],
+                           "start_theta": [0.0, 0.1, -0.1, 0.05], "explored": [1.0] * 4})
+    fig = plots.figure_starts({"uniform": always, "dessca": always.copy()}, ("x", "theta"),
+                              (-2.4, -0.2), (2.4, 0.2))
+    share = next(ax for ax in fig.axes if ax.get_title() == "share of exploring starts")
+    lines = {line.get_label(): line for line in share.get_lines()}
+    assert set(lines) == {"uniform", "dessca"}
+    assert np.array_equal(lines["uniform"].get_ydata(), lines["dessca"].get_ydata())
+    styles = {(line.get_linestyle(), line.get_linewidth()) for line in lines.values()}
+    assert len(styles) == 2  # the same values, drawn so both show
+    assert lines["uniform"].get_linewidth() > lines["dessca"].get_linewidth()  # under, wider
+    legend = {t.get_text() for t in share.get_legend().get_texts()}
+    assert legend == {"uniform", "dessca"}

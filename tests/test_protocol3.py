@@ -89,6 +89,10 @@ def test_rows_are_every_endpoint_times_three_comparisons_holm_within_families():
     said = render.protocol3_plain(rows)
     assert said.startswith("(Exploratory rows.)") and "holds here on both measures" in said
     assert "the RRT adds no coverage we could show" in said
+    # each endpoint's name is followed by a colon and its verdict, never run into it
+    names = [e.name for e in protocol3.ENDPOINTS if e.key not in ("apc_balanced", "agent_apc")]
+    assert all(f"{name}: " in said.lower() for name in names)
+    assert f"from step {protocol3.MIN_STEP}: " in said and "balanced maps: " in said
     table = render.protocol3_markdown(rows, "note")
     assert table.startswith("**Not the highway protocol as fixed**")
     assert table.count("\n| 3 | highway: ") == len(rows)

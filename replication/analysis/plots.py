@@ -285,6 +285,10 @@ def figure_frames(frames: dict):
     return fig
 
 
+SHARE_STYLES = ("-", "--", ":", "-.")
+"""Line styles of the exploring-share panel, in the order the methods are drawn."""
+
+
 def figure_starts(episodes_by_method: dict, names: tuple[str, ...], low: Any, high: Any,
                   window: int = 50):
     """Where each method's starts went, and how often its selector explored.
@@ -318,11 +322,17 @@ def figure_starts(episodes_by_method: dict, names: tuple[str, ...], low: Any, hi
             ax.set_ylabel("starts" if j == 0 else "", fontsize=6)
             ax.tick_params(labelsize=6)
     share_ax = axes[0, -1] if two_d else axes[-1, 0]
+    drawn = 0
     for method, episodes in episodes_by_method.items():
         explored = episodes.pivot(index="seed", columns="episode", values="explored").astype(float)
         if explored.notna().any().any():
             curve = explored.mean(axis=0).rolling(window, min_periods=1).mean()
-            share_ax.plot(curve.index, curve.to_numpy(), label=method)
+            # methods that always explore (uniform, DESSCA) share the line at 1: each later
+            # line is thinner and dashed differently, so every one stays visible
+            share_ax.plot(curve.index, curve.to_numpy(), label=method,
+                          linestyle=SHARE_STYLES[drawn % len(SHARE_STYLES)],
+                          linewidth=max(3.0 - 0.8 * drawn, 1.0))
+            drawn += 1
     share_ax.set(title="share of exploring starts", xlabel="episode", ylim=(0, 1.05))
     share_ax.legend(fontsize=7)
     if not two_d:

@@ -352,9 +352,9 @@ def protocol3_plain(rows: list[NumberedEffect]) -> str:
     claim = ("coverage", "baseline")
     balanced, agent = row("apc_balanced", claim), row("agent_apc", claim)
     up = [r for r in (balanced, agent) if r.sign == "sign replicates"]
-    text = (f"On highway-env, coverage maximization against the env's own starts: APC under "
-            f"balanced maps {said(balanced)}; the agent's APC from step "
-            f"{rows[0].min_step} {said(agent)}. ")
+    text = (f"On highway-env we compare coverage maximization with the env's own starts. "
+            f"APC under balanced maps: {said(balanced)}; the agent's APC from step "
+            f"{rows[0].min_step}: {said(agent)}. ")
     text += ("The paper's coverage claim holds here on both measures." if len(up) == 2 else
              "The paper's coverage claim holds on one of the two measures." if up else
              "The paper's coverage claim is not supported on either measure.")
@@ -363,9 +363,8 @@ def protocol3_plain(rows: list[NumberedEffect]) -> str:
         text += " Over uniform starts in the same box, the RRT adds no coverage we could show."
     reward = [row(k, claim) for k in ("reward", "greedy_best", "greedy_early", "greedy_late")]
     names = {e.key: e.name for e in ENDPOINTS3}
-    text += (f" Reward: on the paper's metric (training return, last {100} episodes) "
-             f"{said(reward[0])}; " + "; ".join(f"{names[r.endpoint]} {said(r)}"
-                                                 for r in reward[1:]) + ".")
+    listed = "; ".join(f"{names[r.endpoint]}: {said(r)}" for r in reward)
+    text += f" Reward — {listed}."
     return kind + text + "\n"
 
 
