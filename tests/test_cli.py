@@ -7,17 +7,28 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 
+import pandas as pd
 import pytest
 
 from replication.experiment import engine
+from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.experiment.paths import REPO
+from replication.experiment.results import load_folder
 from replication.tools.cli import main as cli
 
 BASE = ["run", "--env", "cartpole", "--method", "baseline", "--seeds", "0-1"]
 SMALL = ["--episodes", "8", "--k", "4", "--workers", "1", "--set", "dqn.learning_starts=50",
          "--set", "dqn.buffer_size=1000", "--coverage-set", "reference_states=200",
          "--coverage-set", "per_batch_fit_states=40"]
+
+
+def _configs() -> tuple[TrainConfig, CoverageConfig]:
+    """The configs `BASE` + `SMALL` run."""
+    train = TrainConfig.default("cartpole", "baseline", episodes=8, k=4)
+    dqn = replace(train.dqn, learning_starts=50, buffer_size=1000)
+    return (replace(train, dqn=dqn), CoverageConfig(reference_states=200, per_batch_fit_states=40))
 
 
 def _cli(*argv: str, timeout: float = 120) -> subprocess.CompletedProcess:
@@ -112,7 +123,18 @@ def test_a_run_ends_with_what_it_did_and_a_rerun_reuses_it(tmp_path, capsys):
     assert "mean return over each run's last 4 episodes:" in first
     assert "APC after the last batch, per-batch:" in first and "reference:" in first
     assert f"results (episodes, visited states, greedy evaluation, networks): {tmp_path}" in first
-    assert "from replication.experiment.engine import load" in first
+    said = next(line for line in first.splitlines() if line.startswith("load them: "))
+    scope: dict = {}
+    exec(said.removeprefix("load them: "), scope)  # the printed line, run as a user pastes it
+    expected = engine.load(tmp_path, *_configs(), [0, 1])
+    for kind in ("episodes", "states", "coverage", "embeddings"):
+        pd.testing.assert_frame_equal(getattr(scope["tables"], kind), getattr(expected, kind))
+    run_folder = next(line.split(": ", 1)[1] for line in first.splitlines()
+                  if line.startswith("results ("))
+    alone = load_folder(run_folder)  # a run's own folder: its training tables, no APC pass
+    assert alone.coverage is None and alone.episodes.equals(expected.episodes)
+    with pytest.raises(FileNotFoundError, match="not a stored run's folder"):
+        load_folder(tmp_path)
     assert cli([*BASE, *SMALL, "--out", str(tmp_path)]) == 0
     assert "0 runs trained, 2 reused from the store" in capsys.readouterr().out
     assert os.listdir(tmp_path) == ["cartpole"]

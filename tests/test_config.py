@@ -2,10 +2,11 @@
 that a field at its default leaves unchanged."""
 
 import pytest
+from hypothesis import given, strategies as st
 
 from replication.dqn import DQNConfig
 from replication.experiment.config import (CoverageConfig, TrainConfig, apply_overrides,
-                                           parse_seeds)
+                                           parse_seeds, seeds_text)
 from replication.methods import CoverageParams
 
 
@@ -24,6 +25,13 @@ def test_overrides_are_typed_and_checked():
         apply_overrides(TrainConfig(), ["episodes"])
     with pytest.raises(ValueError, match="gamma"):
         apply_overrides(TrainConfig(), ["dqn.gamma=2"])
+
+
+@given(st.sets(st.integers(0, 300), min_size=1))
+def test_seeds_text_is_what_parse_seeds_reads_back(seeds):
+    text = seeds_text(list(seeds))
+    assert parse_seeds(text) == sorted(seeds)
+    assert seeds_text([0, 1, 2, 5, 7, 8]) == "0-2,5,7-8"
 
 
 def test_parse_seeds():

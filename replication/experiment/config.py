@@ -23,7 +23,7 @@ from replication.experiment.provenance import config_hash
 __all__ = ["METHODS", "REFERENCES", "NO_EPISODE_LIMIT", "TrainConfig", "CoverageConfig", "apply_overrides", "as_dict",
            "identity", "OMIT_AT_DEFAULT",
            "lockstep_key", "without_starts", "START_FIELDS",
-           "parse_seeds"]
+           "parse_seeds", "seeds_text"]
 
 REFERENCES = ("box", "default", "pooled")
 """What a reference map can be fitted on (`CoverageConfig.reference`)."""
@@ -324,6 +324,17 @@ def apply_overrides(config: Any, overrides: list[str], _prefix: str = "") -> Any
         return dataclasses.replace(config, **changes)
     except TypeError as err:  # e.g. a comparison of a wrongly typed value in validation
         raise ValueError(f"bad override {overrides}: {err}") from None
+
+
+def seeds_text(seeds: list[int]) -> str:
+    """`parse_seeds`'s inverse: sorted distinct seeds as ``"0-49"`` or ``"0,2,5-7"``."""
+    spans: list[list[int]] = []
+    for seed in sorted(set(seeds)):
+        if spans and seed == spans[-1][1] + 1:
+            spans[-1][1] = seed
+        else:
+            spans.append([seed, seed])
+    return ",".join(f"{lo}" if lo == hi else f"{lo}-{hi}" for lo, hi in spans)
 
 
 def parse_seeds(text: str) -> list[int]:

@@ -1,6 +1,6 @@
 """Reading stored results: `load` merges a run's tables from the store (training, greedy
 evaluation, and the APC pass of a coverage config) into `RunTables`, restricted to the seeds
-asked for, a missing seed an error."""
+asked for, a missing seed an error; `load_folder` reads them from the folder a run printed."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pandas as pd
 from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.experiment.store import RunStore, read_parquet
 
-__all__ = ["RunTables", "load", "load_coverage"]
+__all__ = ["RunTables", "load", "load_coverage", "load_folder"]
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,24 @@ def load_coverage(root: str | Path, config: TrainConfig, coverage: CoverageConfi
 
     folder = RunStore.of(root, config).coverage_dir(coverage_id(root, config, coverage, seeds))
     return _read(folder / "coverage.parquet", "coverage", seeds)
+
+
+def load_folder(folder: str | Path, seeds: list[int] | None = None) -> RunTables:
+    """The tables of the stored run in `folder`, as `python -m replication run` names it: a run's
+    folder (``<store>/<env>/<method>/<config hash>``: its training tables) or one of its APC
+    passes (``.../coverage/<id>``: the training tables and that pass's). No config needed: the
+    folder is the result of one."""
+    folder = Path(folder)
+    run = folder.parent.parent if folder.parent.name == "coverage" else folder
+    for where in {run, folder}:
+        if not (where / "config.json").is_file():
+            raise FileNotFoundError(f"{where} holds no config.json: not a stored run's folder "
+                                    "(give one that `python -m replication run` printed)")
+    kinds = {"episodes": run, "states": run, "greedy": run}
+    if folder != run:
+        kinds |= {"coverage": folder, "embeddings": folder}
+    return RunTables(**{kind: _read(where / f"{kind}.parquet", kind, seeds)
+                        for kind, where in kinds.items()})
 
 
 def _read(path: Path, kind: str, seeds: list[int] | None) -> pd.DataFrame | None:

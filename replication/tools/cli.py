@@ -19,7 +19,8 @@ from typing import Any
 
 from replication.envs.registry import envs
 from replication.experiment.cluster import ClusterError, connect
-from replication.experiment.config import CoverageConfig, TrainConfig, apply_overrides, parse_seeds
+from replication.experiment.config import (CoverageConfig, TrainConfig, apply_overrides,
+                                         parse_seeds, seeds_text)
 from replication.methods import registered
 
 __all__ = ["main"]
@@ -124,13 +125,14 @@ def _summary(config: TrainConfig, coverage: CoverageConfig | None, seeds: list[i
              root: Path, out: Path, reused: int) -> str:
     """What the run did and where it went, for the end of the command."""
     from replication.experiment.engine import load
+    from replication.experiment.measure import coverage_id
 
     tables = load(root, config, coverage, seeds)
     episodes = tables.episodes.sort_values(["seed", "episode"], kind="stable")
     last = config.k if not config.k_steps else max(1, len(episodes) // (10 * len(seeds)))
     returns = episodes.groupby("seed")["return"].agg(lambda r: r.iloc[-last:].mean())
     lines = [f"{len(seeds) - reused} runs trained, {reused} reused from the store "
-             f"({config.env} / {config.method}, seeds {seeds[0]}-{seeds[-1]})",
+             f"({config.env} / {config.method}, seeds {seeds_text(seeds)})",
              f"mean return over each run's last {last} episodes: {_spread(returns)}"]
     if tables.coverage is not None:
         final = tables.coverage.sort_values(["seed", "episode"], kind="stable")
@@ -138,12 +140,12 @@ def _summary(config: TrainConfig, coverage: CoverageConfig | None, seeds: list[i
             apc = 100 * rows.groupby("seed")["apc"].last()
             lines.append(f"APC after the last batch, {mode}: {_spread(apc)} %")
     lines.append(f"results (episodes, visited states, greedy evaluation, networks): {out}")
-    load_line = f"load({str(root)!r}, TrainConfig.default({config.env!r}, {config.method!r}, ...)"
+    folder = out
     if coverage is not None:
-        lines.append(f"coverage (APC per batch, embeddings): {out / 'coverage' / coverage.hash}")
-        load_line += ", CoverageConfig(...)"
-    lines.append("load them: from replication.experiment.engine import load; "
-                 f"tables = {load_line})  # the same values as this run's config")
+        folder = out / "coverage" / coverage_id(root, config, coverage, seeds)
+        lines.append(f"coverage (APC per batch, embeddings): {folder}")
+    lines.append("load them: from replication.experiment.results import load_folder; "
+                 f"tables = load_folder({str(folder)!r})")
     return "\n".join(lines)
 
 
