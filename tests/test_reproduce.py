@@ -220,3 +220,13 @@ def test_a_tiny_run_passes_the_tests_parameters_into_one_folder(tmp_path):
         reproduce.plan("paper", tmp_path)
     with pytest.raises(ValueError, match="'huge'"):
         reproduce.plan("huge")
+
+
+@pytest.mark.parametrize("times, reported, count", [({"00_apc": 30.0}, False, "1 notebook in"),
+                                                   ({"a": 60.0, "b": 60.0}, True, "2 notebooks in")])
+def test_the_last_line_counts_right_and_names_the_report_only_when_written(times, reported, count,
+                                                                           capsys):
+    reproduce._where(reproduce.plan("paper", None), times, reported=reported)
+    said = capsys.readouterr().out
+    assert count in said and "wall times:" in said
+    assert ("reproduction report:" in said) == reported

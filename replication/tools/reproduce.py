@@ -412,7 +412,7 @@ def main(argv: list[str] | None = None) -> int:
         _record_times({notebook.stem: seconds}, run, {})  # kept if a later one fails
     report = _report(committed) if run.paper and not args.only else {}
     _record_times(times, run, report)
-    _where(run, times)
+    _where(run, times, reported=bool(report))
     return 0
 
 
@@ -512,14 +512,16 @@ def _scheduler(notebook: str, address: str) -> dict[str, str]:
     return {"scheduler": address}
 
 
-def _where(run: Plan, times: dict[str, float]) -> None:
-    """Where this run's outputs are, for the last lines of the command."""
+def _where(run: Plan, times: dict[str, float], reported: bool) -> None:
+    """Where this run's outputs are, for the last lines of the command (the reproduction
+    report only where this run wrote it)."""
     data, figures, quick = run.data, run.figures, not run.paper
-    print(f"[reproduce] {len(times)} notebooks in {sum(times.values()) / 60:.1f} min. Figures and "
+    count = f"{len(times)} notebook{'' if len(times) == 1 else 's'}"
+    print(f"[reproduce] {count} in {sum(times.values()) / 60:.1f} min. Figures and "
           f"tables: {figures}/; executed copies: {data / 'executed'}/"
           + ("" if quick else f" (published in {FIGURES / 'notebooks'}/); wall times: "
-             f"{FIGURES / 'reproduce_times.md'}; reproduction report: "
-             f"{FIGURES / 'reproduction_report.md'}"))
+             f"{FIGURES / 'reproduce_times.md'}")
+          + (f"; reproduction report: {FIGURES / 'reproduction_report.md'}" if reported else ""))
 
 
 if __name__ == "__main__":
