@@ -1,5 +1,6 @@
 """The README is the front page: short, its links and paths real, its snippets running."""
 
+import os
 import re
 import subprocess
 import sys
@@ -75,10 +76,18 @@ def test_every_relative_path_the_readme_names_exists():
     assert named and not missing, f"README names paths that do not exist: {missing}"
 
 
-def test_the_readmes_python_snippets_run(tmp_path):
+def test_the_readmes_python_snippets_run_as_pasted_with_no_warning(tmp_path):
+    """Each snippet alone, as a reader pastes it: in a fresh interpreter whose environment has
+    none of the pinned variables (a plain shell, not `make`), all at once."""
+    from replication.experiment.codepaths import PINNED
+
     blocks = re.findall(r"```python\n(.*?)```", (REPO / "README.md").read_text(), re.DOTALL)
     assert len(blocks) >= 2
-    for block in blocks:
-        done = subprocess.run([sys.executable, "-c", "import replication\n" + block],
-                              cwd=tmp_path, capture_output=True, text=True, timeout=600)
-        assert done.returncode == 0, f"snippet failed:\n{block}\n{done.stderr[-2000:]}"
+    plain = {k: v for k, v in os.environ.items() if k not in PINNED}
+    running = [(block, subprocess.Popen([sys.executable, "-c", block], cwd=tmp_path, env=plain,
+                                        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                        text=True)) for block in blocks]
+    for block, process in running:
+        _, err = process.communicate(timeout=600)
+        assert process.returncode == 0, f"snippet failed:\n{block}\n{err[-2000:]}"
+        assert "Warning" not in err, f"snippet warns:\n{block}\n{err[-2000:]}"
