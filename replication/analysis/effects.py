@@ -18,9 +18,10 @@ from replication.analysis import stats
 from replication.protocol import ALPHA
 
 __all__ = ["Effect", "NumberedEffect", "Equivalence", "sign_verdict", "measure", "adjust", "row_of",
-           "as_dicts", "SIGNS"]
+           "as_dicts", "SIGNS", "REPLICATES", "UNDECIDED", "OPPOSITE"]
 
-SIGNS = ("sign replicates", "sign not established", "opposite sign established")
+SIGNS = REPLICATES, UNDECIDED, OPPOSITE = ("sign replicates", "sign not established",
+                                           "opposite sign established")
 """The verdicts `sign_verdict` gives, in that order: better, undecided, worse."""
 
 
@@ -121,9 +122,9 @@ def sign_verdict(estimate: float, p_holm: float, higher_is_better: bool = True) 
     """Whether the effect's direction is established at `ALPHA` after Holm: "replicates" when the
     treatment is better, "opposite sign" when it is worse, else "not established"."""
     if p_holm >= ALPHA:
-        return SIGNS[1]
+        return UNDECIDED
     better = estimate > 0 if higher_is_better else estimate < 0
-    return SIGNS[0] if better else SIGNS[2]
+    return REPLICATES if better else OPPOSITE
 
 
 def measure(e: Any, pair: tuple[str, str], t: np.ndarray, c: np.ndarray, protocol: Any,

@@ -9,10 +9,12 @@ wording has one owner and can be checked against the numbers it quotes.
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 from typing import Any
 
-from replication.analysis.effects import Effect, Equivalence, NumberedEffect, row_of
+from replication.analysis.effects import (OPPOSITE, REPLICATES, UNDECIDED, Effect, Equivalence,
+                                          NumberedEffect, row_of)
 from replication.analysis.learning import SOLVED
 from replication.analysis.stats import MIN_BOOTSTRAP_RUNS
 from replication.protocol import ALPHA, ENDPOINTS, FAMILIES, PAPER
@@ -118,8 +120,8 @@ def verdict_markdown(rows: list[Effect], note: str,
 
 def _established(rows: list[Effect]) -> str:
     """How many rows establish each direction, naming the ones that establish the other."""
-    better = [r for r in rows if r.sign == "sign replicates"]
-    worse = [r for r in rows if r.sign == "opposite sign established"]
+    better = [r for r in rows if r.sign == REPLICATES]
+    worse = [r for r in rows if r.sign == OPPOSITE]
     text = f"better on {len(better)} of {len(rows)} endpoints"
     if worse:
         text += (f", worse on {len(worse)} (" + "; ".join(
@@ -131,8 +133,8 @@ def _paper_metric(rows: list[Effect]) -> str:
     """The row of the paper's own measure, in words: does it replicate, and where does the
     paper's estimate lie against our interval."""
     r = next(r for r in rows if r.paper)
-    replicates = {"sign replicates": "replicates in sign", "sign not established":
-                  "does not replicate (no sign established)", "opposite sign established":
+    replicates = {REPLICATES: "replicates in sign", UNDECIDED:
+                  "does not replicate (no sign established)", OPPOSITE:
                   "does not replicate (the opposite sign is established)"}[r.sign]
     return (f"On the paper's own measure ({r.name.split(' (')[0]}) the claim {replicates}: "
             f"{r.estimate:+.1f} % [{r.low:+.1f}, {r.high:+.1f}], Holm p "
@@ -171,16 +173,16 @@ def verdict_summary(rows: list[Effect]) -> str:
 def _apc_plain(rows: list[Effect]) -> str:
     paper = row_of(rows, "apc_per_batch", ("coverage", "baseline"))
     against_uniform = [r for r in rows if r.claim == "apc" and r.control == "uniform"]
-    if paper.sign != "sign replicates":
+    if paper.sign != REPLICATES:
         return (f"Coverage maximization does not raise APC on the paper's measure "
                 f"({paper.estimate:+.1f} %, no sign established).")
     text = (f"Coverage maximization raises APC over the env's own starts "
             f"({paper.estimate:+.1f} % on the paper's measure, where the paper reports "
             f"+{PAPER['apc']:.1f} %)")
-    if not any(r.sign == "sign replicates" for r in against_uniform):
+    if not any(r.sign == REPLICATES for r in against_uniform):
         text += (", but starting the episodes uniformly over the same box does as well: the RRT "
                  "adds nothing we could show")
-        worse = [r for r in against_uniform if r.sign == "opposite sign established"]
+        worse = [r for r in against_uniform if r.sign == OPPOSITE]
         if worse:
             text += f" (uniform starts even do better on {len(worse)} of {len(against_uniform)})"
     return text + "."
@@ -188,13 +190,13 @@ def _apc_plain(rows: list[Effect]) -> str:
 
 def _reward_plain(rows: list[Effect]) -> str:
     paper = row_of(rows, "reward", ("coverage", "baseline"))
-    found = {"sign replicates": "replicates in sign", "sign not established": "does not replicate",
-             "opposite sign established": "does not replicate (the opposite is established)"}
+    found = {REPLICATES: "replicates in sign", UNDECIDED: "does not replicate",
+             OPPOSITE: "does not replicate (the opposite is established)"}
     text = (f"The +{PAPER['reward']:.1f} % reward claim {found[paper.sign]} on the "
             f"paper's metric, the training return of the last 100 episodes "
             f"({paper.estimate:+.1f} % [{paper.low:+.1f}, {paper.high:+.1f}]).")
     sooner = row_of(rows, "episodes_to_solve", ("coverage", "baseline"))
-    if sooner.sign == "sign replicates":
+    if sooner.sign == REPLICATES:
         text += (" Coverage runs do reach a greedy return of 475 sooner, a question the paper "
                  "did not ask.")
     return text
@@ -257,30 +259,28 @@ def protocol2_markdown(rows: list[NumberedEffect], equivalence: list[Equivalence
 
 def said(r: Effect) -> str:
     """A row's sign, increase, interval and Holm p, as a sentence's words."""
-    word = {"sign replicates": "higher", "opposite sign established": "lower",
-            "sign not established": "no difference established"}[r.sign]
+    word = {REPLICATES: "higher", OPPOSITE: "lower",
+            UNDECIDED: "no difference established"}[r.sign]
     return (f"{word} ({r.estimate:+.1f} % [{r.low:+.1f}, {r.high:+.1f}], Holm p "
             f"{_p_cell(r.p_holm)})")
 
 
 def protocol2_plain(rows: list[NumberedEffect], equivalence: list[Equivalence]) -> str:
     """The second protocol in plain sentences, written from its rows."""
-    def row(endpoint: str, pair: tuple[str, str]) -> NumberedEffect:
-        return row_of(rows, endpoint, pair)
-
+    row = partial(row_of, rows)
     kind = "" if all(r.confirmatory for r in rows) else "(Exploratory rows.) "
     late = rows[0].min_step
     lattice, apc = (row(k, ("coverage", "baseline")) for k in ("agent_lattice", "agent_apc"))
-    beats = all(r.sign == "sign replicates" for r in (lattice, apc))
+    beats = all(r.sign == REPLICATES for r in (lattice, apc))
     text = (f"Counting only the states the agent reached from step {late} of its episodes on, "
             f"coverage maximization {'beats' if beats else 'against'} the env's own starts: "
             f"lattice cells {said(lattice)}, per-batch APC {said(apc)}.")
     over_uniform = [row(k, ("coverage", "uniform")) for k in ("agent_lattice", "agent_apc")]
-    if not any(r.sign == "sign replicates" for r in over_uniform):
+    if not any(r.sign == REPLICATES for r in over_uniform):
         text += " Uniform starts over the same box do as well: the RRT adds nothing we could show."
     reward = row("reward", ("coverage", "baseline"))
     text += (f" Under Double DQN the +{PAPER2['reward']:.1f} % reward claim does not replicate "
-             f"on the paper's metric: {said(reward)}." if reward.sign != "sign replicates"
+             f"on the paper's metric: {said(reward)}." if reward.sign != REPLICATES
              else f" Under Double DQN the paper's reward metric is {said(reward)}.")
     names = {e.key: e.name.split(": ", 1)[-1] for e in ENDPOINTS2}
     shown = [names[r.endpoint] for r in equivalence if r.equivalent]
@@ -345,13 +345,11 @@ def protocol3_markdown(rows: list[NumberedEffect], note: str) -> str:
 
 def protocol3_plain(rows: list[NumberedEffect]) -> str:
     """The highway protocol in plain sentences, written from its rows."""
-    def row(endpoint: str, pair: tuple[str, str]) -> NumberedEffect:
-        return row_of(rows, endpoint, pair)
-
+    row = partial(row_of, rows)
     kind = "" if all(r.confirmatory for r in rows) else "(Exploratory rows.) "
     claim = ("coverage", "baseline")
     balanced, agent = row("apc_balanced", claim), row("agent_apc", claim)
-    up = [r for r in (balanced, agent) if r.sign == "sign replicates"]
+    up = [r for r in (balanced, agent) if r.sign == REPLICATES]
     text = (f"On highway-env we compare coverage maximization with the env's own starts. "
             f"APC under balanced maps: {said(balanced)}; the agent's APC from step "
             f"{rows[0].min_step}: {said(agent)}. ")
@@ -359,7 +357,7 @@ def protocol3_plain(rows: list[NumberedEffect]) -> str:
              "The paper's coverage claim holds on one of the two measures." if up else
              "The paper's coverage claim is not supported on either measure.")
     over_uniform = [row(k, ("coverage", "uniform")) for k in ("apc_balanced", "agent_apc")]
-    if not any(r.sign == "sign replicates" for r in over_uniform):
+    if not any(r.sign == REPLICATES for r in over_uniform):
         text += " Over uniform starts in the same box, the RRT adds no coverage we could show."
     reward = [row(k, claim) for k in ("reward", "greedy_best", "greedy_early", "greedy_late")]
     names = {e.key: e.name for e in ENDPOINTS3}
