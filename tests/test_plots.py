@@ -101,3 +101,30 @@ def test_methods_that_always_explore_stay_visible_where_their_shares_coincide():
     assert lines["uniform"].get_linewidth() > lines["dessca"].get_linewidth()  # under, wider
     legend = {t.get_text() for t in share.get_legend().get_texts()}
     assert legend == {"uniform", "dessca"}
+
+
+@pytest.mark.parametrize("panels", [1, 3, 7])
+def test_greedy_curves_have_one_legend_below_the_panels_and_each_panels_n_in_its_title(panels):
+    rng = np.random.default_rng(0)
+    x = np.arange(1, 11) * 50.0
+    curves = {f"learner {i}": {"baseline": (x, rng.normal(size=(3 + i, 10))),
+                               "coverage": (x, rng.normal(size=(3 + i, 10)))}
+              for i in range(panels)}
+    curves["learner 0"]["coverage"] = (x, rng.normal(size=(5, 10)))  # unequal n, named apart
+    fig = plots.figure_greedy_curves(curves)
+    drawn = [ax for ax in fig.axes if ax.axison]
+    assert all(ax.get_legend() is None for ax in drawn)
+    assert drawn[0].get_title() == "learner 0 (baseline n=3, coverage n=5)"
+    assert all(ax.get_title() == f"learner {i} (n={3 + i} per method)"
+               for i, ax in enumerate(drawn) if i)
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()] == [
+        "baseline", "coverage", "95 % bootstrap CI of the mean (shaded)", "±1 sd over runs (dashed)"]
+    colours = {line.get_label(): line.get_color() for line in legend.get_lines()}
+    for ax in drawn:  # a method has the legend's colour in every panel
+        means = [line for line in ax.get_lines() if line.get_linestyle() == "-"]
+        assert [line.get_color() for line in means] == [colours["baseline"], colours["coverage"]]
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    panels_bottom = min(ax.get_tightbbox(renderer).y0 for ax in drawn)
+    assert legend.get_window_extent(renderer).y1 <= panels_bottom

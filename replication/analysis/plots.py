@@ -69,11 +69,15 @@ def plot_band(ax: Any, x: Any, values: Any, label: str, color: str | None = None
 
 def band_legend(handles_of: Any, where: Any, **legend: Any) -> Any:
     """A legend on `where` (an axes or a figure) of the lines of `handles_of` (an axes drawn by
-    `plot_band`) and of what every band's shading and dashes mean."""
+    `plot_band`, or the labelled lines themselves) and of what every band's shading and dashes
+    mean."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    handles, labels = handles_of.get_legend_handles_labels()
+    if hasattr(handles_of, "get_legend_handles_labels"):
+        handles, labels = handles_of.get_legend_handles_labels()
+    else:
+        handles, labels = list(handles_of), [h.get_label() for h in handles_of]
     handles += [Patch(color="0.5", alpha=0.3, lw=0), Line2D([], [], color="0.5", ls="--", lw=0.7)]
     labels += ["95 % bootstrap CI of the mean (shaded)", "±1 sd over runs (dashed)"]
     return where.legend(handles, labels, **legend)
@@ -402,21 +406,34 @@ def figure_greedy_curves(curves: dict[str, dict[str, tuple]], ncols: int = 3,
     episodes (or env steps: `xlabel`) per method, with 95 % bootstrap bands;
     ``curves[panel][method] = (x (T,), (runs, T))``; `ylim` None: each panel's own range."""
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     n = len(curves)
     nrows = int(np.ceil(n / ncols))
     fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 2.9 * nrows), squeeze=False)
+    methods = list(dict.fromkeys(m for by_method in curves.values() for m in by_method))
     for ax, (learner, by_method) in zip(axes.flat, curves.items()):
         for method, (x, values) in by_method.items():
-            plot_band(ax, x, values, method)
-        ax.set(title=learner, xlabel=xlabel, ylabel="greedy return")
+            plot_band(ax, x, values, method, color=f"C{methods.index(method)}")
+        ax.set(title=f"{learner} ({_runs_per_method(by_method)})", xlabel=xlabel,
+               ylabel="greedy return")
         if ylim is not None:
             ax.set_ylim(*ylim)
-        band_legend(ax, ax, fontsize=6)
     for ax in list(axes.flat)[n:]:
         ax.axis("off")
-    fig.tight_layout()
+    # one legend for every panel, below them, off the data; each panel's title gives its n
+    fig.tight_layout(rect=(0, 0.5 / fig.get_figheight(), 1, 1))
+    lines = [Line2D([], [], color=f"C{i}", label=method) for i, method in enumerate(methods)]
+    band_legend(lines, fig, loc="lower center", ncol=len(methods) + 2, fontsize=8, frameon=False)
     return fig
+
+
+def _runs_per_method(by_method: dict[str, tuple]) -> str:
+    """``n=20`` when every method of a panel has that many runs, else each method's n."""
+    counts = {method: len(values) for method, (_, values) in by_method.items()}
+    if len(set(counts.values())) == 1:
+        return f"n={next(iter(counts.values()))} per method"
+    return ", ".join(f"{method} n={n}" for method, n in counts.items())
 
 
 def figure_apc_by_mode(curves: dict[tuple[str, str], Any], episodes: Any,
