@@ -49,24 +49,38 @@ def dask_client():
 def tiny_runs(tmp_path_factory):
     """``run(stem)``: the notebook executed once per test session at the tests' scale (its
     ``tiny`` values over its ``quick`` ones, as ``reproduce --tiny`` passes them) into a folder
-    of its own, returned with whether the run left the committed ``figures/`` and ``data/``
-    untouched. Shared by the notebook tests and the cluster test that compares with them."""
+    of its own, returned with whether the runs left the committed ``figures/`` and ``data/``
+    untouched. The first call runs every notebook, as many at once as there are cores (each
+    in a process of its own, one worker each). Shared by the notebook tests and the cluster
+    test that compares with them."""
+    import os
+
     from replication.experiment.paths import NOTEBOOKS, REPO
-    from replication.tools.reproduce import execute_notebook, plan
+    from replication.tools.reproduce import _notebook_pool, _timed, notebooks, plan
 
     done: dict[str, tuple] = {}
 
     def snapshot(folder):
         return {str(p): p.stat().st_mtime_ns for p in folder.rglob("*") if p.is_file()}
 
+    def run_all():
+        folders = {p.stem: tmp_path_factory.mktemp(p.stem) for p in notebooks()}
+        committed = {name: snapshot(REPO / name) for name in ("figures", "data")}
+        with _notebook_pool(os.cpu_count() or 1) as pool:
+            futures = {stem: pool.submit(_timed, NOTEBOOKS / f"{stem}.ipynb",
+                                         plan("tiny", folder).parameters[stem],
+                                         folder / "executed.ipynb")
+                       for stem, folder in folders.items()}
+            failed = {stem: f.exception() for stem, f in futures.items() if f.exception()}
+        untouched = {name: snapshot(REPO / name) for name in ("figures", "data")} == committed
+        for stem, folder in folders.items():
+            done[stem] = folder, untouched, failed.get(stem)
+
     def run(stem: str):
-        if stem not in done:
-            folder = tmp_path_factory.mktemp(stem)
-            params = plan("tiny", folder).parameters[stem]
-            committed = {name: snapshot(REPO / name) for name in ("figures", "data")}
-            execute_notebook(NOTEBOOKS / f"{stem}.ipynb", params, folder / "executed.ipynb",
-                             progress=False)
-            untouched = {name: snapshot(REPO / name) for name in ("figures", "data")} == committed
-            done[stem] = folder, untouched
-        return done[stem]
+        if not done:
+            run_all()
+        folder, untouched, error = done[stem]
+        if error is not None:
+            raise error
+        return folder, untouched
     return run

@@ -43,11 +43,31 @@ def _same_trajectories(env_id: str, episodes: int, config: dict, all_fast: bool 
     return steps
 
 
-@pytest.mark.parametrize("env_id, duration", [("highway-fast-v0", 5), ("highway-v0", 1)])
-def test_200_episodes_are_identical_to_highway_envs_own(env_id, duration):
-    # short episodes keep the test quick; each reset builds a new traffic scene, random actions
-    # change lanes and crash
-    steps = _same_trajectories(env_id, 200, {"duration": duration})
+LONG = {"highway-fast-v0": 5, "highway-v0": 1}
+"""Episode durations of the 200-episode comparisons: short episodes keep the test quick; each
+reset builds a new traffic scene, and random actions change lanes and crash."""
+
+
+@pytest.fixture(scope="module")
+def two_hundred_episodes():
+    """env id -> the steps `_same_trajectories` compared over 200 episodes, or its error; the
+    envs side by side, each in a process of its own."""
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    with ProcessPoolExecutor(max_workers=min(len(LONG), os.cpu_count() or 1),
+                             mp_context=get_context("spawn")) as pool:
+        futures = {env_id: pool.submit(_same_trajectories, env_id, 200, {"duration": duration})
+                   for env_id, duration in LONG.items()}
+        return {env_id: f.exception() or f.result() for env_id, f in futures.items()}
+
+
+@pytest.mark.parametrize("env_id", sorted(LONG))
+def test_200_episodes_are_identical_to_highway_envs_own(env_id, two_hundred_episodes):
+    steps = two_hundred_episodes[env_id]
+    if isinstance(steps, BaseException):
+        raise steps
     assert steps >= 200
 
 

@@ -133,14 +133,35 @@ def test_notebook_runs_and_writes_only_into_its_folders(notebook, tiny_runs):
     assert untouched, "the notebook wrote into the committed figures/ or data/"
 
 
+@pytest.fixture(scope="module")
+def smallest_runs(tmp_path_factory):
+    """Each notebook run with every scale parameter (runs, episodes, k, step budgets, k_steps)
+    at the minimum its rule declares, the rest at the tiny values: its lowered parameters and
+    its error (None: it ran to the end). As many notebooks at once as there are cores, each in
+    a process of its own."""
+    import os
+
+    from replication.tools.reproduce import _notebook_pool, _timed
+
+    scales = {}
+    for notebook in ALL:
+        folder = tmp_path_factory.mktemp(f"smallest_{notebook.stem}")
+        tests = scale_of_the_tests(notebook.stem, folder)
+        scales[notebook.stem] = smallest(notebook.stem, tests), tests, folder
+    with _notebook_pool(os.cpu_count() or 1) as pool:
+        futures = {stem: pool.submit(_timed, NOTEBOOKS / f"{stem}.ipynb", {**tests, **low},
+                                     folder / "executed.ipynb")
+                   for stem, (low, tests, folder) in scales.items()}
+        return {stem: (scales[stem][0], future.exception()) for stem, future in futures.items()}
+
+
 @pytest.mark.parametrize("notebook", ALL, ids=[p.stem for p in ALL])
-def test_notebook_runs_to_the_end_at_the_smallest_scale_its_guard_accepts(notebook, tmp_path):
-    """Every scale parameter (runs, episodes, k, step budgets, k_steps) at the minimum its rule
-    declares; the rest at the tiny values."""
-    name = notebook.stem
-    scale = smallest(name, scale_of_the_tests(name, tmp_path))
-    assert set(scale) & set(SCALE), "the notebook declares no scale parameter"
-    execute(notebook, tmp_path, **scale)
+def test_notebook_runs_to_the_end_at_the_smallest_scale_its_guard_accepts(notebook,
+                                                                         smallest_runs):
+    lowered, error = smallest_runs[notebook.stem]
+    assert set(lowered) & set(SCALE), "the notebook declares no scale parameter"
+    if error is not None:
+        raise error
 
 
 def guarded(stem: str, **injected) -> dict:
