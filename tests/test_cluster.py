@@ -77,8 +77,10 @@ def test_a_cluster_run_merges_the_bytes_of_a_local_run_and_survives_a_killed_wor
                               stdout=subprocess.PIPE, text=True)
     with distributed.Client(address, timeout="60s") as client:
         deadline = time.monotonic() + 120
-        while not any(client.processing().get(w) for w in client.processing()
-                      if client.scheduler_info()["workers"][w]["name"] == "w0"):
+        # one snapshot of each: a worker the scheduler lists as processing may not be in the
+        # (periodically refreshed) worker info yet
+        while not any(tasks and client.scheduler_info()["workers"].get(w, {}).get("name") == "w0"
+                      for w, tasks in client.processing().items()):
             assert time.monotonic() < deadline, "worker w0 never got a chunk"
             time.sleep(0.05)
     stop(processes[1])  # w0, mid-chunk
