@@ -45,6 +45,27 @@ def dask_client():
             yield client
 
 
+def _side_by_side(jobs: dict) -> dict:
+    """``stem -> (parameters, executed copy)``: each notebook run, as many at once as there are
+    cores, each in a spawned process (papermill changes the working directory); ``stem -> its
+    error`` (None where it ran to the end)."""
+    import os
+
+    from replication.experiment.paths import NOTEBOOKS
+    from replication.tools.reproduce import _notebook_pool, _timed
+
+    with _notebook_pool(os.cpu_count() or 1) as pool:
+        futures = {stem: pool.submit(_timed, NOTEBOOKS / f"{stem}.ipynb", params, output)
+                   for stem, (params, output) in jobs.items()}
+        return {stem: future.exception() for stem, future in futures.items()}
+
+
+@pytest.fixture(scope="session")
+def notebooks_side_by_side():
+    """`_side_by_side`, for the notebook tests."""
+    return _side_by_side
+
+
 @pytest.fixture(scope="session")
 def tiny_runs(tmp_path_factory):
     """``run(stem)``: the notebook executed once per test session at the tests' scale (its
@@ -53,10 +74,8 @@ def tiny_runs(tmp_path_factory):
     untouched. The first call runs every notebook, as many at once as there are cores (each
     in a process of its own, one worker each). Shared by the notebook tests and the cluster
     test that compares with them."""
-    import os
-
-    from replication.experiment.paths import NOTEBOOKS, REPO
-    from replication.tools.reproduce import _notebook_pool, _timed, notebooks, plan
+    from replication.experiment.paths import REPO
+    from replication.tools.reproduce import notebooks, plan
 
     done: dict[str, tuple] = {}
 
@@ -66,15 +85,12 @@ def tiny_runs(tmp_path_factory):
     def run_all():
         folders = {p.stem: tmp_path_factory.mktemp(p.stem) for p in notebooks()}
         committed = {name: snapshot(REPO / name) for name in ("figures", "data")}
-        with _notebook_pool(os.cpu_count() or 1) as pool:
-            futures = {stem: pool.submit(_timed, NOTEBOOKS / f"{stem}.ipynb",
-                                         plan("tiny", folder).parameters[stem],
-                                         folder / "executed.ipynb")
-                       for stem, folder in folders.items()}
-            failed = {stem: f.exception() for stem, f in futures.items() if f.exception()}
+        errors = _side_by_side({stem: (plan("tiny", folder).parameters[stem],
+                                       folder / "executed.ipynb")
+                                for stem, folder in folders.items()})
         untouched = {name: snapshot(REPO / name) for name in ("figures", "data")} == committed
         for stem, folder in folders.items():
-            done[stem] = folder, untouched, failed.get(stem)
+            done[stem] = folder, untouched, errors[stem]
 
     def run(stem: str):
         if not done:

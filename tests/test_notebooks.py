@@ -134,25 +134,18 @@ def test_notebook_runs_and_writes_only_into_its_folders(notebook, tiny_runs):
 
 
 @pytest.fixture(scope="module")
-def smallest_runs(tmp_path_factory):
+def smallest_runs(tmp_path_factory, notebooks_side_by_side):
     """Each notebook run with every scale parameter (runs, episodes, k, step budgets, k_steps)
     at the minimum its rule declares, the rest at the tiny values: its lowered parameters and
-    its error (None: it ran to the end). As many notebooks at once as there are cores, each in
-    a process of its own."""
-    import os
-
-    from replication.tools.reproduce import _notebook_pool, _timed
-
-    scales = {}
+    its error (None: it ran to the end), the notebooks side by side."""
+    lowered, jobs = {}, {}
     for notebook in ALL:
         folder = tmp_path_factory.mktemp(f"smallest_{notebook.stem}")
         tests = scale_of_the_tests(notebook.stem, folder)
-        scales[notebook.stem] = smallest(notebook.stem, tests), tests, folder
-    with _notebook_pool(os.cpu_count() or 1) as pool:
-        futures = {stem: pool.submit(_timed, NOTEBOOKS / f"{stem}.ipynb", {**tests, **low},
-                                     folder / "executed.ipynb")
-                   for stem, (low, tests, folder) in scales.items()}
-        return {stem: (scales[stem][0], future.exception()) for stem, future in futures.items()}
+        lowered[notebook.stem] = smallest(notebook.stem, tests)
+        jobs[notebook.stem] = {**tests, **lowered[notebook.stem]}, folder / "executed.ipynb"
+    errors = notebooks_side_by_side(jobs)
+    return {stem: (lowered[stem], errors[stem]) for stem in jobs}
 
 
 @pytest.mark.parametrize("notebook", ALL, ids=[p.stem for p in ALL])

@@ -34,12 +34,9 @@ def load(root: str | Path, config: TrainConfig, coverage: CoverageConfig | None 
     from replication.experiment.measure import coverage_id
 
     store = RunStore.of(root, config)
-    kinds = [("episodes", store.dir), ("states", store.dir), ("greedy", store.dir)]
-    if coverage is not None:
-        folder = store.coverage_dir(coverage_id(root, config, coverage, seeds))
-        kinds += [("coverage", folder), ("embeddings", folder)]
-    return RunTables(**{kind: _read(folder / f"{kind}.parquet", kind, seeds)
-                        for kind, folder in kinds})
+    measured = (None if coverage is None
+                else store.coverage_dir(coverage_id(root, config, coverage, seeds)))
+    return _tables(store.dir, measured, seeds)
 
 
 def load_coverage(root: str | Path, config: TrainConfig, coverage: CoverageConfig,
@@ -63,9 +60,15 @@ def load_folder(folder: str | Path, seeds: list[int] | None = None) -> RunTables
         if not (where / "config.json").is_file():
             raise FileNotFoundError(f"{where} holds no config.json: not a stored run's folder "
                                     "(give one that `python -m replication run` printed)")
+    return _tables(run, None if folder == run else folder, seeds)
+
+
+def _tables(run: Path, measured: Path | None, seeds: list[int] | None) -> RunTables:
+    """The training tables of the run folder `run`, and those of its APC pass in `measured`
+    unless None."""
     kinds = {"episodes": run, "states": run, "greedy": run}
-    if folder != run:
-        kinds |= {"coverage": folder, "embeddings": folder}
+    if measured is not None:
+        kinds |= {"coverage": measured, "embeddings": measured}
     return RunTables(**{kind: _read(where / f"{kind}.parquet", kind, seeds)
                         for kind, where in kinds.items()})
 

@@ -124,10 +124,13 @@ def _spread(values: Any) -> str:
 def _summary(config: TrainConfig, coverage: CoverageConfig | None, seeds: list[int],
              root: Path, out: Path, reused: int) -> str:
     """What the run did and where it went, for the end of the command."""
-    from replication.experiment.engine import load
     from replication.experiment.measure import coverage_id
+    from replication.experiment.results import load_folder
+    from replication.experiment.store import RunStore
 
-    tables = load(root, config, coverage, seeds)
+    folder = out if coverage is None else RunStore.of(root, config).coverage_dir(
+        coverage_id(root, config, coverage, seeds))
+    tables = load_folder(folder, seeds)
     episodes = tables.episodes.sort_values(["seed", "episode"], kind="stable")
     last = config.k if not config.k_steps else max(1, len(episodes) // (10 * len(seeds)))
     returns = episodes.groupby("seed")["return"].agg(lambda r: r.iloc[-last:].mean())
@@ -140,9 +143,7 @@ def _summary(config: TrainConfig, coverage: CoverageConfig | None, seeds: list[i
             apc = 100 * rows.groupby("seed")["apc"].last()
             lines.append(f"APC after the last batch, {mode}: {_spread(apc)} %")
     lines.append(f"results (episodes, visited states, greedy evaluation, networks): {out}")
-    folder = out
     if coverage is not None:
-        folder = out / "coverage" / coverage_id(root, config, coverage, seeds)
         lines.append(f"coverage (APC per batch, embeddings): {folder}")
     lines.append("load them: from replication.experiment.results import load_folder; "
                  f"tables = load_folder({str(folder)!r})")
