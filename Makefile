@@ -2,7 +2,7 @@
 #   make reproduce [QUICK=1] [SCHEDULER=tcp://HOST:8786]
 #                              every notebook through papermill -> data/ and figures/
 #   make test                  the whole pytest suite (notebooks at reduced scale)
-#   make verify [SEEDS=100,101] [FULL=1]   the committed verdict checked on this machine
+#   make verify [STUDY=name [SEEDS=100,101]] [FULL=1]   every committed study checked here
 SHELL := /bin/bash
 # a failing command in a pipeline (a benchmark piped through tee) fails the target
 .SHELLFLAGS := -eu -o pipefail -c
@@ -50,10 +50,11 @@ test: $(STAMP)
 	$(PY) -m pytest
 	COVERAGE_DRL_QUICK=1 $(PY) -m pytest -p no:cacheprovider --nbval-lax --nbval-cell-timeout=600 notebooks/
 
-# The committed verdict table rebuilt from its per-seed evidence, then a sample of its seeds
-# retrained from an empty store and compared bitwise (replication.tools.verify)
+# Every registered study (STUDY=name: one): its table rebuilt from its committed per-seed
+# evidence, then a sample of its seeds retrained from an empty store and compared bitwise
+# (replication.tools.verify)
 verify: $(STAMP)
-	$(PY) -m replication.tools.verify $(if $(SEEDS),--seeds $(SEEDS),) $(if $(filter 1,$(FULL)),--full,)
+	$(PY) -m replication.tools.verify $(if $(STUDY),--study $(STUDY),) $(if $(SEEDS),--seeds $(SEEDS),) $(if $(filter 1,$(FULL)),--full,)
 
 # JupyterLab on the project's kernel ("Python (coverage-drl)"), widget progress bars included;
 # as any user, root too (JupyterLab refuses root without --allow-root); it prints the URL.
@@ -81,5 +82,7 @@ benchmarks: $(STAMP)
 	$(PY) benchmarks/callback.py | tee benchmarks/.callback.tmp && mv benchmarks/.callback.tmp benchmarks/callback_result.md
 	$(PY) -m replication.tools.readme
 
+# What runs wrote and git ignores (the stores, executed copies, quick and tiny folders); never
+# a committed file (the studies' evidence that `make verify` reads stays)
 clean-results:
-	rm -rf data/* figures/*
+	git clean -fdX -- data figures

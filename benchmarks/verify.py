@@ -1,10 +1,10 @@
-"""Wall time of ``make verify`` at its default: ``python benchmarks/verify.py [--sample 2]``.
+"""Wall time of ``make verify`` per study: ``python benchmarks/verify.py [--sample 2]``.
 
-Runs ``python -m replication.tools.verify`` (the verdict table rebuilt from the committed
-evidence, then a sample of confirmatory seeds of every method retrained at the committed study's
-settings from an empty store and compared bitwise) in a fresh process, as ``make verify`` does,
-and prints its wall time against the 5-minute target of the verification issue, with what it
-printed.
+Runs ``python -m replication.tools.verify --study NAME`` (the study's table rebuilt from its
+committed evidence, then a sample of its seeds of every method retrained at the committed
+settings from an empty store and compared bitwise) in a fresh process for every registered study
+with committed results, as ``make verify STUDY=NAME`` does, and prints each one's wall time
+against the 5-minute target, with what it printed.
 """
 
 from __future__ import annotations
@@ -21,18 +21,28 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def main() -> None:
+    from replication.studies import studies, study_spec
+    from replication.studies.evidence import folder
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sample", type=int, default=2)
     args = parser.parse_args()
-    start = time.perf_counter()
-    done = subprocess.run([sys.executable, "-m", "replication.tools.verify", "--sample",
-                           str(args.sample)], cwd=REPO, capture_output=True, text=True)
-    wall = time.perf_counter() - start
-    print("```\n" + done.stdout.strip() + "\n```\n")
-    met = "met" if wall <= TARGET_S else "missed"
-    print(f"make verify, {args.sample} seeds of every method, {os.cpu_count()} cores, exit status "
-          f"{done.returncode}: {wall:.0f} s = {wall / 60:.1f} min (target {TARGET_S // 60} min: "
-          f"{met})")
+    rows = []
+    for name in studies():
+        if not (folder(REPO / "figures", study_spec(name)) / "per_seed.csv").exists():
+            continue
+        start = time.perf_counter()
+        done = subprocess.run([sys.executable, "-m", "replication.tools.verify", "--study", name,
+                               "--sample", str(args.sample)], cwd=REPO, capture_output=True,
+                              text=True)
+        wall = time.perf_counter() - start
+        print("```\n" + done.stdout.strip() + "\n```\n")
+        rows.append((name, done.returncode, wall))
+    print(f"| study | exit status | wall time, {args.sample} seeds of every method, "
+          f"{os.cpu_count()} cores | within {TARGET_S // 60} min |\n|---|---|---|---|")
+    for name, code, wall in rows:
+        print(f"| `{name}` | {code} | {wall:.0f} s = {wall / 60:.1f} min | "
+              f"{'yes' if wall <= TARGET_S else 'no'} |")
 
 
 if __name__ == "__main__":

@@ -48,16 +48,30 @@ def dask_client():
 def _side_by_side(jobs: dict) -> dict:
     """``stem -> (parameters, executed copy)``: each notebook run, as many at once as there are
     cores, each in a spawned process (papermill changes the working directory); ``stem -> its
-    error`` (None where it ran to the end)."""
+    error`` (None where it ran to the end). A notebook that reads another's outputs
+    (`reproduce.DEPENDS`: a study's declared inputs) runs after it, with that notebook's study
+    folders copied into its own figures folder, as one run's folder holds them."""
     import os
+    import shutil
+    from pathlib import Path
 
     from replication.experiment.paths import NOTEBOOKS
-    from replication.tools.reproduce import _notebook_pool, _timed
+    from replication.tools.reproduce import DEPENDS, _notebook_pool, _timed
 
-    with _notebook_pool(os.cpu_count() or 1) as pool:
-        futures = {stem: pool.submit(_timed, NOTEBOOKS / f"{stem}.ipynb", params, output)
-                   for stem, (params, output) in jobs.items()}
-        return {stem: future.exception() for stem, future in futures.items()}
+    later = {s for s in jobs if any(d in jobs for d in DEPENDS.get(s, ()))}
+    errors: dict = {}
+    for wave in ([s for s in jobs if s not in later], [s for s in jobs if s in later]):
+        for stem in wave:
+            for read in (d for d in DEPENDS.get(stem, ()) if d in jobs):
+                source = Path(jobs[read][0]["figures_dir"]) / "studies"
+                if source.exists():
+                    shutil.copytree(source, Path(jobs[stem][0]["figures_dir"]) / "studies",
+                                    dirs_exist_ok=True)
+        with _notebook_pool(os.cpu_count() or 1) as pool:
+            futures = {stem: pool.submit(_timed, NOTEBOOKS / f"{stem}.ipynb", *jobs[stem])
+                       for stem in wave}
+            errors.update({stem: future.exception() for stem, future in futures.items()})
+    return {stem: errors[stem] for stem in jobs}
 
 
 @pytest.fixture(scope="session")

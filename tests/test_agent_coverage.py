@@ -1,5 +1,5 @@
 """Coverage by the agent: each stored state's episode step, APC of the states from step T, and
-the t-SNE settings grid (the measures of `replication.protocol2`)."""
+the t-SNE settings grid (the measures of `replication.studies.agent_coverage`)."""
 
 import numpy as np
 import pandas as pd
@@ -8,10 +8,10 @@ import pytest
 import replication.experiment.engine as engine
 from replication.coverage import CoverageTracker
 from replication.experiment.config import CoverageConfig, TrainConfig
-from replication.experiment.confirmatory2 import agent_lattice
+from replication.studies.measures import agent_lattice
 from replication.experiment.measure import setting_sensitivity
 from replication.experiment.store import state_columns
-from replication.protocol2 import Setting
+from replication.studies.agent_coverage import Setting
 
 PER_BATCH = CoverageConfig(modes=("per-batch",), per_batch_fit_states=40, embedding_seeds=())
 

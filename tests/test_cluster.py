@@ -128,7 +128,8 @@ def outputs(folder: Path, run: Path) -> dict[str, bytes]:
 
     from replication.tools.executed import WIDGET
 
-    found = {p.name: p.read_bytes() for p in sorted((folder / "figures").glob("*"))
+    found = {p.relative_to(folder / "figures").as_posix(): p.read_bytes()
+             for p in sorted((folder / "figures").rglob("*"))
              if p.suffix in (".csv", ".md", ".png", ".pdf") and p.name not in TIMINGS}
     for copy in sorted(folder.rglob("*.ipynb")):
         shown = [repr(o.get("data", {})) for c in nbformat.read(copy, as_version=4).cells

@@ -102,10 +102,16 @@ def test_the_first_studys_committed_config_hashes_are_the_codes():
     import json
 
     from replication.experiment.paths import FIGURES
-    from replication.protocol import METHODS, PROTOCOL
+    from replication.studies import study_spec
 
-    committed = json.loads((FIGURES / "verdict_rows.json").read_text())["train_config_hashes"]
-    assert committed == {m: PROTOCOL.train_config(m).hash for m in METHODS}
+    study = study_spec("cartpole")
+    committed = json.loads((FIGURES / "studies/cartpole/rows.json").read_text())
+    assert committed["train_config_hashes"] == {m: study.settings.train_config(m).hash
+                                                for m in study.methods}
+    # the hashes the first run recorded, before the studies were one declared object
+    assert committed["train_config_hashes"] == {"baseline": "31510c8b8e47",
+                                                "coverage": "1779aa515582",
+                                                "uniform": "5b945f98490f"}
 
 
 def test_errors_give_the_allowed_range_and_read_right():

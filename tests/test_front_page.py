@@ -26,24 +26,26 @@ def _outside_code(text: str) -> str:
 
 def test_the_readme_fits_a_front_page_and_opens_with_the_verdict():
     text = (REPO / "README.md").read_text()
-    # the first and the highway protocols' tables and a module map that names every module;
-    # everything exploratory, and the second protocol's table, power and sensitivity, live
-    # elsewhere (its plain sentences stay on the first screen)
-    assert len(text.splitlines()) <= 380
+    # every study's plain sentences first, the first and the highway studies' tables and a
+    # module map that names every module; everything exploratory, and the second study's table,
+    # power and sensitivity, live elsewhere
+    assert len(text.splitlines()) <= 400
     headings = re.findall(r"^## (.+)$", text, re.M)
     assert headings[0] == "The verdict"
-    assert text.index("<!-- BEGIN generated: figures/verdict.md -->") < text.index("## Three commands")
+    first = "figures/studies/cartpole/"
+    assert text.index(f"<!-- BEGIN generated: {first}table.md -->") < text.index("## Three commands")
     # the plain sentences first, straight under the heading, then the dense summary and table
     verdict = text[text.index("## The verdict"):]
-    assert verdict.split("\n")[2] == "<!-- BEGIN generated: figures/verdict_plain.md -->"
-    assert verdict.index("verdict_plain.md") < verdict.index("verdict_summary.md")
-    assert "[glossary](#glossary)" in verdict[:verdict.index("verdict_summary.md")]
-    # the other protocols' plain sentences on the first screen, above the dense tables
-    assert verdict.index("protocol2_plain.md") < verdict.index("verdict_summary.md")
-    assert verdict.index("protocol3_plain.md") < verdict.index("verdict_summary.md")
-    # the highway claim's rows in the verdict section; the second protocol's one click away
-    assert "generated: figures/protocol3.md" in verdict[:verdict.index("## Three commands")]
-    assert "generated: figures/protocol2.md" in (REPO / "figures/README.md").read_text()
+    assert verdict.split("\n")[2] == f"<!-- BEGIN generated: {first}plain.md -->"
+    assert verdict.index(f"{first}plain.md") < verdict.index(f"{first}summary.md")
+    assert "[glossary](#glossary)" in verdict[:verdict.index(f"{first}summary.md")]
+    # the other studies' plain sentences on the first screen, above the dense tables
+    for name in ("agent_coverage", "highway"):
+        assert verdict.index(f"studies/{name}/plain.md") < verdict.index(f"{first}summary.md")
+    # the highway claim's rows in the verdict section; the second study's one click away
+    assert "generated: figures/studies/highway/table.md" in verdict[:verdict.index("## Three commands")]
+    assert "generated: figures/studies/agent_coverage/table.md" in (
+        REPO / "figures/README.md").read_text()
 
 
 @pytest.mark.parametrize("page", PAGES)

@@ -80,13 +80,15 @@ LAYERS = (
     ("fast", ("fast",)),
     ("core", ("coverage", "starts", "dqn")),
     ("envs, methods", ("envs", "methods")),
-    ("experiment", ("experiment", "protocol", "protocol2", "protocol3")),
+    ("experiment", ("experiment",)),
     ("analysis", ("analysis",)),
+    ("studies", ("studies",)),
     ("tools", ("tools", "__main__")),
 )
 """The package's layers, lowest first: a module imports only its own layer and those below.
-The exact rewrites (`fast`) sit below the paper's core because the core calls their seams; the
-protocols sit with the experiment because they fix its configs (`TrainConfig`)."""
+The exact rewrites (`fast`) sit below the paper's core because the core calls their seams; a
+study sits above the analysis: it declares configs (`experiment`), endpoints over the stored
+tables and the statistics of its rows (`analysis`)."""
 
 
 def layer(module: str) -> int:

@@ -8,7 +8,9 @@ import papermill
 import pytest
 from papermill.exceptions import PapermillExecutionError
 
-from replication.analysis import evidence
+from replication.studies import evidence as files
+from replication.studies import study_of_notebook
+from replication.studies.publish import rebuild
 from replication.tools.notebook import (SCALE, _parameters_cell, check_parameters,
                                         quick_parameters, rules, scale_values, smallest)
 from replication.experiment.paths import NOTEBOOKS
@@ -51,24 +53,17 @@ EXPECTED = {
                   "figures/beyond_mountaincar_start_distributions.png",
                   "data/summaries/beyond/learned.json", "data/summaries/beyond/dessca_cost.json",
                   "data/summaries/beyond/mountaincar.json", "data/summaries/beyond/acrobot.json"],
-    "05_verdict": ["figures/verdict.md", "figures/verdict.json", "figures/verdict_summary.md",
-                   "figures/verdict.png", "figures/verdict_rows.json",
-                   "figures/verdict_per_seed.csv", "figures/verdict_per_seed.json",
-                   "figures/verdict_balanced.csv", "figures/verdict_censoring.csv",
-                   "figures/verdict_time_to_475.png", "figures/verdict_plain.md", "data/summaries/verdict/coverage_per_seed.json",
-                   "data/summaries/verdict/lattice.json"],
-    "06_agent_coverage": ["figures/protocol2.md", "figures/protocol2_plain.md",
-                          "figures/protocol2.png", "figures/protocol2_rows.json",
-                          "figures/protocol2_power.md", "figures/protocol2_per_seed.csv",
-                          "figures/protocol2_lattice.csv", "figures/protocol2_sensitivity.csv",
-                          "figures/protocol2_sensitivity.md", "figures/protocol2_profiles.png",
-                          "data/summaries/protocol2/sensitivity.json",
-                          "data/summaries/protocol2/field.json"],
-    "07_highway_verdict": ["figures/protocol3.md", "figures/protocol3_plain.md",
-                           "figures/protocol3.png", "figures/protocol3_rows.json",
-                           "figures/protocol3_per_seed.csv", "figures/protocol3_balanced.csv",
-                           "figures/protocol3_apc_reward.png", "figures/protocol3_greedy.png",
-                           "figures/protocol3_profiles.png"],
+    "05_verdict": ["figures/studies/cartpole/" + f for f in (
+        "table.md", "summary.md", "plain.md", "rows.json", "per_seed.csv", "per_seed.json",
+        "balanced.csv", "censoring.csv", "verdict.png", "verdict.json", "time_to_475.png")]
+    + ["data/summaries/studies/cartpole/lattice.json"],
+    "06_agent_coverage": ["figures/studies/agent_coverage/" + f for f in (
+        "table.md", "plain.md", "rows.json", "power.md", "per_seed.csv", "lattice.csv",
+        "sensitivity.csv", "sensitivity.md", "verdict.png", "profiles.png")]
+    + ["data/summaries/studies/agent_coverage/" + f for f in ("sensitivity.json", "field.json")],
+    "07_highway_verdict": ["figures/studies/highway/" + f for f in (
+        "table.md", "plain.md", "rows.json", "per_seed.csv", "balanced.csv", "verdict.png",
+        "apc_reward.png", "greedy.png", "profiles.png")],
 }
 
 
@@ -95,7 +90,7 @@ def test_every_notebook_has_tiny_parameters():
 @pytest.mark.parametrize("notebook", ALL, ids=[p.stem for p in ALL])
 def test_notebook_runs_and_writes_only_into_its_folders(notebook, tiny_runs):
     tmp_path, untouched = tiny_runs(notebook.stem)
-    figures = sorted((tmp_path / "figures").glob("*.png"))
+    figures = sorted((tmp_path / "figures").rglob("*.png"))
     assert figures, "the notebook wrote no figure"
     for png in figures:
         assert png.stat().st_size > 1000
@@ -116,20 +111,14 @@ def test_notebook_runs_and_writes_only_into_its_folders(notebook, tiny_runs):
         assert rows and all(np.isfinite([r["estimate"], r["low"], r["high"]]).all() for r in rows)
         assert {(r["method"], r["control"]) for r in rows} >= {("coverage", "uniform")}
         assert all(r["pairing"] == "paired" for r in rows)
-    if notebook.stem == "05_verdict":  # the table rebuilt from the evidence it wrote
-        table, found = evidence.rebuild(tmp_path / "figures")
-        assert table == (tmp_path / "figures/verdict.md").read_text()
-        assert found == (tmp_path / "figures/verdict_summary.md").read_text()
-        assert verify.main(["--figures", str(tmp_path / "figures"), "--seeds", "100,101",
-                            "--workers", "1"]) == 0
-    if notebook.stem == "06_agent_coverage":  # the table rebuilt from the evidence it wrote
-        table, said = evidence.rebuild2(tmp_path / "figures")
-        assert table == (tmp_path / "figures/protocol2.md").read_text()
-        assert said == (tmp_path / "figures/protocol2_plain.md").read_text()
-    if notebook.stem == "07_highway_verdict":  # the table rebuilt from the evidence it wrote
-        table, said = evidence.rebuild3(tmp_path / "figures")
-        assert table == (tmp_path / "figures/protocol3.md").read_text()
-        assert said == (tmp_path / "figures/protocol3_plain.md").read_text()
+    study = study_of_notebook(notebook.stem)
+    if study is not None:  # every text rebuilt from the evidence it wrote, a sample verified
+        where = files.folder(tmp_path / "figures", study)
+        for name, text in rebuild(tmp_path / "figures", study).texts.items():
+            assert text == (where / f"{name}.md").read_text(), name
+            assert text.startswith("**Smoke scale, not evidence**"), name
+        assert verify.main(["--study", study.name, "--figures", str(tmp_path / "figures"),
+                            "--workers", "1", "--seeds", ",".join(map(str, study.seeds[:2]))]) == 0
     assert untouched, "the notebook wrote into the committed figures/ or data/"
 
 

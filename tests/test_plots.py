@@ -47,7 +47,7 @@ def test_the_verdict_plot_says_fewer_is_better_where_a_row_counts_episodes_to_a_
 
     from replication.analysis.effects import Effect
 
-    base = Effect(claim="reward", endpoint="e", name="", question="", method="coverage",
+    base = Effect(study="toy", family="reward", endpoint="e", name="", question="", method="coverage",
                   control="baseline", unit="episodes", higher_is_better=True, paper=None,
                   estimate=-50.0, low=-60.0, high=-40.0, interval="percentile", difference=0.0,
                   difference_low=0.0, difference_high=0.0, treatment_mean=1.0, control_mean=1.0,

@@ -1,5 +1,6 @@
-"""`make verify` (`replication.tools.verify`) and the evidence it reads (`analysis.evidence`): the
-committed verdict rebuilt from its files, and a retrained sample compared with them bitwise."""
+"""`make verify` (`replication.tools.verify`) and the evidence it reads
+(`replication.studies.evidence`): every study's committed texts rebuilt from its files, and a
+retrained sample compared with them bitwise."""
 
 import json
 import shutil
@@ -7,79 +8,71 @@ import shutil
 import pandas as pd
 import pytest
 
-from replication.analysis import evidence, render, verdict
-from replication.experiment.confirmatory import notebook_protocol, run_study
 from replication.experiment.paths import REPO
+from replication.studies import evidence as files
+from replication.studies import study_spec
+from replication.studies.publish import publish
+from replication.studies.run import run
 from replication.tools import verify
+from replication.tools.notebook import scale_values
 
-TINY = {"runs": 10, "episodes": 20, "k": 10, "states_per_batch": 100, "per_batch_fit_states": 50,
-        "map_states": 200, "map_seeds": 2, "eval_every": 10, "selection_episodes": 2,
-        "fresh_episodes": 2, "early_episodes": 10, "lattice_states": 200, "permutations": 500,
-        "resamples": 200}
+STUDY = study_spec("cartpole")
+TINY = {**scale_values("05_verdict", "quick"), **scale_values("05_verdict", "tiny")}
 
 
 @pytest.fixture(scope="module")
 def figures(tmp_path_factory):
-    """The evidence and the verdict table of a tiny study, as notebook 05 writes them."""
+    """The first study's evidence and texts at the tests' scale, as notebook 05 writes them."""
     root, out = tmp_path_factory.mktemp("store"), tmp_path_factory.mktemp("figures")
-    protocol = notebook_protocol(TINY)
-    study = run_study(protocol, root, workers=1, progress=False)
-    per_seed = verdict.seed_endpoints(study.runs, study.lattice, protocol)
-    rows = verdict.verdict_rows(per_seed, study.balanced, protocol)
-    evidence.write(out, per_seed, study.balanced, {"parameters": TINY})
-    (out / "verdict.md").write_text(render.verdict_markdown(rows, evidence.NOTE,
-                                                              verdict.censoring(per_seed)))
+    measured = run(STUDY, STUDY.scaled(TINY), root, workers=1, progress=False)
+    publish(measured, out, TINY)
     return out
 
 
-def test_the_committed_verdict_is_rebuilt_from_its_committed_evidence_byte_for_byte():
-    table, found = evidence.rebuild(REPO / "figures")
-    assert table == (REPO / "figures" / "verdict.md").read_text()
-    assert found == (REPO / "figures" / "verdict_summary.md").read_text()
-
-
-def test_the_committed_evidence_holds_every_seed_of_every_method():
-    committed = evidence.read(REPO / "figures")
-    seeds = list(committed.protocol.seeds)
-    assert committed.per_seed and all(list(f.index) == seeds for f in committed.per_seed.values())
-    censoring = pd.read_csv(REPO / "figures" / f"{evidence.CENSORING}.csv")
-    assert (censoring["runs"] == len(seeds)).all()
-    assert (censoring["reached"] + censoring["censored"] == censoring["runs"]).all()
-
-
-def test_evidence_read_back_is_the_evidence_written_bit_for_bit(figures):
-    back = evidence.read(figures)
+def test_evidence_read_back_is_the_evidence_written_at_its_settings(figures):
+    back = files.read(figures, STUDY)
     assert set(back.per_seed) == {"baseline", "coverage", "uniform"}
-    assert back.protocol == notebook_protocol(TINY)
+    assert back.settings == STUDY.scaled(TINY) and not STUDY.is_fixed(back.settings)
 
 
 def test_a_sample_retrained_from_an_empty_store_is_identical(figures, capsys):
-    assert verify.main(["--figures", str(figures), "--workers", "1", "--seeds", "101,103"]) == 0
+    assert verify.main(["--study", "cartpole", "--figures", str(figures), "--workers", "1",
+                        "--seeds", "101,103"]) == 0
     said = capsys.readouterr().out
-    assert "identical to figures/verdict.md" in said and "identical on this machine" in said
+    assert "table.md identical" in said and "identical on this machine" in said
+    assert "cartpole: identical" in said
 
 
 def test_a_committed_value_that_differs_is_named_and_fails(figures, tmp_path, capsys):
     changed = tmp_path / "figures"
     shutil.copytree(figures, changed)
-    frame = pd.read_csv(changed / f"{evidence.PER_SEED}.csv")
+    path = files.folder(changed, STUDY) / "per_seed.csv"
+    frame = pd.read_csv(path)
     at = (frame["method"] == "coverage") & (frame["seed"] == 101)
     frame.loc[at, "reward"] = frame.loc[at, "reward"] + 1e-9
-    frame.to_csv(changed / f"{evidence.PER_SEED}.csv", index=False, lineterminator="\n")
-    assert verify.main(["--figures", str(changed), "--workers", "1", "--seeds", "101"]) == 1
+    frame.to_csv(path, index=False, lineterminator="\n")
+    assert verify.main(["--study", "cartpole", "--figures", str(changed), "--workers", "1",
+                        "--seeds", "101"]) == 1
     said = capsys.readouterr().out
     # a change below the table's rounding: the table still reads the same, the bits do not
-    assert "identical to figures/verdict.md" in said
+    assert "table.md identical" in said
     assert "not bitwise" in said and "coverage seed 101 reward" in said and "Mann-Whitney" in said
 
 
 def test_a_committed_table_that_its_evidence_does_not_give_fails(figures, tmp_path, capsys):
     changed = tmp_path / "figures"
     shutil.copytree(figures, changed)
-    table = changed / "verdict.md"
+    table = files.folder(changed, STUDY) / "table.md"
     table.write_text(table.read_text().replace("sign", "sigh", 1))
-    assert verify.main(["--figures", str(changed), "--workers", "1", "--seeds", "101"]) == 1
-    assert "DIFFERS from figures/verdict.md" in capsys.readouterr().out
+    assert verify.main(["--study", "cartpole", "--figures", str(changed), "--workers", "1",
+                        "--seeds", "101"]) == 1
+    assert "table.md DIFFERS" in capsys.readouterr().out
+
+
+def test_a_study_without_committed_results_is_said_and_skipped(figures, capsys):
+    assert verify.main(["--figures", str(figures), "--workers", "1", "--sample", "1"]) == 0
+    said = capsys.readouterr().out
+    assert "agent_coverage: no committed results yet" in said and "cartpole: identical" in said
 
 
 def test_the_sample_is_drawn_from_its_own_stream_within_the_study():
@@ -91,19 +84,22 @@ def test_the_sample_is_drawn_from_its_own_stream_within_the_study():
         verify.choose_seeds(seeds, 51, 0)
 
 
-def test_seeds_outside_the_study_are_refused_by_value(figures):
-    with pytest.raises(SystemExit, match=r"\[7\] are not seeds of the committed study"):
-        verify.main(["--figures", str(figures), "--seeds", "7,101"])
+def test_seeds_outside_the_study_or_without_a_study_are_refused_by_value(figures):
+    with pytest.raises(SystemExit, match=r"\[7\] are not seeds of the committed study 'cartpole'"):
+        verify.main(["--study", "cartpole", "--figures", str(figures), "--seeds", "7,101"])
     with pytest.raises(SystemExit, match="is not a comma-separated list"):
-        verify.main(["--figures", str(figures), "--seeds", "a,b"])
+        verify.main(["--study", "cartpole", "--figures", str(figures), "--seeds", "a,b"])
+    with pytest.raises(SystemExit, match="--seeds needs --study NAME"):
+        verify.main(["--figures", str(figures), "--seeds", "101"])
 
 
 def test_missing_evidence_says_which_file_and_how_to_make_it(tmp_path):
-    with pytest.raises(FileNotFoundError, match="verdict_per_seed.csv.*05_verdict"):
-        evidence.read(tmp_path)
+    with pytest.raises(FileNotFoundError, match="per_seed.csv.*05_verdict"):
+        files.read(tmp_path, STUDY)
 
 
 def test_the_rows_file_is_not_the_figures_sidecar():
-    sidecar = json.loads((REPO / "figures" / "verdict.json").read_text())
-    rows = json.loads((REPO / "figures" / "verdict_rows.json").read_text())
+    where = files.folder(REPO / "figures", STUDY)
+    sidecar = json.loads((where / "verdict.json").read_text())
+    rows = json.loads((where / "rows.json").read_text())
     assert "figure" in sidecar and rows["rows"]

@@ -1,10 +1,9 @@
-"""Typed effect rows of the confirmatory protocols: what a comparison measured, as frozen data.
+"""Typed effect rows of the confirmatory studies: what a comparison measured, as frozen data.
 
-`measure` computes one endpoint's comparison (intervals, test); `adjust` Holm-adjusts a protocol's
-measurements within each family and gives them their verdicts, returning `Effect` rows (the first
-protocol) or `NumberedEffect` rows (the numbered protocols, which also say from which step of an
-episode the agent's coverage counts). Every sentence and table about them is written by
-`replication.analysis.render`; rows reach JSON through `as_dicts`.
+`measure` computes one endpoint's comparison (intervals, test); `adjust` Holm-adjusts a study's
+measurements within each family and gives them their verdicts, returning `Effect` rows that name
+their study. Every table and sentence about them is written by `replication.studies.render` and
+the studies' own modules; rows reach JSON through `as_dicts`.
 """
 
 from __future__ import annotations
@@ -15,10 +14,12 @@ from typing import Any, Callable
 import numpy as np
 
 from replication.analysis import stats
-from replication.protocol import ALPHA
 
-__all__ = ["Effect", "NumberedEffect", "Equivalence", "sign_verdict", "measure", "adjust", "row_of",
+__all__ = ["Effect", "Equivalence", "ALPHA", "sign_verdict", "measure", "adjust", "row_of",
            "as_dicts", "SIGNS", "REPLICATES", "UNDECIDED", "OPPOSITE"]
+
+ALPHA = 0.05
+"""The family-wise error rate a sign is established at, unless a study sets its own."""
 
 SIGNS = REPLICATES, UNDECIDED, OPPOSITE = ("sign replicates", "sign not established",
                                            "opposite sign established")
@@ -29,10 +30,12 @@ SIGNS = REPLICATES, UNDECIDED, OPPOSITE = ("sign replicates", "sign not establis
 class Effect:
     """One endpoint compared between two methods paired by seed, after Holm within its family."""
 
-    claim: str
-    """The family the row belongs to (``apc``, ``reward``, ``coverage``)."""
+    study: str
+    """The registered name of the study the row belongs to."""
+    family: str
+    """Its Holm family (``apc``, ``reward``, ``coverage``...)."""
     endpoint: str
-    """The endpoint's key in its protocol's ``ENDPOINTS``."""
+    """The endpoint's key in its study."""
     name: str
     """The endpoint's name as the tables print it."""
     question: str
@@ -69,7 +72,7 @@ class Effect:
     seeds: int
     """Seeds per method."""
     maps: int
-    """Map seeds the interval resamples (1 but for the balanced maps of the first protocol)."""
+    """Map seeds the interval resamples (1 but for the balanced maps of the first study)."""
     p: float
     """Two-sided sign-flip p of the per-seed differences, unadjusted."""
     test: str
@@ -81,17 +84,7 @@ class Effect:
     magnitude: str | None
     """`stats.magnitude_verdict` of the interval and `paper`; None where `paper` is None."""
     confirmatory: bool
-    """Whether the protocol ran as fixed (else the row is exploratory)."""
-
-
-@dataclass(frozen=True)
-class NumberedEffect(Effect):
-    """A row of a numbered protocol (`replication.protocol2`, `replication.protocol3`)."""
-
-    protocol: int
-    """The protocol's number."""
-    min_step: int
-    """The step of an episode from which the agent's stored states count as its coverage."""
+    """Whether the study ran as fixed (else the row is exploratory)."""
 
 
 @dataclass(frozen=True)
@@ -115,30 +108,32 @@ class Equivalence:
     equivalent: bool
     """Whether the interval lies inside the margin."""
     confirmatory: bool
-    """Whether the protocol ran as fixed."""
+    """Whether the study ran as fixed."""
 
 
-def sign_verdict(estimate: float, p_holm: float, higher_is_better: bool = True) -> str:
-    """Whether the effect's direction is established at `ALPHA` after Holm: "replicates" when the
+def sign_verdict(estimate: float, p_holm: float, higher_is_better: bool = True,
+                 alpha: float = ALPHA) -> str:
+    """Whether the effect's direction is established at `alpha` after Holm: "replicates" when the
     treatment is better, "opposite sign" when it is worse, else "not established"."""
-    if p_holm >= ALPHA:
+    if p_holm >= alpha:
         return UNDECIDED
     better = estimate > 0 if higher_is_better else estimate < 0
     return REPLICATES if better else OPPOSITE
 
 
-def measure(e: Any, pair: tuple[str, str], t: np.ndarray, c: np.ndarray, protocol: Any,
-            bootstrap: Callable, paper: float | None) -> dict[str, Any]:
-    """The measured fields of one comparison of endpoint `e` (a protocol's ``Endpoint``): `t`,
-    `c` per seed (or (maps, seeds) for `stats.crossed_bootstrap`), percent and difference
-    intervals by `bootstrap`, the sign-flip test of the per-seed (map-mean) differences."""
-    kw = dict(confidence=0.95, resamples=protocol.resamples, seed=protocol.stat_seed)
+def measure(e: Any, pair: tuple[str, str], t: np.ndarray, c: np.ndarray, settings: Any,
+            bootstrap: Callable, paper: float | None, confidence: float = 0.95) -> dict[str, Any]:
+    """The measured fields of one comparison of endpoint `e` (a study's ``Endpoint``): `t`, `c`
+    per seed (or (maps, seeds) for `stats.crossed_bootstrap`), percent and difference intervals
+    by `bootstrap` at `confidence`, the sign-flip test of the per-seed (map-mean) differences;
+    `settings` gives the resamples, permutations and their seed."""
+    kw = dict(confidence=confidence, resamples=settings.resamples, seed=settings.stat_seed)
     percent = bootstrap(t, c, "percent", **kw)
     difference = bootstrap(t, c, "difference", **kw)
     per_seed = (t.mean(axis=0) - c.mean(axis=0)) if t.ndim == 2 else t - c
-    test = stats.sign_flip_test(per_seed, protocol.permutations, protocol.stat_seed)
-    return {"claim": e.claim, "endpoint": e.key, "name": e.name, "question": e.question,
-            "method": pair[0], "control": pair[1], "unit": e.difference,
+    test = stats.sign_flip_test(per_seed, settings.permutations, settings.stat_seed)
+    return {"family": e.family, "endpoint": e.key, "name": e.name, "question": e.question,
+            "method": pair[0], "control": pair[1], "unit": e.unit,
             "higher_is_better": e.higher_is_better, "paper": paper,
             "estimate": percent["estimate"], "low": percent["low"], "high": percent["high"],
             "interval": percent["interval"], "difference": difference["estimate"],
@@ -149,24 +144,25 @@ def measure(e: Any, pair: tuple[str, str], t: np.ndarray, c: np.ndarray, protoco
 
 
 def adjust(measured: list[dict[str, Any]], families: tuple[str, ...], confirmatory: bool,
-           row: type[Effect] = Effect, **fields: Any) -> list[Effect]:
-    """`measured` (`measure` outputs) as `row`s: Holm-adjusted within each claim of `families`,
-    with the sign verdict and, where the row holds the paper's number, the magnitude verdict;
-    `fields`: the protocol's own fields of `row` (`NumberedEffect`'s number and step)."""
-    unknown = {m["claim"] for m in measured} - set(families)
+           alpha: float = ALPHA, study: str = "") -> list[Effect]:
+    """`measured` (`measure` outputs) as `Effect` rows of `study`: Holm-adjusted within each of
+    `families`, with the sign verdict at `alpha` and, where the row holds the paper's number, the
+    magnitude verdict."""
+    unknown = {m["family"] for m in measured} - set(families)
     if unknown:
-        raise ValueError(f"rows of claims {sorted(unknown)} belong to no family of {families}")
+        raise ValueError(f"rows of families {sorted(unknown)} belong to none of {families}")
     p_holm: dict[int, float] = {}
     for family in families:
-        members = [i for i, m in enumerate(measured) if m["claim"] == family]
+        members = [i for i, m in enumerate(measured) if m["family"] == family]
         p_holm.update(zip(members, map(float, stats.holm([measured[i]["p"] for i in members]))))
     out = []
     for i, m in enumerate(measured):
         magnitude = (stats.magnitude_verdict(m["low"], m["high"], m["paper"])
                      if m["paper"] is not None else None)
-        out.append(row(**m, p_holm=p_holm[i],
-                       sign=sign_verdict(m["estimate"], p_holm[i], m["higher_is_better"]),
-                       magnitude=magnitude, confirmatory=confirmatory, **fields))
+        out.append(Effect(study=study, **m, p_holm=p_holm[i],
+                          sign=sign_verdict(m["estimate"], p_holm[i], m["higher_is_better"],
+                                            alpha),
+                          magnitude=magnitude, confirmatory=confirmatory))
     return out
 
 

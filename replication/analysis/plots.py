@@ -13,8 +13,7 @@ from replication.coverage import OccupancyGrid
 __all__ = ["plot_reached", "figure_reached", "plot_occupancy", "plot_embedding", "plot_band", "band_legend", "axis_label", "occupancy_legend", "plot_effects", "plot_heatmap", "plot_apc_curves",
            "plot_return_curves", "figure_apc_reward", "figure_embeddings", "figure_heldout",
            "figure_sensitivity", "figure_frames", "figure_starts", "figure_fit_size",
-           "plot_forest", "figure_forest", "figure_greedy_curves", "plot_verdict", "figure_verdict",
-           "VERDICT_PANELS", "plot_profiles", "figure_profiles"]
+           "plot_forest", "figure_forest", "figure_greedy_curves", "plot_verdict", "figure_verdict", "plot_profiles", "figure_profiles"]
 
 
 def plot_occupancy(ax: Any, grid: OccupancyGrid, points: Any = None, **scatter: Any) -> Any:
@@ -476,10 +475,10 @@ def figure_occupancy_maps(maps: dict[str, tuple[OccupancyGrid, Any, Any]],
 
 
 
-def plot_verdict(ax: Any, rows: list[Effect], claim: str) -> Any:
-    """One claim's primary rows (`replication.analysis.effects.Effect`): each comparison's
+def plot_verdict(ax: Any, rows: list[Effect], family: str) -> Any:
+    """One family's primary rows (`replication.analysis.effects.Effect`): each comparison's
     percent increase with its 95 % interval, and the paper's number where it applies."""
-    rows = [r for r in rows if r.claim == claim]
+    rows = [r for r in rows if r.family == family]
     y = np.arange(len(rows))[::-1]
     for yi, r in zip(y, rows):
         color = {("coverage", "baseline"): "C0", ("uniform", "baseline"): "C1"}.get(
@@ -500,20 +499,17 @@ def plot_verdict(ax: Any, rows: list[Effect], claim: str) -> Any:
     return ax
 
 
-VERDICT_PANELS = (("apc", "Claim 1: +19.5 % APC"), ("reward", "Claim 2: +42.3 % reward"))
-"""The first protocol's panels: (claim, title)."""
-
-
-def figure_verdict(rows: list[Effect], panels: tuple = VERDICT_PANELS):
-    """Each claim's primary rows side by side (`plot_verdict`), one panel per (claim, title)."""
+def figure_verdict(rows: list[Effect], panels: tuple):
+    """Each family's primary rows side by side (`plot_verdict`), one panel per (family, title):
+    a study's ``tuple(study.families.items())``."""
     import matplotlib.pyplot as plt
 
-    height = max(4.2, 0.45 * max(sum(r.claim == c for r in rows) for c, _ in panels))
+    height = max(4.2, 0.45 * max(sum(r.family == f for r in rows) for f, _ in panels))
     fig, axes = plt.subplots(1, len(panels), figsize=(11, height))
-    for ax, (claim, title) in zip(np.atleast_1d(axes), panels):
-        plot_verdict(ax, rows, claim)
+    for ax, (family, title) in zip(np.atleast_1d(axes), panels):
+        plot_verdict(ax, rows, family)
         ax.set_title(title, fontsize=10)
-        if any(r.paper is not None for r in rows if r.claim == claim):
+        if any(r.paper is not None for r in rows if r.family == family):
             ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
     return fig

@@ -14,7 +14,6 @@ import numpy as np
 import pandas as pd
 
 from replication.coverage import MODES
-from replication.protocol import PAPER
 from replication.analysis.render import headline_markdown
 from replication.analysis.stats import mean_band, paired_effect, paired_percent_increase
 
@@ -22,9 +21,10 @@ __all__ = ["PAPER_CARTPOLE", "HEADLINE_COMPARISONS", "last_returns", "final_valu
            "headline_tables", "sensitivity_table", "reference_tables", "outside_table",
            "flag_outside", "fit_size_table", "publish_headline", "start_drift", "heldout_summary"]
 
-PAPER_CARTPOLE = PAPER
-"""The paper's reported increases (coverage vs original) at episode 1000, in percent: the
-protocol's `replication.protocol.PAPER`, under the name the headline tables use."""
+PAPER_CARTPOLE = {"apc": 19.5, "reward": 42.3}
+"""The paper's reported increases of coverage maximization over the original method on CartPole
+at episode 1000, in percent (its abstract and Figure 3): the numbers every table compares with,
+never ours."""
 
 
 def last_returns(episodes: pd.DataFrame, last: int) -> pd.Series:

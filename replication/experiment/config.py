@@ -65,7 +65,7 @@ class TrainConfig:
     record_steps: bool = field(default=False, metadata={"identity": "omit at default"})
     """Store each state's step in its episode (a ``step`` column; 0: the start state), so that
     an APC pass can measure the states the agent reached after its start
-    (`CoverageConfig.min_step`; the second protocol, `replication.protocol2`)."""
+    (`CoverageConfig.min_step`; the second study, `replication.studies.agent_coverage`)."""
     starts: Any = None
     """The start method's own parameters: an instance of the dataclass registered with `method`
     (`replication.methods`; `CoverageParams` for ``coverage``); None: the method's defaults.
@@ -158,7 +158,7 @@ class CoverageConfig:
     share of the stored states of every method in `pooled_methods` (all seeds of the sweep, all
     batches): each member method weighs the same, so methods that share a start distribution
     weigh together (three box-start methods of four make it lean to the box); with the two
-    compared methods only it is balanced (`replication.protocol`). A pooled map's identity
+    compared methods only it is balanced (`replication.studies.cartpole`). A pooled map's identity
     includes its members."""
     pooled_methods: tuple[str, ...] = METHODS
     """``pooled`` only: the methods whose stored states make the map."""

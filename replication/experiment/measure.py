@@ -309,7 +309,7 @@ def _on_pool(function: Any, jobs: list[tuple], workers: int | None,
 
 def _setting_run(root: str, train: TrainConfig, seed: int, setting: Any) -> list[dict]:
     """Final per-batch APC of one run's stored states under one t-SNE `setting`
-    (`replication.protocol2.Setting`), at each of its cell sides from the same fits. The
+    (`replication.studies.agent_coverage.Setting`), at each of its cell sides from the same fits. The
     tracker's seed is the run's, as in `measure_chunk`: the setting of the default values
     reproduces the per-batch pass."""
     frame, _ = RunStore.of(root, train).states([seed])

@@ -193,15 +193,10 @@ def bound_names() -> dict[str, Any]:
     from replication.coverage import MODES
     from replication.envs.adapters import CLASSIC_IDS, HIGHWAY_IDS
     from replication.experiment.config import METHODS, REFERENCES
-    from replication.protocol import CONFIRMATORY_SEEDS
-    from replication.protocol2 import SEEDS
-    from replication.protocol3 import SEEDS as SEEDS3
 
     return {"MIN_BOOTSTRAP_RUNS": MIN_BOOTSTRAP_RUNS, "MODES": tuple(MODES),
             "CLASSIC_IDS": tuple(CLASSIC_IDS), "HIGHWAY_IDS": tuple(sorted(HIGHWAY_IDS)),
             "METHODS": tuple(METHODS), "REFERENCES": tuple(REFERENCES),
-            "CONFIRMATORY_SEEDS": CONFIRMATORY_SEEDS, "PROTOCOL2_SEEDS": SEEDS,
-            "PROTOCOL3_SEEDS": SEEDS3,
             "longest": _longest, "len": len, "max": max, "min": min}
 
 
@@ -268,10 +263,22 @@ def _bound_of(expression: str | None, names: dict) -> Any:
         return lambda params, e=expression: _value(e, names, params)
 
 
+def _study(notebook: str) -> Any:
+    """The registered study `notebook` measures, or None (`replication.studies`)."""
+    from replication.studies import study_of_notebook
+
+    return study_of_notebook(notebook)
+
+
 def rules(notebook: str) -> dict[str, Rule]:
-    """The notebook's parameter ranges, read from its parameters cell (`declarations`): the one
-    place they are declared (the guard applies them; the notebook tests run every notebook at
-    the smallest values they allow)."""
+    """The notebook's parameter ranges: a study's notebook's from its `Study.parameters`, every
+    other notebook's from its parameters cell (`declarations`); the one place each is declared
+    (the guard applies them; the notebook tests run every notebook at the smallest values they
+    allow)."""
+    study = _study(notebook)
+    if study is not None:
+        return {p.name: Rule(minimum=p.minimum, maximum=p.maximum, why=p.why)
+                for p in study.parameters if p.minimum is not None or p.maximum is not None}
     out, names = {}, bound_names()
     for name, keys in declarations(notebook).items():
         if not set(keys) & (set(RULE_KEYS) - {"why"}):
@@ -287,9 +294,13 @@ def rules(notebook: str) -> dict[str, Rule]:
 
 
 def scale_values(notebook: str, which: str) -> dict[str, Any]:
-    """The notebook's ``quick`` or ``tiny`` values (`declarations`)."""
+    """The notebook's ``quick`` or ``tiny`` values (a study's from its spec, others from
+    `declarations`)."""
     if which not in ("quick", "tiny"):
         raise ValueError(f"which must be 'quick' or 'tiny', got {which!r}")
+    study = _study(notebook)
+    if study is not None:
+        return study.scale_values(which)
     return {name: ast.literal_eval(keys[which]) for name, keys in declarations(notebook).items()
             if which in keys}
 

@@ -11,7 +11,7 @@ also send every output to ``data/quick/`` and ``figures/quick/`` so that a smoke
 ``--into DIR`` sends a quick or tiny run's data and figures to ``DIR/data`` and ``DIR/figures``.
 ``--scheduler tcp://HOST:8786`` runs the sweeps of every notebook that declares a ``scheduler``
 parameter on that dask cluster (`replication.experiment.cluster`; the same bytes as a local run),
-and the notebooks side by side, each once those it reads are done (`DEPENDS`).
+and the notebooks side by side, each once those it reads are done (`depends`).
 The first failing notebook stops the run with exit status 1, naming the notebook and the failing
 cell; results already written stay as they are (every write is atomic).
 
@@ -218,9 +218,9 @@ def run_time_sentence(name: str, r: dict) -> str:
     return (f"**Run time.** At its defaults this notebook took {took} on "
             f"{r['cores']} cores (`make reproduce` at commit `{r['git_commit'][:12]}`, "
             f"{r['date']}; results already in the store are reused). For a smoke-scale run, start "
-            "JupyterLab with `COVERAGE_DRL_QUICK=1 make lab` (the `quick` values declared beside "
-            "each parameter, outputs to `data/quick` and `figures/quick`), or pass smaller "
-            "parameters.\n")
+            "JupyterLab with `COVERAGE_DRL_QUICK=1 make lab` (each parameter's `quick` value, "
+            "declared beside it or in the notebook's study, outputs to `data/quick` and "
+            "`figures/quick`), or pass smaller parameters.\n")
 
 
 def total_sentence(record: dict[str, dict]) -> str:
@@ -444,10 +444,23 @@ def _one(notebook: Path, run: Plan) -> float | None:
     return seconds
 
 
-DEPENDS = {"06_agent_coverage": ("05_verdict",)}
-"""notebook -> the notebooks whose outputs it reads (06's power table reads 05's per-seed
-evidence); every other notebook reads only its own. On a cluster a notebook starts once those of
-this run it reads are done, the others side by side; on one machine all run in name order."""
+def depends() -> dict[str, tuple[str, ...]]:
+    """notebook -> the notebooks whose outputs it reads: a study's notebook reads the evidence
+    of the studies it declares as inputs (`Study.inputs`); every other notebook reads only its
+    own. On a cluster a notebook starts once those of this run it reads are done, the others
+    side by side; on one machine all run in name order."""
+    from replication.studies import studies, study_spec
+
+    found = {}
+    for name in studies():
+        study = study_spec(name)
+        if study.inputs and study.notebook:
+            found[study.notebook] = tuple(study_spec(i).notebook for i in study.inputs)
+    return found
+
+
+DEPENDS = depends()
+"""`depends()` of the registered studies."""
 
 
 def _side_by_side(todo: list[Path], run: Plan, address: str) -> int:

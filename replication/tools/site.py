@@ -76,17 +76,21 @@ def _paragraph(markdown: str) -> str:
 
 def figure_captions(notebooks: Path = REPO / "notebooks") -> dict[str, str]:
     """figure name (or a pattern of names, ``{...}`` for a loop's variable) -> its caption: the
-    markdown cell above the code cell that saves it, in the notebook that draws it."""
+    markdown cell above the code cell that saves it, in the notebook that draws it; a study's
+    notebook's figures are named by their place in its folder (``studies/<name>/<figure>``)."""
     import nbformat
+
+    from replication.studies import study_of_notebook
 
     captions: dict[str, str] = {}
     for path in sorted(notebooks.glob("[0-9]*.ipynb")):
-        above = ""
+        study, above = study_of_notebook(path.stem), ""
+        prefix = f"studies/{study.name}/" if study is not None else ""
         for cell in nbformat.read(path, as_version=4).cells:
             if cell.cell_type == "markdown":
                 above = cell.source
             for name in SAVED.findall(cell.source) if cell.cell_type == "code" else ():
-                captions[name] = f"{_paragraph(above)} ({path.stem})"
+                captions[prefix + name] = f"{_paragraph(above)} ({path.stem})"
     return captions
 
 
@@ -100,21 +104,42 @@ def caption_of(stem: str, captions: dict[str, str]) -> str | None:
     return None
 
 
+def _pngs(figures: Path) -> list[Path]:
+    """The committed figures: the top folder's and every study folder's."""
+    return sorted(figures.glob("*.png")) + sorted(figures.glob("studies/*/*.png"))
+
+
+def _studies(figures: Path) -> list[str]:
+    """Each registered study with committed results: its title, sentences, table and figure."""
+    from replication.studies import studies, study_spec
+    from replication.studies.evidence import folder
+
+    parts = []
+    for name in studies():
+        study, where = study_spec(name), folder(figures, study_spec(name))
+        if not (where / "table.md").exists():
+            continue
+        parts.append(f"<h2>{html.escape(study.title)}: {html.escape(study.question)}</h2>")
+        for text in ("plain.md", "summary.md", "table.md"):
+            if (where / text).exists():
+                parts.append(render_markdown((where / text).read_text()))
+        if (where / "verdict.png").exists():
+            src = (where / "verdict.png").relative_to(figures).as_posix()
+            parts.append(f'<p><img src="figures/{src}" alt="{html.escape(name)}: every row"></p>')
+    return parts
+
+
 def _index(pages: list[Path], figures: Path, out: Path) -> str:
     parts = ["<h1>coverage-drl: does <em>Assessing and Accelerating Coverage in Deep RL</em> "
-             "replicate?</h1>"]
-    for name in ("verdict_summary.md", "verdict.md"):
-        if (figures / name).exists():
-            parts.append(render_markdown((figures / name).read_text()))
-    if (figures / "verdict.png").exists():
-        parts.append('<p><img src="figures/verdict.png" alt="the verdict, per endpoint"></p>')
+             "replicate?</h1>", *_studies(figures)]
     parts.append("<h2>Notebooks, executed at paper scale</h2><ul>")
     parts += [f'<li><a href="{p.name}">{html.escape(p.stem)}</a></li>' for p in pages]
     parts.append('<li><a href="README.html">README</a></li></ul><h2>Figures</h2>')
     captions = figure_captions()
-    for png in sorted(figures.glob("*.png")):
-        caption = caption_of(png.stem, captions) or png.stem
-        parts.append(f'<figure><img src="figures/{png.name}" alt="{html.escape(caption)}">'
+    for png in _pngs(figures):
+        name = png.relative_to(figures).with_suffix("").as_posix()
+        caption = caption_of(name, captions) or name
+        parts.append(f'<figure><img src="figures/{name}.png" alt="{html.escape(caption)}">'
                      f"<figcaption>{html.escape(caption)}</figcaption></figure>")
     return _page("coverage-drl report", "\n".join(parts))
 
@@ -128,10 +153,13 @@ def build(notebooks: list[Path], figures: Path = FIGURES, readme: Path = REPO / 
     if out.exists():
         shutil.rmtree(out)
     (out / "figures").mkdir(parents=True)
-    for png in figures.glob("*.png"):
-        shutil.copy2(png, out / "figures" / png.name)
+    for png in _pngs(figures):
+        target = out / "figures" / png.relative_to(figures)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(png, target)
     for name in re.findall(r"\]\(figures/([^)\s]+\.png)\)", readme.read_text()):
         if not (out / "figures" / name).exists() and (readme.parent / "figures" / name).exists():
+            (out / "figures" / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(readme.parent / "figures" / name, out / "figures" / name)
     pages = [_notebook_page(nb, out) for nb in notebooks]
     (out / "README.html").write_text(_page("README", render_markdown(readme.read_text())))

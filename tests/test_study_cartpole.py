@@ -1,18 +1,16 @@
-"""The confirmatory protocol and the statistics of its verdict table."""
+"""The first study (`replication.studies.cartpole`) and the statistics of its table."""
 
 import itertools
-import json
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from replication import protocol
-from replication.analysis import effects, render, stats, verdict
+from replication.analysis import effects, render, stats
+from replication.analysis.endpoints import greedy_endpoints
 from replication.coverage import lattice_cells
-
-NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
+from replication.studies import cartpole, publish, rows, study_spec
+from replication.studies.spec import Evidence
 
 
 def test_sign_flip_test_equals_an_exact_enumeration_at_small_n():
@@ -92,20 +90,19 @@ def test_lattice_cells_counts_distinct_standardized_cells():
 
 
 def test_greedy_endpoints_choose_on_selection_episodes_and_score_on_fresh_ones():
-    p = protocol.PROTOCOL.scaled(selection_episodes=2, fresh_episodes=2, early_episodes=100)
-    rows = []
+    rows_ = []
     # checkpoint 50 looks best on its selection episodes (500) but scores 100 on fresh ones
     for episode, selection, fresh in ((50, 500, 100), (100, 480, 480), (150, 200, 200)):
         for j in range(4):
-            rows.append({"seed": 7, "episode": episode, "steps": 20 * episode, "eval": j,
-                         "return": float(selection if j < 2 else fresh)})
-    out = verdict.greedy_endpoints(pd.DataFrame(rows), p, episodes=1000)
+            rows_.append({"seed": 7, "episode": episode, "steps": 20 * episode, "eval": j,
+                          "return": float(selection if j < 2 else fresh)})
+    out = greedy_endpoints(pd.DataFrame(rows_), 2, 475.0, 100, episodes=1000)
     assert out.loc[7, "greedy_best"] == 100.0
     assert out.loc[7, "episodes_to_solve"] == 100.0  # checkpoint 50's mean is 300
     assert out.loc[7, "greedy_auc"] == pytest.approx((300 + 480) / 2)
     assert out.loc[7, "solved"] and out.loc[7, "steps_to_solve"] == 2000
-    never = verdict.greedy_endpoints(pd.DataFrame([{**r, "return": 10.0} for r in rows]), p,
-                                     episodes=1000)
+    never = greedy_endpoints(pd.DataFrame([{**r, "return": 10.0} for r in rows_]), 2, 475.0,
+                             100, episodes=1000)
     assert never.loc[7, "episodes_to_solve"] == 1000 and not never.loc[7, "solved"]
     assert never.loc[7, "steps_to_solve"] == 3000  # censored at the last checkpoint
 
@@ -118,94 +115,73 @@ def test_sign_verdict(estimate, p, better, said):
     assert effects.sign_verdict(estimate, p, better) == said
 
 
-def _study(n: int, effect: float):
+STUDY = study_spec("cartpole")
+
+
+def _evidence(n: int, effect: float, solved: int = 12) -> Evidence:
     g = np.random.default_rng(5)
-    seeds = list(range(100, 100 + n))
+    settings = STUDY.scaled({"runs": n, "map_seeds": 2, "permutations": 2000, "resamples": 500})
+    seeds = list(settings.seeds)
     per_seed, maps = {}, {}
     for m, shift in (("baseline", 0.0), ("coverage", effect), ("uniform", effect)):
-        per_seed[m] = pd.DataFrame({e.key: 100 + shift + g.normal(0, 5, n)
-                                    for e in protocol.ENDPOINTS if e.key != "apc_balanced"},
-                                   index=pd.Index(seeds, name="seed"))
+        frame = pd.DataFrame({e.key: 100 + shift + g.normal(0, 5, n) for e in STUDY.endpoints
+                              if e.value is not None}, index=pd.Index(seeds, name="seed"))
+        frame["solved"] = np.arange(n) < (solved if m == "baseline" else n)
+        per_seed[m] = frame
         maps[m] = pd.DataFrame(0.3 + shift / 100 + g.normal(0, 0.02, (2, n)), columns=seeds)
-    balanced = {pair: {m: maps[m] for m in pair} for pair in protocol.COMPARISONS}
-    return per_seed, balanced, protocol.PROTOCOL.scaled(seeds=tuple(seeds), map_seeds=(0, 1),
-                                                        permutations=2000, resamples=500)
+    frames = {"balanced": {pair: {m: maps[m] for m in pair} for pair in STUDY.comparisons}}
+    return Evidence(STUDY, settings, per_seed, frames, {})
 
 
-def test_verdict_rows_are_every_endpoint_times_every_comparison_holm_within_claims():
-    per_seed, balanced, p = _study(12, 20.0)
-    rows = verdict.verdict_rows(per_seed, balanced, p)
-    assert [(r.endpoint, (r.method, r.control)) for r in rows] == [
-        (e.key, pair) for e in protocol.ENDPOINTS for pair in protocol.COMPARISONS]
-    for claim in protocol.FAMILIES:
-        members = [r for r in rows if r.claim == claim]
-        assert [r.p_holm for r in members] == pytest.approx(
-            list(stats.holm([r.p for r in members])))
-    cov = {r.endpoint: r for r in rows if r.control == "baseline"}
+def test_the_balanced_maps_are_crossed_and_more_episodes_to_475_is_worse():
+    found = rows.rows(_evidence(12, 20.0))
+    cov = {r.endpoint: r for r in found if r.control == "baseline"}
     assert cov["reward"].sign == "sign replicates"
     assert cov["episodes_to_solve"].sign == "opposite sign established"  # more is worse
-    assert cov["reward"].paper == protocol.PAPER["reward"] and cov["lattice"].paper is None
-    assert not any(r.confirmatory for r in rows)
-    text = render.verdict_markdown(rows, "note", {"baseline": (3, 12), "coverage": (12, 12)})
-    assert text.startswith("**Not the confirmatory protocol**")
-    assert "baseline: 9 of 12 runs never reached it, coverage: 0 of 12" in text
-    assert "Claim 1" in render.verdict_summary(rows) and "exploratory" in render.verdict_summary(rows)
+    assert cov["reward"].paper == cartpole.PAPER["reward"] and cov["lattice"].paper is None
+    assert cov["apc_balanced"].maps == 2 and cov["reward"].maps == 1
+    assert cov["apc_balanced"].interval.startswith("crossed")
 
 
-def test_the_summary_counts_every_established_sign_both_ways_for_every_comparison():
-    per_seed, balanced, p = _study(12, 20.0)
-    said = render.verdict_summary(verdict.verdict_rows(per_seed, balanced, p))
+def test_the_table_counts_the_censored_runs_and_the_summary_both_signs():
+    done = publish.report(_evidence(12, 20.0, solved=3))
+    assert "baseline: 9 of 12 runs never reached it, coverage: 0 of 12" in done.texts["table"]
+    said = done.texts["summary"]
+    assert "Claim 1" in said and "exploratory" in said
     # more episodes to 475 is worse: an established sign the other way, named
     assert "coverage vs baseline: better on 3 of 4 endpoints, worse on 1 (episodes to the " in said
     assert "coverage vs uniform: better on 0 of 3 endpoints" in said
 
 
-def test_the_paper_is_compared_only_on_its_own_measure_and_in_both_readings():
-    per_seed, balanced, p = _study(12, 20.0)
-    rows = {(r.endpoint, r.control): r for r in verdict.verdict_rows(per_seed, balanced, p)}
-    assert rows[("apc_balanced", "baseline")].paper is None  # reference mode, not per-batch
-    assert rows[("apc_per_batch", "baseline")].paper == protocol.PAPER["apc"]
-    line = next(l for l in render.verdict_markdown(list(rows.values()), "").splitlines()
+def test_the_paper_is_compared_on_its_own_measure_in_both_readings_and_the_deviation_named():
+    done = publish.report(_evidence(12, 20.0))
+    by = {(r.endpoint, r.control): r for r in done.rows}
+    assert by[("apc_balanced", "baseline")].paper is None  # not compared: named as a deviation
+    assert by[("apc_per_batch", "baseline")].paper == cartpole.PAPER["apc"]
+    assert STUDY.endpoint("apc_balanced").paper == cartpole.PAPER["apc"]  # as declared
+    line = next(l for l in done.texts["table"].splitlines()
                 if "per-batch" in l and "vs baseline" in l)
     assert "our 95 % CI" in line and "read as +19.5 pp, our difference's CI" in line
-    assert "smaller than the paper's" not in line
+    assert "Deviation from the study as declared: *APC, reference mode, balanced maps*" in \
+        done.texts["table"]
 
 
-def test_the_fixed_protocol_is_the_confirmatory_one_and_uses_fresh_seeds():
-    assert protocol.PROTOCOL.confirmatory
-    assert not set(protocol.CONFIRMATORY_SEEDS) & set(protocol.EXPLORATORY_SEEDS)
-    assert len(protocol.CONFIRMATORY_SEEDS) >= 50
-    assert protocol.PROTOCOL.train_config("coverage").episodes == 1000
+def test_the_fixed_study_uses_fresh_seeds():
+    assert not set(cartpole.SEEDS) & set(cartpole.EXPLORATORY_SEEDS)
+    assert len(cartpole.SEEDS) >= 50
+    assert STUDY.settings.train_config("coverage").episodes == 1000
     with pytest.raises(ValueError, match="lattice_primary"):
-        protocol.PROTOCOL.scaled(lattice_primary=0.3)
-    with pytest.raises(ValueError, match="unknown endpoint"):
-        protocol.endpoint("nope")
-
-
-def test_the_verdict_notebook_takes_its_endpoints_and_seeds_from_the_protocol():
-    cells = json.loads((NOTEBOOKS / "05_verdict.ipynb").read_text())["cells"]
-    code = "\n".join("".join(c["source"]) for c in cells if c["cell_type"] == "code")
-    assert "notebook_protocol(params)" in code and "verdict.verdict_rows" in code
-    for e in protocol.ENDPOINTS:  # no endpoint is redefined or retyped in the notebook
-        assert f'"{e.key}"' not in code and f"'{e.key}'" not in code
-    assert "range(100" not in code and "19.5" not in code and "42.3" not in code
-
-
-def test_the_notebooks_defaults_are_the_fixed_protocol():
-    from replication.experiment.confirmatory import notebook_protocol
-    from replication.tools.notebook import _literal_defaults, _parameters_cell
-
-    defaults = _literal_defaults(_parameters_cell("05_verdict"))
-    assert notebook_protocol(defaults) == protocol.PROTOCOL
-    assert notebook_protocol({**defaults, "runs": 10}).seeds == protocol.CONFIRMATORY_SEEDS[:10]
+        STUDY.scaled({"lattice_primary": 0.3})
+    with pytest.raises(ValueError, match="has no endpoint 'nope'"):
+        STUDY.endpoint("nope")
+    assert STUDY.scaled({"runs": 10}).seeds == cartpole.SEEDS[:10]
+    assert STUDY.scaled({"map_seeds": 7}).map_seeds == tuple(range(7))
 
 
 def test_the_plain_verdict_says_what_the_rows_say_in_words():
-    per_seed, balanced, p = _study(12, 20.0)
-    rows = verdict.verdict_rows(per_seed, balanced, p)
-    said = render.verdict_plain(rows)
-    assert said.startswith("(Exploratory rows.) Coverage maximization raises APC")
+    said = publish.report(_evidence(12, 20.0)).texts["plain"]
+    assert "Coverage maximization raises APC" in said.split("\n\n", 1)[1]
     assert "uniformly over the same box does as well" in said  # uniform = coverage here
     assert "+42.3 % reward claim replicates in sign" in said
-    flat, _, _ = _study(12, 0.0)
-    assert "does not raise APC" in render.verdict_plain(verdict.verdict_rows(flat, balanced, p))
+    flat = publish.report(_evidence(12, 0.0)).texts["plain"]
+    assert "does not raise APC" in flat

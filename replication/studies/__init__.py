@@ -1,0 +1,16 @@
+"""Confirmatory studies, each declared once as a `Study` (`replication.studies.spec`) in its own
+module and registered by name (`register_study`): the paper's CartPole claims (`cartpole`),
+coverage by the agent under a stable learner (`agent_coverage`) and the highway claim
+(`highway`). One path runs, publishes and verifies every one of them (`run`, `publish`,
+``make verify``); a new study is one module with one `register_study` call and one notebook.
+"""
+
+from replication.studies.registry import (register_study, studies, study_of_notebook,
+                                          study_spec, unregister_study)
+from replication.studies.spec import (Endpoint, Evidence, EvidenceFile, Measure, Measured,
+                                      Parameter, Study)
+
+from replication.studies import cartpole, agent_coverage, highway  # noqa: E402,F401,I001  (register, in order)
+
+__all__ = ["Study", "Endpoint", "Measure", "EvidenceFile", "Parameter", "Measured", "Evidence",
+           "register_study", "study_spec", "studies", "study_of_notebook", "unregister_study"]

@@ -1,0 +1,87 @@
+"""What studies measure of their runs besides training: the runs with their APC pass, APC under
+maps pooled over methods, and lattices in the raw state space. Each is cached in the store like
+any sweep, so a rerun trains and measures nothing twice.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from replication.coverage import lattice_cells
+from replication.experiment.config import CoverageConfig, TrainConfig
+from replication.experiment.engine import run_sweep
+from replication.experiment.measure import final_apc
+from replication.experiment.results import RunTables, load, load_coverage
+from replication.experiment.store import state_columns
+
+__all__ = ["trained_and_measured", "final_reference_apc", "random_policy_states",
+           "lattice_table", "agent_lattice", "LATTICE_FACTORS"]
+
+LATTICE_FACTORS = (0.5, 1.0, 2.0)
+"""Agent-lattice cell sides as multiples of the primary one (1.0); the others are sensitivity
+rows."""
+
+
+def trained_and_measured(configs: dict[str, TrainConfig], seeds: list[int],
+                         measure: CoverageConfig, root: str | Path, workers: int | None,
+                         progress: bool) -> dict[str, RunTables]:
+    """Train `configs` (method -> config) on `seeds` and measure them under `measure` (cached
+    in the store at `root`); method -> its tables, with that pass as ``coverage``."""
+    run_sweep(configs.values(), seeds, coverage=measure, root=root, workers=workers,
+              progress=progress)
+    return {m: load(root, c, measure, seeds) for m, c in configs.items()}
+
+
+def final_reference_apc(configs: dict[str, TrainConfig], seeds: list[int],
+                        maps: list[CoverageConfig], map_seeds: tuple[int, ...], root: str | Path,
+                        workers: int | None, progress: bool) -> dict[str, pd.DataFrame]:
+    """Each map's reference-mode pass over the trained `configs` (one sweep per map), then
+    method -> final APC, a row per map of `map_seeds` and a column per seed."""
+    for measure in maps:
+        run_sweep(configs.values(), seeds, coverage=measure, root=root, workers=workers,
+                  progress=progress)
+    return {m: pd.DataFrame([final_apc(load_coverage(root, c, measure, seeds), "reference")
+                             for measure in maps], index=pd.Index(map_seeds, name="map"))
+            for m, c in configs.items()}
+
+
+def random_policy_states(env: str, states: int) -> np.ndarray:
+    """`states` random-policy states of `env` from its default starts (stream seed 0): the units
+    of a lattice, fixed by the env, not by any compared run."""
+    from replication.envs.registry import env_spec
+    from replication.envs.rollouts import random_rollout_states
+
+    made, _ = env_spec(env).make(None)
+    sample = random_rollout_states(made, None, states, 0)
+    made.close()
+    return sample
+
+
+def lattice_table(states: pd.DataFrame, center: np.ndarray, scale: np.ndarray,
+                  cells: tuple[float, ...]) -> pd.DataFrame:
+    """Occupied lattice cells of each seed's stored states (all batches), per cell side."""
+    columns = state_columns(states)
+    rows = {int(seed): {cell: lattice_cells(run[columns].to_numpy(np.float64), center, scale,
+                                            cell) for cell in cells}
+            for seed, run in states.groupby("seed", sort=True)}
+    return pd.DataFrame.from_dict(rows, orient="index").rename_axis("seed")
+
+
+def agent_lattice(states: pd.DataFrame, unit: np.ndarray, min_step: int,
+                  factors: tuple[float, ...] = LATTICE_FACTORS) -> pd.DataFrame:
+    """Occupied lattice cells of each seed's stored states from step `min_step` (all batches),
+    per cell factor; a seed with no such state occupies 0 cells."""
+    if "step" not in states.columns:
+        raise ValueError("the agent lattice needs each state's episode step: train with "
+                         "TrainConfig(record_steps=True)")
+    columns = state_columns(states)
+    late = states[states["step"].to_numpy() >= min_step]
+    rows = {}
+    for seed in sorted(states["seed"].unique()):
+        run = late[late["seed"].to_numpy() == seed][columns].to_numpy(np.float64)
+        rows[int(seed)] = {f: (lattice_cells(run, np.zeros(len(unit)), unit, f) if len(run)
+                               else 0) for f in factors}
+    return pd.DataFrame.from_dict(rows, orient="index").rename_axis("seed")

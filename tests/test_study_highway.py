@@ -1,0 +1,63 @@
+"""The highway study (`replication.studies.highway`): highway-env's recipe, its greedy halves."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from replication.analysis.endpoints import greedy_halves
+from replication.experiment.config import TrainConfig
+from replication.experiment.paths import FIGURES
+from replication.studies import highway, publish, study_spec
+from replication.studies.spec import Evidence
+
+STUDY = study_spec("highway")
+
+
+def test_an_early_window_past_the_run_is_refused_by_value():
+    with pytest.raises(ValueError, match="early_episodes=300 must lie in"):
+        STUDY.scaled({"early_episodes": 300})
+
+
+def test_the_runs_are_highways_recipe_with_steps_recorded_and_greedy_checkpoints():
+    config = STUDY.settings.train_config("coverage")
+    default = TrainConfig.default("highway", "coverage")
+    assert config.dqn == default.dqn and config.starts == default.starts
+    assert (config.env_id, config.episodes, config.k) == ("highway-fast-v0", 300, 50)
+    assert config.record_steps and config.eval_every == 50 and config.eval_episodes == 10
+    maps = STUDY.settings.balanced_maps()
+    assert [m.reference_seed for m in maps] == [0, 1, 2]
+    assert all(m.reference == "pooled" and m.pooled_methods == highway.METHODS for m in maps)
+    assert STUDY.settings.coverage().min_step == highway.MIN_STEP == 10
+
+
+def test_greedy_halves_split_the_fresh_episodes_at_early_episodes():
+    greedy = pd.DataFrame({"seed": [1] * 8, "episode": [50, 50, 100, 100, 150, 150, 200, 200],
+                           "eval": [0, 1] * 4, "return": [99.0, 1, 99, 3, 99, 5, 99, 7]})
+    halves = greedy_halves(greedy, 1, early=100)
+    assert halves.loc[1].tolist() == [2.0, 6.0]  # (1 + 3) / 2 early, (5 + 7) / 2 late: no 99
+    with pytest.raises(ValueError, match="no fresh episodes"):
+        greedy_halves(greedy, 2, early=100)
+
+
+def test_the_plain_sentences_name_each_endpoint_then_its_verdict():
+    g = np.random.default_rng(7)
+    settings = STUDY.scaled({"runs": 12, "permutations": 2000, "resamples": 500})
+    seeds = list(settings.seeds)
+    per_seed = {m: pd.DataFrame({e.key: 100 + shift + g.normal(0, 5, 12) for e in STUDY.endpoints},
+                                index=pd.Index(seeds, name="seed"))
+                for m, shift in (("baseline", 0.0), ("coverage", 20.0), ("uniform", 20.0))}
+    done = publish.report(Evidence(STUDY, settings, per_seed, {}, {}))
+    said = done.texts["plain"]
+    assert "holds here on both measures" in said
+    assert "the RRT adds no coverage we could show" in said
+    for key in ("reward", "greedy_best", "greedy_early", "greedy_late"):
+        name = STUDY.endpoint(key).name.format(**{"last": 100, "early_window": "1-150",
+                                                   "late_window": "151-300"})
+        assert f"{name}: " in said
+    assert f"from step {highway.MIN_STEP}: " in said and "balanced maps: " in said
+    assert done.texts["table"].count("\n| highway: ") == len(done.rows)
+
+
+def test_the_committed_balanced_maps_are_the_fixed_map_seeds():
+    maps = pd.read_csv(FIGURES / "studies/highway/balanced.csv")
+    assert sorted(maps["map"].unique()) == list(STUDY.settings.map_seeds)
