@@ -17,7 +17,7 @@ depend on its speed).
    (scipy.stats.bootstrap, independent samples) of the difference ours - SB3. Parity is shown when
    the whole interval lies inside [-margin, +margin]; "not shown" otherwise (a wide interval is not
    a difference either).
-3. **The zoo preset** (`DQNConfig.zoo_cartpole`: 256x256, 128 gradient steps every 256 env steps)
+3. **The zoo preset** (`replication.envs.registry.zoo_dqn("cartpole")`: 256x256, 128 gradient steps every 256 env steps)
    on its 5e4-step budget: ours `--zoo-seeds` batched against SB3 one seed at a time
    (`--zoo-sb3-seeds`), the throughput ratio where the compute per step is larger.
 """
@@ -33,7 +33,8 @@ from multiprocessing import get_context
 import numpy as np
 from scipy.stats import bootstrap
 
-from replication.dqn import ZOO_CARTPOLE_STEPS, DQNConfig
+from replication.dqn import DQNConfig
+from replication.envs.registry import ZOO_STEPS, zoo_dqn
 
 TARGET_RATIO = 20.0
 CORE = sorted(os.sched_getaffinity(0))[0]
@@ -89,7 +90,7 @@ def ours_run(seeds: list[int], episodes: int | None, steps: int | None,
     """Our batched DQN on `seeds`: (returns per seed, env steps of all seeds, seconds)."""
     _pin()
     from replication.experiment.config import NO_EPISODE_LIMIT
-    from replication.experiment.engine import train_learner
+    from replication.experiment.training import train_learner
     from replication.envs.tasks import CartPoleTask
 
     start = time.perf_counter()
@@ -148,7 +149,7 @@ def main() -> None:
                         help="equivalence margin of the parity test, return points")
     parser.add_argument("--zoo-seeds", type=int, default=10)
     parser.add_argument("--zoo-sb3-seeds", type=int, default=3)
-    parser.add_argument("--zoo-steps", type=int, default=ZOO_CARTPOLE_STEPS,
+    parser.add_argument("--zoo-steps", type=int, default=ZOO_STEPS["cartpole"],
                         help="env steps of the zoo runs (the zoo's budget)")
     args = parser.parse_args()
     config = DQNConfig()
@@ -165,7 +166,7 @@ def main() -> None:
     print(f"\n**throughput ratio ours / SB3: {ratio:.1f}x** (target >= {TARGET_RATIO:.0f}x: "
           f"{'met' if ratio >= TARGET_RATIO else 'missed'})\n")
     parity(args, config)
-    zoo = DQNConfig.zoo_cartpole()
+    zoo = zoo_dqn("cartpole")
     z_ours, z_sb3 = throughput(args, zoo, None, args.zoo_steps, args.zoo_seeds,
                                args.zoo_sb3_seeds)
     print(f"\nzoo preset ({args.zoo_steps} env steps; ours {args.zoo_seeds} seeds batched): "

@@ -2,7 +2,7 @@
 ``python benchmarks/scaling.py [--store PATH] [--validate] [--out FILE]``.
 
 Every training and coverage chunk's manifest records the wall time of the pool task that wrote it
-and the task's id (`replication.experiment.engine.train_chunk`, `measure_chunk`); every
+and the task's id (`replication.experiment.training.train_chunk`, `measure_chunk`); every
 reference map's ``map.json`` its fit time. From those, `task_costs` gives each run's cost: its
 training chunk's time shared over the chunk's runs by their env steps, and its share of each
 coverage pass; `predict` replays the engine's schedule for W workers by list scheduling: the
@@ -101,7 +101,7 @@ def _merged_groups(groups: list[list]) -> list[list]:
 
 
 def _interleaved(runs: list[tuple[str, int]]) -> list[tuple[str, int]]:
-    """The runs in the order `replication.experiment.engine._split` cuts them: by each seed's
+    """The runs in the order `replication.experiment.planning.split` cuts them: by each seed's
     rank within its run's config, so that every chunk holds a share of every method."""
     dirs = sorted({d for d, _ in runs})
     by_dir = {d: sorted(s for e, s in runs if e == d) for d in dirs}

@@ -35,7 +35,7 @@ from replication.fast.torch import adam_update, backward, hand_backward
 from replication.matmul import baddbmm, bmm, sqrt
 from replication.seeding import rng
 
-__all__ = ["DQNConfig", "ZOO_CARTPOLE_STEPS", "ZOO_MOUNTAINCAR_STEPS", "ZOO_ACROBOT_STEPS", "StackedDQN", "Params", "forward", "q_values", "init_params"]
+__all__ = ["DQNConfig", "StackedDQN", "Params", "forward", "q_values", "init_params"]
 
 
 @dataclass(frozen=True)
@@ -116,41 +116,6 @@ class DQNConfig:
                 raise ValueError(f"DQNConfig.{name}={getattr(self, name)!r} is out of range: "
                                  f"it must be {allowed}")
 
-    @classmethod
-    def zoo_cartpole(cls) -> "DQNConfig":
-        """The stable-baselines3 zoo's tuned CartPole-v1 recipe (``hyperparams/dqn.yml`` at commit
-        ce95481b of DLR-RM/rl-baselines3-zoo): MLP 256x256, lr 2.3e-3, batch 64, buffer 100k,
-        learning starts 1000, gamma 0.99, target update every 10 steps, 128 gradient steps every
-        256 env steps, epsilon to 0.04 over 16 % of its budget of 5e4 env steps (8000 steps).
-        Its budget is `ZOO_CARTPOLE_STEPS` env steps."""
-        return cls(hidden=(256, 256), learning_rate=2.3e-3, batch_size=64, buffer_size=100_000,
-                   learning_starts=1000, gamma=0.99, target_update_interval=10, train_freq=256,
-                   gradient_steps=128, exploration_final_eps=0.04,
-                   exploration_steps=int(0.16 * ZOO_CARTPOLE_STEPS))
-
-    @classmethod
-    def zoo_mountaincar(cls) -> "DQNConfig":
-        """The zoo's MountainCar-v0 recipe (``hyperparams/dqn.yml`` at ce95481b): MLP 256x256,
-        lr 4e-3, batch 128, buffer 10000, learning starts 1000, gamma 0.98, target update every
-        600 steps, 8 gradient steps every 16 env steps, epsilon to 0.07 over 20 % of its budget
-        of `ZOO_MOUNTAINCAR_STEPS` (1.2e5) env steps."""
-        return cls(hidden=(256, 256), learning_rate=4e-3, batch_size=128, buffer_size=10_000,
-                   learning_starts=1000, gamma=0.98, target_update_interval=600, train_freq=16,
-                   gradient_steps=8, exploration_final_eps=0.07,
-                   exploration_steps=int(0.2 * ZOO_MOUNTAINCAR_STEPS))
-
-    @classmethod
-    def zoo_acrobot(cls) -> "DQNConfig":
-        """The zoo's Acrobot-v1 recipe (``hyperparams/dqn.yml`` at ce95481b): MLP 256x256,
-        lr 6.3e-4, batch 128, buffer 50000, learning starts 0, gamma 0.99, target update every
-        250 steps, train every 4 env steps with ``gradient_steps: -1`` (as many gradient steps
-        as env steps collected: 4), epsilon to 0.1 over 12 % of its budget of
-        `ZOO_ACROBOT_STEPS` (1e5) env steps."""
-        return cls(hidden=(256, 256), learning_rate=6.3e-4, batch_size=128, buffer_size=50_000,
-                   learning_starts=0, gamma=0.99, target_update_interval=250, train_freq=4,
-                   gradient_steps=4, exploration_final_eps=0.1,
-                   exploration_steps=int(0.12 * ZOO_ACROBOT_STEPS))
-
     def lr(self, t: int) -> float:
         """The learning rate after `t` env steps."""
         if self.learning_rate_final is None:
@@ -164,14 +129,6 @@ class DQNConfig:
         return self.exploration_initial_eps + fraction * (
             self.exploration_final_eps - self.exploration_initial_eps
         )
-
-
-ZOO_CARTPOLE_STEPS = 50_000
-"""The zoo's CartPole-v1 budget (``n_timesteps: 5e4``)."""
-ZOO_MOUNTAINCAR_STEPS = 120_000
-"""The zoo's MountainCar-v0 budget (``n_timesteps: 1.2e5``)."""
-ZOO_ACROBOT_STEPS = 100_000
-"""The zoo's Acrobot-v1 budget (``n_timesteps: 1e5``)."""
 
 
 # ----------------------------------------------------------------------------- networks

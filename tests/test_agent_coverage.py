@@ -6,6 +6,7 @@ import pandas as pd
 import pytest
 
 import replication.experiment.engine as engine
+from replication.experiment.results import load
 from replication.coverage import CoverageTracker
 from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.studies.measures import agent_lattice
@@ -27,8 +28,8 @@ def test_recording_steps_adds_a_step_column_and_changes_nothing_else(tmp_path, t
     steps = engine.run_config(tiny(record_steps=True), [0, 1], root=tmp_path, workers=1,
                               progress=False)
     assert plain != steps  # another identity, so neither run is reused for the other
-    a = engine.load(tmp_path, tiny()).states
-    b = engine.load(tmp_path, tiny(record_steps=True)).states
+    a = load(tmp_path, tiny()).states
+    b = load(tmp_path, tiny(record_steps=True)).states
     assert "step" not in a.columns
     pd.testing.assert_frame_equal(a, b.drop(columns="step"))
     data = {k: v for k, v in tiny().__dict__.items() if k != "record_steps"}
@@ -38,7 +39,7 @@ def test_recording_steps_adds_a_step_column_and_changes_nothing_else(tmp_path, t
 def test_each_stored_step_counts_from_the_episodes_start_state(tmp_path, tiny):
     config = tiny(record_steps=True)  # states_per_batch above any batch: every state kept
     engine.run_config(config, [3], root=tmp_path, workers=1, progress=False)
-    tables = engine.load(tmp_path, config)
+    tables = load(tmp_path, config)
     lengths = tables.episodes.sort_values("episode")["length"].to_numpy()
     expected = np.concatenate([np.arange(n) for n in lengths])
     assert tables.states["step"].to_numpy().tolist() == expected.tolist()
@@ -49,7 +50,7 @@ def test_a_subsample_keeps_each_states_own_step(tmp_path, tiny):
     small = tiny(record_steps=True, states_per_batch=50)
     for config in (full, small):
         engine.run_config(config, [4], root=tmp_path, workers=1, progress=False)
-    a, b = (engine.load(tmp_path, c).states for c in (full, small))
+    a, b = (load(tmp_path, c).states for c in (full, small))
     columns = [*state_columns(a), "step"]
     merged = b[columns].merge(a[columns], how="left", indicator=True)
     assert len(b) == 100 and (merged["_merge"] == "both").all()
@@ -59,7 +60,7 @@ def test_min_step_measures_only_the_states_from_step_t(tmp_path, tiny):
     config = tiny(record_steps=True)
     late = CoverageConfig(**{**PER_BATCH.__dict__, "min_step": 5})
     engine.run_config(config, [1], coverage=late, root=tmp_path, workers=1, progress=False)
-    tables = engine.load(tmp_path, config, late)
+    tables = load(tmp_path, config, late)
     states = tables.states[tables.states["step"] >= 5]
     tracker = CoverageTracker(late.cell_size, mode="per-batch", seed=1,
                               max_embedded=late.per_batch_fit_states)
@@ -92,7 +93,7 @@ def test_the_default_setting_reproduces_the_per_batch_pass_and_cells_reuse_its_f
     assert len(grid) == 2 * 2 * 3
     for method, c in configs.items():
         for measure in (cover, wide):
-            final = engine.load(tmp_path, c, measure).coverage.groupby("seed")["apc"].last()
+            final = load(tmp_path, c, measure).coverage.groupby("seed")["apc"].last()
             ours = grid[(grid["method"] == method) & (grid["setting"] == "ours")
                         & (grid["cell_size"] == measure.cell_size)].set_index("seed")["apc"]
             assert ours.to_dict() == final.to_dict()

@@ -6,7 +6,8 @@ import pytest
 
 from replication.envs.adapters import CLASSIC_IDS, classic_adapter, make_classic
 from replication.experiment.config import TrainConfig
-from replication.experiment.engine import load, run_config
+from replication.experiment.engine import run_config
+from replication.experiment.results import load
 from replication.envs.registry import make_task
 from replication.envs.tasks import ClassicTask
 

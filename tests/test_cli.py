@@ -15,7 +15,7 @@ import pytest
 from replication.experiment import engine
 from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.experiment.paths import REPO
-from replication.experiment.results import load_folder
+from replication.experiment.results import load, load_folder
 from replication.tools.cli import main as cli
 
 BASE = ["run", "--env", "cartpole", "--method", "baseline", "--seeds", "0-1"]
@@ -126,7 +126,7 @@ def test_a_run_ends_with_what_it_did_and_a_rerun_reuses_it(tmp_path, capsys):
     said = next(line for line in first.splitlines() if line.startswith("load them: "))
     scope: dict = {}
     exec(said.removeprefix("load them: "), scope)  # the printed line, run as a user pastes it
-    expected = engine.load(tmp_path, *_configs(), [0, 1])
+    expected = load(tmp_path, *_configs(), [0, 1])
     for kind in ("episodes", "states", "coverage", "embeddings"):
         pd.testing.assert_frame_equal(getattr(scope["tables"], kind), getattr(expected, kind))
     run_folder = next(line.split(": ", 1)[1] for line in first.splitlines()

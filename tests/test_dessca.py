@@ -64,7 +64,7 @@ def test_it_prefers_regions_not_yet_visited():
 
 def test_visited_states_and_scores_reach_it_in_training():
     from replication.dqn import DQNConfig
-    from replication.experiment.engine import train_learner
+    from replication.experiment.training import train_learner
     from replication.methods import make_selectors
     from replication.experiment.config import TrainConfig
     from replication.envs.tasks import CartPoleTask

@@ -100,7 +100,7 @@ def test_flushing_denormals_changes_no_byte(reference, tmp_path, monkeypatch):
 def test_training_leaves_the_denormal_mode_as_it_found_it():
     import numpy as np
 
-    from replication.experiment.engine import _flushing, train_learner
+    from replication.experiment.training import flushing as _flushing, train_learner
     from replication.envs.tasks import CartPoleTask
 
     assert not _flushing()

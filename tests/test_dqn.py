@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from replication.dqn import DQNConfig, q_values
-from replication.experiment.engine import train_learner
+from replication.experiment.training import train_learner
 from replication.envs.registry import make_task
 from replication.envs.tasks import CartPoleTask
 
@@ -235,12 +235,14 @@ def test_truncated_transitions_bootstrap_and_terminated_ones_do_not():
 
 
 def test_zoo_preset_reads_the_zoo_recipe():
-    from replication.dqn import ZOO_CARTPOLE_STEPS
+    from replication.envs.registry import ZOO_STEPS, zoo_dqn
 
-    zoo = DQNConfig.zoo_cartpole()
+    zoo = zoo_dqn("cartpole")
     assert (zoo.hidden, zoo.learning_rate, zoo.train_freq, zoo.gradient_steps) == (
         (256, 256), 2.3e-3, 256, 128)
-    assert zoo.exploration_steps == 0.16 * ZOO_CARTPOLE_STEPS and zoo.target_update_interval == 10
+    assert zoo.exploration_steps == 0.16 * ZOO_STEPS["cartpole"] and zoo.target_update_interval == 10
+    with pytest.raises(ValueError, match="no DQN recipe for 'highway'"):
+        zoo_dqn("highway")
 
 
 def _autograd_update(learner, batch, mask):

@@ -9,6 +9,8 @@ import pytest
 import torch
 
 import replication.experiment.engine as engine
+from replication.experiment.planning import split
+from replication.experiment.results import load
 from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.dqn import DQNConfig
 from replication.methods import CoverageParams
@@ -36,7 +38,7 @@ def test_run_writes_the_documented_files(tmp_path):
     assert out == tmp_path / "cartpole" / "coverage" / config.hash
     meta = json.loads((out / "config.json").read_text())
     assert meta["train"]["method"] == "coverage" and "git_commit" in meta and "versions" in meta
-    tables = engine.load(tmp_path, config, COVERAGE)
+    tables = load(tmp_path, config, COVERAGE)
     episodes = tables.episodes
     assert set(episodes.columns) >= {"seed", "episode", "return", "length", "start_x",
                                      "start_theta", "explored", "start_epsilon", "dqn_epsilon"}
@@ -130,7 +132,7 @@ def test_coverage_change_needs_no_retraining(tmp_path, monkeypatch):
     monkeypatch.setattr(engine, "train_chunk", lambda *a, **k: pytest.fail("retrained"))
     other = CoverageConfig(cell_size=5.0, modes=("reference",), reference_states=200)
     engine.run_config(config, [0], coverage=other, root=tmp_path, workers=1, progress=False)
-    tables = engine.load(tmp_path, config, other)
+    tables = load(tmp_path, config, other)
     assert set(tables.coverage["mode"]) == {"reference"}
 
 
@@ -215,7 +217,7 @@ def test_pooled_reference_depends_on_its_members_and_is_never_reused(tmp_path):
     engine.run_sweep(configs, [0, 1], coverage=three, root=tmp_path, workers=1, progress=False)
     maps = list((tmp_path / "cartpole" / "reference").iterdir())
     assert len(maps) == 2  # the three-method pool was fitted anew, not reused
-    tables = engine.load(tmp_path, configs[1], three, [0, 1])
+    tables = load(tmp_path, configs[1], three, [0, 1])
     assert tables.coverage["apc"].between(0, 1).all()
     assert tables.coverage["outside"].between(0, 1).all()
 
@@ -235,7 +237,7 @@ def test_default_reference_is_fitted_on_the_envs_own_starts(tmp_path):
 def test_split_gives_every_chunk_its_share_of_every_method(size):
     configs = [tiny(m) for m in ("baseline", "coverage", "uniform", "dessca")]
     pairs = [(c, s) for c in configs for s in range(10)]
-    jobs = engine._split(pairs, size)
+    jobs = split(pairs, size)
     got = [(c.method, s) for parts in jobs for c, seeds in parts for s in seeds]
     assert sorted(got) == sorted((c.method, s) for c, s in pairs)  # each pair once
     assert all(sum(len(seeds) for _, seeds in parts) <= size for parts in jobs)
@@ -247,7 +249,7 @@ def test_split_gives_every_chunk_its_share_of_every_method(size):
 
 def test_split_in_two_halves_every_method():
     configs = [tiny(m) for m in ("baseline", "coverage", "uniform", "dessca")]
-    jobs = engine._split([(c, s) for c in configs for s in range(50)], 100)
+    jobs = split([(c, s) for c in configs for s in range(50)], 100)
     assert [[(c.method, seeds) for c, seeds in parts] for parts in jobs] == [
         [(c.method, list(range(25))) for c in configs],
         [(c.method, list(range(25, 50))) for c in configs]]

@@ -9,7 +9,8 @@ import replication.envs.registry as registry
 from replication.envs.adapters import ClassicControlAdapter
 from replication.envs.tasks import GymTask
 from replication.experiment.config import CoverageConfig, TrainConfig
-from replication.experiment.engine import load, run_sweep
+from replication.experiment.engine import run_sweep
+from replication.experiment.results import load
 from replication.dqn import DQNConfig
 
 

@@ -8,7 +8,7 @@ from gymnasium.utils.env_checker import check_env
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from replication.envs.adapters import CartPoleAdapter, HighwayAdapter, make_cartpole
+from replication.envs.adapters import CartPoleAdapter, make_cartpole
 from replication.envs.highway import make_highway, repair_spacing
 from replication.envs.rollouts import random_rollout_states
 from replication.envs.wrappers import StartStateWrapper

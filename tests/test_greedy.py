@@ -7,7 +7,7 @@ import torch
 from replication.envs.adapters import CartPoleAdapter
 from replication.experiment.config import TrainConfig
 from replication.dqn import DQNConfig
-from replication.experiment.engine import train_learner
+from replication.experiment.training import train_learner
 from replication.experiment.evaluation import greedy_returns
 from replication.envs.greedy import _stream, evaluate_snapshots
 from replication.envs.registry import env_spec

@@ -1,7 +1,6 @@
 """The package's import graph has no cycle (deferred imports inside functions count too)."""
 
 import ast
-from pathlib import Path
 
 from replication.experiment.paths import REPO
 

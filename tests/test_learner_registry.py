@@ -6,7 +6,8 @@ import pytest
 
 import replication.experiment.lockstep as lockstep
 from replication.experiment.config import CoverageConfig, TrainConfig
-from replication.experiment.engine import load, run_sweep
+from replication.experiment.engine import run_sweep
+from replication.experiment.results import load
 from replication.seeding import rng
 
 

@@ -7,7 +7,8 @@ import pytest
 
 import replication.methods as methods
 from replication.experiment.config import CoverageConfig, TrainConfig, apply_overrides
-from replication.experiment.engine import load, run_sweep
+from replication.experiment.engine import run_sweep
+from replication.experiment.results import load
 from replication.dqn import DQNConfig
 from replication.methods import CoverageParams, NoParams
 from replication.seeding import rng

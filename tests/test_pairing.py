@@ -8,6 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import replication.experiment.engine as engine
+from replication.experiment.results import load
 from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.dqn import DQNConfig
 from replication.analysis.learning import learning_effects
@@ -84,7 +85,7 @@ def test_a_small_sweep_and_its_headline_never_raise(tmp_path_factory, runs, k, b
                            eval_every=0) for m in ("baseline", "coverage")]
     seeds = list(range(runs))
     engine.run_sweep(configs, seeds, coverage=coverage, root=root, workers=1, progress=False)
-    runs_by_method = {c.method: engine.load(root, c, coverage, seeds=seeds) for c in configs}
+    runs_by_method = {c.method: load(root, c, coverage, seeds=seeds) for c in configs}
     tables = headline_tables(runs_by_method, ("reference", "per-batch"), 2.0, last=k)
     assert tables and all(tables.values()), "no headline row to check"
     for rows in tables.values():

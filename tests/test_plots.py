@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from replication.analysis import plots
-from replication.experiment.engine import RunTables
+from replication.experiment.results import RunTables
 
 
 def _runs(modes):

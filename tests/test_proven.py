@@ -9,7 +9,8 @@ from dataclasses import replace
 import pytest
 
 from replication.experiment.config import CoverageConfig, TrainConfig
-from replication.experiment.engine import load, run_sweep
+from replication.experiment.engine import run_sweep
+from replication.experiment.results import load
 from replication.fast import proven
 from replication.fast.proven import PROVEN, SWITCH, Proof, RewriteWarning, enabled
 

@@ -22,7 +22,7 @@ def test_a_notebooks_run_time_block_is_filled_from_its_file_and_nothing_else_cha
     import json
 
     from replication.tools.readme import render_notebook
-    from replication.tools.reproduce import run_time_sentence
+    from replication.tools.times import run_time_sentence
 
     (tmp_path / "t.md").write_text(run_time_sentence("01_cartpole", {
         "seconds": 1622.0, "cores": 2, "git_commit": "a5d1bcb" * 6, "date": "2026-12-16"}))
@@ -76,7 +76,7 @@ def test_every_published_executed_copy_says_the_recorded_run_time():
 
 
 def test_a_run_under_a_minute_and_a_half_is_said_in_seconds():
-    from replication.tools.reproduce import run_time_sentence
+    from replication.tools.times import run_time_sentence
 
     r = {"cores": 2, "git_commit": "0" * 40, "date": "2026-12-18"}
     assert "took 22 s on 2 cores" in run_time_sentence("00_apc", {**r, "seconds": 21.8})
@@ -87,7 +87,7 @@ def test_the_readme_says_the_recorded_paper_scale_time():
     import json
 
     from replication.experiment.paths import REPO
-    from replication.tools.reproduce import total_sentence
+    from replication.tools.times import total_sentence
 
     record = json.loads((REPO / "figures" / "reproduce_times.json").read_text())["notebooks"]
     said = total_sentence(record)

@@ -71,7 +71,7 @@ def test_reproduce_lists_the_cells_that_take_the_time(tmp_path, monkeypatch):
     monkeypatch.setattr(reproduce, "NOTEBOOKS", notebooks)
     monkeypatch.setattr(reproduce, "DATA", tmp_path / "data")
     monkeypatch.setattr(reproduce, "FIGURES", tmp_path / "figures")
-    monkeypatch.setattr(reproduce, "MIN_CELL_SECONDS", 0.4)
+    monkeypatch.setattr("replication.tools.times.MIN_CELL_SECONDS", 0.4)
     (tmp_path / "figures").mkdir()
     assert reproduce.main([]) == 0
     path = tmp_path / "data" / "reproduce.json"
@@ -130,7 +130,7 @@ def test_report_alone_compares_the_headlines_in_figures_with_the_committed_ones(
     (figures / "highway_headline.json").write_text(json.dumps(headline("300 episodes", 30.0)))
     committed = {"cartpole": headline("50 runs", 20.0), "highway": headline("400 episodes", 5.0)}
     monkeypatch.setattr(reproduce, "FIGURES", figures)
-    monkeypatch.setattr(reproduce, "_committed_headlines", lambda: committed)
+    monkeypatch.setattr(reproduce, "committed_headlines", lambda: committed)
     assert reproduce.main(["--report"]) == 0
     text = (figures / "reproduction_report.md").read_text()
     assert "| +20.0 % [+19.0, +21.0] | +10.0 % [+9.0, +11.0] | **DIFFERS** |" in text

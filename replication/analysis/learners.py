@@ -18,11 +18,12 @@ import numpy as np
 import pandas as pd
 
 from replication.experiment.config import NO_EPISODE_LIMIT, TrainConfig
-from replication.dqn import ZOO_CARTPOLE_STEPS, DQNConfig
+from replication.dqn import DQNConfig
+from replication.envs.registry import ZOO_STEPS, zoo_dqn
 
 __all__ = ["TUNING_SEEDS", "CRITERION", "tuning_seeds", "comparisons", "STEP_BUDGET", "candidates",
            "grid", "late_greedy", "search_table",
-           "Study", "study_plan", 
+           "LearnerArm", "study_plan", 
            "NO_EPISODE_LIMIT"]
 
 TUNING_SEEDS = tuple(range(1000, 1010))
@@ -49,7 +50,7 @@ def comparisons(methods: Sequence[str]) -> tuple[tuple[str, str], ...]:
 STEP_BUDGET = 100_000
 """Env steps per seed of the step-budget runs: about 60 % of what 1000 episodes of the classic
 DQN take (161k, `benchmarks/dqn_result.md`), well past its peak near episode 250, and twice the
-zoo's CartPole budget (`ZOO_CARTPOLE_STEPS`)."""
+zoo's CartPole budget (`replication.envs.registry.ZOO_STEPS`)."""
 
 
 def candidates() -> dict[str, DQNConfig]:
@@ -105,7 +106,7 @@ def search_table(greedy_by_candidate: dict[str, pd.DataFrame], budget: int) -> p
 
 
 @dataclass(frozen=True)
-class Study:
+class LearnerArm:
     """One learner configuration of the sensitivity study."""
 
     label: str
@@ -129,8 +130,8 @@ class Study:
 
 
 def study_plan(stable: str, *, paper_runs: int, main_runs: int, grid_runs: int,
-               step_budget: int = STEP_BUDGET, zoo_steps: int = ZOO_CARTPOLE_STEPS,
-               grid_points: Sequence[str] | None = None) -> list[Study]:
+               step_budget: int = STEP_BUDGET, zoo_steps: int = ZOO_STEPS["cartpole"],
+               grid_points: Sequence[str] | None = None) -> list[LearnerArm]:
     """The study: the classic DQN on the paper's episodes (the runs of ``01_cartpole``), the
     classic and the `stable` candidate on `step_budget` env steps (`main_runs` seeds each), the
     zoo preset on its own budget (`zoo_steps`, the zoo's 5e4) and the points `grid_points` of the
@@ -142,10 +143,10 @@ def study_plan(stable: str, *, paper_runs: int, main_runs: int, grid_runs: int,
     unknown = [name for name in chosen if name not in points]
     if unknown or len(set(chosen)) != len(chosen):
         raise ValueError(f"grid_points must be distinct names among {list(points)}, got {chosen}")
-    plan = [Study("classic, paper episodes", DQNConfig(), None, paper_runs),
-            Study("classic", DQNConfig(), step_budget, main_runs)]
+    plan = [LearnerArm("classic, paper episodes", DQNConfig(), None, paper_runs),
+            LearnerArm("classic", DQNConfig(), step_budget, main_runs)]
     if stable != "classic":
-        plan.append(Study(f"stable: {stable}", options[stable], step_budget, main_runs))
-    plan.append(Study("zoo preset", DQNConfig.zoo_cartpole(), zoo_steps, grid_runs))
-    plan += [Study(name, points[name], step_budget, grid_runs) for name in chosen]
+        plan.append(LearnerArm(f"stable: {stable}", options[stable], step_budget, main_runs))
+    plan.append(LearnerArm("zoo preset", zoo_dqn("cartpole"), zoo_steps, grid_runs))
+    plan += [LearnerArm(name, points[name], step_budget, grid_runs) for name in chosen]
     return plan

@@ -16,7 +16,7 @@ from replication.envs.adapters import CLASSIC_IDS, HIGHWAY_IDS
 from replication.validation import Registry
 
 __all__ = ["EnvSpec", "register_env", "env_spec", "envs", "make_task", "NO_EPISODE_LIMIT",
-           "HIGHWAY_RRT_STEP"]
+           "HIGHWAY_RRT_STEP", "ZOO", "ZOO_STEPS", "zoo_dqn"]
 
 NO_EPISODE_LIMIT = 10**6
 """The episode count of a step-budget run: more than any budget here allows, so only the env
@@ -129,9 +129,41 @@ def _highway_task(seeds: list[int], env_id: str | None) -> Any:
     return HighwayTask(seeds, env_id=env_id)
 
 
+ZOO = {
+    "cartpole": dict(hidden=(256, 256), learning_rate=2.3e-3, batch_size=64, buffer_size=100_000,
+                     learning_starts=1000, gamma=0.99, target_update_interval=10, train_freq=256,
+                     gradient_steps=128, exploration_final_eps=0.04),
+    "mountaincar": dict(hidden=(256, 256), learning_rate=4e-3, batch_size=128, buffer_size=10_000,
+                        learning_starts=1000, gamma=0.98, target_update_interval=600,
+                        train_freq=16, gradient_steps=8, exploration_final_eps=0.07),
+    "acrobot": dict(hidden=(256, 256), learning_rate=6.3e-4, batch_size=128, buffer_size=50_000,
+                    learning_starts=0, gamma=0.99, target_update_interval=250, train_freq=4,
+                    gradient_steps=4, exploration_final_eps=0.1),
+}
+"""The stable-baselines3 zoo's tuned DQN recipes (``hyperparams/dqn.yml`` at commit ce95481b of
+DLR-RM/rl-baselines3-zoo), as `DQNConfig` fields: CartPole-v1 (MLP 256x256, 128 gradient steps
+every 256 env steps, target update every 10 steps), MountainCar-v0 (8 gradient steps every 16 env
+steps) and Acrobot-v1 (``gradient_steps: -1``: as many gradient steps as env steps collected,
+4). Epsilon decays over `ZOO_EXPLORATION` of the budget `ZOO_STEPS`."""
+
+ZOO_STEPS = {"cartpole": 50_000, "mountaincar": 120_000, "acrobot": 100_000}
+"""The zoo's budgets in env steps (``n_timesteps``: 5e4, 1.2e5, 1e5)."""
+
+ZOO_EXPLORATION = {"cartpole": 0.16, "mountaincar": 0.2, "acrobot": 0.12}
+"""The zoo's ``exploration_fraction``: the share of the budget over which epsilon decays."""
+
+
+def zoo_dqn(env: str) -> Any:
+    """The zoo's DQN recipe for `env` (`ZOO`), epsilon decaying over its share of the budget."""
+    from replication.dqn import DQNConfig
+
+    if env not in ZOO:
+        raise ValueError(f"the zoo has no DQN recipe for {env!r}: choose one of {sorted(ZOO)}")
+    return DQNConfig(**ZOO[env], exploration_steps=int(ZOO_EXPLORATION[env] * ZOO_STEPS[env]))
+
+
 def _classic_defaults(env: str) -> dict:
-    """MountainCar and Acrobot: the zoo's recipe and budget (`DQNConfig.zoo_mountaincar`,
-    `DQNConfig.zoo_acrobot`), with a 64x64 network instead of 256x256 (and, for Acrobot, one
+    """MountainCar and Acrobot: the zoo's recipe and budget (`zoo_dqn`), with a 64x64 network instead of 256x256 (and, for Acrobot, one
     gradient step every 4 env steps instead of 4) so that 10 seeds per method of 4 methods fit
     the time budget (a 256x256 update costs many times a 64x64 one, and the zoo's Acrobot recipe
     makes 1e5 of them per seed). ``04_beyond`` shows whether the smaller learner still learns at
@@ -141,14 +173,9 @@ def _classic_defaults(env: str) -> dict:
     stored every 5,000 env steps rather than every k episodes, for the same reason: by episodes
     that method would keep all its states and the others a subsample, and APC would favour it by
     sample size alone."""
-    from replication.dqn import ZOO_ACROBOT_STEPS, ZOO_MOUNTAINCAR_STEPS, DQNConfig
-
-    if env == "mountaincar":
-        dqn, steps = replace(DQNConfig.zoo_mountaincar(), hidden=(64, 64)), ZOO_MOUNTAINCAR_STEPS
-    else:
-        dqn = replace(DQNConfig.zoo_acrobot(), hidden=(64, 64), gradient_steps=1)
-        steps = ZOO_ACROBOT_STEPS
-    return {"dqn": dqn, "env_steps": steps, "episodes": NO_EPISODE_LIMIT, "k_steps": 5_000,
+    smaller = {"hidden": (64, 64)} if env == "mountaincar" else {"hidden": (64, 64),
+                                                                   "gradient_steps": 1}
+    return {"dqn": replace(zoo_dqn(env), **smaller), "env_steps": ZOO_STEPS[env], "episodes": NO_EPISODE_LIMIT, "k_steps": 5_000,
             "eval_every": 0, "eval_every_steps": 10_000, "eval_episodes": 10}
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from replication.dqn import DQNConfig
-from replication.envs.registry import NO_EPISODE_LIMIT, env_spec, envs
+from replication.envs.registry import NO_EPISODE_LIMIT, env_spec
 from replication.methods import METHODS
 from replication.methods import method as start_method
 from replication.methods import registered as registered_methods

@@ -39,6 +39,7 @@ CODE = {
     "training": ("dqn", "envs.adapters", "envs.greedy", "envs.highway", "envs.tasks",
                   "experiment.codepaths", "experiment.config", "experiment.engine",
                   "experiment.lockstep", "experiment.provenance", "experiment.store",
+                  "experiment.training",
                   "fast.gymnasium", "fast.highway", "fast.kernels", "fast.torch", "matmul",
                   "methods", "methods.dessca", "seeding", "starts", "validation"),
     "coverage": ("coverage", "envs.adapters", "envs.highway", "envs.rollouts", "envs.wrappers",

@@ -10,7 +10,7 @@ import dataclasses
 from typing import Any
 
 from replication.analysis.effects import OPPOSITE, REPLICATES, UNDECIDED, Effect, Equivalence
-from replication.studies.spec import Evidence, Study
+from replication.studies.spec import Evidence
 
 __all__ = ["PAPER_READING", "p_cell", "row_cells", "table", "said", "established",
            "smoke_label", "name_of", "words", "equivalence_bound"]

@@ -69,7 +69,8 @@ def compute(parts: tuple[str, ...] = PARTS, root: Path | None = None) -> dict[st
     """``part/table`` -> SHA-256 of each stored table (episodes, states, greedy, coverage,
     embeddings) of the reference computation's `parts`, trained and measured into `root` (a
     temporary folder by default). Runs of one env share one sweep, as the notebooks run them."""
-    from replication.experiment.engine import load, run_sweep
+    from replication.experiment.engine import run_sweep
+    from replication.experiment.results import load
 
     configs = _configs()
     unknown = set(parts) - set(configs)

@@ -27,7 +27,6 @@ code that is in no commit.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import os
 import sys
@@ -37,9 +36,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from replication.experiment.paths import DATA, FIGURES, NOTEBOOKS, executed_path
 from replication.tools.executed import publish
 from replication.tools.notebook import quick_parameters, scale_values
-from replication.experiment.paths import DATA, FIGURES, NOTEBOOKS, REPO, executed_path
+from replication.tools.reproduction import committed_headlines, write_report
+from replication.tools.times import record_times, rewrite_tables
 
 __all__ = ["notebooks", "quick_parameters", "execute_notebook", "main", "KERNEL", "Plan", "plan"]
 
@@ -100,207 +101,6 @@ def _runtime_dir() -> None:
     stderr otherwise, a line that reads as a failure and is none."""
     if not os.environ.get("XDG_RUNTIME_DIR"):
         os.environ["XDG_RUNTIME_DIR"] = tempfile.mkdtemp(prefix="coverage-drl-runtime-")
-
-
-MIN_CELL_SECONDS = 20
-"""Cells at least this long are listed in the table of where each notebook's time goes."""
-
-
-def cell_times(executed: Path, minimum: float | None = None) -> list[dict]:
-    """The code cells of an executed notebook that took at least `minimum` seconds (default
-    `MIN_CELL_SECONDS`; papermill's own per-cell durations): index, first source line, seconds."""
-    import nbformat
-
-    minimum = MIN_CELL_SECONDS if minimum is None else minimum
-    if not executed.exists():
-        return []
-    cells, section = [], ""
-    for index, cell in enumerate(nbformat.read(executed, as_version=4).cells):
-        if cell.cell_type == "markdown":
-            headings = [line.lstrip("#").strip() for line in cell.source.splitlines()
-                        if line.startswith("#")]
-            section = headings[-1] if headings else section
-        seconds = cell.get("metadata", {}).get("papermill", {}).get("duration")
-        if cell.cell_type == "code" and seconds is not None and seconds >= minimum:
-            first = next((line.strip() for line in cell.source.splitlines() if line.strip()), "")
-            cells.append({"cell": index, "section": section[:80], "source": first[:80],
-                          "seconds": float(seconds)})
-    return cells
-
-
-def _times_markdown(record: dict[str, dict]) -> str:
-    """The latest recorded wall time of every notebook, with the commit and date of its run, then
-    the cells that took most of it."""
-    lines = ["| notebook | wall time | measured at commit | on |", "|---|---|---|---|"]
-    for name, r in sorted(record.items()):
-        lines.append(f"| `{name}` | {r['seconds'] / 60:.1f} min ({r['seconds']:.0f} s) | "
-                     f"`{r['git_commit'][:12]}` | {r['date']} |")
-    total = sum(r["seconds"] for r in record.values())
-    commits = {r["git_commit"] for r in record.values()}
-    lines.append(f"| **all** | **{total / 60:.1f} min** | "
-                 + ("one run" if len(commits) == 1 else "sum over the runs above") + " | |")
-    cores = {r["cores"] for r in record.values()}
-    text = "\n".join(lines) + (
-        f"\n\nMeasured by `make reproduce` (`replication.tools.reproduce`), {', '.join(map(str, sorted(cores)))} "
-        "cores, notebooks in sequence; each notebook's latest run (`--only` runs update their rows). "
-        "A run reuses whatever the store already holds (results of the same config and code), so "
-        "these are the times of those runs; on an empty store every run is trained and measured "
-        "first.\n")
-    cells = [(name, c) for name, r in sorted(record.items()) for c in r.get("cells", [])]
-    if cells:
-        rows = ["| notebook | cell | under the heading | its first line | wall time |",
-                "|---|---|---|---|---|"]
-        rows += [f"| `{name}` | {c['cell']} | {c.get('section', '').replace('|', '/')} | "
-                 f"`{c['source'].replace('|', '/')}` | "
-                 f"{c['seconds'] / 60:.1f} min ({c['seconds']:.0f} s) |" for name, c in cells]
-        text += (f"\nWhere the time goes: the cells of at least {MIN_CELL_SECONDS} s (papermill's "
-                 "per-cell durations in the executed copies, `data/executed/`).\n\n"
-                 + "\n".join(rows) + "\n")
-    return text
-
-
-def _with_cells(record: dict[str, dict], data: Path) -> dict[str, dict]:
-    """`record` with the per-cell times of every run that lacks them (a run just recorded, or one
-    recorded before cells were) read from its executed copy under `data`; the others kept."""
-    for name, r in record.items():
-        r.setdefault("cells", cell_times(executed_path(data, name)))
-    return record
-
-
-def _record_times(times: dict[str, float], run: Plan, report: dict) -> None:
-    import datetime
-
-    from replication.experiment.provenance import git_commit, git_dirty, write_json
-
-    data, quick = run.data, not run.paper
-    commit = git_commit().removesuffix("-dirty")
-    path = data / "reproduce.json"
-    previous = {} if quick else _committed_times()
-    if path.exists():
-        previous.update(json.loads(path.read_text()).get("notebooks", {}))
-    today = datetime.date.today().isoformat()
-    record = {**previous, **{name: {"seconds": seconds, "git_commit": commit, "date": today,
-                                    "cores": os.cpu_count(), "git_dirty": git_dirty()}
-                             for name, seconds in times.items()}}
-    record = _with_cells({name: r for name, r in record.items()
-                          if name in {p.stem for p in notebooks()}}, data)
-    from replication.experiment.codepaths import machine
-
-    write_json(path, {"seconds": times, "total_seconds": sum(times.values()),
-                      "git_commit": commit, "git_dirty": git_dirty(), "cores": os.cpu_count(),
-                      "machine": machine(), "scale": run.scale, "reproduction": report,
-                      "notebooks": record})
-    if not quick:
-        write_json(FIGURES / TIMES, {"notebooks": record})
-        (FIGURES / "reproduce_times.md").write_text(_times_markdown(record))
-        _write_run_times(record)
-
-
-TIMES = "reproduce_times.json"
-"""The committed record of every notebook's latest paper-scale run (the rows of
-``reproduce_times.md``): an ``--only`` run in a fresh clone, whose ``data/`` is empty, keeps the
-rows of the notebooks it did not rerun."""
-
-
-def _committed_times() -> dict[str, dict]:
-    path = FIGURES / TIMES
-    return json.loads(path.read_text()).get("notebooks", {}) if path.exists() else {}
-
-
-RUN_TIMES = "notebook_times"
-"""The folder under the figures of one sentence per notebook on its paper-scale run time, for
-its first markdown cell (`replication.tools.readme` fills the cell's generated block from it)."""
-
-
-def run_time_sentence(name: str, r: dict) -> str:
-    """What a user who opens notebook `name` at its defaults should know about its run time."""
-    took = f"{r['seconds'] / 60:.0f} min" if r["seconds"] >= 90 else f"{r['seconds']:.0f} s"
-    return (f"**Run time.** At its defaults this notebook took {took} on "
-            f"{r['cores']} cores (`make reproduce` at commit `{r['git_commit'][:12]}`, "
-            f"{r['date']}; results already in the store are reused). For a smoke-scale run, start "
-            "JupyterLab with `COVERAGE_DRL_QUICK=1 make lab` (each parameter's `quick` value, "
-            "declared beside it or in the notebook's study, outputs to `data/quick` and "
-            "`figures/quick`), or pass smaller parameters.\n")
-
-
-def total_sentence(record: dict[str, dict]) -> str:
-    """How long `make reproduce` takes at paper scale, from the recorded runs, for the README's
-    commands (a sum of each notebook's latest run: the runs may come from different commits)."""
-    total = sum(r["seconds"] for r in record.values())
-    cores = sorted({r["cores"] for r in record.values()})
-    budget = "above" if total > 3600 else "within"
-    return (f"At paper scale `make reproduce` takes about {total / 60:.0f} min on "
-            f"{'/'.join(map(str, cores))} cores, {budget} the 60-minute target: the sum of each "
-            f"notebook's latest recorded run ({len(record)} notebooks, "
-            "[`figures/reproduce_times.md`](figures/reproduce_times.md), which also says where "
-            "the time goes).\n")
-
-
-TOTAL = "reproduce_total.md"
-"""The figures file of `total_sentence` (a generated block of the README)."""
-
-
-def _write_run_times(record: dict[str, dict]) -> None:
-    folder = FIGURES / RUN_TIMES
-    folder.mkdir(parents=True, exist_ok=True)
-    for name, r in record.items():
-        (folder / f"{name}.md").write_text(run_time_sentence(name, r))
-    (FIGURES / TOTAL).write_text(total_sentence(record))
-
-
-def _rewrite_tables() -> int:
-    path = DATA / "reproduce.json"
-    if not path.exists():
-        print(f"{path} is missing: run `make reproduce` first", file=sys.stderr)
-        return 1
-    record = _with_cells(json.loads(path.read_text()).get("notebooks", {}), DATA)
-    (FIGURES / "reproduce_times.md").write_text(_times_markdown(record))
-    print("[reproduce] figures/reproduce_times.md rewritten from data/reproduce.json")
-    return 0
-
-
-HEADLINES = ("cartpole", "highway")
-"""Experiments whose notebook writes ``figures/<name>_headline.json`` (rows per APC mode)."""
-
-
-def _committed_headlines() -> dict[str, dict]:
-    """name -> the headline committed at HEAD (before this run rewrites it): its rows and its
-    definition line."""
-    import subprocess
-
-    out = {}
-    for name in HEADLINES:
-        shown = subprocess.run(["git", "show", f"HEAD:figures/{name}_headline.json"], cwd=REPO,
-                               capture_output=True, text=True)
-        if shown.returncode == 0:
-            out[name] = json.loads(shown.stdout)
-    return out
-
-
-def _report(committed: dict[str, dict]) -> dict:
-    """Fresh headline numbers beside the committed ones: ``figures/reproduction_report.md``."""
-    from replication.experiment.provenance import atomic_write, git_commit
-    from replication.tools.reproduction import compare_headlines, reproduction_markdown
-
-    comparisons, machines = {}, {}
-    for name in HEADLINES:
-        path = FIGURES / f"{name}_headline.json"
-        if path.exists():
-            fresh, before = json.loads(path.read_text()), committed.get(name, {})
-            comparisons[name] = compare_headlines(
-                before.get("rows", {}), fresh["rows"],
-                same_definition=before.get("definition") == fresh.get("definition"))
-            machines.setdefault("committed", before.get("machine"))
-            machines.setdefault("now", fresh.get("machine"))
-    atomic_write(FIGURES / "reproduction_report.md", lambda tmp: Path(tmp).write_text(
-        reproduction_markdown(comparisons, git_commit(), machines)))
-    differs = [f"{n}: {r['comparison']} {r['metric']} {r['mode']}"
-               for n, rows in comparisons.items() for r in rows if r["agrees"] is False]
-    print("[reproduce] reproduction report: figures/reproduction_report.md; " +
-          (f"{len(differs)} number(s) outside the committed interval: {differs}" if differs
-           else "every number agrees with the committed one (or is new, or was committed under "
-                "another definition)"))
-    return {"differs": differs}
 
 
 def _warn_if_dirty(quick: bool) -> None:
@@ -383,9 +183,9 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     args = _parse(argv)
     if args.tables:
-        return _rewrite_tables()
+        return rewrite_tables(DATA, FIGURES)
     if args.report:
-        _report(_committed_headlines())
+        write_report(committed_headlines(), FIGURES)
         return 0
     todo = notebooks(args.only)
     if not todo:
@@ -403,15 +203,16 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[reproduce] {err}", file=sys.stderr)
             return 1
         return _side_by_side(todo, run, args.scheduler)
-    committed = _committed_headlines() if run.paper else {}
+    committed = committed_headlines() if run.paper else {}
     times: dict[str, float] = {}
+    known = {p.stem for p in notebooks()}
     for notebook in todo:
         if (seconds := _one(notebook, run)) is None:
             return 1
         times[notebook.stem] = seconds
-        _record_times({notebook.stem: seconds}, run, {})  # kept if a later one fails
-    report = _report(committed) if run.paper and not args.only else {}
-    _record_times(times, run, report)
+        record_times({notebook.stem: seconds}, run, {}, known)  # kept if a later one fails
+    report = write_report(committed, FIGURES) if run.paper and not args.only else {}
+    record_times(times, run, report, known)
     _where(run, times, reported=bool(report))
     return 0
 

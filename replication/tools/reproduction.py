@@ -1,11 +1,17 @@
 """The reproduction report of `make reproduce`: each headline number measured now beside the
-one committed before the run (`compare_headlines`), as markdown (`reproduction_markdown`)."""
+one committed before the run (`compare_headlines`), as markdown (`reproduction_markdown`),
+written into ``figures/reproduction_report.md`` after a full paper-scale run (`write_report`)."""
 
 from __future__ import annotations
 
-from replication.analysis.render import interval_cell
+import json
+from pathlib import Path
 
-__all__ = ["compare_headlines", "reproduction_markdown"]
+from replication.analysis.render import interval_cell
+from replication.experiment.paths import FIGURES, REPO
+
+__all__ = ["compare_headlines", "reproduction_markdown", "HEADLINES", "committed_headlines",
+           "write_report"]
 
 
 def _keyed(tables: dict[str, list[dict]]) -> dict[tuple, dict]:
@@ -80,3 +86,46 @@ def reproduction_markdown(comparisons: dict[str, list[dict]], commit: str,
                          f"{fmt(r['fresh'])} | {verdict} |")
         lines.append("")
     return "\n".join(lines)
+
+
+HEADLINES = ("cartpole", "highway")
+"""Experiments whose notebook writes ``figures/<name>_headline.json`` (rows per APC mode)."""
+
+
+def committed_headlines() -> dict[str, dict]:
+    """name -> the headline committed at HEAD (before this run rewrites it): its rows and its
+    definition line."""
+    import subprocess
+
+    out = {}
+    for name in HEADLINES:
+        shown = subprocess.run(["git", "show", f"HEAD:figures/{name}_headline.json"], cwd=REPO,
+                               capture_output=True, text=True)
+        if shown.returncode == 0:
+            out[name] = json.loads(shown.stdout)
+    return out
+
+
+def write_report(committed: dict[str, dict], figures: Path = FIGURES) -> dict:
+    """Fresh headline numbers beside the committed ones: ``figures/reproduction_report.md``."""
+    from replication.experiment.provenance import atomic_write, git_commit
+
+    comparisons, machines = {}, {}
+    for name in HEADLINES:
+        path = figures / f"{name}_headline.json"
+        if path.exists():
+            fresh, before = json.loads(path.read_text()), committed.get(name, {})
+            comparisons[name] = compare_headlines(
+                before.get("rows", {}), fresh["rows"],
+                same_definition=before.get("definition") == fresh.get("definition"))
+            machines.setdefault("committed", before.get("machine"))
+            machines.setdefault("now", fresh.get("machine"))
+    atomic_write(figures / "reproduction_report.md", lambda tmp: Path(tmp).write_text(
+        reproduction_markdown(comparisons, git_commit(), machines)))
+    differs = [f"{n}: {r['comparison']} {r['metric']} {r['mode']}"
+               for n, rows in comparisons.items() for r in rows if r["agrees"] is False]
+    print("[reproduce] reproduction report: figures/reproduction_report.md; " +
+          (f"{len(differs)} number(s) outside the committed interval: {differs}" if differs
+           else "every number agrees with the committed one (or is new, or was committed under "
+                "another definition)"))
+    return {"differs": differs}

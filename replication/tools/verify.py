@@ -39,7 +39,7 @@ from replication.seeding import rng
 from replication.studies import evidence as files
 from replication.studies import studies, study_spec
 from replication.studies.publish import ROWS, rebuild
-from replication.studies.run import per_seed, per_seed_columns, run
+from replication.studies.run import per_seed, run
 from replication.studies.spec import Evidence, Study
 
 __all__ = ["main", "choose_seeds", "sample_endpoints", "compare", "verify_study"]
