@@ -33,6 +33,7 @@ scale 1 (it is only centred).
 from __future__ import annotations
 
 import numbers
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -54,6 +55,7 @@ __all__ = [
     "ReferenceMap",
     "BatchCoverage",
     "CoverageTracker",
+    "CoverageWarning",
 ]
 
 MODES = ("per-batch", "reference")
@@ -457,14 +459,26 @@ class BatchCoverage:
     carried: int = 0
 
 
+class CoverageWarning(UserWarning):
+    """An APC whose meaning is narrower than it may look (a map of one run's own states)."""
+
+
+SELF_FITTED = ("this CoverageTracker fitted its reference map on its own first batch, so its APC "
+               "compares this run's batches with each other but not with another run's: to "
+               "compare runs, give each tracker the same reference=ReferenceMap.fit(states), or "
+               "use mode='per-batch'")
+"""What `CoverageTracker` warns when it fits its own map."""
+
+
 class CoverageTracker:
     """Algorithm 1 over batches of high-dimensional states (see the module docstring).
 
     Parameters
     ----------
     cell_size:
-        Side of a grid cell, in t-SNE units (a fit of a few thousand points spans roughly
-        -50..50 to -100..100).
+        Side of a grid cell, in t-SNE units, the map's own coordinates (no physical unit: a fit
+        of a few thousand points spans roughly -50..50 to -100..100, so 2.0 gives a grid of
+        about 50 to 100 cells a side).
     mode:
         ``"reference"`` (default, comparable across batches and runs) or ``"per-batch"``
         (the paper as written).
@@ -476,7 +490,9 @@ class CoverageTracker:
         named streams of `replication.seeding`: the same batches and seed give the same APC.
     reference:
         ``"reference"`` mode only: a `ReferenceMap`, or reference states (n, d) to fit one on.
-        None fits the map on the first batch, whose points then also vote.
+        None fits the map on the first batch, whose points then also vote: then APC compares
+        the batches of this run only (it warns, `CoverageWarning`); trackers that share one
+        map give APC comparable across runs.
     standardize:
         Centre and scale the states before embedding (see the module docstring).
     perplexity:
@@ -588,6 +604,7 @@ class CoverageTracker:
                                      int_seed(self.seed, "coverage/tsne", batch), self.tsne_kwargs)
             return embedding
         if self.reference_map is None:
+            warnings.warn(SELF_FITTED, CoverageWarning, stacklevel=3)
             self.reference_map = self._fit_reference(chosen)
             return self.reference_map.embedding
         return self.embed(chosen)

@@ -1,6 +1,7 @@
-"""The command line as a user meets it: contradictions refused with the ``run`` usage, failures
-in one line with exit status 1 (130 on Ctrl-C) and no traceback, and a run that says what it did.
-Failures run the CLI as a subprocess, as a user would."""
+"""The command line as a user meets it: a usage error with the ``run`` usage, a bad value or a
+contradiction in one line naming the flag, failures in one line with exit status 1 (130 on
+Ctrl-C, which stops within seconds) and no traceback, and a run that says what it did. Failures
+run the CLI as a subprocess, as a user would."""
 
 import os
 import signal
@@ -40,15 +41,28 @@ def _cli(*argv: str, timeout: float = 120) -> subprocess.CompletedProcess:
     (["--episodes", "5", "--set", "episodes=6"], "--episodes and --set episodes= both set"),
     (["--k", "5", "--set", "k=6"], "--k and --set k= both set"),
     (["--no-coverage", "--coverage-set", "cell_size=1"], "--coverage-set cell_size=1 would be"),
-    (["--episodes", "10", "--k", "20"], "k=20 episodes per batch is more than the 10 episodes"),
+    (["--episodes", "10", "--k", "20"], "--k 20 (episodes per stored batch) is more than the 10 "
+                                        "episodes of a run (--episodes), so no batch would ever "
+                                        "be stored: give --k 10 or less"),
+    (["--episodes", "5"], "--k 100 (episodes per stored batch, the default) is more than the 5"),
 ])
-def test_contradicting_flags_are_refused_with_the_run_usage(extra, message, capsys, monkeypatch):
+def test_contradicting_flags_are_refused_in_one_line_naming_the_flag(extra, message, capsys,
+                                                                    monkeypatch):
     monkeypatch.setattr(engine, "run_config", lambda *a, **k: pytest.fail("work started"))
     with pytest.raises(SystemExit) as exit_info:
         cli([*BASE, *extra])
     err = capsys.readouterr().err
     assert exit_info.value.code == 2 and message in err
-    assert "usage: python -m replication run" in err
+    assert "usage:" not in err and err.count("\n") == 1
+    assert err.startswith("python -m replication run: error: ")
+
+
+def test_a_usage_error_prints_the_usage(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        cli([*BASE, "--no-such-flag"])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and "usage: python -m replication" in err
+    assert "unrecognized arguments: --no-such-flag" in err
 
 
 def test_an_out_that_is_a_file_fails_in_one_line(tmp_path):
@@ -88,32 +102,55 @@ def test_ctrl_c_exits_130_and_keeps_what_was_stored(tmp_path):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
-    assert "Traceback" not in err and "interrupted: 0 of 2 runs are stored" in err
+    assert "Traceback" not in err
+    assert "interrupted: no run was stored yet, so a rerun trains all 2" in err
 
 
-def test_ctrl_c_on_a_pool_lets_the_chunks_in_flight_finish_and_keeps_them(tmp_path):
+def _pool_run(tmp_path):
     argv = [sys.executable, "-m", "replication", "run", "--env", "cartpole", "--method",
             "baseline", "--seeds", "0-9", "--episodes", "120", "--k", "60", "--workers", "2",
             "--chunk-size", "1", "--no-coverage", "--out", str(tmp_path)]
-    proc = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    return subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
-    def stored() -> int:
-        return len(list(tmp_path.glob("cartpole/baseline/*/chunks/*.json")))
 
+def _stored(tmp_path) -> int:
+    return len(list(tmp_path.glob("cartpole/baseline/*/chunks/*.json")))
+
+
+def _after_the_first_chunk(tmp_path) -> None:
     deadline = time.time() + 120
-    while not stored() and time.time() < deadline:
+    while not _stored(tmp_path) and time.time() < deadline:
         time.sleep(0.05)
+
+
+def test_ctrl_c_on_a_pool_stops_within_seconds_says_what_it_stopped_and_keeps_the_rest(tmp_path):
+    proc = _pool_run(tmp_path)
+    _after_the_first_chunk(tmp_path)
     os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the run and its workers
+    pressed = time.time()
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
-    assert "the chunks in flight finish and are kept" in err and "Traceback" not in err
-    kept = stored()
-    # the running chunks finished (and the few the pool had queued); those not started did not
-    assert 1 < kept < 10
-    assert (f"interrupted: {kept} of 10 runs are stored in {tmp_path} and a rerun reuses them; "
-            "the chunks in flight finished first") in err
+    assert time.time() - pressed < 10, "Ctrl-C took more than a few seconds to stop the run"
+    assert "Traceback" not in err and "Exception ignored" not in err
+    kept = _stored(tmp_path)
+    assert 1 <= kept < 10
+    assert "interrupted: stopped the 2 chunks in flight; " in err
+    assert (f"{kept} of 10 runs are stored in {tmp_path}: a rerun reuses them and trains the "
+            f"other {10 - kept}") in err
+
+
+def test_two_ctrl_c_at_the_run_alone_print_no_traceback(tmp_path):
+    proc = _pool_run(tmp_path)
+    _after_the_first_chunk(tmp_path)
+    proc.send_signal(signal.SIGINT)  # to the parent only, twice, as `kill -INT` would
+    time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "Exception ignored" not in err and "Errno" not in err
+    assert "interrupted: " in err
 
 
 def test_a_run_ends_with_what_it_did_and_a_rerun_reuses_it(tmp_path, capsys):

@@ -1,5 +1,7 @@
 """Tests of replication.coverage: the grid, APC, the tracker's modes and its input checks."""
 
+import warnings
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -8,6 +10,7 @@ from hypothesis import strategies as st
 from replication.coverage import (
     MIN_FIT_POINTS,
     CoverageTracker,
+    CoverageWarning,
     OccupancyGrid,
     ReferenceMap,
     approximate_pseudo_coverage,
@@ -316,3 +319,14 @@ def test_later_batch_must_match_components():
     tracker.add_batch(blobs(50, 0, dims=4))
     with pytest.raises(ValueError, match="4 components"):
         tracker.add_batch(blobs(50, 0, dims=5))
+
+
+def test_a_tracker_that_fits_its_own_map_warns_that_it_cannot_compare_runs():
+    with pytest.warns(CoverageWarning, match="give each tracker the same reference="):
+        CoverageTracker(2.0, seed=0).add_batch(blobs(200, 0))
+    shared = ReferenceMap.fit(blobs(300, 0), seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for seed in (1, 2):  # two runs on one map: comparable, so nothing to say
+            CoverageTracker(2.0, seed=0, reference=shared).add_batch(blobs(200, seed))
+        CoverageTracker(2.0, mode="per-batch", seed=0).add_batch(blobs(200, 0))

@@ -95,15 +95,25 @@ def _import_after(first: str, **env) -> str:
     return out.stderr
 
 
-def test_a_library_imported_first_is_named_with_what_to_do():
+def test_a_library_imported_first_is_named_with_what_to_do_in_one_line():
     said = _import_after("numpy")
-    assert "CodePathWarning" in said and "OPENBLAS_CORETYPE=Haswell cannot take effect" in said
-    assert "import replication first" in said
+    (line,) = [l for l in said.splitlines() if "CodePathWarning" in l]
+    assert "numpy was imported before replication, so OPENBLAS_CORETYPE=Haswell, " in line
+    assert "NPY_DISABLE_CPU_FEATURES" in line and line.endswith("import replication first")
+    assert "MKL" not in said and "ATEN" not in said and len(line) < 300
 
 
-def test_another_value_in_the_environment_is_kept_and_named():
-    said = _import_after("os", MKL_CBWR="COMPATIBLE")
-    assert "MKL_CBWR=COMPATIBLE is set in the environment (pinned: AVX2)" in said
+def test_a_pin_that_still_decides_a_byte_set_otherwise_is_kept_and_named():
+    said = _import_after("os", NUMBA_CPU_NAME="generic")
+    assert "the environment sets NUMBA_CPU_NAME=generic (pinned: haswell): unset it" in said
+
+
+def test_torchs_pins_no_longer_decide_a_byte_and_are_not_warned_about():
+    # the DQN's products have an order of their own (replication.matmul): the MKL branch does
+    # not reach a stored number (the probe's line is the same under AVX2 and COMPATIBLE)
+    assert set(codepaths.DECIDES_BYTES) < set(codepaths.PINNED)
+    said = _import_after("os", MKL_CBWR="COMPATIBLE", ATEN_CPU_CAPABILITY="default")
+    assert "CodePathWarning" not in said
 
 
 def test_pinning_sets_what_is_unset_and_warns_once(monkeypatch):

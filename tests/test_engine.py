@@ -312,8 +312,13 @@ def test_a_rerun_says_how_many_runs_it_reused_and_labels_the_map_fit(tmp_path, c
     engine.run_config(tiny("baseline"), [0, 1], coverage=COVERAGE, root=tmp_path, workers=2,
                       progress=True)
     out = capsys.readouterr()
-    assert "train: all 2 runs reused from the store" in out.out + out.err
-    assert "fitting the reference map" not in out.err
+    said = out.out + out.err
+    assert "train: all 2 runs reused, none trained now (trained 20" in said  # when, and where
+    assert f"stored in {tmp_path})" in said and "fitting the reference map" not in out.err
+    engine.run_config(tiny("baseline"), [0, 1], coverage=COVERAGE, root=tmp_path, workers=2,
+                      progress=True)
+    out = capsys.readouterr()
+    assert "reused" not in out.out + out.err  # said once per process, not at every sweep
 
 
 def test_every_chunk_records_its_tasks_wall_time_and_id_for_the_scaling_benchmark(

@@ -25,8 +25,9 @@ def _runs(modes):
 
 
 @pytest.mark.parametrize("modes, titles", [
-    (("reference", "per-batch"), ["(a) APC, reference", "(b) APC, per-batch", "(c) reward"]),
-    (("reference",), ["(a) APC, reference", "(b) reward"]),
+    (("reference", "per-batch"), ["(a) APC, reference", "(b) APC, per-batch",
+                                  "(c) reward: training return"]),
+    (("reference",), ["(a) APC, reference", "(b) reward: training return"]),
 ])
 def test_figure_apc_reward_has_a_panel_per_measured_mode_then_the_reward(modes, titles):
     fig = plots.figure_apc_reward(_runs(modes), cell_size=2.0)
@@ -34,6 +35,17 @@ def test_figure_apc_reward_has_a_panel_per_measured_mode_then_the_reward(modes, 
     assert len(fig.axes) == len(titles)
     lines = fig.axes[0].get_lines()
     assert lines and np.isfinite(lines[0].get_ydata()).all()
+    assert fig.axes[0].get_ylabel() == "APC [%]" and lines[0].get_ydata().max() > 1  # in percent
+    assert fig.axes[-1].get_ylabel() == "training return"
+
+
+def test_the_dashed_spread_never_leaves_what_the_runs_scored():
+    import matplotlib.pyplot as plt
+
+    runs = np.array([[0.0, 500.0], [0.0, 500.0], [0.0, 10.0], [480.0, 500.0]])  # CartPole-like
+    ax = plots.plot_band(plt.figure().gca(), np.array([1, 2]), runs, "m")
+    dashed = [line.get_ydata() for line in ax.get_lines() if line.get_linestyle() == "--"]
+    assert len(dashed) == 2 and all(((d >= runs.min(0)) & (d <= runs.max(0))).all() for d in dashed)
 
 
 def test_figure_apc_reward_refuses_runs_without_apc():
@@ -70,7 +82,7 @@ def test_the_apc_and_reward_figure_has_one_legend_off_the_panels_naming_shading_
     (legend,) = fig.legends
     labels = [t.get_text() for t in legend.get_texts()]
     assert labels == ["baseline (n=3)", "coverage (n=3)",
-                      "95 % bootstrap CI of the mean (shaded)", "±1 sd over runs (dashed)"]
+                      "95 % bootstrap CI of the mean (shaded)", "25th-75th percentile of runs (dashed)"]
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
     panels_bottom = min(ax.get_tightbbox(renderer).y0 for ax in fig.axes)  # tick labels included
@@ -119,7 +131,7 @@ def test_greedy_curves_have_one_legend_below_the_panels_and_each_panels_n_in_its
                for i, ax in enumerate(drawn) if i)
     (legend,) = fig.legends
     assert [t.get_text() for t in legend.get_texts()] == [
-        "baseline", "coverage", "95 % bootstrap CI of the mean (shaded)", "±1 sd over runs (dashed)"]
+        "baseline", "coverage", "95 % bootstrap CI of the mean (shaded)", "25th-75th percentile of runs (dashed)"]
     colours = {line.get_label(): line.get_color() for line in legend.get_lines()}
     for ax in drawn:  # a method has the legend's colour in every panel
         means = [line for line in ax.get_lines() if line.get_linestyle() == "-"]

@@ -53,7 +53,9 @@ def plot_embedding(ax: Any, embedding: Any, values: Any, *, vmin: float | None =
 
 def plot_band(ax: Any, x: Any, values: Any, label: str, color: str | None = None) -> Any:
     """Mean over runs of `values` (runs, T) against `x` (T,): a line, its 95 % bootstrap band
-    (shaded) and +-1 standard deviation (dashed); the legend label states n."""
+    (shaded) and the runs' interquartile range (dashed: the 25th and 75th percentiles, values
+    some run reached, so the spread never leaves what a run can score); the legend label
+    states n."""
     from replication.analysis.stats import mean_band
 
     values = np.asarray(values, dtype=np.float64)
@@ -61,8 +63,8 @@ def plot_band(ax: Any, x: Any, values: Any, label: str, color: str | None = None
     line, = ax.plot(x, band["mean"], color=color, label=f"{label} (n={len(values)})",
                     marker="o" if values.shape[1] == 1 else None)  # one point: still visible
     ax.fill_between(x, band["low"], band["high"], color=line.get_color(), alpha=0.3, lw=0)
-    for sign in (-1, 1):
-        ax.plot(x, band["mean"] + sign * band["sd"], color=line.get_color(), ls="--", lw=0.7)
+    for quantile in np.percentile(values, [25, 75], axis=0):
+        ax.plot(x, quantile, color=line.get_color(), ls="--", lw=0.7)
     return ax
 
 
@@ -78,7 +80,7 @@ def band_legend(handles_of: Any, where: Any, **legend: Any) -> Any:
     else:
         handles, labels = list(handles_of), [h.get_label() for h in handles_of]
     handles += [Patch(color="0.5", alpha=0.3, lw=0), Line2D([], [], color="0.5", ls="--", lw=0.7)]
-    labels += ["95 % bootstrap CI of the mean (shaded)", "±1 sd over runs (dashed)"]
+    labels += ["95 % bootstrap CI of the mean (shaded)", "25th-75th percentile of runs (dashed)"]
     return where.legend(handles, labels, **legend)
 
 
@@ -154,10 +156,10 @@ def plot_apc_curves(ax: Any, coverage_by_method: dict, mode: str, cell_size: flo
         wide = _batch_axis(cov, batch_steps).pivot(index="seed", columns="x", values="apc")
         wide = wide.dropna(axis=1)
         if wide.shape[1]:
-            plot_band(ax, wide.columns.to_numpy(), wide.to_numpy(), method)
+            plot_band(ax, wide.columns.to_numpy(), 100 * wide.to_numpy(), method)
     ax.set_title(f"APC, {mode} mode, cell {cell_size}")
     ax.set_xlabel("episode" if batch_steps is None else "env step")
-    ax.set_ylabel("APC")
+    ax.set_ylabel("APC [%]")
     return ax
 
 
@@ -177,11 +179,12 @@ def plot_return_curves(ax: Any, episodes_by_method: dict, window: int = 1,
         wide = wide.dropna(axis=1)  # step-budget runs: the episodes every run reached
         plot_band(ax, wide.columns.to_numpy(), wide.to_numpy(), method)
     if step_bin is None:
-        ax.set_title("reward per episode" + (f" ({window}-episode mean)" if window > 1 else ""))
+        ax.set_title("reward: training return per episode"
+                     + (f" ({window}-episode mean)" if window > 1 else ""))
     else:
-        ax.set_title(f"reward per episode, mean per {step_bin} env steps")
-    ax.set_xlabel("episode" if step_bin is None else "env step")
-    ax.set_ylabel("return")
+        ax.set_title(f"reward: training return, mean per {step_bin} env steps")
+    ax.set_xlabel("training episode" if step_bin is None else "training env step")
+    ax.set_ylabel("training return")
     band_legend(ax, ax, fontsize=8)
     return ax
 

@@ -261,8 +261,8 @@ class ClassicControlAdapter:
     """Start states for a gymnasium classic-control env whose state vector is
     ``env.unwrapped.state`` after a reset: components `columns` of the state are set to the
     start, the others keep the env's own draw; the observation comes from the env's own
-    ``_get_ob`` (Acrobot) or is the state itself (MountainCar). Physics, termination and time
-    limit stay gymnasium's."""
+    observation code (``_get_obs``: Pendulum; ``_get_ob``: Acrobot) or is the state itself
+    (MountainCar). Physics, termination and time limit stay gymnasium's."""
 
     env_id: str
     names: tuple[str, ...]
@@ -270,6 +270,10 @@ class ClassicControlAdapter:
     box_high: tuple[float, ...]
     start_root: tuple[float, ...]
     columns: tuple[int, ...]
+    reads: tuple[Any, ...] = ()
+    """Where an observation shows each start component: an index, or a pair (cos index, sin
+    index) for an angle the observation gives as its cosine and sine (empty: at `columns`, the
+    observation being the state)."""
 
     @property
     def low(self) -> np.ndarray:
@@ -284,15 +288,29 @@ class ClassicControlAdapter:
         """The centre of the env's own start distribution, in the abstraction."""
         return np.array(self.start_root, dtype=np.float64)
 
+    @property
+    def periodic(self) -> tuple[bool, ...]:
+        """Which components are angles (compared on the circle)."""
+        return tuple(isinstance(r, tuple) for r in (self.reads or self.columns))
+
     def abstraction_of(self, env: gym.Env) -> np.ndarray:
         """The abstraction of `env`'s current state."""
         return np.asarray(env.unwrapped.state, dtype=np.float64)[list(self.columns)]
 
+    def abstraction(self, observations: Any) -> np.ndarray:
+        """The start components read back from observations (..., obs_dim)."""
+        obs = np.asarray(observations, dtype=np.float64)
+        return np.stack([np.arctan2(obs[..., r[1]], obs[..., r[0]]) if isinstance(r, tuple)
+                         else obs[..., r] for r in (self.reads or self.columns)], axis=-1)
+
     @staticmethod
     def observation(env: gym.Env) -> np.ndarray:
+        """The env's own observation of its current state."""
         u = env.unwrapped
-        ob = u._get_ob() if hasattr(u, "_get_ob") else u.state
-        return np.asarray(ob, dtype=np.float32)
+        for own in ("_get_obs", "_get_ob"):
+            if hasattr(u, own):
+                return np.asarray(getattr(u, own)(), dtype=np.float32)
+        return np.asarray(u.state, dtype=np.float32)
 
     def reset(
         self, env: gym.Env, start: Any, *, seed: int | None = None, options: dict | None = None
@@ -323,15 +341,19 @@ def classic_adapter(name: str, env: gym.Env | None = None) -> ClassicControlAdap
                                         (-0.5, 0.0), (0, 1))
     else:
         adapter = ClassicControlAdapter(CLASSIC_IDS[name], ("theta1", "theta2"),
-                                        (-np.pi, -np.pi), (np.pi, np.pi), (0.0, 0.0), (0, 1))
+                                        (-np.pi, -np.pi), (np.pi, np.pi), (0.0, 0.0), (0, 1),
+                                        ((0, 1), (2, 3)))
     if own:
         env.close()
     return adapter
 
 
 def make_classic(name: str, **kwargs: Any) -> tuple[gym.Env, ClassicControlAdapter]:
-    """``gym.make`` of the classic-control task `name` and its adapter."""
+    """``gym.make`` of the classic-control task `name` (a key of `CLASSIC_IDS`, the tasks the
+    engine trains its DQN on) and its adapter; any other env: `replication.envs.catalog.make_env`."""
     env = gym.make(CLASSIC_IDS[name], **kwargs) if name in CLASSIC_IDS else None
     if env is None:
-        raise ValueError(f"unknown classic-control env {name!r}: choose one of {sorted(CLASSIC_IDS)}")
+        raise ValueError(f"unknown classic-control task {name!r} of the engine: choose one of "
+                         f"{sorted(CLASSIC_IDS)}, or make any supported gymnasium env with "
+                         f"replication.envs.catalog.make_env({name!r}) (e.g. 'Pendulum-v1')")
     return env, classic_adapter(name, env)

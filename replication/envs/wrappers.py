@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 from replication.envs.adapters import StartStateAdapter
+from replication.envs.catalog import check_reset
 
 __all__ = ["StartStateWrapper"]
 
@@ -25,7 +26,10 @@ class StartStateWrapper(gym.Wrapper):
     ``reset(seed=123)`` calls give different starts. ``seed`` seeds the environment (velocities,
     traffic), not the selector, which is seeded when it is built. Spaces and the step signature
     are gymnasium's, unchanged. The info of ``reset`` holds ``start_state`` (the start applied)
-    and ``start_source`` (``"selector"`` or ``"explicit"``).
+    and ``start_source`` (``"selector"`` or ``"explicit"``). Every reset's observation is checked
+    (`replication.envs.catalog.check_reset`): inside the observation space, and showing the start
+    applied where the adapter can read it back; a mismatch is a `StartMismatch` naming the env,
+    never a silently wrong observation.
     """
 
     def __init__(self, env: gym.Env, selector: Any, adapter: StartStateAdapter) -> None:
@@ -57,6 +61,7 @@ class StartStateWrapper(gym.Wrapper):
             source = "selector"
         self._return = 0.0
         obs, info = self.adapter.reset(self.env, start, seed=seed, options=options or None)
+        check_reset(self.env, self.adapter, obs, info.get("start_state", start))
         return obs, {**info, "start_source": source}
 
     def step(self, action: Any):

@@ -50,6 +50,14 @@ LOADS = {"MKL_CBWR": "torch", "ATEN_CPU_CAPABILITY": "torch", "ONEDNN_MAX_CPU_IS
          "NPY_DISABLE_CPU_FEATURES": "numpy"}
 """variable -> the module whose import reads it (after that, setting it changes nothing)."""
 
+DECIDES_BYTES = ("OPENBLAS_CORETYPE", "NUMBA_CPU_NAME", "NPY_DISABLE_CPU_FEATURES")
+"""The pins that still decide a stored byte: OpenBLAS (t-SNE's initialization and neighbour
+search), numba's target (the compiled kernels of `replication.fast`) and numpy's ufunc loops
+(highway-env's kinematics). Torch's three (MKL, ATen, oneDNN) are set too but no longer decide
+one: the DQN's products and square root have a fixed order of their own (`replication.matmul`,
+checked by ``tests/test_digests.py``), so one of them set otherwise or too late is not warned
+about."""
+
 REQUIRED_FLAGS = ("avx2", "fma")
 
 
@@ -86,22 +94,32 @@ def pin() -> list[str]:
                     "path is pinned, so results are valid but not byte-identical to the "
                     "committed ones"]
     else:
-        problems = []
-        for name, value in PINNED.items():
-            current = os.environ.get(name)
-            if current is not None and current != value:
-                problems.append(f"{name}={current} is set in the environment (pinned: {value}); "
-                                "unset it for the committed numbers")
-            elif current is None and LOADS[name] in sys.modules:
-                problems.append(f"{LOADS[name]} was imported before replication, so {name}="
-                                f"{value} cannot take effect: import replication first, or "
-                                f"export {name}={value} before starting Python")
-            elif current is None:
-                os.environ[name] = value
+        problems = _pin_each()
     if problems and not getattr(pin, "_warned", False):
         pin._warned = True  # type: ignore[attr-defined]
-        warnings.warn("replication: results may differ from the committed ones: "
-                      + "; ".join(problems), CodePathWarning, stacklevel=2)
+        warnings.warn("results may differ from the committed ones: " + "; ".join(problems),
+                      CodePathWarning, stacklevel=2)
+    return problems
+
+
+def _pin_each() -> list[str]:
+    """Set every unset variable of `PINNED` whose library is not loaded yet; what of
+    `DECIDES_BYTES` is not in effect, one phrase per cause."""
+    overridden, late = [], {}
+    for name, value in PINNED.items():
+        current = os.environ.get(name)
+        if current is None and LOADS[name] not in sys.modules:
+            os.environ[name] = value
+        elif name not in DECIDES_BYTES or current == value:
+            continue
+        elif current is not None:
+            overridden.append(f"{name}={current} (pinned: {value})")
+        else:
+            late.setdefault(LOADS[name], []).append(f"{name}={value}")
+    problems = [f"{module} was imported before replication, so {', '.join(names)} cannot take "
+                f"effect: import replication first" for module, names in late.items()]
+    if overridden:
+        problems.append(f"the environment sets {', '.join(overridden)}: unset it")
     return problems
 
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import os
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Iterable
@@ -32,8 +32,8 @@ from replication.experiment import cluster
 from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.experiment.paths import store_root
 from replication.experiment.planning import (merge_coverage, merge_training, plan_measuring,
-                                             plan_training, reference_fits, split, unmeasured,
-                                             write_coverage_config)
+                                             plan_training, reference_fits, split,
+                                             trained_where, unmeasured, write_coverage_config)
 from replication.experiment.progress import Bars
 from replication.experiment.store import RunStore
 from replication.experiment.training import Part, job_id, train_chunk
@@ -93,7 +93,8 @@ def run_sweep(
     (default: the machine's cores), or `chunk_size` runs per chunk. Chunks run on `executor`
     (any ``concurrent.futures.Executor``), else on the process's dask cluster
     (`replication.experiment.cluster.use_scheduler`), else on a local process pool; ``workers=1``
-    without either runs in this process with a per-episode progress bar. ``coverage=None`` skips APC.
+    without either runs in this process with a per-episode progress bar. ``coverage=None`` skips APC. Ctrl-C on a local pool
+    stops within seconds (`Interrupted`); every chunk finished is stored.
     Results made by other code are recomputed unless ``reuse_stale=True``. `root` defaults to
     ``data/runs``. Returns ``{config hash: run dir}``.
     """
@@ -117,11 +118,13 @@ def run_sweep(
     sweep = _Sweep(configs, seeds, coverage, root, reuse_stale, workers, chunk_size)
     to_train = sum(len(s) for parts in jobs for _, s in parts)
     try:
-        sweep.run(pool, jobs, Bars(progress, to_train, per_episode=in_process,
-                                    reused=len(configs) * len(seeds) - to_train))
+        reused = len(configs) * len(seeds) - to_train
+        sweep.run(pool, jobs, Bars(progress, to_train, per_episode=in_process, reused=reused,
+                                   where=trained_where(configs, root) if reused and not to_train
+                                   else ""))
     except KeyboardInterrupt:
         if executor is None and not in_process:
-            raise Interrupted(_finish_in_flight(pool)) from None
+            raise Interrupted(_stop_in_flight(pool, sweep.training)) from None
         raise
     finally:
         if executor is None:
@@ -130,37 +133,37 @@ def run_sweep(
 
 
 class Interrupted(KeyboardInterrupt):
-    """Ctrl-C during a sweep on a local pool; `kept_in_flight`: whether the chunks running then
-    were let finish (and are stored: a rerun reuses them) or abandoned by a second Ctrl-C."""
+    """Ctrl-C during a sweep on a local pool: the sweep stopped within seconds, its workers
+    terminated; `stopped`: the chunks that were in flight (their runs are not stored: a rerun
+    trains them). Every chunk finished before is stored, and a rerun reuses it."""
 
-    def __init__(self, kept_in_flight: bool) -> None:
-        super().__init__(kept_in_flight)
-        self.kept_in_flight = kept_in_flight
+    def __init__(self, stopped: int) -> None:
+        super().__init__(stopped)
+        self.stopped = stopped
 
 
 def _ignore_interrupt() -> None:
-    """A pool worker's initializer: Ctrl-C reaches the sweep's own process only, which decides
-    what its workers finish (`_finish_in_flight`)."""
+    """A pool worker's initializer: Ctrl-C reaches the sweep's own process only, which stops
+    its workers itself (`_stop_in_flight`)."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _finish_in_flight(pool: ProcessPoolExecutor) -> bool:
-    """After a Ctrl-C: cancel the chunks not started, let the running ones finish and write
-    their results (True); a second Ctrl-C terminates the workers instead (False)."""
+def _stop_in_flight(pool: ProcessPoolExecutor, training: dict) -> int:
+    """After a Ctrl-C: ignore any further one, cancel the chunks not started, terminate the
+    workers now; how many training chunks were running."""
     import multiprocessing
-    import sys
+    import signal
 
-    print("interrupted: the chunks in flight finish and are kept; Ctrl-C again to abandon them",
-          file=sys.stderr, flush=True)
-    try:
-        pool.shutdown(wait=True, cancel_futures=True)
-        return True
-    except KeyboardInterrupt:
-        for child in multiprocessing.active_children():
-            child.terminate()
-        return False
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not tear the cleanup
+    # the pool marks running the chunks it has handed to its call queue too: at most one per
+    # worker executes
+    running = min(sum(1 for future in training if future.running()), pool._max_workers)
+    for child in multiprocessing.active_children():
+        child.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+    return running
 
 
 @dataclass
@@ -179,6 +182,8 @@ class _Sweep:
     reuse_stale: bool
     workers: int
     chunk_size: int | None
+    training: dict = field(default_factory=dict)
+    """The training chunks submitted and not yet done: future -> its parts."""
 
     @property
     def _pooled(self) -> bool:
@@ -217,6 +222,7 @@ class _Sweep:
         """Train what is missing, measure it, merge: the whole plan on `pool`."""
         try:
             training, fits, ready = self._start(pool, jobs, bars)
+            self.training = training
             bars.fitting(fits)
             running, merged = set(fits) | set(training), False
             while True:

@@ -15,7 +15,7 @@ from replication.experiment.provenance import (code_fingerprint, config_hash, gi
 from replication.experiment.store import ReferenceCache, RunStore
 from replication.experiment.training import Part
 
-__all__ = ["parts_of", "split", "plan_training", "write_coverage_config", "unmeasured",
+__all__ = ["trained_where", "parts_of", "split", "plan_training", "write_coverage_config", "unmeasured",
            "plan_measuring", "reference_fits", "merge_training", "merge_coverage"]
 
 
@@ -112,3 +112,19 @@ def merge_coverage(configs: list[TrainConfig], seeds: list[int], coverage: Cover
     for config in configs:
         RunStore.of(root, config).merge_coverage(coverage_id(root, config, coverage, seeds),
                                                  code_fingerprint("coverage"), reuse_stale)
+
+
+def trained_where(configs: list[TrainConfig], root: str) -> str:
+    """Where and when the stored runs of `configs` were trained: the store and the dates of
+    their chunks (a sweep that trains nothing says so, so that a reused run is not mistaken for
+    none)."""
+    import datetime
+
+    stamps = [p.stat().st_mtime for c in configs
+              for p in RunStore.of(root, c).chunks.glob("*.json")]
+    if not stamps:
+        return f"in {root}"
+    day = [datetime.datetime.fromtimestamp(t).strftime("%Y-%m-%d %H:%M") for t in
+           (min(stamps), max(stamps))]
+    when = day[0] if day[0] == day[1] else f"{day[0]} to {day[1]}"
+    return f"trained {when}, stored in {root}"

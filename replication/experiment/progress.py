@@ -17,6 +17,10 @@ def bar(progress: bool, total: int | None, unit: str, desc: str, position: int =
     return tqdm(total=total, unit=unit, desc=desc, position=position)
 
 
+_SAID: set = set()
+"""The reuse notes this process has printed."""
+
+
 class Bars:
     """A sweep's progress: a bar of trained runs (saying how many the store already held), one
     of the reference maps being fitted, and one of measured runs (in this process,
@@ -24,15 +28,16 @@ class Bars:
     train says so in one line instead of a bar at 0."""
 
     def __init__(self, progress: bool, to_train: int, per_episode: bool = False,
-                 reused: int = 0) -> None:
+                 reused: int = 0, where: str = "") -> None:
         self._measure: dict = {}
         self._fits: set = set()
         self.progress, self.per_episode = progress, progress and per_episode
         label = f"train ({reused} runs reused)" if reused else "train"
         self.train = (None if per_episode or not to_train
                       else bar(progress, to_train, "run", label))
-        if progress and not to_train and reused:
-            say(f"train: all {reused} runs reused from the store")
+        if progress and not to_train and reused and (reused, where) not in _SAID:
+            _SAID.add((reused, where))  # once per process: a study's later sweeps only measure
+            say(f"train: all {reused} runs reused, none trained now ({where})")
         self.maps = None
         self.measure = bar(progress, 0, "run", "measure", position=1)
 

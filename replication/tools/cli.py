@@ -1,12 +1,12 @@
 """Command line: ``python -m replication run --env cartpole --method coverage --seeds 0-49``.
 
-Every input is checked before any work: unknown envs, methods or fields, bad values, bad seed
-ranges and flags that contradict each other are refused with a message naming them and the
-``run`` usage (exit status 2). What stops a started run is said in one line, without a traceback
-(exit status 1; 130 on Ctrl-C), and every chunk already stored is kept: a rerun reuses it (on a
-process pool, Ctrl-C lets the chunks in flight finish first; a second Ctrl-C abandons them). A run
-ends with what it did: runs trained and reused, per-seed summaries, where the results are and
-the line of Python that loads them.
+Every input is checked before any work: a usage error (an unknown flag, env or method) prints
+the ``run`` usage; a bad value, a bad seed range or flags that contradict each other are refused
+in one line naming the flag to change (exit status 2 either way). What stops a started run is
+said in one line, without a traceback (exit status 1; 130 on Ctrl-C, which stops within seconds,
+saying how many chunks it stopped), and every chunk already stored is kept: a rerun reuses it. A
+run ends with what it did: runs trained and reused, per-seed summaries, where the results are
+and the line of Python that loads them.
 """
 
 from __future__ import annotations
@@ -102,8 +102,10 @@ def _config(args: argparse.Namespace) -> tuple[TrainConfig, CoverageConfig | Non
                          f"{config.k_steps} env steps, so k would be ignored; use --set "
                          "k_steps=N, or --set k_steps=0 to batch by --k episodes")
     if not config.k_steps and config.episodes and config.k > config.episodes:
-        raise ValueError(f"k={config.k} episodes per batch is more than the {config.episodes} "
-                         "episodes of a run: no batch would ever be stored")
+        given = "" if args.k is not None else ", the default"
+        raise ValueError(f"--k {config.k} (episodes per stored batch{given}) is more than the "
+                         f"{config.episodes} episodes of a run (--episodes), so no batch would "
+                         f"ever be stored: give --k {config.episodes} or less")
     coverage = None if args.no_coverage else apply_overrides(CoverageConfig(),
                                                              args.coverage_overrides)
     for name in ("workers", "chunk_size"):
@@ -158,14 +160,26 @@ def _reused(config: TrainConfig, seeds: list[int], root: Path, reuse_stale: bool
     return len(set(seeds) & done)
 
 
+def _interrupted(stopped: int | None, kept: int, runs: int, root: Path) -> str:
+    """What a Ctrl-C left, in one line: the chunks stopped, the runs stored and what a rerun
+    does."""
+    chunks = ("" if not stopped else
+              f"stopped the {stopped} chunk{'s' if stopped > 1 else ''} in flight; ")
+    if not kept:
+        return f"interrupted: {chunks}no run was stored yet, so a rerun trains all {runs}"
+    rest = (f" and trains the other {runs - kept}" if kept < runs else "")
+    return (f"interrupted: {chunks}{kept} of {runs} runs are stored in {root}: a rerun reuses "
+            f"them{rest}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
-    run_parser = parser._subparsers._group_actions[0].choices["run"]
+    args = parser.parse_args(argv)  # a usage error: argparse prints the usage, exit status 2
     try:
         config, coverage, seeds = _config(args)
-    except (ValueError, TypeError) as err:
-        run_parser.error(str(err))
+    except (ValueError, TypeError) as err:  # a bad value: one line naming it, no usage
+        print(f"python -m replication run: error: {err}", file=sys.stderr)
+        raise SystemExit(2) from None
     from replication.experiment.engine import run_config
     from replication.experiment.paths import store_root
 
@@ -178,11 +192,9 @@ def main(argv: list[str] | None = None) -> int:
                              workers=args.workers or threads, chunk_size=args.chunk_size,
                              reuse_stale=args.reuse_stale)
     except KeyboardInterrupt as err:
-        kept = _reused(config, seeds, root, args.reuse_stale)
-        flight = ("the chunks in flight finished first" if getattr(err, "kept_in_flight", False)
-                  else "the chunks in flight were not kept")
-        print(f"interrupted: {kept} of {len(seeds)} runs are stored in {root} and a rerun "
-              f"reuses them; {flight}", file=sys.stderr)
+        print(_interrupted(getattr(err, "stopped", None),
+                           _reused(config, seeds, root, args.reuse_stale), len(seeds), root),
+              file=sys.stderr)
         return 130
     except (_Failure, ClusterError, PermissionError) as err:
         print(f"error: {err}", file=sys.stderr)
