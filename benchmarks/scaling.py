@@ -15,6 +15,11 @@ measuring, with one run per chunk.
 ``--validate`` runs a small CartPole sweep from an empty store with 1 and with 2 workers on this
 machine, predicts each wall time from both runs' stores (plus `startup`, the measured start of a
 spawned pool), and prints predicted / measured.
+
+``--study NAME --pilot-seeds 900,901`` predicts a registered study before its runs: its own path
+(`replication.studies.run.run`) at its fixed settings on a few pilot seeds (never the study's),
+into an empty store, on 2 workers; each method's pilot runs' recorded costs stand for every one
+of the study's seeds of that method (`scaled`); the prediction is the schedule of those.
 """
 
 from __future__ import annotations
@@ -198,6 +203,45 @@ def validate() -> tuple[list[dict], Costs]:
             for w in (1, 2) for other in (1, 2)], costs[2]
 
 
+def scaled(costs: Costs, seeds: list[int]) -> Costs:
+    """`costs` of pilot runs with each run dir's mean costs standing for every one of `seeds`:
+    training, steps and every pass's measuring per run, all runs one lockstep group."""
+    def per_dir(values: dict) -> dict:
+        out: dict = {}
+        for (run_dir, _), value in values.items():
+            out.setdefault(run_dir, []).append(value)
+        return {d: sum(v) / len(v) for d, v in out.items()}
+
+    train, steps = per_dir(costs.train), per_dir(costs.steps)
+    runs = [(d, s) for d in sorted(train) for s in seeds]
+    out = Costs(fits=list(costs.fits), pooled=dict(costs.pooled), groups=[runs])
+    out.train = {r: train[r[0]] for r in runs}
+    out.steps = {r: steps[r[0]] for r in runs}
+    out.measure = {name: {r: per_dir(per_run)[r[0]] for r in runs if r[0] in per_dir(per_run)}
+                   for name, per_run in costs.measure.items()}
+    return out
+
+
+def pilot(study_name: str, pilot_seeds: list[int], workers: int = 2) -> tuple[str, float]:
+    """The prediction table of study `study_name` from its path run on `pilot_seeds`, and the
+    pilot's own wall time."""
+    import dataclasses
+
+    from replication.studies import study_spec
+    from replication.studies.run import run
+
+    study = study_spec(study_name)
+    if set(pilot_seeds) & set(study.seeds):
+        raise SystemExit(f"--pilot-seeds {pilot_seeds} overlap the study's own seeds")
+    settings = dataclasses.replace(study.settings, seeds=tuple(pilot_seeds))
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        run(study, settings, Path(tmp), workers=workers, progress=False)
+        wall = time.perf_counter() - start
+        costs = scaled(task_costs(Path(tmp)), list(study.seeds))
+    return prediction_table(costs, startup(2)), wall
+
+
 def prediction_table(costs: Costs, pool_start: float = 0.0) -> str:
     """Predicted wall time per worker count of `WORKERS` and the critical path."""
     text = "| workers | predicted wall time (s) |\n|---|---|\n"
@@ -212,8 +256,20 @@ def main() -> None:
     parser.add_argument("--store", type=Path, help="a store whose sweep to predict")
     parser.add_argument("--validate", action="store_true", help="measure at 1 and 2 workers")
     parser.add_argument("--out", type=Path, help="also write the tables to this file")
+    parser.add_argument("--study", help="a registered study to predict from a pilot")
+    parser.add_argument("--pilot-seeds", default="900,901",
+                        help="the pilot's seeds, none of the study's (default 900,901)")
     args = parser.parse_args()
     text = ""
+    if args.study:
+        seeds = [int(s) for s in args.pilot_seeds.split(",")]
+        table, wall = pilot(args.study, seeds)
+        text += (f"Study `{args.study}` predicted before its runs from a pilot of its own path at "
+                 f"its fixed settings on seeds {args.pilot_seeds} (not the study's), every method, "
+                 f"2 workers, empty store ({wall:.0f} s): each method's pilot costs stand for "
+                 "each of the study's seeds (`python benchmarks/scaling.py --study "
+                 f"{args.study}`). Small pilots train fewer seeds side by side than the study's "
+                 "chunks, so the prediction is an upper estimate of training.\n\n" + table)
     if args.validate:
         rows, recorded = validate()
         text += ("| workers | measured (s) | predicted from the store of the run with | "

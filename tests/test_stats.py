@@ -92,3 +92,17 @@ def test_percent_increase_is_positive_when_higher_even_below_zero():
     treatment = control + 50  # higher (less negative) returns
     for result in (paired_percent_increase(treatment, control), percent_increase(treatment, control)):
         assert result["estimate"] == pytest.approx(25.0) and result["low"] > 0
+
+
+def test_the_studentized_interval_holds_its_level_on_skewed_data_where_the_percentile_does_not():
+    """A small coverage simulation (``benchmarks/intervals.py`` runs the full one): 20 paired
+    seeds of lognormal data whose true percent increase is known."""
+    from replication.analysis import stats
+
+    g, truth, held = np.random.default_rng(3), 100 * (np.exp(0.1) - 1), {"p": 0, "s": 0}
+    for i in range(300):
+        t, c = g.lognormal(0.1, 1, 20), g.lognormal(0, 1, 20)
+        for key, interval in (("p", stats.paired_bootstrap), ("s", stats.studentized_bootstrap)):
+            r = interval(t, c, resamples=500, seed=i)
+            held[key] += r["low"] <= truth <= r["high"]
+    assert held["s"] / 300 >= 0.91 and held["s"] >= held["p"]

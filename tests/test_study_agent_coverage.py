@@ -97,7 +97,7 @@ def test_equal_methods_are_shown_equivalent_and_the_plain_text_bounds_what_the_r
     evidence.per_seed["coverage"] = evidence.per_seed["uniform"].copy()
     eq = rows.equivalence_rows(evidence)
     assert [r.endpoint for r in eq] == list(agent_coverage.EQUIVALENCE_MARGIN)
-    assert all(r.equivalent for r in eq)
+    assert all(r.shown and r.kind == "equivalence" and 0 <= r.power <= 1 for r in eq)
     said = publish.report(evidence).texts["plain"]
     assert said.startswith("**Smoke scale, not evidence**") and "on 3 of 3 endpoints" in said
     assert "Uniform starts over the same box do as well" in said

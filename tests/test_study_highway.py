@@ -61,3 +61,37 @@ def test_the_plain_sentences_name_each_endpoint_then_its_verdict():
 def test_the_committed_balanced_maps_are_the_fixed_map_seeds():
     maps = pd.read_csv(FIGURES / "studies/highway/balanced.csv")
     assert sorted(maps["map"].unique()) == list(STUDY.settings.map_seeds)
+
+
+def test_the_fifth_studys_committed_power_table_is_what_the_code_computes():
+    from replication.studies import highway_budget
+
+    first = pd.read_csv(FIGURES / "studies/highway/per_seed.csv")
+    table = highway_budget.power_markdown(highway_budget.power_rows(first, 50),
+                                          "figures/studies/highway/per_seed.csv")
+    assert (FIGURES / "studies/highway_budget/power.md").read_text() == table
+    assert "201 seeds per method would reach it" in table  # the target is said to be missed
+
+
+def test_the_fifth_study_trains_highway_envs_recipe_on_its_step_budget():
+    from replication.studies import highway_budget
+
+    study = study_spec("highway_budget")
+    config = study.settings.train_config("coverage")
+    assert config.env_steps == highway_budget.BUDGET == 20_000 and config.k_steps == 2000
+    assert config.dqn == TrainConfig.default("highway", "coverage").dqn
+    assert config.eval_every == 0 and config.eval_every_steps == 2000
+    assert study.interval == "studentized"
+    assert set(study.non_inferiority) == {"reward", "greedy_best", "greedy_auc"}
+
+
+def test_non_inferiority_needs_the_lower_end_above_minus_the_margin():
+    from replication.analysis import stats
+
+    g = np.random.default_rng(2)
+    control = 100 + g.normal(0, 5, 50)
+    assert stats.non_inferiority(control - 2 + g.normal(0, 1, 50), control, 10, 0.05, 3)["shown"]
+    assert not stats.non_inferiority(control - 15 + g.normal(0, 1, 50), control, 10, 0.05,
+                                     3)["shown"]
+    assert stats.non_inferiority_power(1.0, 0.5, 50, 0.05) > stats.non_inferiority_power(
+        1.0, 0.5, 10, 0.05)

@@ -89,8 +89,12 @@ class Effect:
 
 @dataclass(frozen=True)
 class Equivalence:
-    """Two one-sided tests of a paired percent increase inside ±`margin` (`stats.equivalence`)."""
+    """A margin test of a paired percent increase by interval inclusion: two one-sided tests
+    inside ±`margin` (``equivalence``, `stats.equivalence`), or one above -`margin`
+    (``non-inferiority``, `stats.non_inferiority`)."""
 
+    kind: str
+    """``equivalence`` or ``non-inferiority``."""
     endpoint: str
     """The endpoint's key."""
     comparison: str
@@ -100,13 +104,16 @@ class Equivalence:
     low: float
     """Lower end of the (1 - 2 alpha / tests) interval."""
     high: float
-    """Upper end of that interval."""
+    """Upper end of that interval: the most the treatment adds that the data allow."""
     confidence: float
     """The interval's level."""
     margin: float
-    """The equivalence margin, percent."""
-    equivalent: bool
-    """Whether the interval lies inside the margin."""
+    """The margin, percent."""
+    shown: bool
+    """Whether the interval lies inside the margin (equivalence) or above -margin."""
+    power: float
+    """The test's power at this study's n and sd of paired percent differences, were the true
+    increase 0 (t approximation)."""
     confirmatory: bool
     """Whether the study ran as fixed."""
 

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 __all__ = ["best_checkpoint", "greedy_endpoints", "final_greedy", "greedy_halves",
-           "greedy_curves", "censoring"]
+           "greedy_curves", "greedy_auc_steps", "censoring"]
 
 
 def _fresh(greedy: pd.DataFrame, selection: int) -> pd.DataFrame:
@@ -78,13 +78,30 @@ def greedy_halves(greedy: pd.DataFrame, selection_episodes: int, early: int) -> 
                          "greedy_late": fresh[late].groupby("seed")["return"].mean()})
 
 
-def greedy_curves(runs: dict[str, Any], selection_episodes: int) -> dict[str, tuple]:
-    """method -> (checkpoint episodes (T,), fresh greedy return per seed and checkpoint
-    (runs, T)), for `replication.analysis.plots.figure_greedy_curves`."""
+def greedy_auc_steps(greedy: pd.DataFrame, selection_episodes: int) -> pd.Series:
+    """Per seed, the area under its fresh greedy return over env steps (trapezoids between its
+    checkpoints, by the ``steps`` column) divided by the steps it spans: the mean greedy return
+    over the step budget, which weighs checkpoints by the steps between them, not by count."""
+    fresh = _fresh(greedy, selection_episodes)
+    out = {}
+    for seed, run in fresh.groupby("seed"):
+        curve = run.groupby("steps")["return"].mean()
+        x, y = curve.index.to_numpy(np.float64), curve.to_numpy(np.float64)
+        out[int(seed)] = float(y[0] if len(y) == 1 else np.trapezoid(y, x) / (x[-1] - x[0]))
+    return pd.Series(out, name="greedy_auc").rename_axis("seed")
+
+
+def greedy_curves(runs: dict[str, Any], selection_episodes: int,
+                  axis: str = "episode") -> dict[str, tuple]:
+    """method -> (checkpoints (T,): training episodes, or env steps with ``axis="steps"``;
+    fresh greedy return per seed and checkpoint (runs, T)), for
+    `replication.analysis.plots.figure_greedy_curves`."""
+    if axis not in ("episode", "steps"):
+        raise ValueError(f"axis must be 'episode' or 'steps', got {axis!r}")
     out = {}
     for method, tables in runs.items():
         fresh = _fresh(tables.greedy, selection_episodes)
-        table = fresh.groupby(["seed", "episode"])["return"].mean().unstack("episode")
+        table = fresh.groupby(["seed", axis])["return"].mean().unstack(axis)
         out[method] = (table.columns.to_numpy(), table.to_numpy())
     return out
 

@@ -12,7 +12,8 @@ __all__ = ["mean_band", "percent_increase", "probability_of_improvement",
            "MIN_BOOTSTRAP_RUNS", "sign_flip_test", "holm", "crossed_bootstrap", "paired_bootstrap",
            "magnitude_verdict", "normalized_score", "MAGNITUDE_VERDICTS",
            "minimum_detectable_effect", "equivalence", "iqm", "iqm_interval",
-           "performance_profile"]
+           "performance_profile", "studentized_bootstrap", "non_inferiority",
+           "probability_of_improvement_interval", "non_inferiority_power", "seeds_for_effect"]
 
 N_RESAMPLES = 5000
 
@@ -352,3 +353,115 @@ def performance_profile(scores: Any, thresholds: Any) -> np.ndarray:
     """The fraction of runs whose score exceeds each threshold (rliable's run-score profile)."""
     scores = np.asarray(scores, dtype=np.float64)
     return (scores[:, None] > np.asarray(thresholds, dtype=np.float64)[None, :]).mean(axis=0)
+
+
+def _effect_and_se(t: np.ndarray, c: np.ndarray, statistic: str) -> tuple:
+    """The effect of paired runs (..., n) and its standard error: for the percent increase the
+    delta method's, from the linearized per-seed values ``(t_i - R c_i) / |mean(c)|`` with
+    ``R = mean(t) / mean(c)``; for the difference, the paired differences' sd / sqrt(n)."""
+    n, mt, mc = t.shape[-1], t.mean(axis=-1), c.mean(axis=-1)
+    if statistic == "percent":
+        linear = (t - (mt / mc)[..., None] * c) / np.abs(mc)[..., None]
+        return 100 * (mt - mc) / np.abs(mc), 100 * linear.std(axis=-1, ddof=1) / np.sqrt(n)
+    return mt - mc, (t - c).std(axis=-1, ddof=1) / np.sqrt(n)
+
+
+def studentized_bootstrap(treatment: Any, control: Any, statistic: str = "percent",
+                          confidence: float = 0.95, resamples: int = N_RESAMPLES,
+                          seed: int = 0) -> dict:
+    """`paired_bootstrap`'s effect with a studentized (bootstrap-t) interval: seeds resampled
+    jointly, each resample's effect divided by its own standard error (`_effect_and_se`), the
+    interval the estimate minus the quantiles of that pivot times the standard error. At 20
+    seeds a plain percentile interval of a ratio of means under-covers on skewed data, and so
+    does BCa; this one held its level best in ``benchmarks/intervals.py``'s simulation."""
+    t, c = (np.asarray(v, dtype=np.float64) for v in (treatment, control))
+    if t.ndim != 1 or t.shape != c.shape or len(t) < MIN_BOOTSTRAP_RUNS:
+        raise ValueError(f"need equal (seeds,) arrays with at least {MIN_BOOTSTRAP_RUNS} seeds, "
+                         f"got {t.shape} and {c.shape}")
+    if not (np.isfinite(t).all() and np.isfinite(c).all()):
+        raise ValueError("studentized_bootstrap got non-finite values")
+    if statistic == "percent" and c.mean() == 0:
+        raise ValueError("the control's mean is 0: a percentage increase is undefined")
+    estimate, se = (float(v) for v in _effect_and_se(t, c, statistic))
+    if se == 0:
+        low, high, method = estimate, estimate, "degenerate"
+    else:
+        draws = np.random.default_rng(seed).integers(0, len(t), (resamples, len(t)))
+        effects, errors = _effect_and_se(t[draws], c[draws], statistic)
+        pivots = (effects - estimate)[errors > 0] / errors[errors > 0]
+        alpha = (1 - confidence) / 2
+        q_low, q_high = np.quantile(pivots, [alpha, 1 - alpha])
+        low, high, method = _degenerate(estimate - q_high * se, estimate - q_low * se, estimate,
+                                        "paired studentized bootstrap")
+    return {"estimate": estimate, "low": low, "high": high, "interval": method,
+            "treatment_mean": float(t.mean()), "control_mean": float(c.mean()),
+            "n_seeds": len(t), "n_maps": 1}
+
+
+def non_inferiority(treatment: Any, control: Any, margin: float, alpha: float, tests: int = 1,
+                    resamples: int = N_RESAMPLES, seed: int = 0) -> dict:
+    """The one-sided test of "the paired percent increase is above -`margin`" by interval
+    inclusion: the lower end of the (1 - 2 alpha / tests) paired studentized interval (a
+    one-sided level alpha / tests, Bonferroni over `tests` tests) must lie above -margin."""
+    if not margin > 0 or tests < 1:
+        raise ValueError(f"need margin > 0 and tests >= 1, got margin={margin}, tests={tests}")
+    confidence = 1 - 2 * alpha / tests
+    r = studentized_bootstrap(treatment, control, "percent", confidence, resamples, seed)
+    return {"estimate": r["estimate"], "low": r["low"], "high": r["high"],
+            "confidence": confidence, "margin": float(margin),
+            "shown": bool(r["low"] > -margin)}
+
+
+def probability_of_improvement_interval(treatment: Any, control: Any, confidence: float = 0.95,
+                                        resamples: int = N_RESAMPLES, seed: int = 0) -> dict:
+    """`probability_of_improvement` with rliable's interval: a percentile bootstrap that
+    resamples each method's runs independently (a stratified bootstrap)."""
+    t = _check_runs(treatment, "treatment", 1)
+    c = _check_runs(control, "control", 1)
+    if min(len(t), len(c)) < MIN_BOOTSTRAP_RUNS:
+        raise ValueError(f"need at least {MIN_BOOTSTRAP_RUNS} runs per method")
+    generator = np.random.default_rng(seed)
+    draws = np.empty(resamples)
+    for i in range(resamples):
+        x = t[generator.integers(0, len(t), len(t))][:, None]
+        y = c[generator.integers(0, len(c), len(c))][None, :]
+        draws[i] = np.mean((x > y) + 0.5 * (x == y))
+    alpha = (1 - confidence) / 2
+    low, high = np.quantile(draws, [alpha, 1 - alpha])
+    return {"estimate": probability_of_improvement(t, c), "low": float(low), "high": float(high)}
+
+
+def non_inferiority_power(sd_difference: float, margin: float, n: int, alpha: float) -> float:
+    """The probability that a one-sided test at level `alpha` shows "the mean paired difference
+    is above -`margin`" from `n` pairs when the true difference is 0 (t approximation; `margin`
+    and `sd_difference` in the same unit)."""
+    from scipy.stats import t as student
+
+    if n < 2 or not 0 < alpha < 1 or not margin > 0 or not sd_difference >= 0:
+        raise ValueError(f"need n >= 2, 0 < alpha < 1, margin > 0 and sd >= 0, got n={n}, "
+                         f"alpha={alpha}, margin={margin}, sd={sd_difference}")
+    if sd_difference == 0:
+        return 1.0
+    df = n - 1
+    shift = margin / (sd_difference / np.sqrt(n))
+    return float(student.cdf(shift - student.ppf(1 - alpha, df), df))
+
+
+def seeds_for_effect(sd_difference: float, effect: float, alpha: float, power: float = 0.8,
+                     most: int = 100_000) -> int:
+    """The fewest seeds whose `minimum_detectable_effect` is at most `effect`."""
+    if not effect > 0:
+        raise ValueError(f"effect must be positive, got {effect}")
+    n = 2
+    while minimum_detectable_effect(sd_difference, n, alpha, power) > effect:
+        n = n * 2 if n < 64 else n + max(1, n // 8)
+        if n > most:
+            return most
+    low = max(2, n // 2)
+    while low < n:  # the smallest n in (n // 2, n] that detects it
+        middle = (low + n) // 2
+        if minimum_detectable_effect(sd_difference, middle, alpha, power) <= effect:
+            n = middle
+        else:
+            low = middle + 1
+    return n

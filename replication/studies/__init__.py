@@ -10,7 +10,7 @@ from replication.studies.registry import (register_study, studies, study_of_note
 from replication.studies.spec import (Endpoint, Evidence, EvidenceFile, Measure, Measured,
                                       Parameter, Study)
 
-from replication.studies import cartpole, agent_coverage, highway  # noqa: E402,F401,I001  (register, in order)
+from replication.studies import cartpole, agent_coverage, highway, highway_budget  # noqa: E402,F401,I001  (in order)
 
 __all__ = ["Study", "Endpoint", "Measure", "EvidenceFile", "Parameter", "Measured", "Evidence",
            "register_study", "study_spec", "studies", "study_of_notebook", "unregister_study"]

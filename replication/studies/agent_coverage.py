@@ -278,8 +278,8 @@ def _plain(rows: list, equivalence: list, evidence: Any) -> str:
     names = {e.key: render.name_of(e.key, evidence).split(": ", 1)[-1].split(",")[0]
              for e in ENDPOINTS}
     bounds = ", ".join(f"{render.equivalence_bound(r)} on {names[r.endpoint]}"
-                       for r in equivalence)
-    shown = [names[r.endpoint] for r in equivalence if r.equivalent]
+                       for r in equivalence if r.kind == "equivalence")
+    shown = [names[r.endpoint] for r in equivalence if r.shown]
     if not any(row[k, "coverage", "uniform"].sign == render.REPLICATES
                for k in ("agent_lattice", "agent_apc")):
         text += (" Uniform starts over the same box do as well: the RRT adds nothing we could "

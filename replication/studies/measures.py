@@ -17,7 +17,7 @@ from replication.experiment.measure import final_apc
 from replication.experiment.results import RunTables, load, load_coverage
 from replication.experiment.store import state_columns
 
-__all__ = ["trained_and_measured", "final_reference_apc", "random_policy_states",
+__all__ = ["trained_and_measured", "final_reference_apc", "final_apc_under", "random_policy_states",
            "lattice_table", "agent_lattice", "LATTICE_FACTORS"]
 
 LATTICE_FACTORS = (0.5, 1.0, 2.0)
@@ -46,6 +46,16 @@ def final_reference_apc(configs: dict[str, TrainConfig], seeds: list[int],
     return {m: pd.DataFrame([final_apc(load_coverage(root, c, measure, seeds), "reference")
                              for measure in maps], index=pd.Index(map_seeds, name="map"))
             for m, c in configs.items()}
+
+
+def final_apc_under(configs: dict[str, TrainConfig], seeds: list[int], measure: CoverageConfig,
+                    mode: str, root: str | Path, workers: int | None,
+                    progress: bool) -> dict[str, pd.Series]:
+    """A further APC pass `measure` over the trained `configs` (one sweep), then method -> the
+    final APC in `mode` per seed."""
+    run_sweep(configs.values(), seeds, coverage=measure, root=root, workers=workers,
+              progress=progress)
+    return {m: final_apc(load_coverage(root, c, measure, seeds), mode) for m, c in configs.items()}
 
 
 def random_policy_states(env: str, states: int) -> np.ndarray:

@@ -13,15 +13,16 @@ from replication.analysis.effects import Effect, Equivalence, as_dicts
 from replication.experiment.provenance import atomic_write, write_json
 import replication.studies.evidence as files
 import replication.studies.render as render
-from replication.studies.rows import equivalence_rows, rows
+from replication.studies.rows import equivalence_rows, field_rows, rows
 from replication.studies.run import per_seed
 from replication.studies.spec import Evidence, Measured, Study
 
 __all__ = ["Report", "report", "rebuild", "write_report", "publish", "provenance", "main", "TABLE",
            "PLAIN", "ROWS"]
 
-TABLE, PLAIN, ROWS = "table", "plain", "rows"
-"""The stems of a study's table (``.md``), plain sentences (``.md``) and rows (``.json``)."""
+TABLE, PLAIN, FIELD, ROWS = "table", "plain", "field", "rows"
+"""The stems of a study's table (``.md``), plain sentences (``.md``), the field's statistics
+(``.md``: IQM and probability of improvement, exploratory) and rows (``.json``)."""
 
 
 @dataclass(frozen=True)
@@ -32,7 +33,7 @@ class Report:
     rows: list[Effect]
     equivalence: list[Equivalence]
     texts: dict[str, str]
-    """file stem -> markdown: `TABLE`, `PLAIN` and the study's own `Study.texts`, each headed
+    """file stem -> markdown: `TABLE`, `PLAIN`, `FIELD` and the study's own `Study.texts`, each headed
     "smoke scale, not evidence" away from the fixed settings (`render.smoke_label`)."""
 
     @property
@@ -48,6 +49,7 @@ def report(evidence: Evidence) -> Report:
     label = render.smoke_label(evidence)
     texts = {TABLE: render.table(effect_rows, equivalence, evidence),
              PLAIN: study.plain(effect_rows, equivalence, evidence),
+             FIELD: render.field_table(field_rows(evidence)),
              **study.texts(effect_rows, equivalence, evidence)}
     return Report(evidence, effect_rows, equivalence, {k: label + v for k, v in texts.items()})
 

@@ -13,7 +13,7 @@ from replication.analysis.effects import OPPOSITE, REPLICATES, UNDECIDED, Effect
 from replication.studies.spec import Evidence
 
 __all__ = ["PAPER_READING", "p_cell", "row_cells", "table", "said", "established",
-           "smoke_label", "name_of", "words", "equivalence_bound"]
+           "smoke_label", "name_of", "words", "equivalence_bound", "field_table"]
 
 PAPER_READING = {
     "consistent with the paper's magnitude": "our 95 % CI holds it",
@@ -67,15 +67,27 @@ def _interval(r: Effect, low: str, high: str, fmt: str) -> str:
     return f"[{lo:{fmt}}, {hi:{fmt}}]"
 
 
-def _verdict_cell(r: Effect) -> str:
+def _verdict_cell(r: Effect, alpha: float) -> str:
+    text = r.sign + _governs(r, alpha)
     if not r.paper:
-        return r.sign
-    text = f"{r.sign}; the paper's +{r.paper:.1f} %: {PAPER_READING[r.magnitude]}"
+        return text
+    text += f"; the paper's +{r.paper:.1f} %: {PAPER_READING[r.magnitude]}"
     if r.unit == "percentage points":  # the same number read as points
         inside = r.difference_low <= r.paper <= r.difference_high
         text += (f"; read as +{r.paper:.1f} pp, our difference's CI "
                  f"{'holds' if inside else 'excludes'} it")
     return text
+
+
+def _governs(r: Effect, alpha: float) -> str:
+    """Where the unadjusted 95 % interval and the Holm-adjusted test disagree, which governs."""
+    excludes = r.low > 0 or r.high < 0
+    if r.interval == "degenerate" or excludes == (r.sign != UNDECIDED):
+        return ""
+    if excludes:
+        return (f" (the unadjusted 95 % CI excludes 0, but Holm's p {p_cell(r.p_holm)} >= "
+                f"{alpha} governs)")
+    return " (established by Holm's p; the unadjusted 95 % CI touches 0)"
 
 
 def row_cells(r: Effect, evidence: Evidence) -> str:
@@ -87,7 +99,7 @@ def row_cells(r: Effect, evidence: Evidence) -> str:
             f"{r.estimate:+.1f} % {_interval(r, 'low', 'high', '+.1f')} | "
             f"{r.difference:+.3g} {unit} "
             f"{_interval(r, 'difference_low', 'difference_high', '+.3g')} | "
-            f"{p_cell(r.p_holm)} | {_verdict_cell(r)} |")
+            f"{p_cell(r.p_holm)} | {_verdict_cell(r, evidence.study.alpha)} |")
 
 
 def smoke_label(evidence: Evidence) -> str:
@@ -108,25 +120,46 @@ def _short(value: Any) -> str:
     return str(value)
 
 
-def _equivalence_table(equivalence: list[Equivalence], evidence: Evidence) -> str:
-    lines = ["| endpoint | comparison | increase | interval | margin | equivalent? | "
-             "the increase is at most |", "|" + "---|" * 7]
-    for r in equivalence:
+def _margin_table(tests: list[Equivalence], kind: str) -> str:
+    """The rows of one kind of margin test, with how they were computed."""
+    mine = [r for r in tests if r.kind == kind]
+    if not mine:
+        return ""
+    lines = ["| endpoint | comparison | increase | interval | margin | "
+             f"{'equivalent' if kind == 'equivalence' else 'non-inferior'}? | "
+             "the increase is at most | power (true increase 0) |", "|" + "---|" * 8]
+    for r in mine:
         lines.append(f"| {r.endpoint} | {r.comparison} | {r.estimate:+.1f} % | "
                      f"{100 * r.confidence:.2f} %: [{r.low:+.1f}, {r.high:+.1f}] | "
-                     f"±{r.margin:g} % | {'yes' if r.equivalent else 'not shown'} | "
-                     f"{equivalence_bound(r)} |")
-    how = ("Equivalence (two one-sided tests by interval inclusion, Bonferroni over the "
-           f"{len(equivalence)} endpoints): the two methods are called equivalent on an endpoint "
-           "when the interval lies inside the margin; 'not shown' is not evidence of a "
-           "difference. The last column reads the interval's upper end as a bound: what the "
-           "data allow the treatment to add at most.")
+                     f"{'±' if kind == 'equivalence' else '-'}{r.margin:g} % | "
+                     f"{'yes' if r.shown else 'not shown'} | {equivalence_bound(r)} | "
+                     f"{r.power:.2f} |")
+    what = ("two one-sided tests by interval inclusion: the two methods are called equivalent "
+            "on an endpoint when the interval lies inside the margin"
+            if kind == "equivalence" else
+            "one one-sided test by interval inclusion: the treatment is called non-inferior "
+            "when the interval's lower end lies above minus the margin")
+    how = (f"{kind.capitalize()} ({what}; Bonferroni over the {len(mine)} endpoints): 'not "
+           "shown' is not evidence of a difference. The bound column reads the interval's upper "
+           "end: the most the treatment adds that the data allow. Power: the chance the test "
+           "shows it at this n and this spread, were the true increase 0.")
     return "\n".join(lines) + "\n\n" + how
 
 
 def equivalence_bound(r: Equivalence) -> str:
-    """The equivalence interval read as a bound on what the treatment adds."""
+    """A margin test's interval read as a bound on what the treatment adds."""
     return f"{r.high:+.1f} %"
+
+
+def field_table(rows: list[dict]) -> str:
+    """The IQM and probability-of-improvement rows (`replication.studies.rows.field_rows`)."""
+    lines = ["| endpoint | statistic | estimate [95 % CI] |", "|---|---|---|"]
+    lines += [f"| {r['endpoint']} | {r['what']} | {r['estimate']:.3g} [{r['low']:.3g}, "
+              f"{r['high']:.3g}] |" for r in rows]
+    return ("\n".join(lines) + "\n\nExploratory, as RL papers report them (rliable's "
+            "definitions): the interquartile mean of the runs' scores with a percentile "
+            "bootstrap over runs, and the probability that a run of the treatment beats a run "
+            "of the control (unpaired; ties count one half) with a stratified bootstrap.\n")
 
 
 def table(rows: list[Effect], equivalence: list[Equivalence], evidence: Evidence) -> str:
@@ -143,8 +176,9 @@ def table(rows: list[Effect], equivalence: list[Equivalence], evidence: Evidence
             + ("; the paper's column is its reported number, not ours" if paper else "") + ".")
     text = "\n".join(lines) + "\n\n" + study.how(rows, evidence)
     text += " " + note
-    if equivalence:
-        text += "\n\n" + _equivalence_table(equivalence, evidence)
+    for kind in ("equivalence", "non-inferiority"):
+        if any(r.kind == kind for r in equivalence):
+            text += "\n\n" + _margin_table(equivalence, kind)
     if study.not_compared:
         text += "\n\n" + " ".join(
             f"Deviation from the study as declared: *{name_of(k, evidence)}* "

@@ -142,12 +142,17 @@ class Study:
     extra_columns: dict[str, Callable[["Measured", str], pd.Series]] = field(default_factory=dict)
     """Per-seed columns of ``per_seed`` besides the endpoints (name -> value per seed)."""
     interval: str = "paired"
-    """The interval of every row: ``paired`` (percentile bootstrap over seeds) or ``crossed``
-    (seeds and map seeds resampled independently, `stats.crossed_bootstrap`)."""
+    """The interval of every row: ``paired`` (percentile bootstrap over seeds), ``crossed``
+    (seeds and map seeds resampled independently, `stats.crossed_bootstrap`) or
+    ``studentized`` (bootstrap-t over seeds, `stats.studentized_bootstrap`: the level it holds
+    at 20 and 50 seeds, ``benchmarks/intervals_result.md``)."""
     margins: dict[str, float] = field(default_factory=dict)
     """Equivalence margins, percent, by endpoint (empty: no equivalence test)."""
     equivalence: tuple[str, str] | None = None
     """The comparison the equivalence test is about."""
+    non_inferiority: dict[str, float] = field(default_factory=dict)
+    """Non-inferiority margins, percent of the control, by endpoint (empty: no such test),
+    tested on `paper_comparison`: the treatment at most this much worse."""
     paper_comparison: tuple[str, str] = ("coverage", "baseline")
     """The comparison the paper's numbers are about."""
     not_compared: dict[str, str] = field(default_factory=dict)
@@ -180,6 +185,9 @@ class Study:
         if set(self.margins) - set(keys) or (self.margins and self.equivalence is None):
             raise ValueError(f"study {self.name!r}: margins {sorted(self.margins)} need an "
                              "equivalence comparison and must name its endpoints")
+        if set(self.non_inferiority) - set(keys):
+            raise ValueError(f"study {self.name!r}: non-inferiority margins name endpoints it "
+                             f"lacks: {sorted(set(self.non_inferiority) - set(keys))}")
         if len(set(self.seeds)) != len(self.seeds) or len(self.seeds) < 2:
             raise ValueError(f"study {self.name!r}: seeds must be at least 2 distinct seeds")
 

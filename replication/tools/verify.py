@@ -126,6 +126,12 @@ def _full(evidence: Evidence, figures: Path) -> bool:
     return ok
 
 
+def _length(settings: object) -> str:
+    """How long each retrained run is: its episodes, or its env-step budget."""
+    steps = getattr(settings, "env_steps", None)
+    return f"{steps} env steps" if steps else f"{settings.episodes} episodes"
+
+
 def _pooled(keys: list[str]) -> str:
     """What the sample cannot check, and how it is checked instead."""
     if not keys:
@@ -148,7 +154,7 @@ def verify_study(study: Study, figures: Path, seeds: list[int] | None, sample: i
     chosen = seeds or choose_seeds(evidence.settings.seeds, sample, draw)
     pooled = [e.key for e in study.endpoints if e.pooled]
     print(f"2. Retraining seeds {chosen} of every method from an empty store "
-          f"({evidence.settings.episodes} episodes each{_pooled(pooled)})")
+          f"({_length(evidence.settings)} each{_pooled(pooled)})")
     with tempfile.TemporaryDirectory(prefix="verify-") as root:
         measured = sample_endpoints(evidence, chosen, Path(root), workers)
     differs = compare(evidence.per_seed, measured)
