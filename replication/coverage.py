@@ -123,6 +123,13 @@ class OccupancyGrid:
     The lattice is anchored at the lower-left corner of the first points seen; later points
     extend the grid (AdjustGrid) to the union of all extents while every earlier vote keeps its
     cell. ``total`` counts every cell of the bounding rectangle, occupied or not.
+
+    Example:
+
+        >>> from replication.coverage import OccupancyGrid
+        >>> grid = OccupancyGrid(cell_size=1.0).vote([[0.5, 0.5], [3.5, 1.5]])
+        >>> grid.occupied, grid.total, grid.apc
+        (2, 8, 0.25)
     """
 
     def __init__(self, cell_size: float) -> None:
@@ -207,14 +214,30 @@ class OccupancyGrid:
 
 def approximate_pseudo_coverage(points: Any, cell_size: float) -> float:
     """APC of 2-D points (n, 2): occupied / total cells of a regular grid of square cells of side
-    `cell_size` spanning the points' extent. In (0, 1]."""
+    `cell_size` spanning the points' extent. In (0, 1].
+
+    Example:
+
+        >>> from replication.coverage import approximate_pseudo_coverage
+        >>> approximate_pseudo_coverage([[0.5, 0.5], [1.5, 0.5], [3.5, 1.5]], cell_size=1.0)
+        0.375
+    """
     return OccupancyGrid(cell_size).vote(points).apc
 
 
 def lattice_cells(states: Any, center: Any, scale: Any, cell: float) -> int:
     """How many cells of a fixed lattice `states` (n, d) occupy: each coordinate standardized as
     ``(s - center) / scale`` and binned into cells of side `cell` (standard units). A coverage
-    count with no embedding and no reference region; it grows with every new cell visited."""
+    count with no embedding and no reference region; it grows with every new cell visited.
+
+    Example:
+
+        >>> import numpy as np
+        >>> from replication.coverage import lattice_cells
+        >>> states = np.array([[0.0, 0.0], [0.1, 0.1], [1.2, 0.0]])
+        >>> lattice_cells(states, center=[0, 0], scale=[1, 1], cell=1.0)
+        2
+    """
     states = _check_states(states, "states")
     center, scale = (np.asarray(v, dtype=np.float64) for v in (center, scale))
     if center.shape != (states.shape[1],) or scale.shape != center.shape or np.any(scale <= 0):
@@ -278,6 +301,15 @@ class ReferenceMap:
     is plain arrays: reference states, their 2-D positions and the standardization, so it can be
     stored as parquet/npz and never needs unpickling). A rebuilt map places points exactly as the
     fitted one did.
+
+    Example:
+
+        >>> import numpy as np
+        >>> from replication.coverage import ReferenceMap
+        >>> states = np.random.default_rng(0).normal(size=(300, 4))
+        >>> reference = ReferenceMap.fit(states, seed=0)
+        >>> reference.place(states[:5]).shape
+        (5, 2)
     """
 
     def __init__(
@@ -447,6 +479,16 @@ class BatchCoverage:
     batch as passed; a sorted subsample when there are more than ``max_embedded``). ``carried``:
     states held back for the next batch because they were too few to fit (then nothing was
     embedded, see `CoverageTracker.add_batch`).
+
+    Example:
+
+        >>> import numpy as np
+        >>> from replication.coverage import CoverageTracker
+        >>> tracker = CoverageTracker(cell_size=2.0, mode="per-batch", seed=0)
+        >>> apc = tracker.add_batch(np.random.default_rng(0).normal(size=(200, 4)))
+        >>> record = tracker.history[-1]  # a BatchCoverage
+        >>> record.batch, record.n_states, record.occupied <= record.total
+        (0, 200, True)
     """
 
     batch: int
@@ -460,7 +502,19 @@ class BatchCoverage:
 
 
 class CoverageWarning(UserWarning):
-    """An APC whose meaning is narrower than it may look (a map of one run's own states)."""
+    """An APC whose meaning is narrower than it may look (a map of one run's own states).
+
+    Example:
+
+        >>> import warnings
+        >>> import numpy as np
+        >>> from replication.coverage import CoverageTracker, CoverageWarning
+        >>> with warnings.catch_warnings(record=True) as said:
+        ...     warnings.simplefilter("always")
+        ...     _ = CoverageTracker(cell_size=2.0, seed=0).add_batch(np.random.default_rng(0).normal(size=(200, 4)))
+        >>> [w.category is CoverageWarning for w in said]
+        [True]
+    """
 
 
 SELF_FITTED = ("this CoverageTracker fitted its reference map on its own first batch, so its APC "
@@ -502,6 +556,16 @@ class CoverageTracker:
     tsne_kwargs:
         Overrides of `DEFAULT_TSNE` passed to ``openTSNE.TSNE`` (through
         `replication.fast.tsne_descent.TSNE`, which gives the same maps).
+
+    Example:
+
+        >>> import numpy as np
+        >>> from replication.coverage import CoverageTracker, ReferenceMap
+        >>> rng = np.random.default_rng(0)
+        >>> shared = ReferenceMap.fit(rng.normal(size=(300, 4)), seed=0)  # one map: runs compare
+        >>> tracker = CoverageTracker(cell_size=2.0, reference=shared, seed=0)
+        >>> 0 < tracker.add_batch(rng.normal(size=(200, 4))) <= 1
+        True
     """
 
     def __init__(

@@ -48,6 +48,12 @@ class StartSelector(Protocol):
     score)`` feeds back the return of the episode that began there; ``history`` lists one
     `Proposal` per call of ``propose`` (where, whether it explored, the epsilon then, its score).
     The training loop, `replication.envs.wrappers.StartStateWrapper` and the engine use only this.
+
+    Example:
+
+        >>> from replication.starts import StartSelector, UniformStartSelector
+        >>> isinstance(UniformStartSelector([0, 0], [1, 1], seed=0), StartSelector)
+        True
     """
 
     low: np.ndarray
@@ -92,6 +98,14 @@ class RRT:
     node's parent (-1 for the root). `grow` adds one node: it samples a uniform candidate in the
     box, finds the nearest node in normalized coordinates, and steps at most `step` (normalized)
     from it toward the candidate.
+
+    Example:
+
+        >>> from replication.starts import RRT
+        >>> tree = RRT(low=[-1, -1], high=[1, 1], step=0.1, root=[0, 0], seed=0)
+        >>> node = tree.grow()  # one step from the nearest node toward a uniform sample
+        >>> len(tree), bool(abs(node).max() <= 1)
+        (2, True)
     """
 
     def __init__(self, low: Any, high: Any, step: float, root: Any, seed: Any = 0) -> None:
@@ -156,7 +170,16 @@ def perturb(
     state: Any, sigma: float, low: Any, high: Any, rng: np.random.Generator
 ) -> np.ndarray:
     """`state` (d,) plus Gaussian noise of scale `sigma` in normalized units (sigma * (high - low)
-    in box units), clipped to the box."""
+    in box units), clipped to the box.
+
+    Example:
+
+        >>> import numpy as np
+        >>> from replication.starts import perturb
+        >>> start = perturb([0.0, 0.0], sigma=0.02, low=[-1, -1], high=[1, 1], rng=np.random.default_rng(0))
+        >>> start.shape, bool(abs(start).max() < 0.2)
+        ((2,), True)
+    """
     low, high = _check_box(low, high)
     sigma = check_positive(sigma, "sigma")
     state = check_point(state, low, high, "state")
@@ -169,7 +192,17 @@ def perturb(
 
 @dataclass
 class Proposal:
-    """One proposed start: where, how it was chosen, and the score reported back for it."""
+    """One proposed start: where, how it was chosen, and the score reported back for it.
+
+    Example:
+
+        >>> from replication.starts import StartStateSelector
+        >>> selector = StartStateSelector(low=[-1, -1], high=[1, 1], root=[0, 0], seed=0)
+        >>> _ = selector.propose()
+        >>> proposal = selector.history[-1]  # a Proposal: where, how chosen, its score when reported
+        >>> proposal.explored, proposal.epsilon, proposal.score
+        (True, 1.0, None)
+    """
 
     start: np.ndarray
     explored: bool
@@ -231,6 +264,15 @@ class StartStateSelector(SelectorBase):
         Initial exploration probability and its decay per proposal (paper: 1 and 0.998).
     seed:
         Seeds the RRT and the selector's own draws (int or `numpy.random.SeedSequence`).
+
+    Example:
+
+        >>> from replication.starts import StartStateSelector
+        >>> selector = StartStateSelector(low=[-2.4, -0.21], high=[2.4, 0.21], root=[0, 0], seed=0)
+        >>> start = selector.propose()  # the RRT explores while epsilon is high
+        >>> selector.report(start, 35.0)  # the episode's return scores that start
+        >>> round(selector.epsilon, 3), selector.history[-1].score
+        (0.998, 35.0)
     """
 
     def __init__(
@@ -284,7 +326,16 @@ class StartStateSelector(SelectorBase):
 
 
 class UniformStartSelector(SelectorBase):
-    """Starts drawn uniformly from the box [low, high]: the control for `StartStateSelector`."""
+    """Starts drawn uniformly from the box [low, high]: the control for `StartStateSelector`.
+
+    Example:
+
+        >>> from replication.starts import UniformStartSelector
+        >>> selector = UniformStartSelector(low=[-1, -1], high=[1, 1], seed=0)
+        >>> start = selector.propose()
+        >>> bool(((start >= -1) & (start <= 1)).all())
+        True
+    """
 
     def __init__(self, low: Any, high: Any, seed: Any = 0) -> None:
         super().__init__(low, high)

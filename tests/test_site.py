@@ -63,8 +63,8 @@ def test_published_copies_hold_outputs_but_nothing_that_changes_between_runs(bui
 
 def test_the_site_holds_no_remote_asset(built):
     _, index = built
-    pages = sorted(index.parent.glob("*.html"))
-    assert index in pages
+    pages = sorted(index.parent.rglob("*.html"))
+    assert index in pages and index.parent / "api" / "index.html" in pages
     for page in pages:
         text = page.read_text()
         assert "src=\"http" not in text and "href=\"https://cdn" not in text, page.name
@@ -96,10 +96,12 @@ def test_every_committed_figure_has_a_caption_from_the_notebook_that_draws_it():
     from replication.tools.site import caption_of, figure_captions
 
     captions = figure_captions()
-    figures = sorted((REPO / "figures").glob("*.png"))
+    figures = sorted((REPO / "figures").glob("*.png")) + sorted(
+        (REPO / "figures").glob("studies/*/*.png"))
     assert figures
     for png in figures:
-        caption = caption_of(png.stem, captions)
+        caption = caption_of(png.relative_to(REPO / "figures").with_suffix("").as_posix(),
+                             captions)
         assert caption and caption != png.stem and caption.endswith(")") and len(caption) > 40, png.name
 
 
@@ -140,3 +142,21 @@ def test_the_sidecar_names_the_colour_scales_and_counts_the_colorbars():
     assert colour_scales(fig) == {"color_scales": ["values"], "colorbars": 0}
     fig.colorbar(image, ax=b)
     assert colour_scales(fig) == {"color_scales": ["values"], "colorbars": 1}
+
+
+def test_the_api_reference_shows_every_public_name_with_its_example_in_the_browser(built):
+    _, index = built
+    driver = _browser()
+    try:
+        driver.get((index.parent / "api" / "replication" / "envs" / "catalog.html").as_uri())
+        text = driver.find_element("tag name", "body").text
+        errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+        driver.get(index.as_uri())
+        links = [a.get_attribute("href") for a in driver.find_elements("css selector", "a")]
+    finally:
+        driver.quit()
+    assert not errors, errors
+    assert all(name in text for name in ("make_env", "adapter_for", "register_adapter",
+                                         "check_reset", "StartMismatch"))
+    assert text.count("Example:") >= 6 and ">>> from replication.envs.catalog import" in text
+    assert any(link.endswith("api/index.html") for link in links)

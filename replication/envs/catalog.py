@@ -28,17 +28,43 @@ _ADAPTERS = Registry("start-state adapter")
 
 
 def register_adapter(env_id: str, factory: Callable[[gym.Env], StartStateAdapter]) -> None:
-    """Make `env_id` (a gymnasium id) startable: ``factory(made env) -> its adapter``."""
+    """Make `env_id` (a gymnasium id) startable: ``factory(made env) -> its adapter``.
+
+    Example:
+
+        >>> import gymnasium as gym
+        >>> from replication.envs.adapters import ClassicControlAdapter
+        >>> from replication.envs.catalog import adapter_for, register_adapter
+        >>> gym.register("MyMountainCar-v0", entry_point="gymnasium.envs.classic_control:MountainCarEnv", max_episode_steps=200)
+        >>> register_adapter("MyMountainCar-v0", lambda env: ClassicControlAdapter("MyMountainCar-v0", ("position", "velocity"), (-1.2, -0.07), (0.6, 0.07), (-0.5, 0.0), (0, 1)))
+        >>> adapter_for("MyMountainCar-v0").names
+        ('position', 'velocity')
+    """
     _ADAPTERS.add(env_id, factory)
 
 
 def supported() -> tuple[str, ...]:
-    """Every gymnasium id with a registered adapter."""
+    """Every gymnasium id with a registered adapter.
+
+    Example:
+
+        >>> from replication.envs.catalog import supported
+        >>> "Pendulum-v1" in supported() and "Hopper-v5" in supported()
+        True
+    """
     return _ADAPTERS.names()
 
 
 def adapter_for(env: gym.Env | str) -> StartStateAdapter:
-    """The adapter of `env` (a made env, read from its spec; or a gymnasium id, made for it)."""
+    """The adapter of `env` (a made env, read from its spec; or a gymnasium id, made for it).
+
+    Example:
+
+        >>> from replication.envs.catalog import adapter_for
+        >>> adapter = adapter_for("Pendulum-v1")
+        >>> adapter.names, adapter.low, adapter.high
+        (('theta', 'theta_dot'), array([-3.14159265, -8.        ]), array([3.14159265, 8.        ]))
+    """
     own = isinstance(env, str)
     made = gym.make(env) if own else env
     env_id = made.spec.id if made.spec is not None else None
@@ -55,7 +81,16 @@ def adapter_for(env: gym.Env | str) -> StartStateAdapter:
 
 
 def make_env(env_id: str, **kwargs: Any) -> tuple[gym.Env, StartStateAdapter]:
-    """``gym.make(env_id, **kwargs)`` and its adapter."""
+    """``gym.make(env_id, **kwargs)`` and its adapter.
+
+    Example:
+
+        >>> from replication.envs.catalog import make_env
+        >>> env, adapter = make_env("InvertedPendulum-v5")  # MuJoCo, through set_state(qpos, qvel)
+        >>> obs, info = adapter.reset(env, [0.5, 0.1], seed=0)
+        >>> adapter.abstraction(obs).round(6)
+        array([0.5, 0.1])
+    """
     if env_id not in _ADAPTERS:
         raise ValueError(f"no start-state adapter for {env_id!r}: supported are {supported()}")
     env = gym.make(env_id, **kwargs)
@@ -63,13 +98,33 @@ def make_env(env_id: str, **kwargs: Any) -> tuple[gym.Env, StartStateAdapter]:
 
 
 class StartMismatch(ValueError):
-    """A reset's observation that is not what the adapter says it applied."""
+    """A reset's observation that is not what the adapter says it applied.
+
+    Example:
+
+        >>> from replication.envs.catalog import StartMismatch
+        >>> issubclass(StartMismatch, ValueError)
+        True
+    """
 
 
 def check_reset(env: gym.Env, adapter: Any, observation: Any, start: np.ndarray) -> None:
     """Refuse, naming the env and the mismatch, an observation outside the env's observation
     space, or one whose abstraction (`adapter.abstraction`, where the adapter has one) is not the
-    start applied (angles compared on the circle, to float32's precision)."""
+    start applied (angles compared on the circle, to float32's precision).
+
+    Example:
+
+        >>> from replication.envs.catalog import StartMismatch, check_reset, make_env
+        >>> env, adapter = make_env("MountainCar-v0")
+        >>> obs, info = adapter.reset(env, [-0.9, 0.01], seed=0)
+        >>> check_reset(env, adapter, obs, info["start_state"])  # silent: the start is what it shows
+        >>> try:
+        ...     check_reset(env, adapter, obs, [0.3, 0.0])
+        ... except StartMismatch as err:
+        ...     print(str(err)[:58])
+        MountainCar-v0: the observation after reset shows position
+    """
     name = env.spec.id if env.spec is not None else type(env.unwrapped).__name__
     space = env.observation_space
     obs = np.asarray(observation)

@@ -31,7 +31,15 @@ tree alike)."""
 
 @dataclass(frozen=True)
 class EnvSpec:
-    """What makes one environment trainable and measurable here."""
+    """What makes one environment trainable and measurable here.
+
+    Example:
+
+        >>> from replication.experiment.registries import env_spec
+        >>> spec = env_spec("cartpole")  # an EnvSpec: how to make the env, its task, its defaults
+        >>> spec.longest_episode
+        500
+    """
 
     make: Callable[[str | None], tuple[Any, Any]]
     """``(env_id) -> (gymnasium env, start-state adapter)``: one env, for reference rollouts."""
@@ -54,17 +62,39 @@ _ENVS = Registry("env")
 
 
 def register_env(name: str, spec: EnvSpec) -> None:
-    """Make `name` a value of ``TrainConfig.env``; a name is registered once."""
+    """Make `name` a value of ``TrainConfig.env``; a name is registered once.
+
+    Example:
+
+        >>> from replication.experiment.registries import env_spec, envs, register_env
+        >>> register_env("my-cartpole", env_spec("cartpole"))  # any EnvSpec, under a new name
+        >>> "my-cartpole" in envs()
+        True
+    """
     _ENVS.add(name, spec)
 
 
 def envs() -> tuple[str, ...]:
-    """The registered envs' names."""
+    """The registered envs' names.
+
+    Example:
+
+        >>> from replication.experiment.registries import envs
+        >>> envs()[:4]
+        ('cartpole', 'highway', 'mountaincar', 'acrobot')
+    """
     return _ENVS.names()
 
 
 def env_spec(name: str) -> EnvSpec:
-    """The registered env `name`, or a ValueError naming the registered ones."""
+    """The registered env `name`, or a ValueError naming the registered ones.
+
+    Example:
+
+        >>> from replication.experiment.registries import env_spec
+        >>> env_spec("highway").env_ids
+        ('highway-fast-v0', 'highway-v0')
+    """
     return _ENVS.lookup(name)
 
 

@@ -19,7 +19,18 @@ __all__ = ["CoverageCallback"]
 
 class CoverageCallback(BaseCallback):
     """Every `k` episodes, add the states visited in them to `tracker` (APC history in
-    ``.apc_history``: one ``(timesteps, episodes, apc)`` tuple per batch)."""
+    ``.apc_history``: one ``(timesteps, episodes, apc)`` tuple per batch).
+
+    Example:
+
+        >>> from replication.coverage import CoverageTracker
+        >>> from replication.envs.sb3 import CoverageCallback
+        >>> from stable_baselines3 import DQN
+        >>> callback = CoverageCallback(CoverageTracker(cell_size=2.0, mode="per-batch", seed=0), k=5)
+        >>> _ = DQN("MlpPolicy", "CartPole-v1", learning_starts=50, seed=0).learn(300, callback=callback)
+        >>> len(callback.apc_history) > 0
+        True
+    """
 
     def __init__(self, tracker: CoverageTracker, k: int = 100, verbose: int = 0) -> None:
         super().__init__(verbose)

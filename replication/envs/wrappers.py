@@ -30,6 +30,18 @@ class StartStateWrapper(gym.Wrapper):
     (`replication.envs.catalog.check_reset`): inside the observation space, and showing the start
     applied where the adapter can read it back; a mismatch is a `StartMismatch` naming the env,
     never a silently wrong observation.
+
+    Example:
+
+        >>> from replication.envs.catalog import make_env
+        >>> from replication.envs.wrappers import StartStateWrapper
+        >>> from replication.starts import StartStateSelector
+        >>> env, adapter = make_env("CartPole-v1")
+        >>> selector = StartStateSelector(adapter.low, adapter.high, root=adapter.root, seed=0)
+        >>> env = StartStateWrapper(env, selector, adapter)
+        >>> obs, info = env.reset(seed=0)
+        >>> info["start_source"], info["start_state"].shape
+        ('selector', (2,))
     """
 
     def __init__(self, env: gym.Env, selector: Any, adapter: StartStateAdapter) -> None:

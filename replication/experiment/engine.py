@@ -97,6 +97,18 @@ def run_sweep(
     stops within seconds (`Interrupted`); every chunk finished is stored.
     Results made by other code are recomputed unless ``reuse_stale=True``. `root` defaults to
     ``data/runs``. Returns ``{config hash: run dir}``.
+
+    Example:
+
+        >>> import tempfile
+        >>> from replication.dqn import DQNConfig
+        >>> from replication.experiment.config import TrainConfig
+        >>> from replication.experiment.engine import run_sweep
+        >>> dqn = DQNConfig(learning_starts=20)
+        >>> configs = [TrainConfig(method=m, episodes=6, k=3, states_per_batch=50, eval_every=0, dqn=dqn) for m in ("baseline", "coverage")]
+        >>> dirs = run_sweep(configs, [0, 1], coverage=None, root=tempfile.mkdtemp(), workers=1, progress=False)
+        >>> sorted(p.parent.name for p in dirs.values())  # one run folder per config, every seed in it
+        ['baseline', 'coverage']
     """
     configs = list(configs)
     seeds = sorted(set(int(s) for s in seeds))
@@ -135,7 +147,15 @@ def run_sweep(
 class Interrupted(KeyboardInterrupt):
     """Ctrl-C during a sweep on a local pool: the sweep stopped within seconds, its workers
     terminated; `stopped`: the chunks that were in flight (their runs are not stored: a rerun
-    trains them). Every chunk finished before is stored, and a rerun reuses it."""
+    trains them). Every chunk finished before is stored, and a rerun reuses it.
+
+    Example:
+
+        >>> from replication.experiment.engine import Interrupted
+        >>> stopped = Interrupted(2)  # what run_sweep raises on Ctrl-C on a local pool
+        >>> isinstance(stopped, KeyboardInterrupt), stopped.stopped
+        (True, 2)
+    """
 
     def __init__(self, stopped: int) -> None:
         super().__init__(stopped)
@@ -253,5 +273,17 @@ class _Sweep:
 
 
 def run_config(config: TrainConfig, seeds: list[int], **kwargs: Any) -> Path:
-    """`run_sweep` of one config; returns its run directory."""
+    """`run_sweep` of one config; returns its run directory.
+
+    Example:
+
+        >>> import tempfile
+        >>> from replication.dqn import DQNConfig
+        >>> from replication.experiment.config import TrainConfig
+        >>> from replication.experiment.engine import run_config
+        >>> config = TrainConfig(episodes=6, k=3, states_per_batch=50, eval_every=0, dqn=DQNConfig(learning_starts=20))
+        >>> folder = run_config(config, [0], coverage=None, root=tempfile.mkdtemp(), workers=1, progress=False)
+        >>> folder.name == config.hash
+        True
+    """
     return run_sweep([config], seeds, **kwargs)[config.hash]

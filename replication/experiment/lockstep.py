@@ -47,7 +47,15 @@ class Learner(Protocol):
 
 @dataclass(frozen=True)
 class LearnerSpec:
-    """A registered learner: how to build one for N seeds, and how to read its Q-values."""
+    """A registered learner: how to build one for N seeds, and how to read its Q-values.
+
+    Example:
+
+        >>> from replication.experiment.registries import learner_spec
+        >>> spec = learner_spec("dqn")  # a LearnerSpec: how to make N seeds' learner, and its Q-values
+        >>> callable(spec.make) and callable(spec.q_values)
+        True
+    """
 
     make: Callable[[list[int], int, int, Any], Learner]
     """``(seeds, obs_dim, n_actions, dqn config) -> Learner`` (the config is
@@ -62,17 +70,43 @@ _LEARNERS = Registry("learner")
 
 def register_learner(name: str, make: Callable[[list[int], int, int, Any], Learner],
                      q_values: Callable[[Any, np.ndarray], np.ndarray]) -> None:
-    """Make `name` a value of ``TrainConfig.learner``; a name is registered once."""
+    """Make `name` a value of ``TrainConfig.learner``; a name is registered once.
+
+    Example:
+
+        >>> from replication.experiment.registries import learner_spec, learners, register_learner
+        >>> dqn = learner_spec("dqn")
+        >>> register_learner("my-dqn", dqn.make, dqn.q_values)  # any N-seed learner
+        >>> "my-dqn" in learners()
+        True
+    """
     _LEARNERS.add(name, LearnerSpec(make, q_values))
 
 
 def learners() -> tuple[str, ...]:
-    """The registered learners' names (``dqn`` first)."""
+    """The registered learners' names (``dqn`` first).
+
+    Example:
+
+        >>> from replication.experiment.registries import learners
+        >>> "dqn" in learners()
+        True
+    """
     return _LEARNERS.names()
 
 
 def learner_spec(name: str) -> LearnerSpec:
-    """The registered learner `name`, or a ValueError naming the registered ones."""
+    """The registered learner `name`, or a ValueError naming the registered ones.
+
+    Example:
+
+        >>> from replication.experiment.registries import learner_spec
+        >>> try:
+        ...     learner_spec("ppo-from-mars")
+        ... except ValueError as err:
+        ...     print(str(err)[:28])
+        unknown learner 'ppo-from-ma
+    """
     return _LEARNERS.lookup(name)
 
 

@@ -17,7 +17,22 @@ __all__ = ["RunTables", "load", "load_coverage", "load_folder"]
 
 @dataclass(frozen=True)
 class RunTables:
-    """The merged tables of a stored run (coverage tables only when a coverage config was given)."""
+    """The merged tables of a stored run (coverage tables only when a coverage config was given).
+
+    Example:
+
+        >>> import tempfile
+        >>> from replication.dqn import DQNConfig
+        >>> from replication.experiment.config import TrainConfig
+        >>> from replication.experiment.engine import run_config
+        >>> from replication.experiment.results import load
+        >>> config = TrainConfig(method="uniform", episodes=6, k=3, states_per_batch=50, eval_every=0, dqn=DQNConfig(learning_starts=20))
+        >>> root = tempfile.mkdtemp()
+        >>> _ = run_config(config, [0, 1], coverage=None, root=root, workers=1, progress=False)
+        >>> tables = load(root, config)  # a RunTables
+        >>> sorted(int(s) for s in tables.episodes["seed"].unique()), tables.coverage is None
+        ([0, 1], True)
+    """
 
     episodes: pd.DataFrame
     states: pd.DataFrame
@@ -30,7 +45,21 @@ class RunTables:
 def load(root: str | Path, config: TrainConfig, coverage: CoverageConfig | None = None,
          seeds: list[int] | None = None) -> RunTables:
     """The merged tables of a stored run, restricted to `seeds` when given (a missing seed is an
-    error, never a silently smaller table). A pooled reference needs the `seeds` it pooled."""
+    error, never a silently smaller table). A pooled reference needs the `seeds` it pooled.
+
+    Example:
+
+        >>> import tempfile
+        >>> from replication.dqn import DQNConfig
+        >>> from replication.experiment.config import TrainConfig
+        >>> from replication.experiment.engine import run_config
+        >>> from replication.experiment.results import load
+        >>> config = TrainConfig(episodes=6, k=3, states_per_batch=50, eval_every=0, dqn=DQNConfig(learning_starts=20))
+        >>> root = tempfile.mkdtemp()
+        >>> _ = run_config(config, [0, 1], coverage=None, root=root, workers=1, progress=False)
+        >>> len(load(root, config, seeds=[1]).episodes)  # seed 1's 6 episodes
+        6
+    """
     from replication.experiment.measure import coverage_id
 
     store = RunStore.of(root, config)
@@ -42,7 +71,22 @@ def load(root: str | Path, config: TrainConfig, coverage: CoverageConfig | None 
 def load_coverage(root: str | Path, config: TrainConfig, coverage: CoverageConfig,
                   seeds: list[int] | None = None) -> pd.DataFrame:
     """`load(...).coverage` alone: the APC table of a stored run under `coverage`, without
-    reading its training tables (a balanced map's pass needs nothing else)."""
+    reading its training tables (a balanced map's pass needs nothing else).
+
+    Example:
+
+        >>> import tempfile
+        >>> from replication.dqn import DQNConfig
+        >>> from replication.experiment.config import CoverageConfig, TrainConfig
+        >>> from replication.experiment.engine import run_config
+        >>> from replication.experiment.results import load_coverage
+        >>> config = TrainConfig(episodes=6, k=3, states_per_batch=50, eval_every=0, dqn=DQNConfig(learning_starts=20))
+        >>> coverage = CoverageConfig(modes=("per-batch",), per_batch_fit_states=40, embedding_seeds=())
+        >>> root = tempfile.mkdtemp()
+        >>> _ = run_config(config, [0], coverage=coverage, root=root, workers=1, progress=False)
+        >>> list(load_coverage(root, config, coverage)["episode"])  # APC after each batch of 3 episodes
+        [3, 6]
+    """
     from replication.experiment.measure import coverage_id
 
     folder = RunStore.of(root, config).coverage_dir(coverage_id(root, config, coverage, seeds))
@@ -53,7 +97,20 @@ def load_folder(folder: str | Path, seeds: list[int] | None = None) -> RunTables
     """The tables of the stored run in `folder`, as `python -m replication run` names it: a run's
     folder (``<store>/<env>/<method>/<config hash>``: its training tables) or one of its APC
     passes (``.../coverage/<id>``: the training tables and that pass's). No config needed: the
-    folder is the result of one."""
+    folder is the result of one.
+
+    Example:
+
+        >>> import tempfile
+        >>> from replication.dqn import DQNConfig
+        >>> from replication.experiment.config import TrainConfig
+        >>> from replication.experiment.engine import run_config
+        >>> from replication.experiment.results import load_folder
+        >>> config = TrainConfig(episodes=6, k=3, states_per_batch=50, eval_every=0, dqn=DQNConfig(learning_starts=20))
+        >>> folder = run_config(config, [0], coverage=None, root=tempfile.mkdtemp(), workers=1, progress=False)
+        >>> len(load_folder(folder).episodes)  # the folder the CLI prints, no config needed
+        6
+    """
     folder = Path(folder)
     run = folder.parent.parent if folder.parent.name == "coverage" else folder
     for where in {run, folder}:

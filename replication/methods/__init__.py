@@ -49,7 +49,14 @@ class CoverageParams:
 
 @dataclass(frozen=True)
 class Method:
-    """A registered start method: its selector factory and the class of its parameters."""
+    """A registered start method: its selector factory and the class of its parameters.
+
+    Example:
+
+        >>> from replication.experiment.registries import method_spec
+        >>> method_spec("coverage").params.__name__  # a Method: its selectors' factory, its parameters
+        'CoverageParams'
+    """
 
     make: Callable[[Any, Any, list[int]], list | None]
     """``(params, adapter, seeds) -> one selector per seed``, or None for the env's own starts."""
@@ -62,17 +69,40 @@ _REGISTRY = Registry("method")
 
 def register(name: str, make: Callable[[Any, Any, list[int]], list | None],
              params: type = NoParams) -> None:
-    """Make `name` a value of ``TrainConfig.method``; a name is registered once."""
+    """Make `name` a value of ``TrainConfig.method``; a name is registered once.
+
+    Example:
+
+        >>> from replication.experiment.registries import method_spec, methods, register_method
+        >>> from replication.starts import UniformStartSelector
+        >>> register_method("my-uniform", lambda params, adapter, seeds: [UniformStartSelector(adapter.low, adapter.high, seed=s) for s in seeds])
+        >>> "my-uniform" in methods()
+        True
+    """
     _REGISTRY.add(name, Method(make, params))
 
 
 def registered() -> tuple[str, ...]:
-    """Every registered method's name: `METHODS` and any registered since."""
+    """Every registered method's name: `METHODS` and any registered since.
+
+    Example:
+
+        >>> from replication.experiment.registries import methods
+        >>> methods()[:4]
+        ('baseline', 'coverage', 'uniform', 'dessca')
+    """
     return _REGISTRY.names()
 
 
 def method(name: str) -> Method:
-    """The registered method `name`, or a ValueError naming the registered ones."""
+    """The registered method `name`, or a ValueError naming the registered ones.
+
+    Example:
+
+        >>> from replication.experiment.registries import method_spec
+        >>> method_spec("baseline").make(None, None, [0, 1]) is None  # the env's own starts
+        True
+    """
     return _REGISTRY.lookup(name)
 
 

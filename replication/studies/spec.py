@@ -27,7 +27,15 @@ QUICK=1`) and the tests' (``tiny``). Only ``paper`` gives evidence."""
 
 @dataclass(frozen=True)
 class Endpoint:
-    """One primary endpoint: a per-seed number compared between two methods."""
+    """One primary endpoint: a per-seed number compared between two methods.
+
+    Example:
+
+        >>> from replication.studies import study_spec
+        >>> endpoint = study_spec("cartpole").endpoint("reward")  # an Endpoint
+        >>> endpoint.family, endpoint.unit, endpoint.paper
+        ('reward', 'return', 42.3)
+    """
 
     key: str
     """Its column in the per-seed table."""
@@ -58,7 +66,14 @@ class Endpoint:
 
 @dataclass(frozen=True)
 class Measure:
-    """A measurement of a study's runs beyond training and their APC pass."""
+    """A measurement of a study's runs beyond training and their APC pass.
+
+    Example:
+
+        >>> from replication.studies import study_spec
+        >>> [(m.name, m.sample) for m in study_spec("cartpole").measures]  # balanced maps need every seed
+        [('balanced', False), ('lattice', True)]
+    """
 
     name: str
     """Where its result lands (``Measured.extra[name]``)."""
@@ -71,7 +86,14 @@ class Measure:
 
 @dataclass(frozen=True)
 class EvidenceFile:
-    """A per-seed file committed beside a study's table (besides ``per_seed``)."""
+    """A per-seed file committed beside a study's table (besides ``per_seed``).
+
+    Example:
+
+        >>> from replication.studies import study_spec
+        >>> [f.name for f in study_spec("cartpole").evidence]  # beside per_seed.csv
+        ['balanced', 'censoring']
+    """
 
     name: str
     """The file's stem in the study's folder (``.csv``, with a ``.json`` sidecar)."""
@@ -83,7 +105,15 @@ class EvidenceFile:
 
 @dataclass(frozen=True)
 class Parameter:
-    """One knob of a study's notebook, with its smoke and test values and its range."""
+    """One knob of a study's notebook, with its smoke and test values and its range.
+
+    Example:
+
+        >>> from replication.studies import study_spec
+        >>> runs = study_spec("cartpole").parameters[0]  # a Parameter of its notebook
+        >>> runs.name, runs.quick, runs.minimum
+        ('runs', 10, 10)
+    """
 
     name: str
     quick: Any = None
@@ -104,7 +134,15 @@ def _no_texts(*_: Any) -> dict[str, str]:
 
 @dataclass(frozen=True)
 class Study:
-    """A confirmatory study: what it asks and everything that decides its numbers."""
+    """A confirmatory study: what it asks and everything that decides its numbers.
+
+    Example:
+
+        >>> from replication.studies import study_spec
+        >>> study = study_spec("cartpole")  # a Study: everything fixed before its runs
+        >>> study.seeds_text(study.settings), study.methods, [e.key for e in study.endpoints][:3]
+        ('100-149', ('baseline', 'coverage', 'uniform'), ['apc_per_batch', 'apc_balanced', 'lattice'])
+    """
 
     name: str
     """Its registered name (``make verify STUDY=name``)."""
@@ -236,7 +274,19 @@ class Study:
 
 @dataclass(frozen=True)
 class Measured:
-    """A study's runs, trained and measured."""
+    """A study's runs, trained and measured.
+
+    Example:
+
+        >>> import tempfile
+        >>> from replication.studies import study_spec
+        >>> from replication.studies.run import run
+        >>> study = study_spec("cartpole")
+        >>> tiny = study.scaled({"runs": 10, "episodes": 20, "k": 10, "states_per_batch": 100, "per_batch_fit_states": 50, "map_states": 200, "map_seeds": 2, "eval_every": 10, "selection_episodes": 2, "fresh_episodes": 2, "early_episodes": 10, "lattice_states": 200})
+        >>> measured = run(study, tiny, tempfile.mkdtemp(), workers=1, progress=False, seeds=[100, 101])
+        >>> sorted(measured.runs), sorted(measured.extra)  # a sample: the pooled balanced maps skipped
+        (['baseline', 'coverage', 'uniform'], ['lattice'])
+    """
 
     study: Study
     settings: Any
@@ -252,7 +302,17 @@ class Measured:
 
 @dataclass(frozen=True)
 class Evidence:
-    """A study's committed evidence, read back: everything its rows are computed from."""
+    """A study's committed evidence, read back: everything its rows are computed from.
+
+    Example:
+
+        >>> from replication.experiment.paths import FIGURES
+        >>> from replication.studies import study_spec
+        >>> from replication.studies.evidence import read
+        >>> evidence = read(FIGURES, study_spec("cartpole"))  # the committed per-seed values, read back
+        >>> len(evidence.per_seed["coverage"]), evidence.study.is_fixed(evidence.settings)
+        (50, True)
+    """
 
     study: Study
     settings: Any

@@ -1,8 +1,9 @@
 """A static HTML report to browse: ``make site`` (``python -m replication.tools.site``).
 
 One page per executed notebook (nbconvert's HTML exporter, its outputs' images embedded), the
-README as a page, and an index with the verdict table, links to every page and the figures, in
-an ignored folder (``site/``). It works offline: every asset is in the folder, and any script or
+README as a page, the API reference (pdoc, from the docstrings: `API`), and an index with every
+study's sentences and table, links to every page and the figures, in an ignored folder
+(``site/``). It works offline: every asset is in the folder, and any script or
 stylesheet the templates would fetch from the network is left out (the pages need none: they
 hold no widgets and no maths to typeset).
 """
@@ -18,10 +19,18 @@ from pathlib import Path
 
 from replication.experiment.paths import FIGURES, REPO
 
-__all__ = ["SITE", "build", "offline", "render_markdown", "main"]
+__all__ = ["SITE", "API", "build", "api_reference", "offline", "render_markdown", "main"]
 
 SITE = REPO / "site"
 """Where `make site` writes the report (ignored by git)."""
+
+API = ("replication.coverage", "replication.starts", "replication.envs.catalog",
+       "replication.envs.wrappers", "replication.envs.sb3", "replication.experiment.engine",
+       "replication.experiment.results", "replication.experiment.registries",
+       "replication.studies")
+"""The modules of the API reference: what a user's own code calls (APC, start selection, any
+gymnasium env's starts, the SB3 callback, sweeps and their results, the registries, studies);
+every public name of each has an example (`tests/test_api.py` runs them)."""
 
 _REMOTE = re.compile(
     r"<script[^>]*\ssrc=[\"']https?://[^>]*>\s*</script>|<link[^>]*\shref=[\"']https?://[^>]*>",
@@ -134,7 +143,9 @@ def _index(pages: list[Path], figures: Path, out: Path) -> str:
              "replicate?</h1>", *_studies(figures)]
     parts.append("<h2>Notebooks, executed at paper scale</h2><ul>")
     parts += [f'<li><a href="{p.name}">{html.escape(p.stem)}</a></li>' for p in pages]
-    parts.append('<li><a href="README.html">README</a></li></ul><h2>Figures</h2>')
+    parts.append('<li><a href="README.html">README</a></li>'
+                 '<li><a href="api/index.html">API reference</a> (every public name of the '
+                 'modules a user calls, each with an example)</li></ul><h2>Figures</h2>')
     captions = figure_captions()
     for png in _pngs(figures):
         name = png.relative_to(figures).with_suffix("").as_posix()
@@ -142,6 +153,20 @@ def _index(pages: list[Path], figures: Path, out: Path) -> str:
         parts.append(f'<figure><img src="figures/{name}.png" alt="{html.escape(caption)}">'
                      f"<figcaption>{html.escape(caption)}</figcaption></figure>")
     return _page("coverage-drl report", "\n".join(parts))
+
+
+def api_reference(out: Path) -> Path:
+    """The API reference of `API` as static HTML in `out` (pdoc, from the docstrings, offline:
+    no search index script fetches anything, no source links point elsewhere); its index."""
+    import pdoc
+    import pdoc.render
+
+    pdoc.render.configure(docformat="markdown", footer_text="coverage-drl", search=False,
+                          show_source=False)
+    pdoc.pdoc(*API, output_directory=out)
+    for page in out.rglob("*.html"):
+        page.write_text(offline(page.read_text()))
+    return out / "index.html"
 
 
 def build(notebooks: list[Path], figures: Path = FIGURES, readme: Path = REPO / "README.md",
@@ -163,6 +188,7 @@ def build(notebooks: list[Path], figures: Path = FIGURES, readme: Path = REPO / 
             shutil.copy2(readme.parent / "figures" / name, out / "figures" / name)
     pages = [_notebook_page(nb, out) for nb in notebooks]
     (out / "README.html").write_text(_page("README", render_markdown(readme.read_text())))
+    api_reference(out / "api")
     index = out / "index.html"
     index.write_text(_index(pages, figures, out))
     return index
