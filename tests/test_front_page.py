@@ -26,26 +26,22 @@ def _outside_code(text: str) -> str:
 
 def test_the_readme_fits_a_front_page_and_opens_with_the_verdict():
     text = (REPO / "README.md").read_text()
-    # every study's plain sentences first, the first and the highway studies' tables and a
-    # module map that names every module; everything exploratory, and the second study's table,
-    # power and sensitivity, live elsewhere
-    assert len(text.splitlines()) <= 400
+    # every study's plain sentences first, then how to start, the first study's summary and a
+    # module map that names every module; every study's table one click away, everything
+    # exploratory elsewhere
+    assert len(text.splitlines()) <= 300
     headings = re.findall(r"^## (.+)$", text, re.M)
-    assert headings[0] == "The verdict"
-    first = "figures/studies/cartpole/"
-    assert text.index(f"<!-- BEGIN generated: {first}table.md -->") < text.index("## Three commands")
-    # the plain sentences first, straight under the heading, then the dense summary and table
-    verdict = text[text.index("## The verdict"):]
-    assert verdict.split("\n")[2] == f"<!-- BEGIN generated: {first}plain.md -->"
-    assert verdict.index(f"{first}plain.md") < verdict.index(f"{first}summary.md")
-    assert "[glossary](#glossary)" in verdict[:verdict.index(f"{first}summary.md")]
-    # the other studies' plain sentences on the first screen, above the dense tables
+    assert headings[:3] == ["The verdict", "Quick start", "The first study in detail"]
+    verdict = text[text.index("## The verdict"):text.index("## Quick start")]
+    assert verdict.split("\n")[2] == "<!-- BEGIN generated: figures/studies/cartpole/plain.md -->"
     for name in ("agent_coverage", "highway"):
-        assert verdict.index(f"studies/{name}/plain.md") < verdict.index(f"{first}summary.md")
-    # the highway claim's rows in the verdict section; the second study's one click away
-    assert "generated: figures/studies/highway/table.md" in verdict[:verdict.index("## Three commands")]
-    assert "generated: figures/studies/agent_coverage/table.md" in (
-        REPO / "figures/README.md").read_text()
+        assert f"<!-- BEGIN generated: figures/studies/{name}/plain.md -->" in verdict
+    assert "[glossary](#glossary)" in verdict and "figures/studies/README.md" in verdict
+    first_screen = "\n".join(text.splitlines()[:60])
+    assert "make verify" in first_screen and "make reproduce QUICK=1" in first_screen
+    tables = (REPO / "figures/studies/README.md").read_text()
+    for name in ("cartpole", "agent_coverage", "highway"):
+        assert f"<!-- BEGIN generated: figures/studies/{name}/table.md -->" in tables
 
 
 @pytest.mark.parametrize("page", PAGES)

@@ -65,9 +65,10 @@ def render_notebook(path: Path, repo: Path = REPO) -> bool:
     return changed
 
 
-PAGES = ("README.md", "figures/README.md", "benchmarks/README.md", "data/README.md")
-"""The pages whose generated blocks `main` fills: the front page and the three it links for
-detail (exploratory results, benchmarks and budget, engine and store)."""
+PAGES = ("README.md", "figures/README.md", "figures/studies/README.md", "benchmarks/README.md",
+         "data/README.md")
+"""The pages whose generated blocks `main` fills: the front page and the four it links for
+detail (exploratory results, the studies' tables, benchmarks and budget, engine and store)."""
 
 
 def main() -> int:

@@ -40,7 +40,7 @@ from replication.experiment.paths import DATA, FIGURES, NOTEBOOKS, executed_path
 from replication.tools.executed import publish
 from replication.tools.notebook import quick_parameters, scale_values
 from replication.tools.reproduction import committed_headlines, write_report
-from replication.tools.times import record_times, rewrite_tables
+from replication.tools.times import record_times, rewrite_tables, write_unrecorded
 
 __all__ = ["notebooks", "quick_parameters", "execute_notebook", "main", "KERNEL", "Plan", "plan"]
 
@@ -183,6 +183,9 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     args = _parse(argv)
     if args.tables:
+        written = write_unrecorded({p.stem for p in notebooks()}, FIGURES)
+        if written:
+            print(f"[reproduce] run-time sentences of notebooks never run: {written}")
         return rewrite_tables(DATA, FIGURES)
     if args.report:
         write_report(committed_headlines(), FIGURES)

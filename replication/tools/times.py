@@ -15,7 +15,8 @@ from typing import Any
 from replication.experiment.paths import DATA, FIGURES, executed_path
 
 __all__ = ["MIN_CELL_SECONDS", "cell_times", "times_markdown", "record_times", "TIMES",
-           "RUN_TIMES", "run_time_sentence", "total_sentence", "TOTAL", "rewrite_tables"]
+           "RUN_TIMES", "run_time_sentence", "total_sentence", "TOTAL", "rewrite_tables",
+           "write_unrecorded"]
 
 
 MIN_CELL_SECONDS = 20
@@ -127,12 +128,18 @@ RUN_TIMES = "notebook_times"
 its first markdown cell (`replication.tools.readme` fills the cell's generated block from it)."""
 
 
-def run_time_sentence(name: str, r: dict) -> str:
-    """What a user who opens notebook `name` at its defaults should know about its run time."""
-    took = f"{r['seconds'] / 60:.0f} min" if r["seconds"] >= 90 else f"{r['seconds']:.0f} s"
-    return (f"**Run time.** At its defaults this notebook took {took} on "
-            f"{r['cores']} cores (`make reproduce` at commit `{r['git_commit'][:12]}`, "
-            f"{r['date']}; results already in the store are reused). For a smoke-scale run, start "
+def run_time_sentence(name: str, r: dict | None) -> str:
+    """What a user who opens notebook `name` at its defaults should know about its run time
+    (`r`: its latest recorded paper-scale run; None: none recorded yet)."""
+    if r is None:
+        said = (f"**Run time.** No paper-scale run of this notebook is recorded yet (`python -m "
+                f"replication.tools.reproduce --only {name}` records one). ")
+    else:
+        took = f"{r['seconds'] / 60:.0f} min" if r["seconds"] >= 90 else f"{r['seconds']:.0f} s"
+        said = (f"**Run time.** At its defaults this notebook took {took} on "
+                f"{r['cores']} cores (`make reproduce` at commit `{r['git_commit'][:12]}`, "
+                f"{r['date']}; results already in the store are reused). ")
+    return (said + "For a smoke-scale run, start "
             "JupyterLab with `COVERAGE_DRL_QUICK=1 make lab` (each parameter's `quick` value, "
             "declared beside it or in the notebook's study, outputs to `data/quick` and "
             "`figures/quick`), or pass smaller parameters.\n")
@@ -161,6 +168,18 @@ def _write_run_times(record: dict[str, dict], figures: Path) -> None:
     for name, r in record.items():
         (folder / f"{name}.md").write_text(run_time_sentence(name, r))
     (figures / TOTAL).write_text(total_sentence(record))
+
+
+def write_unrecorded(known: set[str], figures: Path = FIGURES) -> list[str]:
+    """The run-time sentence of every notebook of `known` without a recorded paper-scale run
+    (a study committed before its runs); the names written."""
+    recorded = _committed_times(figures)
+    missing = sorted(known - set(recorded))
+    folder = figures / RUN_TIMES
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in missing:
+        (folder / f"{name}.md").write_text(run_time_sentence(name, None))
+    return missing
 
 
 def rewrite_tables(data: Path = DATA, figures: Path = FIGURES) -> int:
