@@ -3,10 +3,12 @@
 Each command runs in a fresh process from this checkout, as ``make`` runs it (the pinned
 variables come from the environment ``make benchmarks`` exports):
 
+- ``env``: ``make env``'s install into a fresh virtual environment in a temporary folder (pip's
+  cache as this machine has it: a first install also downloads about 1 GB);
 - ``quick``: ``make reproduce QUICK=1`` on an empty store (``reproduce --quick --into`` a
   temporary folder, so nothing stored earlier is reused and ``data/quick`` is left alone);
 - ``test``: ``make test``'s two halves, the pytest suite and nbval at smoke scale;
-- ``verify``: ``make verify`` at its default (2 seeds of every method retrained).
+- ``verify``: ``make verify`` at its default (every study: 2 seeds of every method retrained).
 
 Prints one markdown table (command, exit status, wall time, the load average when it started,
 so a run on a busy machine shows as such), with the commit, the date and the cores. The README's
@@ -34,7 +36,13 @@ def _commands(scratch: Path) -> dict[str, tuple[str, list[tuple[list[str], dict]
     it adds)."""
     nbval = [PY, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--nbval-lax",
              "--nbval-cell-timeout=600", "notebooks/"]
+    venv = scratch / "venv"
+    pip = [str(venv / "bin" / "python"), "-m", "pip", "install", "--quiet",
+           "--disable-pip-version-check"]
     return {
+        "env": ("make env", [(["python3.11", "-m", "venv", str(venv)], {}),
+                             ([*pip, "-r", "environment.txt"], {}),
+                             ([*pip, "--no-deps", "--no-build-isolation", "-e", "."], {})]),
         "quick": ("make reproduce QUICK=1", [([PY, "-m", "replication.tools.reproduce", "--quick",
                                                "--into", str(scratch / "quick")], {})]),
         "test": ("make test", [([PY, "-m", "pytest", "-q"], {}),
@@ -60,8 +68,8 @@ def _commit() -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", nargs="+", choices=("quick", "test", "verify"),
-                        default=["quick", "test", "verify"])
+    parser.add_argument("--only", nargs="+", choices=("env", "quick", "test", "verify"),
+                        default=["env", "quick", "test", "verify"])
     args = parser.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as scratch:

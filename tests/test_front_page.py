@@ -89,3 +89,16 @@ def test_the_readmes_python_snippets_run_as_pasted_with_no_warning(tmp_path):
         _, err = process.communicate(timeout=600)
         assert process.returncode == 0, f"snippet failed:\n{block}\n{err[-2000:]}"
         assert "Warning" not in err, f"snippet warns:\n{block}\n{err[-2000:]}"
+
+def test_every_time_the_readme_states_is_pasted_from_a_committed_result_file():
+    """A duration typed into the README goes stale; one inside a generated block comes from the
+    file a command wrote (`make readme`)."""
+    text = (REPO / "README.md").read_text()
+    typed = re.sub(r"<!-- BEGIN generated: [^ ]+ -->.*?<!-- END generated -->", "", text,
+                   flags=re.DOTALL)
+    typed = re.sub(r"```.*?```", "", typed, flags=re.DOTALL)
+    durations = re.findall(r"\b\d[\d.,]*\s*(?:s|sec|seconds?|min|minutes?|h|hours?)\b", typed)
+    assert not durations, f"times typed into the README, not generated: {durations}"
+    blocks = re.findall(r"<!-- BEGIN generated: ([^ ]+) -->", text)
+    assert all((REPO / block).exists() for block in blocks)
+    assert re.search(r"\d+ min", "".join((REPO / b).read_text() for b in blocks))
