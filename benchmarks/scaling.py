@@ -203,9 +203,10 @@ def validate() -> tuple[list[dict], Costs]:
             for w in (1, 2) for other in (1, 2)], costs[2]
 
 
-def scaled(costs: Costs, seeds: list[int]) -> Costs:
-    """`costs` of pilot runs with each run dir's mean costs standing for every one of `seeds`:
-    training, steps and every pass's measuring per run, all runs one lockstep group."""
+def scaled(costs: Costs, seeds: list[int], subsets: dict[str, list[int]] | None = None) -> Costs:
+    """`costs` of pilot runs with each run dir's mean costs standing for every one of `seeds`
+    (a run dir of `subsets`: for its own seeds, a study's sensitivity grid): training, steps and
+    every pass's measuring per run, all runs one lockstep group."""
     def per_dir(values: dict) -> dict:
         out: dict = {}
         for (run_dir, _), value in values.items():
@@ -213,13 +214,26 @@ def scaled(costs: Costs, seeds: list[int]) -> Costs:
         return {d: sum(v) / len(v) for d, v in out.items()}
 
     train, steps = per_dir(costs.train), per_dir(costs.steps)
-    runs = [(d, s) for d in sorted(train) for s in seeds]
+    runs = [(d, s) for d in sorted(train) for s in (subsets or {}).get(d, seeds)]
     out = Costs(fits=list(costs.fits), pooled=dict(costs.pooled), groups=[runs])
     out.train = {r: train[r[0]] for r in runs}
     out.steps = {r: steps[r[0]] for r in runs}
     out.measure = {name: {r: per_dir(per_run)[r[0]] for r in runs if r[0] in per_dir(per_run)}
                    for name, per_run in costs.measure.items()}
     return out
+
+
+def _grid_runs(study, settings, root: Path) -> dict[str, list[int]]:
+    """The pilot's run dirs that are not one of the study's methods' runs (its sensitivity
+    grid's), each standing for the study's first ``sensitivity_seeds`` seeds."""
+    from replication.experiment.store import RunStore
+
+    if not hasattr(study.settings, "sensitivity_seeds"):
+        return {}
+    main = {str(RunStore.of(root, settings.train_config(m)).dir) for m in study.methods}
+    grid = list(study.seeds[:study.settings.sensitivity_seeds])
+    return {str(p.parent): grid for p in root.glob("*/*/*/config.json")
+            if str(p.parent) not in main}
 
 
 def pilot(study_name: str, pilot_seeds: list[int], workers: int = 2) -> tuple[str, float]:
@@ -233,12 +247,15 @@ def pilot(study_name: str, pilot_seeds: list[int], workers: int = 2) -> tuple[st
     study = study_spec(study_name)
     if set(pilot_seeds) & set(study.seeds):
         raise SystemExit(f"--pilot-seeds {pilot_seeds} overlap the study's own seeds")
-    settings = dataclasses.replace(study.settings, seeds=tuple(pilot_seeds))
+    grid = {"sensitivity_seeds": len(pilot_seeds)} if hasattr(study.settings,
+                                                              "sensitivity_seeds") else {}
+    settings = dataclasses.replace(study.settings, seeds=tuple(pilot_seeds), **grid)
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
         run(study, settings, Path(tmp), workers=workers, progress=False)
         wall = time.perf_counter() - start
-        costs = scaled(task_costs(Path(tmp)), list(study.seeds))
+        costs = scaled(task_costs(Path(tmp)), list(study.seeds),
+                       _grid_runs(study, settings, Path(tmp)))
     return prediction_table(costs, startup(2)), wall
 
 

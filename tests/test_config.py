@@ -72,6 +72,7 @@ def test_the_step_cadences_leave_the_hash_of_configs_without_them_unchanged():
 
     data = as_dict(TrainConfig())
     del data["env_id"], data["eval_every_steps"], data["k_steps"], data["record_steps"]
+    del data["record_episodes"], data["keep_best"]
     del data["dqn"]["sb3_target_order"]
     assert TrainConfig().hash == config_hash(data)
     sb3_order = TrainConfig(dqn=DQNConfig(sb3_target_order=True))
@@ -79,6 +80,9 @@ def test_the_step_cadences_leave_the_hash_of_configs_without_them_unchanged():
     assert TrainConfig(eval_every=0, eval_every_steps=100).hash != TrainConfig(eval_every=0).hash
     assert TrainConfig(k_steps=600).hash != TrainConfig().hash
     assert TrainConfig(record_steps=True).hash != TrainConfig().hash
+    assert TrainConfig(record_steps=True, record_episodes=True).hash != TrainConfig(
+        record_steps=True).hash
+    assert TrainConfig(keep_best=5).hash != TrainConfig().hash
 
 
 def test_a_field_declared_omit_at_default_leaves_the_hash_and_any_other_field_changes_it():
@@ -93,7 +97,8 @@ def test_a_field_declared_omit_at_default_leaves_the_hash_and_any_other_field_ch
 
     assert identity(Toy()) == {"a": 1} and identity(Toy(b=2)) == {"a": 1, "b": 2}
     omitted = {f.name for f in dataclasses.fields(TrainConfig) if f.metadata == OMIT_AT_DEFAULT}
-    assert omitted == {"eval_every_steps", "k_steps", "record_steps"}
+    assert omitted == {"eval_every_steps", "k_steps", "record_steps", "record_episodes",
+                       "keep_best"}
     assert "min_step" not in identity(CoverageConfig()) and "sb3_target_order" not in identity(
         TrainConfig())["dqn"]
 

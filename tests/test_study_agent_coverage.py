@@ -100,5 +100,5 @@ def test_equal_methods_are_shown_equivalent_and_the_plain_text_bounds_what_the_r
     assert all(r.shown and r.kind == "equivalence" and 0 <= r.power <= 1 for r in eq)
     said = publish.report(evidence).texts["plain"]
     assert said.startswith("**Smoke scale, not evidence**") and "on 3 of 3 endpoints" in said
-    assert "Uniform starts over the same box do as well" in said
+    assert "Over uniform starts in the same box the RRT adds no coverage" in said
     assert f"at most {eq[0].high:+.1f} % on occupied cells" in said

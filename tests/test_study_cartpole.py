@@ -9,6 +9,7 @@ import pytest
 from replication.analysis import effects, render, stats
 from replication.analysis.endpoints import greedy_endpoints
 from replication.coverage import lattice_cells
+from replication.experiment.paths import FIGURES
 from replication.studies import cartpole, publish, rows, study_spec
 from replication.studies.spec import Evidence
 
@@ -181,7 +182,31 @@ def test_the_fixed_study_uses_fresh_seeds():
 def test_the_plain_verdict_says_what_the_rows_say_in_words():
     said = publish.report(_evidence(12, 20.0)).texts["plain"]
     assert "Coverage maximization raises APC" in said.split("\n\n", 1)[1]
-    assert "uniformly over the same box does as well" in said  # uniform = coverage here
+    assert "but not over uniform starts in the same box" in said  # uniform = coverage here
     assert "+42.3 % reward claim replicates in sign" in said
     flat = publish.report(_evidence(12, 0.0)).texts["plain"]
     assert "does not raise APC" in flat
+
+
+def test_both_runs_of_the_first_study_are_rebuilt_from_their_committed_tables():
+    from replication.studies.history import both_runs, table_rows
+
+    here = FIGURES / "studies/cartpole"
+    first, rerun = (here / "first_run.md").read_text(), (here / "table.md").read_text()
+    assert (here / "runs.md").read_text() == both_runs(first, rerun)
+    assert len(table_rows(first)) == len(table_rows(rerun)) == 14
+    changed = rerun.replace("| sign replicates", "| sign not established", 1)
+    assert "13 of 14 sign labels held" in both_runs(first, changed)
+
+
+def test_the_first_runs_table_is_the_one_committed_at_its_commit():
+    import subprocess
+
+    from replication.experiment.paths import REPO
+    from replication.studies.history import FIRST_RUN
+
+    shown = subprocess.run(["git", "show", f"{FIRST_RUN}:figures/verdict.md"], cwd=REPO,
+                           capture_output=True, text=True)
+    if shown.returncode != 0:
+        pytest.skip(f"commit {FIRST_RUN} is not in this clone ({shown.stderr.strip()})")
+    assert (FIGURES / "studies/cartpole/first_run.md").read_text() == shown.stdout

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 __all__ = ["best_checkpoint", "greedy_endpoints", "final_greedy", "greedy_halves",
-           "greedy_curves", "greedy_auc_steps", "censoring"]
+           "greedy_curves", "greedy_auc_steps", "greedy_auc_budget", "censoring"]
 
 
 def _fresh(greedy: pd.DataFrame, selection: int) -> pd.DataFrame:
@@ -88,6 +88,26 @@ def greedy_auc_steps(greedy: pd.DataFrame, selection_episodes: int) -> pd.Series
         curve = run.groupby("steps")["return"].mean()
         x, y = curve.index.to_numpy(np.float64), curve.to_numpy(np.float64)
         out[int(seed)] = float(y[0] if len(y) == 1 else np.trapezoid(y, x) / (x[-1] - x[0]))
+    return pd.Series(out, name="greedy_auc").rename_axis("seed")
+
+
+def greedy_auc_budget(greedy: pd.DataFrame, selection_episodes: int, budget: int) -> pd.Series:
+    """Per seed, the mean fresh greedy return over the first `budget` env steps: the area under
+    the curve of its checkpoints (trapezoids, by ``steps``) from the first checkpoint to
+    `budget`, divided by that span. A run that stopped before `budget` (its episodes all done)
+    keeps its last checkpoint's return to the end, so every run is judged over the same steps."""
+    if budget < 1:
+        raise ValueError(f"budget must be a positive number of env steps, got {budget}")
+    fresh, out = _fresh(greedy, selection_episodes), {}
+    for seed, run in fresh.groupby("seed"):
+        curve = run.groupby("steps")["return"].mean()
+        x, y = curve.index.to_numpy(np.float64), curve.to_numpy(np.float64)
+        if x[0] >= budget:
+            raise ValueError(f"seed {seed}: its first checkpoint ({x[0]:.0f} steps) is not "
+                             f"before the budget of {budget} steps")
+        inside = x <= budget
+        x, y = np.r_[x[inside], budget], np.r_[y[inside], np.interp(budget, x, y)]
+        out[int(seed)] = float(np.trapezoid(y, x) / (x[-1] - x[0]))
     return pd.Series(out, name="greedy_auc").rename_axis("seed")
 
 

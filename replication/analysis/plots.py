@@ -13,7 +13,8 @@ from replication.coverage import OccupancyGrid
 __all__ = ["plot_reached", "figure_reached", "plot_occupancy", "plot_embedding", "plot_band", "band_legend", "axis_label", "occupancy_legend", "plot_effects", "plot_heatmap", "plot_apc_curves",
            "plot_return_curves", "figure_apc_reward", "figure_embeddings", "figure_heldout",
            "figure_sensitivity", "figure_frames", "figure_starts", "figure_fit_size",
-           "plot_forest", "figure_forest", "figure_greedy_curves", "plot_verdict", "figure_verdict", "plot_profiles", "figure_profiles"]
+           "plot_forest", "figure_forest", "figure_greedy_curves", "plot_verdict", "figure_verdict", "plot_profiles", "figure_profiles",
+           "figure_t_curve", "figure_free_parameters"]
 
 
 def plot_occupancy(ax: Any, grid: OccupancyGrid, points: Any = None, **scatter: Any) -> Any:
@@ -577,4 +578,50 @@ def figure_reached(per_seed: dict, solved: float, budget_episodes: int):
         ax.legend(fontsize=8, loc="upper left", title="runs that reached it", title_fontsize=8)
     fig.suptitle(f"First greedy evaluation at or above {solved:g}: sooner is better", fontsize=10)
     fig.tight_layout()
+    return fig
+
+
+def figure_t_curve(curve: Any, pairs: tuple[str, ...] = ("x", "theta")):
+    """The T curve (`replication.studies.measures.t_curve` rows with a ``method`` column): mean
+    occupied lattice cells per method against T, then per start component the median over runs
+    of the correlation of the state at T with its episode's start."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 1 + len(pairs), figsize=(4.6 * (1 + len(pairs)), 3.6),
+                             layout="constrained")
+    steps = np.sort(curve["T"].unique())
+    for method, g in curve.groupby("method", sort=False):
+        wide = g.pivot(index="seed", columns="T", values="cells")[steps]
+        plot_band(axes[0], steps, wide.to_numpy(np.float64), method)
+        for ax, name in zip(axes[1:], pairs):
+            median = g.groupby("T")[f"r_{name}"].median().reindex(steps)
+            ax.plot(steps, median, marker="o", label=method)
+    axes[0].set(xlabel="T: states at this episode step or later", ylabel="occupied lattice cells")
+    band_legend(axes[0], axes[0], fontsize=7)
+    for ax, name in zip(axes[1:], pairs):
+        ax.axhline(0, color="grey", lw=0.5)
+        ax.set(xlabel="T (episode step)", ylabel=f"median r({name} at T, start {name})",
+               ylim=(-0.2, 1.05))
+        ax.legend(fontsize=8)
+    return fig
+
+
+def figure_free_parameters(rows: list[dict], paper: float, key: str = "apc vs baseline"):
+    """The increase `key` of each free-parameter setting (rows of
+    `replication.studies.policy_coverage.rrt_rows`: one point with its interval per RRT step,
+    a line per epsilon decay), against the RRT step on a log axis, with the paper's number."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.2, 3.4), layout="constrained")
+    for decay in dict.fromkeys(r["epsilon_decay"] for r in rows):
+        part = sorted((r for r in rows if r["epsilon_decay"] == decay), key=lambda r: r["rrt_step"])
+        x = np.array([r["rrt_step"] for r in part])
+        y = np.array([r[key]["estimate"] for r in part])
+        err = [y - [r[key]["low"] for r in part], np.array([r[key]["high"] for r in part]) - y]
+        ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=f"epsilon decay {decay:g}")
+    ax.axhline(0, color="grey", lw=0.5)
+    ax.axhline(paper, color="black", ls=":", lw=1, label=f"the paper: +{paper:g} %")
+    ax.set_xscale("log")
+    ax.set(xlabel="RRT step (box-normalized)", ylabel=f"{key}: increase [%]")
+    ax.legend(fontsize=8)
     return fig

@@ -24,7 +24,8 @@ import torch
 from replication.dqn import forward
 from replication.seeding import int_seed, rng
 
-__all__ = ["evaluate_snapshots", "greedy_frame", "cartpole_play", "cartpole_returns",
+__all__ = ["evaluate_snapshots", "greedy_frame", "cartpole_play", "cartpole_rollouts",
+           "cartpole_returns",
            "classic_returns", "highway_returns"]
 
 
@@ -33,13 +34,17 @@ def _stack(taken: list[dict]) -> list[torch.Tensor]:
     return [torch.cat([t["params"][j] for t in taken]) for j in range(len(taken[0]["params"]))]
 
 
-def _greedy_loop(params: list[torch.Tensor], obs: np.ndarray, n: int, step: Any) -> np.ndarray:
+def _greedy_loop(params: list[torch.Tensor], obs: np.ndarray, n: int, step: Any,
+                 visit: Any = None) -> np.ndarray:
     """Returns (S * n,) of greedy episodes from observations `obs` (S * n, d): snapshot ``s``
     acts on rows ``s * n ... s * n + n - 1``; ``step(actions, alive) -> (obs, rewards, done)``
-    advances the envs until every episode is over."""
+    advances the envs until every episode is over; ``visit(obs, alive)`` (if given) sees every
+    observation acted on."""
     alive, total = np.ones(len(obs), dtype=bool), np.zeros(len(obs))
     with torch.no_grad():
         while alive.any():
+            if visit is not None:
+                visit(obs, alive)
             q = forward(params, torch.as_tensor(obs).reshape(-1, n, obs.shape[1]))
             actions = q.argmax(-1).reshape(-1).numpy().astype(np.int64)
             obs, reward, done = step(actions, alive)
@@ -49,11 +54,11 @@ def _greedy_loop(params: list[torch.Tensor], obs: np.ndarray, n: int, step: Any)
 
 
 def cartpole_play(params: list[torch.Tensor], starts: np.ndarray, n: int,
-                   max_steps: int = 500) -> np.ndarray:
+                   max_steps: int = 500, visit: Any = None) -> np.ndarray:
     """Returns (S * n,) of greedy episodes: snapshot ``s`` plays rows ``s * n ... s * n + n - 1``
     of `starts` (full states, (S * n, 4)) in gymnasium's `CartPoleVectorEnv` (its time limit
     `max_steps`), stepped by `replication.fast.gymnasium.cartpole_vector_step` (its step, bit for
-    bit)."""
+    bit); ``visit(obs, alive)`` sees every state acted on (`cartpole_rollouts`)."""
     from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
     from replication.fast.gymnasium import cartpole_vector_step
@@ -66,9 +71,24 @@ def cartpole_play(params: list[torch.Tensor], starts: np.ndarray, n: int,
         obs, reward, terminated, truncated, _ = cartpole_vector_step(env, actions)
         return obs, reward, terminated | truncated
 
-    total = _greedy_loop(params, starts.astype(np.float32), n, step)
+    total = _greedy_loop(params, starts.astype(np.float32), n, step, visit)
     env.close()
     return total
+
+
+def cartpole_rollouts(params: list[torch.Tensor], starts: np.ndarray, n: int,
+                      max_steps: int = 500) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`cartpole_play`, keeping the states: (returns (S * n,), states (m, 4) float64, row (m,):
+    the row of `starts` whose episode visited each state), in the order visited."""
+    states: list[np.ndarray] = []
+    rows: list[np.ndarray] = []
+
+    def visit(obs: np.ndarray, alive: np.ndarray) -> None:
+        states.append(np.asarray(obs, dtype=np.float64)[alive])
+        rows.append(np.flatnonzero(alive))
+
+    total = cartpole_play(params, starts, n, max_steps, visit)
+    return total, np.concatenate(states), np.concatenate(rows)
 
 
 def _play_envs(envs: list, params: list[torch.Tensor], seeds: list[int], n: int) -> np.ndarray:

@@ -66,6 +66,13 @@ class TrainConfig:
     """Store each state's step in its episode (a ``step`` column; 0: the start state), so that
     an APC pass can measure the states the agent reached after its start
     (`CoverageConfig.min_step`; the second study, `replication.studies.agent_coverage`)."""
+    record_episodes: bool = field(default=False, metadata={"identity": "omit at default"})
+    """Store each state's own episode too (a ``state_episode`` column; needs `record_steps`), so
+    that a state can be joined with its episode's start (the fourth study's T curve)."""
+    keep_best: int = field(default=0, metadata={"identity": "omit at default"})
+    """With n > 0, also store the weights of each seed's best greedy snapshot: the first with the
+    highest mean return over its first n evaluation episodes (``best_p*`` beside the final
+    ``p*`` in ``networks.pt``; at most `eval_episodes`, so that the rest can score it)."""
     starts: Any = None
     """The start method's own parameters: an instance of the dataclass registered with `method`
     (`replication.methods`; `CoverageParams` for ``coverage``); None: the method's defaults.
@@ -94,6 +101,14 @@ class TrainConfig:
             raise ValueError(f"unknown env_id {self.env_id!r}: choose one of {spec.env_ids}")
         if not isinstance(self.record_steps, bool):
             raise ValueError(f"record_steps must be True or False, got {self.record_steps!r}")
+        if not isinstance(self.record_episodes, bool) or (self.record_episodes
+                                                          and not self.record_steps):
+            raise ValueError(f"record_episodes={self.record_episodes!r} needs record_steps=True "
+                             "(and must be True or False)")
+        if not 0 <= self.keep_best <= self.eval_episodes or (self.keep_best and not (
+                self.eval_every or self.eval_every_steps)):
+            raise ValueError(f"keep_best={self.keep_best} must lie in [0, eval_episodes="
+                             f"{self.eval_episodes}] and needs a greedy evaluation cadence")
         for name in ("episodes", "k", "states_per_batch", "eval_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
@@ -168,6 +183,10 @@ class CoverageConfig:
     """Seeds whose 2-D embeddings are stored for the figures."""
     extra_cell_sizes: tuple[float, ...] = ()
     """Reference mode: APC also at these cell sizes, from the same placements (sensitivity)."""
+    per_batch_cell_sizes: tuple[float, ...] = field(default=(),
+                                                    metadata={"identity": "omit at default"})
+    """Per-batch mode: APC also at these cell sizes, from the same fits (each batch's embedding
+    voted into one grid per size): the cell-size sensitivity without refitting."""
     min_step: int = field(default=0, metadata={"identity": "omit at default"})
     """Measure only the stored states at this step of their episode or later (0: every state):
     coverage by the agent after its start, not by where the episodes started. Needs runs
@@ -184,8 +203,9 @@ class CoverageConfig:
         for name in ("per_batch_fit_states", "reference_states"):
             if getattr(self, name) < 10:
                 raise ValueError(f"{name} must be at least 10, got {getattr(self, name)}")
-        if any(not c > 0 for c in self.extra_cell_sizes):
-            raise ValueError(f"extra_cell_sizes must be positive, got {self.extra_cell_sizes}")
+        for name in ("extra_cell_sizes", "per_batch_cell_sizes"):
+            if any(not c > 0 for c in getattr(self, name)):
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.reference not in REFERENCES:
             raise ValueError(f"reference must be one of {REFERENCES}, got {self.reference!r}")
         known = registered_methods()

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
+import torch
 
 from replication.envs.adapters import CartPoleAdapter
 from replication.dqn import Params
@@ -21,7 +22,7 @@ from replication.seeding import rng
 if TYPE_CHECKING:
     from replication.experiment.config import TrainConfig
 
-__all__ = ["greedy_returns", "start_grid", "evaluate_run", "grid_means"]
+__all__ = ["greedy_returns", "start_grid", "evaluate_run", "held_out", "grid_means"]
 
 
 def start_grid(low: np.ndarray, high: np.ndarray, n: int) -> np.ndarray:
@@ -88,6 +89,69 @@ def evaluate_run(root: str | Path, config: TrainConfig, seeds: list[int], *,
     out = pd.concat(frames, ignore_index=True)
     write_parquet(path, out)
     return out
+
+
+def _held_out_starts(seed: int, adapter: CartPoleAdapter, cells: np.ndarray,
+                     episodes: int) -> np.ndarray:
+    """`evaluate_run`'s starts of `seed`: `episodes` default starts, then one per grid cell."""
+    default = adapter.full_states(None, rng(seed, "evaluation/default"), n=episodes)
+    return np.r_[default, adapter.full_states(cells, rng(seed, "evaluation/grid"))]
+
+
+def _held_out_seeds(networks: dict, seeds: list[int], episodes: int, grid: int,
+                    unit: np.ndarray, factors: tuple[float, ...]) -> tuple[pd.DataFrame, ...]:
+    from replication.coverage import lattice_cells
+    from replication.envs.greedy import cartpole_rollouts
+
+    adapter = CartPoleAdapter()
+    cells, n = start_grid(adapter.low, adapter.high, grid), episodes + grid * grid
+    starts = np.concatenate([_held_out_starts(s, adapter, cells, episodes) for s in seeds])
+    params = [torch.cat([networks[s][f"p{j}"] for s in seeds])
+              for j in range(len(networks[seeds[0]]))]
+    returns, states, rows = cartpole_rollouts(params, starts, n)
+    on_grid = rows % n >= episodes
+    counts = [{"seed": s, "factor": f, "states": int(np.sum(mine)),
+               "cells": lattice_cells(states[mine], np.zeros(4), unit, f)}
+              for i, s in enumerate(seeds) for mine in [on_grid & (rows // n == i)]
+              for f in factors]
+    kinds = ["default"] * episodes + ["grid"] * len(cells)
+    frame = pd.DataFrame({"seed": np.repeat(np.asarray(seeds, dtype=np.int64), n),
+                          "kind": kinds * len(seeds), "x": starts[:, 0], "theta": starts[:, 2],
+                          "return": returns})
+    return frame, pd.DataFrame(counts)
+
+
+def held_out(root: str | Path, config: TrainConfig, seeds: list[int], unit: np.ndarray, *,
+             which: str = "final", episodes: int = 100, grid: int = 10,
+             factors: tuple[float, ...] = (1.0,)) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """`evaluate_run`'s greedy episodes (the same starts) of each seed's `which` network
+    (``final`` or ``best``, `RunStore.networks`), and what its rollouts from the grid starts
+    cover: occupied cells of the lattice of side ``unit * factor`` (every state the network
+    acted on, start states included: the grid is the same for every method). Cached beside the
+    run. Returns (returns: seed, kind, x, theta, return; cells: seed, factor, states, cells)."""
+    from replication.experiment.provenance import code_fingerprint, config_hash
+    from replication.experiment.store import RunStore, read_parquet, write_parquet
+
+    if config.env != "cartpole":
+        raise ValueError(f"held-out evaluation is implemented for cartpole, got {config.env!r}")
+    store, unit = RunStore.of(root, config), np.asarray(unit, dtype=np.float64)
+    key = {"which": which, "episodes": episodes, "grid": grid, "unit": unit.tolist(),
+           "factors": list(factors), "code": code_fingerprint("evaluation"),
+           "runs": store.seed_digests()}
+    paths = [store.dir / f"held-out-{config_hash(key)}.{part}.parquet"
+             for part in ("returns", "cells")]
+    if all(p.exists() for p in paths):
+        frames = [read_parquet(p) for p in paths]
+        if set(seeds) <= set(frames[0]["seed"]):
+            return tuple(f[f["seed"].isin(seeds)].reset_index(drop=True) for f in frames)
+    networks = store.networks(which)
+    missing = sorted(set(seeds) - set(networks))
+    if missing:
+        raise ValueError(f"no stored {which} network for seeds {missing} of {store.dir}")
+    frames = _held_out_seeds(networks, sorted(seeds), episodes, grid, unit, tuple(factors))
+    for path, frame in zip(paths, frames):
+        write_parquet(path, frame)
+    return frames
 
 
 def grid_means(evaluation: pd.DataFrame, grid: int) -> np.ndarray:

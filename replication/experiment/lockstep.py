@@ -246,7 +246,9 @@ class StateRecorder:
     at most `states_per_batch` of the states it visited in them, with Q(s, first action) under its
     network at that moment. ``batches``: one dict per batch (index, episode, states, q_first_action;
     with ``record_steps`` also ``step``, each state's step in its episode, 0 for the start state,
-    so that coverage by the agent can leave out where the episodes were started).
+    so that coverage by the agent can leave out where the episodes were started; with
+    ``record_episodes`` also ``state_episode``, each state's own episode, to join it with that
+    episode's start).
 
     With ``k_steps`` a batch is instead every `k_steps` env steps (the states visited in them,
     an unfinished episode's included; the remainder at the step budget), labelled by the seed's
@@ -257,13 +259,15 @@ class StateRecorder:
 
     def __init__(self, seeds: list[int], k: int, episodes: int, states_per_batch: int,
                  q_values: Callable[[Any, np.ndarray], np.ndarray], k_steps: int = 0,
-                 record_steps: bool = False) -> None:
+                 record_steps: bool = False, record_episodes: bool = False) -> None:
         self.seeds, self.k, self.episodes, self.k_steps = list(seeds), k, episodes, k_steps
         self.states_per_batch, self._q_values = states_per_batch, q_values
         self._visited = _VisitedStates(len(seeds))
         # with record_steps, each stored state's step in its episode (0: the start state)
         self._steps = _VisitedStates(len(seeds)) if record_steps else None
         self._step = np.zeros(len(seeds), dtype=np.int64)
+        self._own = _VisitedStates(len(seeds)) if record_episodes else None
+        self._episode = np.ones(len(seeds), dtype=np.int64)  # seed i's current episode
         self._closed = [0] * len(seeds)  # states of seed i's finished, unflushed episodes
         self._last = [0] * len(seeds)  # seed i's last flushed episode
         self._flushed = [False] * len(seeds)
@@ -274,10 +278,12 @@ class StateRecorder:
         self._visited.append(obs, seeds)
         if self._steps is not None:
             self._steps.append(self._step[:, None], seeds)
+        if self._own is not None:
+            self._own.append(self._episode[:, None], seeds)
         self._step[seeds] += 1
 
     def on_episode_end(self, i: int, episode: int, learner: Learner) -> None:
-        self._step[i] = 0
+        self._step[i], self._episode[i] = 0, episode + 1
         self._closed[i] = int(self._visited.count[i])
         if not self.k_steps and (episode % self.k == 0 or episode == self.episodes):
             self._flush(i, episode, learner)
@@ -295,8 +301,9 @@ class StateRecorder:
         the cut episode alone are dropped, as that episode is)."""
         if not self.k_steps or episodes == self._last[i]:
             self._visited.count[i] = self._closed[i]
-            if self._steps is not None:
-                self._steps.count[i] = self._closed[i]
+            for extra in (self._steps, self._own):
+                if extra is not None:
+                    extra.count[i] = self._closed[i]
         if episodes > self._last[i]:
             self._flush(i, episodes, learner)
 
@@ -307,18 +314,18 @@ class StateRecorder:
                              "episode, so k_steps must exceed the longest episode")
         self._flushed[i] = True
         states = self._visited.take(i)
-        steps = self._steps.take(i)[:, 0].astype(np.int64) if self._steps is not None else None
+        extras = {name: column.take(i)[:, 0].astype(np.int64)
+                  for name, column in (("step", self._steps), ("state_episode", self._own))
+                  if column is not None}
         self._closed[i], self._last[i] = 0, episode
         if len(states) > self.states_per_batch:
             pick = np.sort(rng(self.seeds[i], "dqn/states", episode).choice(
                 len(states), size=self.states_per_batch, replace=False))
             states = states[pick]
-            steps = steps[pick] if steps is not None else None
+            extras = {name: column[pick] for name, column in extras.items()}
         q = self._q_values(learner.seed_params(i), states)[:, 0]
         batch = {"index": i, "seed": self.seeds[i], "episode": episode, "states": states,
-                 "q_first_action": q}
-        if steps is not None:
-            batch["step"] = steps
+                 "q_first_action": q, **extras}
         self.batches.append(batch)
 
 

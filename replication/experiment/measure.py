@@ -27,10 +27,18 @@ __all__ = ["reference_map", "ensure_reference_map", "reference_identity", "cover
 EMBEDDING_COLUMNS = ["seed", "episode", "mode", "x", "y", "q_first_action"]
 
 
-def final_apc(coverage: pd.DataFrame, mode: str) -> pd.Series:
-    """Per seed, the APC in `mode` after its last batch (seed -> APC)."""
-    rows = coverage[coverage["mode"] == mode].sort_values(["seed", "episode"], kind="stable")
-    return rows.groupby("seed")["apc"].last()
+def final_apc(coverage: pd.DataFrame, mode: str, cell_size: float | None = None) -> pd.Series:
+    """Per seed, the APC in `mode` after its last batch (seed -> APC), at `cell_size` (None: the
+    only cell size measured; a ValueError where the pass counted several)."""
+    rows = coverage[coverage["mode"] == mode]
+    sizes = sorted(rows["cell_size"].unique())
+    if cell_size is None and len(sizes) > 1:
+        raise ValueError(f"this {mode} pass counted cell sizes {sizes}: give cell_size")
+    if cell_size is not None:
+        rows = rows[rows["cell_size"] == cell_size]
+        if rows.empty:
+            raise ValueError(f"cell_size={cell_size} was not counted; counted: {sizes}")
+    return rows.sort_values(["seed", "episode"], kind="stable").groupby("seed")["apc"].last()
 
 
 def member_store(root: str | Path, train: TrainConfig, method: str) -> RunStore:
@@ -182,9 +190,10 @@ def _measure_seed(seed: int, frame: pd.DataFrame, train: TrainConfig, coverage: 
     rows, embeddings = [], []
     for mode in coverage.modes:
         tracker = _tracker(train, coverage, mode, seed, ref)
-        # same placements, other lattices: the cell-size sensitivity (reference mode)
-        extra = {size: OccupancyGrid(size).expand(ref.embedding)
-                 for size in coverage.extra_cell_sizes} if mode == "reference" else {}
+        # same placements or fits, other lattices: the cell-size sensitivity
+        extra = ({size: OccupancyGrid(size).expand(ref.embedding)
+                  for size in coverage.extra_cell_sizes} if mode == "reference" else
+                 {size: OccupancyGrid(size) for size in coverage.per_batch_cell_sizes})
         pending_q = np.empty(0)
         for episode, g in batches:
             tracker.add_batch(g[columns].to_numpy(np.float64))

@@ -46,7 +46,7 @@ CODE = {
                   "experiment.codepaths", "experiment.config", "experiment.measure",
                   "experiment.provenance", "experiment.store", "fast.highway", "fast.neighbors",
                   "fast.tsne_descent", "seeding", "starts", "validation"),
-    "evaluation": ("dqn", "envs.adapters", "envs.greedy", "experiment.codepaths",
+    "evaluation": ("coverage", "dqn", "envs.adapters", "envs.greedy", "experiment.codepaths",
                   "experiment.evaluation", "experiment.store", "fast.gymnasium", "fast.kernels",
                   "fast.torch", "matmul", "seeding"),
 }

@@ -90,15 +90,17 @@ def episodes_frame(rows: list[dict], names: list[str]) -> pd.DataFrame:
 
 def states_frame(batches: list[dict]) -> pd.DataFrame:
     """The stored visited states of one chunk: seed, episode (the batch's last), s0.., Q, and
-    ``step`` (each state's step in its episode) where the recorder kept it."""
+    ``step`` (each state's step in its episode) and ``state_episode`` (its own episode) where the
+    recorder kept them."""
     parts = []
     for b in batches:
         part = pd.DataFrame(b["states"], columns=[f"s{j}" for j in range(b["states"].shape[1])])
         part.insert(0, "episode", np.int64(b["episode"]))
         part.insert(0, "seed", np.int64(b["seed"]))
         part["q_first_action"] = b["q_first_action"].astype(np.float64)
-        if "step" in b:
-            part["step"] = b["step"].astype(np.int64)
+        for name in ("step", "state_episode"):
+            if name in b:
+                part[name] = b[name].astype(np.int64)
         parts.append(part)
     states = pd.concat(parts, ignore_index=True)
     return states.sort_values(["seed", "episode"], kind="stable").reset_index(drop=True)
@@ -269,16 +271,25 @@ class RunStore:
             raise FileNotFoundError(f"{self.dir}: no stored states for seeds {sorted(missing)}")
         return pd.concat(parts, ignore_index=True), digests
 
-    def networks(self) -> dict[int, dict[str, Any]]:
-        """seed -> its final state_dict (tensors), from every complete chunk."""
+    def networks(self, which: str = "final") -> dict[int, dict[str, Any]]:
+        """seed -> the weights ``p0, p1, ...`` (tensors with a leading axis of 1) of its final
+        network, or with ``which="best"`` of its best snapshot (`TrainConfig.keep_best`), from
+        every complete chunk."""
         import torch
 
-        out: dict[int, dict[str, Any]] = {}
+        if which not in ("final", "best"):
+            raise ValueError(f"which={which!r}: choose 'final' or 'best'")
+        prefix, out = ("" if which == "final" else "best_"), {}
         for name in sorted(self.complete(code=None)):
             stacked = torch.load(self.chunks / f"{name}.networks.pt", weights_only=True)
             seeds = stacked.pop("seeds").tolist()
+            layers = {key[len(prefix):]: t for key, t in stacked.items()
+                      if key.startswith(prefix + "p") and key[len(prefix) + 1:].isdigit()}
+            if not layers:
+                raise ValueError(f"{self.dir}: chunk {name} stores no {which} networks (train "
+                                 "with TrainConfig(keep_best=n) to keep the best snapshot)")
             for row, seed in enumerate(seeds):
-                out[int(seed)] = {key: t[row:row + 1] for key, t in stacked.items()}
+                out[int(seed)] = {key: t[row:row + 1] for key, t in layers.items()}
         return out
 
     # ------------------------------------------------------------------ coverage

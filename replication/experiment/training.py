@@ -10,6 +10,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from replication.envs.greedy import evaluate_snapshots, greedy_frame
 from replication.envs.registry import env_spec
 from replication.experiment.config import TrainConfig, lockstep_key
@@ -58,6 +60,7 @@ def flushed_denormals():
 
 def train_learner(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: int,
               states_per_batch: int, k_steps: int = 0, record_steps: bool = False,
+              record_episodes: bool = False,
               selectors: list | None = None,
               max_steps: int | None = None, eval_every: int = 0, eval_every_steps: int = 0,
               progress: Any = None, learner: str = "dqn") -> tuple[Any, list[dict], list[dict]]:
@@ -65,7 +68,7 @@ def train_learner(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: in
     `StackedDQN` with `dqn`) trained on `task` by `run_lockstep` for `episodes` episodes or `max_steps`
     env steps, every episode's start from `selectors` (one per seed; None entries or None: the
     env's own starts), visited states recorded every `k` episodes (or `k_steps` env steps; with
-    `record_steps` each with its step in its episode), the
+    `record_steps` each with its step in its episode, with `record_episodes` its episode), the
     networks snapshotted every `eval_every` episodes or `eval_every_steps` env steps (both 0:
     never). Returns the `LockstepResult`, the recorded batches and the snapshots."""
     from replication.experiment.lockstep import (SelectorStarts, Snapshots, StateRecorder,
@@ -74,7 +77,7 @@ def train_learner(task: Any, seeds: list[int], episodes: int, dqn: Any, *, k: in
     spec = learner_spec(learner)
     agent = spec.make(seeds, task.obs_dim, task.n_actions, dqn)
     recorder = StateRecorder(seeds, k, episodes, states_per_batch, spec.q_values, k_steps=k_steps,
-                             record_steps=record_steps)
+                             record_steps=record_steps, record_episodes=record_episodes)
     starts = SelectorStarts(selectors or [None] * len(seeds),
                             abstraction=getattr(task, "abstraction", None))
     hooks: tuple = (recorder, starts) if starts.observes else (recorder,)
@@ -102,6 +105,7 @@ def _train(parts: list[Part], progress: bool):
     result, batches, taken = train_learner(
         task, seeds, base.episodes, base.dqn, k=base.k, states_per_batch=base.states_per_batch,
         k_steps=base.k_steps, record_steps=base.record_steps,
+        record_episodes=base.record_episodes,
         selectors=selectors, max_steps=base.env_steps, eval_every=base.eval_every,
         eval_every_steps=base.eval_every_steps, learner=base.learner,
         progress=shown.update if shown is not None else None)
@@ -110,7 +114,24 @@ def _train(parts: list[Part], progress: bool):
     spec = env_spec(base.env)
     greedy = (evaluate_snapshots(spec.greedy, taken, base.eval_episodes,
                                  env_id=base.env_id if spec.env_ids else None) if taken else [])
-    return task, result, batches, greedy
+    return task, result, batches, greedy, best_snapshots(taken, greedy, base.keep_best)
+
+
+def best_snapshots(taken: list[dict], greedy: list[dict], selection: int) -> dict[int, list]:
+    """index -> the weights of its best snapshot: the first with the highest mean return over
+    its first `selection` evaluation episodes (`TrainConfig.keep_best`; 0: none kept)."""
+    if selection < 1:
+        return {}
+    scores: dict[tuple[int, int], list[float]] = {}
+    for g in greedy:
+        if g["eval"] < selection:
+            scores.setdefault((g["index"], g["episode"], g["steps"]), []).append(g["return"])
+    best: dict[int, tuple[float, list]] = {}
+    for t in taken:  # in the order taken: a later tie does not replace the first
+        score = float(np.mean(scores[t["index"], t["episode"], t["steps"]]))
+        if t["index"] not in best or score > best[t["index"]][0]:
+            best[t["index"]] = (score, t["params"])
+    return {i: params for i, (_, params) in best.items()}
 
 
 def train_chunk(parts: list[Part], root: str | Path, progress: bool = False) -> list[Part]:
@@ -128,7 +149,7 @@ def train_chunk(parts: list[Part], root: str | Path, progress: bool = False) -> 
     # that run as threads of one process, e.g. on a threaded dask cluster).
     torch.set_num_threads(1)
     start = time.perf_counter()
-    task, result, batches, greedy = _train(parts, progress)
+    task, result, batches, greedy, best = _train(parts, progress)
     timing = {"seconds": time.perf_counter() - start, "job": job_id(parts)}
     code, offset = code_fingerprint("training"), 0
     for config, part_seeds in parts:
@@ -140,6 +161,8 @@ def train_chunk(parts: list[Part], root: str | Path, progress: bool = False) -> 
         networks: dict[str, Any] = {"seeds": torch.tensor(part_seeds)}
         for j in range(len(result.final_params[0])):
             networks[f"p{j}"] = torch.cat([result.final_params[i][j] for i in sorted(indices)])
+            if best:
+                networks[f"best_p{j}"] = torch.cat([best[i][j] for i in sorted(indices)])
         RunStore.of(root, config).write_chunk(
             part_seeds, code, episodes_frame(rows, list(task.adapter.names)),
             states_frame(chunk_batches), networks, chunk_greedy, timing=timing)

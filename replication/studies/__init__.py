@@ -1,8 +1,8 @@
 """Confirmatory studies, each declared once as a `Study` (`replication.studies.spec`) in its own
 module and registered by name (`register_study`): the paper's CartPole claims (`cartpole`),
-coverage by the agent under a stable learner (`agent_coverage`) and the highway claim
-(`highway`). One path runs, publishes and verifies every one of them (`run`, `publish`,
-``make verify``); a new study is one module with one `register_study` call and one notebook.
+coverage by the agent under a stable learner (`agent_coverage`), the highway claim
+(`highway`) and that claim at highway-env's own budget (`highway_budget`). One path runs,
+publishes and verifies every one of them (`run`, `publish`, ``make verify``); a new study is one module with one `register_study` call and one notebook.
 """
 
 from replication.studies.registry import (register_study, studies, study_of_notebook,

@@ -41,7 +41,7 @@ from replication.dqn import DQNConfig
 from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.experiment.measure import final_apc, setting_sensitivity
 import replication.studies.render as render
-from replication.studies.measures import agent_lattice, random_policy_states
+from replication.studies.measures import TERMINATION_BOUNDS, agent_lattice, cartpole_lattice_unit
 from replication.studies.registry import register_study
 from replication.studies.spec import Endpoint, EvidenceFile, Measure, Parameter, Study
 from replication.validation import check_int, check_positive
@@ -71,9 +71,6 @@ LEARNER_RULE = ("the winner of 03_learners' search for a stable learner (tuning 
                 "over the second half of a 100k-step budget), as committed in "
                 "figures/learners_forest.json ('stable') before this study")
 """How `LEARNER` was chosen: from exploratory seeds only, before any run of this study."""
-
-TERMINATION_BOUNDS = (2.4, 0.2095)
-"""CartPole-v1's termination bounds on the cart position (m) and the pole angle (rad, 12 deg)."""
 
 
 def _agent_apc(measured: Any, method: str) -> pd.Series:
@@ -235,10 +232,8 @@ class Settings:
         """The primary lattice cell per CartPole state component (x, x', theta, theta'): a
         fraction of the termination bound for position and angle, random-policy sd for the
         velocities."""
-        sd = random_policy_states("cartpole", self.lattice_states).std(axis=0)
-        x, theta = TERMINATION_BOUNDS
-        return np.array([x * self.lattice_cell, sd[1] * self.lattice_velocity_sd,
-                         theta * self.lattice_cell, sd[3] * self.lattice_velocity_sd])
+        return cartpole_lattice_unit(self.lattice_cell, self.lattice_velocity_sd,
+                                     self.lattice_states)
 
 
 def _measure_lattice(measured: Any, root: Any, workers: Any, progress: bool) -> dict:
@@ -282,7 +277,7 @@ def _plain(rows: list, equivalence: list, evidence: Any) -> str:
     shown = [names[r.endpoint] for r in equivalence if r.shown]
     if not any(row[k, "coverage", "uniform"].sign == render.REPLICATES
                for k in ("agent_lattice", "agent_apc")):
-        text += (" Uniform starts over the same box do as well: the RRT adds nothing we could "
+        text += (" Over uniform starts in the same box the RRT adds no coverage we could "
                  f"show, and at most {bounds} (the upper ends of the equivalence intervals)")
     else:
         text += f" Over uniform starts, coverage maximization adds at most {bounds}"

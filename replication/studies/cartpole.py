@@ -299,12 +299,14 @@ def _plain(rows: list, equivalence: list, evidence: Any) -> str:
                 f"({paper.estimate:+.1f} % on the paper's measure, where the paper reports "
                 f"+{PAPER['apc']:.1f} %)")
         if not any(r.sign == render.REPLICATES for r in over_uniform):
-            text += (", but starting the episodes uniformly over the same box does as well: "
-                     "the RRT adds nothing we could show")
+            text += (", but not over uniform starts in the same box: the RRT adds no APC we "
+                     "could show")
             worse = [r for r in over_uniform if r.sign == render.OPPOSITE]
             if worse:
                 text += (f" (uniform starts even do better on {len(worse)} of "
                          f"{len(over_uniform)})")
+            text += ("; this study tests no equivalence (the second and fourth studies bound "
+                     "what the RRT adds)")
         text += "."
     reward = row["reward", "coverage", "baseline"]
     found = {render.REPLICATES: "replicates in sign", render.UNDECIDED: "does not replicate",

@@ -16,9 +16,11 @@ from replication.experiment.engine import run_sweep
 from replication.experiment.measure import final_apc
 from replication.experiment.results import RunTables, load, load_coverage
 from replication.experiment.store import state_columns
+from replication.seeding import rng
 
 __all__ = ["trained_and_measured", "final_reference_apc", "final_apc_under", "random_policy_states",
-           "lattice_table", "agent_lattice", "LATTICE_FACTORS"]
+           "lattice_table", "agent_lattice", "LATTICE_FACTORS", "t_curve", "TERMINATION_BOUNDS",
+           "cartpole_lattice_unit"]
 
 LATTICE_FACTORS = (0.5, 1.0, 2.0)
 """Agent-lattice cell sides as multiples of the primary one (1.0); the others are sensitivity
@@ -70,6 +72,20 @@ def random_policy_states(env: str, states: int) -> np.ndarray:
     return sample
 
 
+TERMINATION_BOUNDS = (2.4, 0.2095)
+"""CartPole-v1's termination bounds on the cart position (m) and the pole angle (rad, 12 deg)."""
+
+
+def cartpole_lattice_unit(cell: float, velocity_sd: float, states: int) -> np.ndarray:
+    """The termination-bound lattice's cell per CartPole state component (x, x', theta,
+    theta'): `cell` of the termination bound for position and angle, `velocity_sd` standard
+    deviations of `states` default-start random-policy states for the velocities (which have no
+    bound)."""
+    sd = random_policy_states("cartpole", states).std(axis=0)
+    x, theta = TERMINATION_BOUNDS
+    return np.array([x * cell, sd[1] * velocity_sd, theta * cell, sd[3] * velocity_sd])
+
+
 def lattice_table(states: pd.DataFrame, center: np.ndarray, scale: np.ndarray,
                   cells: tuple[float, ...]) -> pd.DataFrame:
     """Occupied lattice cells of each seed's stored states (all batches), per cell side."""
@@ -95,3 +111,42 @@ def agent_lattice(states: pd.DataFrame, unit: np.ndarray, min_step: int,
         rows[int(seed)] = {f: (lattice_cells(run, np.zeros(len(unit)), unit, f) if len(run)
                                else 0) for f in factors}
     return pd.DataFrame.from_dict(rows, orient="index").rename_axis("seed")
+
+
+def _start_correlation(at: pd.DataFrame, starts: pd.DataFrame, column: str, start: str) -> float:
+    """Pearson r of `column` of the states `at` with `start` of their own episodes (NaN under 3
+    states or without spread)."""
+    joined = at.merge(starts, left_on="state_episode", right_on="episode", how="left")
+    if len(joined) < 3 or joined[column].std() == 0 or joined[start].std() == 0:
+        return float("nan")
+    return float(np.corrcoef(joined[column], joined[start])[0, 1])
+
+
+def t_curve(states: pd.DataFrame, episodes: pd.DataFrame, unit: np.ndarray,
+            steps: tuple[int, ...], count: int, pairs: dict[str, tuple[str, str]],
+            factor: float = 1.0) -> pd.DataFrame:
+    """Per seed and T of `steps`: the occupied lattice cells (side ``unit * factor``) of `count`
+    of its stored states at step T or later, drawn without replacement from the stream
+    ``(seed, "studies/t-curve", T)`` (all of them where fewer: ``states`` says how many), so that
+    every method and run is counted on as many states; and, per name of `pairs` (state column,
+    start column of `episodes`), the correlation of the states at step exactly T with their own
+    episode's start. Needs ``step`` and ``state_episode`` (`TrainConfig.record_episodes`)."""
+    if not {"step", "state_episode"} <= set(states.columns):
+        raise ValueError("the T curve needs each state's step and episode: train with "
+                         "TrainConfig(record_steps=True, record_episodes=True)")
+    columns, rows = state_columns(states), []
+    for seed, run in states.groupby("seed", sort=True):
+        own = episodes[episodes["seed"] == seed][["episode", *{s for _, s in pairs.values()}]]
+        for t in steps:
+            late = run[run["step"].to_numpy() >= t]
+            if len(late) > count:
+                pick = np.sort(rng(int(seed), "studies/t-curve", t).choice(len(late), count,
+                                                                           replace=False))
+                late = late.iloc[pick]
+            cells = (lattice_cells(late[columns].to_numpy(np.float64), np.zeros(len(unit)), unit,
+                                   factor) if len(late) else 0)
+            at = run[run["step"].to_numpy() == t]
+            rows.append({"seed": int(seed), "T": t, "states": len(late), "cells": cells,
+                         **{f"r_{name}": _start_correlation(at, own, column, start)
+                            for name, (column, start) in pairs.items()}})
+    return pd.DataFrame(rows)
