@@ -49,8 +49,8 @@ def _side_by_side(jobs: dict) -> dict:
     """``stem -> (parameters, executed copy)``: each notebook run, as many at once as there are
     cores, each in a spawned process (papermill changes the working directory); ``stem -> its
     error`` (None where it ran to the end). A notebook that reads another's outputs
-    (`reproduce.DEPENDS`: a study's declared inputs) runs after it, with that notebook's study
-    folders copied into its own figures folder, as one run's folder holds them."""
+    (`reproduce.DEPENDS`: a study's declared inputs) runs in a later wave, with that notebook's
+    study folders copied into its own figures folder, as one run's folder holds them."""
     import os
     import shutil
     from pathlib import Path
@@ -58,9 +58,12 @@ def _side_by_side(jobs: dict) -> dict:
     from replication.experiment.paths import NOTEBOOKS
     from replication.tools.reproduce import DEPENDS, _notebook_pool, _timed
 
-    later = {s for s in jobs if any(d in jobs for d in DEPENDS.get(s, ()))}
     errors: dict = {}
-    for wave in ([s for s in jobs if s not in later], [s for s in jobs if s in later]):
+    while len(errors) < len(jobs):  # waves: a notebook runs once every input it reads has run
+        wave = [s for s in jobs if s not in errors
+                and all(d in errors for d in DEPENDS.get(s, ()) if d in jobs)]
+        if not wave:
+            raise ValueError(f"the notebooks' inputs form a cycle: {sorted(set(jobs) - set(errors))}")
         for stem in wave:
             for read in (d for d in DEPENDS.get(stem, ()) if d in jobs):
                 source = Path(jobs[read][0]["figures_dir"]) / "studies"

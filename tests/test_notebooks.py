@@ -64,6 +64,16 @@ EXPECTED = {
     "07_highway_verdict": ["figures/studies/highway/" + f for f in (
         "table.md", "plain.md", "rows.json", "per_seed.csv", "balanced.csv", "verdict.png",
         "apc_reward.png", "greedy.png", "profiles.png")],
+    "08_policy_coverage": ["figures/studies/policy_coverage/" + f for f in (
+        "table.md", "plain.md", "answer.md", "rows.json", "power.md", "per_seed.csv",
+        "held_out.csv", "t_curve.csv", "t_curve.md", "rrt_grid.csv", "rrt_grid.md", "cells.csv",
+        "cells.md", "field.md", "verdict.png", "held_out.png", "t_curve.png",
+        "free_parameters.png", "profiles.png")]
+    + ["data/summaries/studies/policy_coverage/field.json"],
+    "09_highway_budget": ["figures/studies/highway_budget/" + f for f in (
+        "table.md", "plain.md", "rows.json", "power.md", "per_seed.csv", "balanced.csv",
+        "field.md", "verdict.png", "apc_reward.png", "greedy.png", "profiles.png")]
+    + ["data/summaries/studies/highway_budget/field.json"],
 }
 
 

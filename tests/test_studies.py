@@ -36,7 +36,10 @@ def test_the_three_studies_are_registered_each_with_its_notebook():
 
 
 def test_no_two_studies_share_a_seed_nor_with_the_exploratory_and_tuning_seeds():
+    from replication.studies import tuning
+
     used = set(EXPLORATORY_SEEDS) | set(TUNING_SEEDS) | set(range(10))  # 02_highway: 0-9
+    used |= set(tuning.TUNING_SEEDS)  # the fourth study's learner
     for name in REGISTERED:
         seeds = set(study_spec(name).seeds)
         assert not seeds & used, name
@@ -150,6 +153,8 @@ def test_every_text_of_another_scale_begins_with_smoke_scale_not_evidence(name):
     evidence = synthetic(study, 12, 20.0)
     if "sensitivity" in [f.name for f in study.evidence if f.read]:
         evidence.frames["sensitivity"] = _sensitivity(evidence)
+    if name == "policy_coverage":
+        evidence.frames.update(_policy_frames(evidence))
     done = publish.report(evidence)
     for text in done.texts.values():
         assert text.startswith("**Smoke scale, not evidence**"), text[:80]
@@ -162,6 +167,20 @@ def _sensitivity(evidence: Evidence) -> pd.DataFrame:
     return pd.DataFrame([{"method": m, "seed": s, "setting": "ours", "cell_size": 2.0,
                           "apc": 0.3 + g.normal(0, 0.01)}
                          for m in ("coverage", "baseline") for s in evidence.settings.seeds])
+
+
+def _policy_frames(evidence: Evidence) -> dict[str, pd.DataFrame]:
+    from replication.studies.policy_coverage import CELL_SIZES, RRT_GRID
+
+    g, seeds = np.random.default_rng(0), list(evidence.settings.seeds)
+    curve = pd.DataFrame([{"method": m, "seed": s, "T": t, "states": 100,
+                           "cells": 50 + g.integers(0, 9), "r_x": 0.5, "r_theta": 0.2}
+                          for m in evidence.study.methods for s in seeds for t in (0, 20)])
+    grid = pd.DataFrame([{"rrt_step": a, "epsilon_decay": b, "seed": s, "apc": 60 + g.normal(),
+                          "agent_lattice": 80 + g.normal()} for a, b in RRT_GRID for s in seeds])
+    cells = pd.DataFrame([{"method": m, "cell_size": c, "seed": s, "apc": 50 + g.normal()}
+                          for m in evidence.study.methods for c in CELL_SIZES for s in seeds])
+    return {"t_curve": curve, "rrt_grid": grid, "cells": cells}
 
 
 def test_window_labels_follow_the_real_episode_counts():

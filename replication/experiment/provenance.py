@@ -48,7 +48,8 @@ CODE = {
                   "fast.tsne_descent", "seeding", "starts", "validation"),
     "evaluation": ("coverage", "dqn", "envs.adapters", "envs.greedy", "experiment.codepaths",
                   "experiment.evaluation", "experiment.store", "fast.gymnasium", "fast.kernels",
-                  "fast.torch", "matmul", "seeding"),
+                  "fast.neighbors", "fast.proven", "fast.torch", "fast.tsne_descent", "matmul",
+                  "seeding"),
 }
 """The modules of `replication` (dotted, below the package) whose source decides each kind of
 stored result. A result is reused only while the fingerprint of its kind's modules is unchanged."""

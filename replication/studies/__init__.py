@@ -1,8 +1,10 @@
 """Confirmatory studies, each declared once as a `Study` (`replication.studies.spec`) in its own
 module and registered by name (`register_study`): the paper's CartPole claims (`cartpole`),
 coverage by the agent under a stable learner (`agent_coverage`), the highway claim
-(`highway`) and that claim at highway-env's own budget (`highway_budget`). One path runs,
-publishes and verifies every one of them (`run`, `publish`, ``make verify``); a new study is one module with one `register_study` call and one notebook.
+(`highway`), that claim at highway-env's own budget (`highway_budget`) and what the trained
+policy covers (`policy_coverage`). One path runs, publishes and verifies every one of them
+(`run`, `publish`, ``make verify``); a new study is one module with one `register_study` call
+and one notebook.
 """
 
 from replication.studies.registry import (register_study, studies, study_of_notebook,
@@ -10,7 +12,7 @@ from replication.studies.registry import (register_study, studies, study_of_note
 from replication.studies.spec import (Endpoint, Evidence, EvidenceFile, Measure, Measured,
                                       Parameter, Study)
 
-from replication.studies import cartpole, agent_coverage, highway, highway_budget  # noqa: E402,F401,I001  (in order)
+from replication.studies import cartpole, agent_coverage, highway, highway_budget, policy_coverage  # noqa: E402,F401,I001  (in order)
 
 __all__ = ["Study", "Endpoint", "Measure", "EvidenceFile", "Parameter", "Measured", "Evidence",
            "register_study", "study_spec", "studies", "study_of_notebook", "unregister_study"]

@@ -21,8 +21,8 @@ from replication.experiment.config import TrainConfig
 from replication.experiment.engine import run_sweep
 from replication.experiment.results import load
 
-__all__ = ["TUNING_SEEDS", "SOLVED", "SHARE", "CRITERION", "CANDIDATES", "tuning_config",
-           "tune", "choose", "choice_markdown"]
+__all__ = ["TUNING_SEEDS", "SOLVED", "SHARE", "CRITERION", "CANDIDATES", "EXCLUDED",
+           "zoo_candidate", "tuning_config", "tune", "choose", "choice_markdown", "main"]
 
 TUNING_SEEDS = tuple(range(1010, 1020))
 """Seeds of the choice, never reported and used by nothing else (``03_learners``' search used
@@ -43,16 +43,29 @@ CRITERION = ("a candidate is stable when its final network's mean greedy return 
 """The stability criterion, stated before any tuning run."""
 
 
-def _candidates() -> dict[str, DQNConfig]:
-    zoo = replace(zoo_dqn("cartpole"), exploration_steps=DQNConfig().exploration_steps)
-    return {**candidates(), "zoo recipe": zoo}
+CANDIDATES = candidates()
+"""The DQN variants tried, in the order the criterion reads them
+(`replication.analysis.learners.candidates`)."""
+
+EXCLUDED = {
+    "zoo recipe": "the stable-baselines3 zoo's CartPole recipe (256 x 256 network, 128 gradient "
+                  "steps every 256 env steps: 0.5 updates of 67,842 weights per env step, "
+                  "against 0.25 of 4,610 for the others, about 29 times the arithmetic) would "
+                  "make the fourth study's 250 runs of 1000 episodes take days on 2 cores, "
+                  "against its budget of an hour. It was taken out while its tuning runs were "
+                  "still training and none of its results existed, but after the other five's "
+                  "results were seen: none met the criterion, so it would have decided the "
+                  "choice",
+    "PPO": "stable-baselines3's PPO: the studies' greedy evaluation plays a DQN's Q-networks and "
+           "no lockstep PPO learner is registered here; not tried",
+}
+"""Candidates named by the fourth study's issue and not tried, each with its reason."""
 
 
-CANDIDATES = _candidates()
-"""The DQN variants tried (`replication.analysis.learners.candidates` and the stable-baselines3
-zoo's CartPole recipe with the classic exploration schedule, its own being tied to its 5e4-step
-budget). stable-baselines3's PPO is not among them: the greedy evaluation the studies use plays
-a DQN's Q-networks, and a lockstep PPO learner does not exist here."""
+def zoo_candidate() -> DQNConfig:
+    """The excluded zoo recipe, with the classic exploration schedule (its own is tied to its
+    5e4-step budget): what `EXCLUDED` names."""
+    return replace(zoo_dqn("cartpole"), exploration_steps=DQNConfig().exploration_steps)
 
 
 def tuning_config(dqn: DQNConfig) -> TrainConfig:
@@ -102,8 +115,9 @@ def choice_markdown(table: pd.DataFrame) -> str:
     verdict = (f"**Chosen: {chosen}**, the first candidate that meets the criterion." if stable
                else f"**No candidate meets the criterion; chosen: {chosen}, the best by it** "
                     "(the largest share of runs at 475, then the higher median).")
+    left = " ".join(f"Not a candidate: {name}, {why}." for name, why in EXCLUDED.items())
     return ("\n".join(lines) + f"\n\nCriterion (stated before the tuning runs): {CRITERION}. "
-            + verdict + "\n")
+            + verdict + f" {left}\n")
 
 
 def main(argv: list[str] | None = None) -> int:
