@@ -62,8 +62,8 @@ EXPECTED = {
         "sensitivity.csv", "sensitivity.md", "verdict.png", "profiles.png")]
     + ["data/summaries/studies/agent_coverage/" + f for f in ("sensitivity.json", "field.json")],
     "07_highway_verdict": ["figures/studies/highway/" + f for f in (
-        "table.md", "plain.md", "rows.json", "per_seed.csv", "balanced.csv", "verdict.png",
-        "apc_reward.png", "greedy.png", "profiles.png")],
+        "table.md", "plain.md", "rows.json", "per_seed.csv", "balanced.csv", "all_states.csv",
+        "secondary.md", "verdict.png", "apc_reward.png", "greedy.png", "profiles.png")],
     "08_policy_coverage": ["figures/studies/policy_coverage/" + f for f in (
         "table.md", "plain.md", "answer.md", "rows.json", "power.md", "per_seed.csv",
         "held_out.csv", "t_curve.csv", "t_curve.md", "rrt_grid.csv", "rrt_grid.md", "cells.csv",

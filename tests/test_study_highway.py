@@ -95,3 +95,25 @@ def test_non_inferiority_needs_the_lower_end_above_minus_the_margin():
                                      3)["shown"]
     assert stats.non_inferiority_power(1.0, 0.5, 50, 0.05) > stats.non_inferiority_power(
         1.0, 0.5, 10, 0.05)
+
+
+def test_the_papers_own_measure_is_a_secondary_row_read_when_its_file_exists(tmp_path):
+    import shutil
+
+    from replication.studies import evidence as files
+
+    committed = files.folder(FIGURES, STUDY)
+    copy = tmp_path / "studies" / STUDY.name
+    shutil.copytree(committed, copy)
+    (copy / "all_states.csv").unlink(missing_ok=True)
+    read = files.read(tmp_path, STUDY)  # written after the results: a folder without it reads
+    assert read.frames["all_states"] is None and "secondary" not in publish.report(read).texts
+    g = np.random.default_rng(3)
+    seeds = list(read.settings.seeds)
+    frame = pd.DataFrame([{"method": m, "seed": s, "apc": 50 + shift + g.normal()}
+                          for m, shift in (("baseline", 0), ("coverage", 5), ("uniform", 5))
+                          for s in seeds])
+    frame.to_csv(copy / "all_states.csv", index=False)
+    text = publish.report(files.read(tmp_path, STUDY)).texts["secondary"]
+    assert text.count("| APC, per-batch t-SNE fits of every stored state") == 3
+    assert "Secondary and exploratory: added after the study's results" in text

@@ -55,7 +55,8 @@ def read(figures_dir: str | Path, study: Study) -> Evidence:
     """`study`'s evidence as `write` wrote it under `figures_dir`, at the settings its sidecar
     records; a FileNotFoundError naming the notebook that writes it where a file is missing."""
     where = folder(figures_dir, study)
-    needed = [PER_SEED] + [f.name for f in study.evidence if f.read is not None]
+    needed = [PER_SEED] + [f.name for f in study.evidence
+                           if f.read is not None and not f.added_after]
     missing = [f"{n}.csv" for n in needed if not (where / f"{n}.csv").exists()]
     if missing:
         raise FileNotFoundError(f"{where} holds no {', '.join(missing)}: run "
@@ -66,7 +67,8 @@ def read(figures_dir: str | Path, study: Study) -> Evidence:
     table = pd.read_csv(where / f"{PER_SEED}.csv")
     per_seed = {m: f.drop(columns="method").set_index("seed")
                 for m, f in table.groupby("method", sort=False)}
-    frames = {f.name: f.read(pd.read_csv(where / f"{f.name}.csv"), settings)
+    frames = {f.name: (f.read(pd.read_csv(where / f"{f.name}.csv"), settings)
+                       if (where / f"{f.name}.csv").exists() else None)
               for f in study.evidence if f.read is not None}
     return Evidence(study, settings, per_seed, frames, provenance)
 

@@ -39,7 +39,7 @@ from replication.analysis.stats import MIN_BOOTSTRAP_RUNS
 from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.experiment.measure import final_apc
 import replication.studies.render as render
-from replication.studies.measures import final_reference_apc
+from replication.studies.measures import final_apc_under, final_reference_apc
 from replication.studies.registry import register_study
 from replication.studies.spec import Endpoint, EvidenceFile, Measure, Parameter, Study
 from replication.validation import check_int, check_positive
@@ -192,6 +192,12 @@ class Settings:
                               per_batch_fit_states=self.per_batch_fit_states,
                               embedding_seeds=(), min_step=self.min_step)
 
+    def all_states(self) -> CoverageConfig:
+        """The paper's own measure: per-batch APC of every stored state (a secondary row)."""
+        return CoverageConfig(cell_size=self.cell_size, modes=("per-batch",),
+                              per_batch_fit_states=self.per_batch_fit_states,
+                              embedding_seeds=())
+
     def balanced_maps(self) -> list[CoverageConfig]:
         """The APC passes of reference mode: one per map seed, each map pooling the three
         methods' stored states in equal shares."""
@@ -205,6 +211,52 @@ def _measure_balanced(measured: Any, root: Any, workers: Any, progress: bool) ->
     s = measured.settings
     return final_reference_apc(measured.configs, measured.seeds, s.balanced_maps(), s.map_seeds,
                                root, workers, progress)
+
+
+def _measure_all_states(measured: Any, root: Any, workers: Any, progress: bool) -> dict:
+    return final_apc_under(measured.configs, measured.seeds, measured.settings.all_states(),
+                           "per-batch", root, workers, progress)
+
+
+def _all_states_frame(measured: Any, per_seed: dict) -> pd.DataFrame:
+    return pd.concat({m: (100 * apc).rename("apc") for m, apc in
+                      measured.extra["all_states"].items()},
+                     names=["method", "seed"]).reset_index()
+
+
+SECONDARY = ("added after the study's results, at the fourth study's issue: the paper's own "
+             "measure, per-batch APC of every stored state, which the study as declared left "
+             "out; computed from the same runs' stored states")
+"""Why the secondary row exists (not part of the study as declared, so exploratory)."""
+
+
+def secondary_markdown(frame: pd.DataFrame, settings: Any) -> str:
+    """The paper's own measure for every comparison, as the study's rows are computed but
+    unadjusted and outside its families."""
+    from replication.analysis import stats
+
+    lines = ["| endpoint | comparison | increase [95 % CI] | difference [95 % CI] | p "
+             "(unadjusted) |", "|" + "---|" * 5]
+    per = {m: g.set_index("seed").sort_index()["apc"].to_numpy() for m, g in
+           frame.groupby("method")}
+    for treatment, control in COMPARISONS:
+        t, c = per[treatment], per[control]
+        r = stats.paired_bootstrap(t, c, "percent", resamples=settings.resamples,
+                                   seed=settings.stat_seed)
+        d = stats.paired_bootstrap(t, c, "difference", resamples=settings.resamples,
+                                   seed=settings.stat_seed)
+        p = stats.sign_flip_test(t - c, settings.permutations, settings.stat_seed)["p"]
+        lines.append(f"| APC, per-batch t-SNE fits of every stored state (the paper's measure) | "
+                     f"{treatment} vs {control} | {r['estimate']:+.1f} % [{r['low']:+.1f}, "
+                     f"{r['high']:+.1f}] | {d['estimate']:+.2f} pp [{d['low']:+.2f}, "
+                     f"{d['high']:+.2f}] | {render.p_cell(p)} |")
+    return ("\n".join(lines) + f"\n\nSecondary and exploratory: {SECONDARY}. Intervals: paired "
+            "percentile bootstrap over seeds (the study's); p: sign-flip, not in a Holm family.\n")
+
+
+def _texts(rows: list, equivalence: list, evidence: Any) -> dict[str, str]:
+    frame = evidence.frames.get("all_states")
+    return {} if frame is None else {"secondary": secondary_markdown(frame, evidence.settings)}
 
 
 def _balanced_frame(measured: Any, per_seed: dict) -> pd.DataFrame:
@@ -258,9 +310,12 @@ STUDY = register_study(Study(
     seeds=SEEDS, methods=METHODS, comparisons=COMPARISONS,
     families={"coverage": "highway: coverage up", "reward": "highway: reward up"},
     endpoints=ENDPOINTS, settings=Settings(), learner="highway-env's DQN recipe", env=ENV_ID,
-    how=_how, plain=_plain,
-    measures=(Measure("balanced", _measure_balanced, sample=False),),
-    evidence=(EvidenceFile("balanced", _balanced_frame),),
+    how=_how, plain=_plain, texts=_texts,
+    measures=(Measure("balanced", _measure_balanced, sample=False),
+              Measure("all_states", _measure_all_states, sample=False)),
+    evidence=(EvidenceFile("balanced", _balanced_frame),
+              EvidenceFile("all_states", _all_states_frame, lambda frame, _: frame,
+                           added_after=SECONDARY)),
     notebook="07_highway_verdict",
     parameters=(
         Parameter("runs", quick=10, tiny=10, minimum=MIN_BOOTSTRAP_RUNS, maximum=len(SEEDS),

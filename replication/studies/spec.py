@@ -101,6 +101,10 @@ class EvidenceFile:
     """``(measured, per-seed tables) -> the frame written``."""
     read: Callable[[pd.DataFrame, Any], Any] | None = None
     """``(frame, settings) -> what the rows need``; None: written for readers only."""
+    added_after: str | None = None
+    """Why the file was added after the study's results (an exploratory measure of the same
+    runs), where it was; a committed folder without it reads as None, its texts left out, until
+    a rerun writes it."""
 
 
 @dataclass(frozen=True)

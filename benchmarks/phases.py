@@ -1,0 +1,152 @@
+"""Where a notebook's paper-scale time goes, by phase: ``python benchmarks/phases.py
+--store NOTEBOOK=PATH [--store ...] [--profile-episodes 60] [--out FILE]``.
+
+Two sources, each named in the table:
+
+1. **The stores** of paper-scale runs (``NOTEBOOK=PATH``: a store a notebook's run filled, e.g.
+   a clean worktree's ``data/runs``): every training chunk's recorded pool-task time, every
+   coverage chunk's (per-batch t-SNE fits, or placements into reference maps) and every map
+   fit's, summed; the notebook's own wall time from its executed copy (papermill's cell
+   durations) leaves the rest: held-out rollouts, lattices, publishing, figures, pool starts.
+   With 2 workers a phase's task seconds are core-seconds: about twice its wall time.
+2. **A profile of one training chunk of each kind** (cProfile, `PHASES`): a CartPole chunk of the
+   fourth study's learner and a highway-env chunk of the fifth study's recipe, at a short
+   budget, their time split into the DQN update, acting, env steps (highway: the traffic
+   simulation) and greedy evaluation. Each store's training seconds are split by its env's
+   shares.
+
+Every speed target is chosen from this table; the numbers are core-seconds of the runs named.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import json
+import pstats
+import sys
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+PHASES = (
+    ("greedy evaluation", ("evaluate_snapshots",)),
+    ("DQN update", ("learn@dqn",)),
+    ("acting", ("act@dqn",)),
+    ("env steps", ("step@tasks",)),
+    ("state recording", ("on_step@lockstep", "_flush@lockstep")),
+)
+"""(phase, functions): a phase's time is the cumulative time of its functions (``name@file
+fragment``), the first match of the call stack: greedy evaluation before the update it calls
+no part of."""
+
+
+def _cumulative(stats: pstats.Stats, pattern: str) -> float:
+    name, _, where = pattern.partition("@")
+    return sum(row[3] for (filename, _, func), row in stats.stats.items()
+               if func == name and where in filename)
+
+
+def profile_chunk(env: str, episodes: int) -> dict[str, float]:
+    """Shares of one training chunk's time by `PHASES` (the rest: the loop itself)."""
+    from replication.experiment.training import train_chunk
+    from replication.studies import study_spec
+
+    if env == "cartpole":
+        config = replace(study_spec("policy_coverage").settings.train_config("coverage"),
+                         episodes=episodes, k=max(1, episodes // 2))
+        seeds = [900, 901, 902, 903]
+    else:
+        config = replace(study_spec("highway_budget").settings.train_config("coverage"),
+                         env_steps=episodes * 20, k_steps=episodes * 10,
+                         eval_every_steps=episodes * 10)
+        seeds = [900, 901]
+    profiler = cProfile.Profile()
+    with tempfile.TemporaryDirectory() as tmp:
+        train_chunk([(replace(config, episodes=2, k=1), seeds[:1])], Path(tmp) / "warm")
+        profiler.enable()  # compiled kernels are warm: their compile time is no phase's
+        train_chunk([(config, seeds)], Path(tmp) / "profiled")
+        profiler.disable()
+    stats = pstats.Stats(profiler)
+    total = max(row[3] for row in stats.stats.values())
+    shares = {phase: sum(_cumulative(stats, p) for p in patterns) / total
+              for phase, patterns in PHASES}
+    shares["greedy evaluation"] = min(shares["greedy evaluation"], 1.0)
+    shares["the loop and the rest"] = max(0.0, 1.0 - sum(shares.values()))
+    return shares
+
+
+def store_seconds(root: Path) -> dict[str, float]:
+    """Core-seconds a store records: training, per-batch APC passes, reference passes, map fits."""
+    out = {"training": 0.0, "per-batch t-SNE fits (APC passes)": 0.0,
+           "reference-map placements (APC passes)": 0.0, "reference map fits": 0.0}
+    jobs: dict[str, float] = {}
+    for manifest in root.glob("*/*/*/chunks/*.json"):
+        meta = json.loads(manifest.read_text())
+        if "timing" in meta:
+            jobs[meta["timing"]["job"]] = meta["timing"]["seconds"]
+    out["training"] = sum(jobs.values())
+    for pass_dir in root.glob("*/*/*/coverage/*"):
+        modes = json.loads((pass_dir / "config.json").read_text())["coverage"]["modes"]
+        key = ("per-batch t-SNE fits (APC passes)" if modes == ["per-batch"]
+               else "reference-map placements (APC passes)")
+        for manifest in (pass_dir / "chunks").glob("*.json"):
+            out[key] += json.loads(manifest.read_text()).get("timing", {}).get("seconds", 0.0)
+    for path in root.glob("*/reference/*/map.json"):
+        out["reference map fits"] += json.loads(path.read_text()).get("seconds", 0.0)
+    return out
+
+
+def notebook_seconds(stem: str) -> float | None:
+    """The notebook's latest recorded paper-scale wall time (``figures/reproduce_times.json``)."""
+    record = json.loads((REPO / "figures" / "reproduce_times.json").read_text())
+    row = record.get("notebooks", record).get(stem) if isinstance(record, dict) else None
+    return None if row is None else float(row["seconds"] if isinstance(row, dict) else row)
+
+
+def _env_of(root: Path) -> str:
+    return "highway" if (root / "highway").exists() else "cartpole"
+
+
+def table(stores: dict[str, Path], shares: dict[str, dict[str, float]]) -> str:
+    lines = ["| notebook | phase | core-seconds | share of the notebook's recorded cores x wall |",
+             "|---|---|---|---|"]
+    for stem, root in stores.items():
+        seconds, wall = store_seconds(root), notebook_seconds(stem)
+        budget = 2 * wall if wall else sum(seconds.values())
+        train = seconds.pop("training")
+        rows = {f"training: {p}": train * s for p, s in shares[_env_of(root)].items()}
+        rows.update(seconds)
+        rows["outside the store (rollouts, lattices, publishing, figures, idle cores)"] = max(
+            0.0, budget - sum(rows.values()))
+        for phase, value in sorted(rows.items(), key=lambda kv: -kv[1]):
+            lines.append(f"| `{stem}` | {phase} | {value:.0f} | {100 * value / budget:.1f} % |")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--store", action="append", default=[], metavar="NOTEBOOK=PATH",
+                        help="a store a notebook's paper-scale run filled (repeatable)")
+    parser.add_argument("--profile-episodes", type=int, default=200,
+                        help="episodes of the profiled CartPole chunk (highway: x20 env steps)")
+    parser.add_argument("--out", help="also write the result to this file")
+    args = parser.parse_args()
+    stores = dict(item.split("=", 1) for item in args.store)
+    stores = {stem: Path(path) for stem, path in stores.items()}
+    envs = sorted({_env_of(p) for p in stores.values()})
+    shares = {env: profile_chunk(env, args.profile_episodes) for env in envs}
+    text = table(stores, shares) + "\nTraining split by the profile of one chunk per env:\n\n"
+    text += "| env | phase of a training chunk | share |\n|---|---|---|\n"
+    text += "".join(f"| {env} | {p} | {100 * s:.1f} % |\n" for env, parts in shares.items()
+                    for p, s in parts.items())
+    print(text, end="")
+    if args.out:
+        Path(args.out).write_text(text)
+
+
+if __name__ == "__main__":
+    main()
