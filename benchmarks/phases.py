@@ -9,6 +9,7 @@ Two sources, each named in the table:
    fit's, summed; the notebook's own wall time from its executed copy (papermill's cell
    durations) leaves the rest: held-out rollouts, lattices, publishing, figures, pool starts.
    With 2 workers a phase's task seconds are core-seconds: about twice its wall time.
+   A notebook whose store is not on this machine is listed by its long cells, not split.
 2. **A profile of one training chunk of each kind** (cProfile, `PHASES`): a CartPole chunk of the
    fourth study's learner and a highway-env chunk of the fifth study's recipe, at a short
    budget, their time split into the DQN update, acting, env steps (highway: the traffic
@@ -102,9 +103,8 @@ def store_seconds(root: Path) -> dict[str, float]:
 
 def notebook_seconds(stem: str) -> float | None:
     """The notebook's latest recorded paper-scale wall time (``figures/reproduce_times.json``)."""
-    record = json.loads((REPO / "figures" / "reproduce_times.json").read_text())
-    row = record.get("notebooks", record).get(stem) if isinstance(record, dict) else None
-    return None if row is None else float(row["seconds"] if isinstance(row, dict) else row)
+    row = _recorded().get(stem)
+    return None if row is None else float(row["seconds"])
 
 
 def _env_of(root: Path) -> str:
@@ -112,19 +112,44 @@ def _env_of(root: Path) -> str:
 
 
 def table(stores: dict[str, Path], shares: dict[str, dict[str, float]]) -> str:
+    """Rows per notebook: split by phase where its store is here, else its cells of >= 20 s."""
     lines = ["| notebook | phase | core-seconds | share of the notebook's recorded cores x wall |",
              "|---|---|---|---|"]
-    for stem, root in stores.items():
-        seconds, wall = store_seconds(root), notebook_seconds(stem)
-        budget = 2 * wall if wall else sum(seconds.values())
-        train = seconds.pop("training")
-        rows = {f"training: {p}": train * s for p, s in shares[_env_of(root)].items()}
-        rows.update(seconds)
-        rows["outside the store (rollouts, lattices, publishing, figures, idle cores)"] = max(
-            0.0, budget - sum(rows.values()))
+    for stem in sorted(set(stores) | set(_recorded())):
+        rows, budget = (_store_rows(stores[stem], stem, shares) if stem in stores
+                        else _cell_rows(stem))
         for phase, value in sorted(rows.items(), key=lambda kv: -kv[1]):
             lines.append(f"| `{stem}` | {phase} | {value:.0f} | {100 * value / budget:.1f} % |")
+    total = sum(2 * row["seconds"] for row in _recorded().values())
+    lines.append(f"| **all** | recorded wall time x 2 cores | **{total:.0f}** | "
+                 f"{total / 120:.1f} min of 2 cores |")
     return "\n".join(lines) + "\n"
+
+
+def _recorded() -> dict[str, dict]:
+    path = REPO / "figures" / "reproduce_times.json"
+    return json.loads(path.read_text())["notebooks"] if path.exists() else {}
+
+
+def _store_rows(root: Path, stem: str, shares: dict[str, dict[str, float]]):
+    seconds, wall = store_seconds(root), notebook_seconds(stem)
+    budget = 2 * wall if wall else sum(seconds.values())
+    train = seconds.pop("training")
+    rows = {f"training: {p}": train * s for p, s in shares[_env_of(root)].items()}
+    rows.update(seconds)
+    rows["outside the store (rollouts, lattices, publishing, figures, idle cores)"] = max(
+        0.0, budget - sum(rows.values()))
+    return rows, budget
+
+
+def _cell_rows(stem: str):
+    """A notebook whose store is not here: its long cells (papermill's durations), not split."""
+    record = _recorded()[stem]
+    budget = 2 * record["seconds"]
+    rows = {f"cell {c['cell']} ({c['section'][:48]}), not split: its store is not here":
+            2 * c["seconds"] for c in record["cells"]}
+    rows["the other cells"] = max(0.0, budget - sum(rows.values()))
+    return rows, budget
 
 
 def main() -> None:
@@ -137,7 +162,7 @@ def main() -> None:
     args = parser.parse_args()
     stores = dict(item.split("=", 1) for item in args.store)
     stores = {stem: Path(path) for stem, path in stores.items()}
-    envs = sorted({_env_of(p) for p in stores.values()})
+    envs = ("cartpole", "highway")  # both: the training split of every study
     shares = {env: profile_chunk(env, args.profile_episodes) for env in envs}
     text = table(stores, shares) + "\nTraining split by the profile of one chunk per env:\n\n"
     text += "| env | phase of a training chunk | share |\n|---|---|---|\n"

@@ -6,6 +6,16 @@ import replication  # noqa: F401
 import pytest  # noqa: E402
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _sb3_logs_in_a_test_folder(tmp_path_factory):
+    """SB3's logger makes a ``SB3-<time>`` folder in the system temp dir per `learn` unless
+    ``SB3_LOGDIR`` names one: the tests' go to pytest's own temp folder."""
+    import os
+
+    os.environ.setdefault("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3_logs")))
+    yield
+
+
 @pytest.fixture
 def tiny_dqn():
     """A DQN that learns within a dozen CartPole episodes: the engine tests' learner."""

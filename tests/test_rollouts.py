@@ -43,6 +43,19 @@ def test_the_best_snapshot_is_the_first_with_the_highest_selection_score():
     assert best_snapshots(taken, greedy, selection=0) == {}
 
 
+def test_a_seed_never_evaluated_keeps_its_final_weights_as_its_best(tmp_path):
+    from replication.dqn import DQNConfig
+
+    config = TrainConfig(method="baseline", episodes=2, k=1, states_per_batch=20, eval_every=0,
+                         eval_every_steps=10_000, eval_episodes=2, keep_best=1,
+                         dqn=DQNConfig(learning_starts=20))
+    run_sweep([config], [3, 4], coverage=None, root=tmp_path, workers=1, progress=False)
+    store = RunStore.of(tmp_path, config)
+    final, best = store.networks(), store.networks("best")
+    assert sorted(best) == [3, 4]
+    assert all(torch.equal(final[s][p], best[s][p]) for s in (3, 4) for p in final[s])
+
+
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     from replication.dqn import DQNConfig

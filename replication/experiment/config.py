@@ -72,7 +72,8 @@ class TrainConfig:
     keep_best: int = field(default=0, metadata={"identity": "omit at default"})
     """With n > 0, also store the weights of each seed's best greedy snapshot: the first with the
     highest mean return over its first n evaluation episodes (``best_p*`` beside the final
-    ``p*`` in ``networks.pt``; at most `eval_episodes`, so that the rest can score it)."""
+    ``p*`` in ``networks.pt``; at most `eval_episodes`, so that the rest can score it). A seed
+    whose run ends before its first evaluation keeps its final weights there."""
     starts: Any = None
     """The start method's own parameters: an instance of the dataclass registered with `method`
     (`replication.methods`; `CoverageParams` for ``coverage``); None: the method's defaults.

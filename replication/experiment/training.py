@@ -119,7 +119,8 @@ def _train(parts: list[Part], progress: bool):
 
 def best_snapshots(taken: list[dict], greedy: list[dict], selection: int) -> dict[int, list]:
     """index -> the weights of its best snapshot: the first with the highest mean return over
-    its first `selection` evaluation episodes (`TrainConfig.keep_best`; 0: none kept)."""
+    its first `selection` evaluation episodes (`TrainConfig.keep_best`; 0: none kept). A seed
+    that never reached an evaluation has no entry: `train_chunk` stores its final weights."""
     if selection < 1:
         return {}
     scores: dict[tuple[int, int], list[float]] = {}
@@ -161,8 +162,9 @@ def train_chunk(parts: list[Part], root: str | Path, progress: bool = False) -> 
         networks: dict[str, Any] = {"seeds": torch.tensor(part_seeds)}
         for j in range(len(result.final_params[0])):
             networks[f"p{j}"] = torch.cat([result.final_params[i][j] for i in sorted(indices)])
-            if best:
-                networks[f"best_p{j}"] = torch.cat([best[i][j] for i in sorted(indices)])
+            if config.keep_best:
+                networks[f"best_p{j}"] = torch.cat([best.get(i, result.final_params[i])[j]
+                                                    for i in sorted(indices)])
         RunStore.of(root, config).write_chunk(
             part_seeds, code, episodes_frame(rows, list(task.adapter.names)),
             states_frame(chunk_batches), networks, chunk_greedy, timing=timing)
