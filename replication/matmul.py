@@ -65,6 +65,35 @@ def _bmm(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _bmm_narrow(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """`_bmm` for products a few columns wide (a Q-value head), where its loop over columns is
+    too short to fill a vector: each entry the same sum in column order, the rows side by side
+    (`a[n]` is copied transposed to a scratch block first, so `a` may have any strides)."""
+    rows, columns, width = a.shape[1], a.shape[2], b.shape[2]
+    at = np.empty((columns, rows), np.float32)
+    o = np.empty((width, rows), np.float32)
+    for n in range(a.shape[0]):
+        for r in range(rows):
+            for c in range(columns):
+                at[c, r] = a[n, r, c]
+        o[:] = 0
+        for c in range(columns):
+            x = at[c]
+            for j in range(width):
+                w, oj = b[n, c, j], o[j]
+                for r in range(rows):
+                    oj[r] = oj[r] + x[r] * w
+        for r in range(rows):
+            for j in range(width):
+                out[n, r, j] = o[j, r]
+
+
+NARROW = 4
+"""Products at most this many columns wide (and at least `NARROW_ROWS` rows) go to `_bmm_narrow`."""
+NARROW_ROWS = 16
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _add_bias(out: np.ndarray, bias: np.ndarray) -> None:
     for n in range(out.shape[0]):
         for r in range(out.shape[1]):
@@ -76,17 +105,25 @@ def _checked(name: str, t: torch.Tensor, ndim: int = 3) -> np.ndarray:
     if t.dtype != torch.float32 or t.dim() != ndim:
         raise ValueError(f"{name} must be a float32 tensor of {ndim} dimensions, got "
                          f"{t.dtype} of shape {tuple(t.shape)}")
-    return t.detach().contiguous().numpy()
+    if t.requires_grad:
+        t = t.detach()
+    return (t if t.is_contiguous() else t.contiguous()).numpy()  # no copy, no dispatch if not needed
 
 
 def bmm(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """``a[n] @ b[n]`` for float32 (N, R, C) and (N, C, M) tensors (transposed views are copied
     to rows first), as the module defines it."""
-    x, w = _checked("a", a), _checked("b", b)
-    if x.shape[0] != w.shape[0] or x.shape[2] != w.shape[1]:
+    w = _checked("b", b)
+    if a.dim() != 3 or a.shape[0] != w.shape[0] or a.shape[2] != w.shape[1]:
+        _checked("a", a)
         raise ValueError(f"bmm: shapes {tuple(a.shape)} and {tuple(b.shape)} do not multiply")
-    out = np.empty((x.shape[0], x.shape[1], w.shape[2]), np.float32)
-    _bmm(x, w, out)
+    n, rows, width = a.shape[0], a.shape[1], w.shape[2]
+    out = np.empty((n, rows, width), np.float32)
+    if width <= NARROW and rows >= NARROW_ROWS:
+        _checked("a", a)
+        _bmm_narrow(a.detach().numpy(), w, out)  # any strides: no copy of a transposed view
+    else:
+        _bmm(_checked("a", a), w, out)
     return torch.from_numpy(out)
 
 

@@ -50,6 +50,16 @@ def test_transposed_views_multiply_as_their_values():
     assert np.array_equal(got, _definition(a.transpose(0, 2, 1).copy(), b.transpose(0, 2, 1).copy()))
 
 
+@pytest.mark.parametrize("width", [1, 2, 4])
+@pytest.mark.parametrize("transposed", [False, True])
+def test_a_narrow_product_of_many_rows_is_the_definition_whatever_the_strides(width, transposed):
+    """The Q-value head's products (`_bmm_narrow`), from a contiguous or a transposed `a`."""
+    a, b = _random((3, 64, 40), 10 + width), _random((3, 40, width), 11)
+    ta = (torch.from_numpy(a.transpose(0, 2, 1).copy()).transpose(1, 2) if transposed
+          else torch.from_numpy(a))
+    assert np.array_equal(bmm(ta, torch.from_numpy(b)).numpy(), _definition(a, b))
+
+
 @settings(max_examples=30, deadline=None)
 @given(rows=st.integers(1, 70), cuts=st.lists(st.integers(1, 69), max_size=6),
        inner=st.sampled_from([1, 4, 5, 64]), width=st.sampled_from([1, 2, 9, 64]))
