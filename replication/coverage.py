@@ -182,7 +182,7 @@ class OccupancyGrid:
 
     @property
     def apc(self) -> float:
-        """Approximate Pseudo-Coverage: occupied / total cells."""
+        """Approximate Pseudo-Coverage: occupied / total cells, a fraction in [0, 1]."""
         if self.total == 0:
             raise RuntimeError("the grid is empty: vote or expand points before reading APC")
         return self.occupied / self.total

@@ -19,7 +19,8 @@ __all__ = ["CoverageCallback"]
 
 class CoverageCallback(BaseCallback):
     """Every `k` episodes, add the states visited in them to `tracker` (APC history in
-    ``.apc_history``: one ``(timesteps, episodes, apc)`` tuple per batch).
+    ``.apc_history``: one ``(timesteps, episodes, apc)`` tuple per batch, APC as a fraction of
+    the cells in [0, 1]; the project's tables and figures print it in %).
 
     Example:
 
