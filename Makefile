@@ -69,9 +69,12 @@ site: $(STAMP)
 
 # Each benchmark's printed output is kept in benchmarks/*_result.md and shown in the README; a
 # failing benchmark stops the target (pipefail) before its result file is replaced.
+# PHASES_STORES: NOTEBOOK=PATH of the stores paper-scale runs filled (benchmarks/phases.py).
 benchmarks: $(STAMP)
 	$(PY) benchmarks/apc.py | tee benchmarks/.apc.tmp && mv benchmarks/.apc.tmp benchmarks/apc_result.md
 	$(PY) benchmarks/dqn.py | tee benchmarks/.dqn.tmp && mv benchmarks/.dqn.tmp benchmarks/dqn_result.md
+	$(PY) benchmarks/update_gflops.py | tee benchmarks/.gflops.tmp && mv benchmarks/.gflops.tmp benchmarks/update_gflops_result.md
+	$(PY) benchmarks/phases.py $(foreach s,$(PHASES_STORES),--store $(s)) | tee benchmarks/.phases.tmp && mv benchmarks/.phases.tmp benchmarks/phases_result.md
 	$(PY) benchmarks/sweep.py | tail -1 | tee benchmarks/.sweep.tmp && mv benchmarks/.sweep.tmp benchmarks/sweep_result.md
 	$(PY) benchmarks/rrt_step.py | tee benchmarks/.rrt.tmp && mv benchmarks/.rrt.tmp benchmarks/rrt_step_result.md
 	$(PY) benchmarks/highway.py | tee benchmarks/.highway.tmp && mv benchmarks/.highway.tmp benchmarks/highway_result.md
