@@ -11,8 +11,8 @@ Two sources, each named in the table:
    With 2 workers a phase's task seconds are core-seconds: about twice its wall time.
    A notebook whose store is not on this machine is listed by its long cells, not split.
 2. **A profile of one training chunk of each kind** (cProfile, `PHASES`): a CartPole chunk of the
-   fourth study's learner and a highway-env chunk of the fifth study's recipe, at a short
-   budget, their time split into the DQN update, acting, env steps (highway: the traffic
+   fourth study's learner at its 1000 episodes (4 seeds) and a highway-env chunk of the fifth
+   study's recipe (2 seeds, `--highway-steps`), their time split into the DQN update, acting, env steps (highway: the traffic
    simulation) and greedy evaluation. Each store's training seconds are split by its env's
    shares.
 
@@ -51,7 +51,7 @@ def _cumulative(stats: pstats.Stats, pattern: str) -> float:
                if func == name and where in filename)
 
 
-def profile_chunk(env: str, episodes: int) -> dict[str, float]:
+def profile_chunk(env: str, episodes: int, highway_steps: int = 4000) -> dict[str, float]:
     """Shares of one training chunk's time by `PHASES` (the rest: the loop itself)."""
     from replication.experiment.training import train_chunk
     from replication.studies import study_spec
@@ -62,8 +62,8 @@ def profile_chunk(env: str, episodes: int) -> dict[str, float]:
         seeds = [900, 901, 902, 903]
     else:
         config = replace(study_spec("highway_budget").settings.train_config("coverage"),
-                         env_steps=episodes * 20, k_steps=episodes * 10,
-                         eval_every_steps=episodes * 10)
+                         env_steps=highway_steps, k_steps=highway_steps // 2,
+                         eval_every_steps=highway_steps // 2)
         seeds = [900, 901]
     profiler = cProfile.Profile()
     with tempfile.TemporaryDirectory() as tmp:
@@ -137,8 +137,12 @@ def _store_rows(root: Path, stem: str, shares: dict[str, dict[str, float]]):
     train = seconds.pop("training")
     rows = {f"training: {p}": train * s for p, s in shares[_env_of(root)].items()}
     rows.update(seconds)
-    rows["outside the store (rollouts, lattices, publishing, figures, idle cores)"] = max(
-        0.0, budget - sum(rows.values()))
+    outside = budget - sum(rows.values())
+    if outside < 0:  # chunks an earlier, interrupted run recorded and this one resumed
+        rows["(the store records more than this run's cores x wall: it resumed an earlier "
+             "run's chunks; shares are of the store's seconds)"] = 0.0
+        return rows, sum(rows.values())
+    rows["outside the store (rollouts, lattices, publishing, figures, idle cores)"] = outside
     return rows, budget
 
 
@@ -156,14 +160,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--store", action="append", default=[], metavar="NOTEBOOK=PATH",
                         help="a store a notebook's paper-scale run filled (repeatable)")
-    parser.add_argument("--profile-episodes", type=int, default=200,
-                        help="episodes of the profiled CartPole chunk (highway: x20 env steps)")
+    parser.add_argument("--profile-episodes", type=int, default=1000,
+                        help="episodes of the profiled CartPole chunk (the studies' 1000: its "
+                             "greedy evaluations grow with the run)")
+    parser.add_argument("--highway-steps", type=int, default=4000,
+                        help="env steps of the profiled highway chunk")
     parser.add_argument("--out", help="also write the result to this file")
     args = parser.parse_args()
     stores = dict(item.split("=", 1) for item in args.store)
     stores = {stem: Path(path) for stem, path in stores.items()}
     envs = ("cartpole", "highway")  # both: the training split of every study
-    shares = {env: profile_chunk(env, args.profile_episodes) for env in envs}
+    shares = {env: profile_chunk(env, args.profile_episodes, args.highway_steps)
+              for env in envs}
     text = table(stores, shares) + "\nTraining split by the profile of one chunk per env:\n\n"
     text += "| env | phase of a training chunk | share |\n|---|---|---|\n"
     text += "".join(f"| {env} | {p} | {100 * s:.1f} % |\n" for env, parts in shares.items()

@@ -8,7 +8,8 @@ Beside it, on the same core in the same run: our portable product (`replication.
 fused multiply-add, a fixed summation order) on the update's largest shape, torch's own ``bmm``
 (MKL) on that shape, and MKL's single-thread ``sgemm`` on 1024 x 1024 matrices, the core's
 practical peak for a float32 product (with fused multiply-adds, which the portable products may
-not use: their own ceiling is about half of it). One torch thread, this process's core.
+not use: their own ceiling is about half of it). One torch thread; each time the fastest of 5
+rounds.
 """
 
 from __future__ import annotations
@@ -25,12 +26,17 @@ from replication.dqn import DQNConfig, StackedDQN
 from replication.matmul import bmm
 
 
-def _seconds(fn, repeats: int) -> float:
+def _seconds(fn, repeats: int, rounds: int = 5) -> float:
+    """Seconds per call, the fastest of `rounds` rounds of `repeats` calls (as ``timeit``
+    advises: the slower rounds measure the machine's other work, not the code)."""
     fn()
-    start = time.perf_counter()
-    for _ in range(repeats):
-        fn()
-    return (time.perf_counter() - start) / repeats
+    best = float("inf")
+    for _ in range(rounds):
+        start = time.perf_counter()
+        for _ in range(repeats):
+            fn()
+        best = min(best, (time.perf_counter() - start) / repeats)
+    return best
 
 
 def product_flops(sizes: list[int], batch: int, double_q: bool) -> int:

@@ -370,39 +370,77 @@ SHORT = {"apc_per_batch": "the paper's APC", "agent_lattice": "the agent lattice
 """How the sentences name the endpoints of the equivalence test."""
 
 
-def _answer(rows: list) -> str:
-    """The study's question and its answer in one sentence."""
+def _best_clause(rows: dict, tests: list) -> str:
+    """What the best network's rows add to the answer, as far as they support it."""
+    best, over = rows["held_out_best", "coverage", "baseline"], rows["held_out_best", "coverage",
+                                                                     "uniform"]
+    if best.sign != render.REPLICATES:
+        return ""
+    bound = next((t for t in tests if t.endpoint == "held_out_best" and t.shown), None)
+    if bound is not None:
+        said = (f"the RRT adds at most {render.equivalence_bound(bound)}" if bound.high >= 0
+                else f"it falls short of uniform's: the interval ends at "
+                     f"{render.equivalence_bound(bound)}")
+        return ("; the best network a run produced does handle more, but no more than with "
+                f"uniform starts in the same box (on its held-out return {said})")
+    if over.sign != render.REPLICATES:
+        return ("; the best network a run produced does handle more, not shown to be more than "
+                "with uniform starts in the same box")
+    return "; the best network a run produced does handle more, and more than with uniform starts"
+
+
+def _answer(rows: list, tests: list) -> str:
+    """The study's question, its answer in one sentence (the final network's row decides it: the
+    primary endpoint; the best network's rows beside it), then the rows it rests on."""
     row = {(r.endpoint, r.method, r.control): r for r in rows}
-    claim, over = ("coverage", "baseline"), ("coverage", "uniform")
+    claim, over, spread = ("coverage", "baseline"), ("coverage", "uniform"), ("uniform", "baseline")
     final = row["held_out_final", *claim]
     answer = {render.REPLICATES: "Yes", render.OPPOSITE: "No, it handles less"}.get(
         final.sign, "Not shown")
+    tests = [t for t in tests if t.kind == "equivalence"]
     return (f"Does coverage maximization give a policy that handles more of the state space? "
-            f"{answer}: from held-out starts over the whole termination box, the final network's "
-            f"greedy return against the env's own starts is {render.said(final)}, the best "
-            f"network's {render.said(row['held_out_best', *claim])}; uniform starts against "
-            f"the env's own: {render.said(row['held_out_final', 'uniform', 'baseline'])}; "
-            f"coverage against uniform: {render.said(row['held_out_final', *over])}.")
+            f"{answer} for the network a run ends with{_best_clause(row, tests)}. "
+            f"From held-out starts over the whole "
+            f"termination box, against the env's own starts, the final network's greedy "
+            f"return: {render.said(final)}; the best network's: "
+            f"{render.said(row['held_out_best', *claim])}. Uniform starts against the env's "
+            f"own, final: {render.said(row['held_out_final', *spread])}; best: "
+            f"{render.said(row['held_out_best', *spread])}. Coverage against uniform, final: "
+            f"{render.said(row['held_out_final', *over])}; best: "
+            f"{render.said(row['held_out_best', *over])}.")
+
+
+def _bounds(tests: list) -> str:
+    """The equivalence tests as bounds on what the RRT adds over uniform starts: an interval
+    ending below 0 says the RRT falls short of uniform there, not that it adds a negative."""
+    adds = [t for t in tests if t.high >= 0]
+    short = [t for t in tests if t.high < 0]
+    parts = []
+    if adds:
+        parts.append("the RRT adds at most " + ", ".join(
+            f"{render.equivalence_bound(t)} on {SHORT.get(t.endpoint, t.endpoint)}" for t in adds))
+    if short:
+        parts.append("on " + " and ".join(SHORT.get(t.endpoint, t.endpoint) for t in short)
+                     + " it falls short of uniform (intervals ending at " + ", ".join(
+                         render.equivalence_bound(t) for t in short) + ")")
+    return (" Over uniform starts " + "; ".join(parts) + f" (equivalence within half the paper's "
+            f"effects shown on {sum(t.shown for t in tests)} of {len(tests)}).")
 
 
 def _plain(rows: list, tests: list, evidence: Any) -> str:
     row = {(r.endpoint, r.method, r.control): r for r in rows}
     claim = ("coverage", "baseline")
-    text = _answer(rows)
+    text = _answer(rows, tests)
     bounds = [t for t in tests if t.kind == "equivalence"]
     if bounds:
-        text += (" Over uniform starts the RRT adds at most " + ", ".join(
-            f"{render.equivalence_bound(t)} on {SHORT.get(t.endpoint, t.endpoint)}"
-            for t in bounds) + " (the upper ends of the equivalence intervals; equivalence "
-            f"within half the paper's effects shown on {sum(t.shown for t in bounds)} of "
-            f"{len(bounds)}).")
-    text += (f" The paper's APC is {render.said(row['apc_per_batch', *claim])} (the paper: "
+        text += _bounds(bounds)
+    text += (f" The paper's APC: {render.said(row['apc_per_batch', *claim])} (the paper: "
              f"+{PAPER['apc']:.1f} %); on the same number of the agent's states from step "
-             f"{evidence.settings.min_step}, {render.said(row['agent_lattice', *claim])}.")
-    text += (f" At an equal budget of env steps the greedy return is "
+             f"{evidence.settings.min_step}: {render.said(row['agent_lattice', *claim])}.")
+    text += (f" Greedy return at an equal budget of env steps: "
              f"{render.said(row['greedy_auc', *claim])}; the final network from the default "
-             f"starts is {render.said(row['greedy_final', *claim])}; the paper's training-return "
-             f"metric is {render.said(row['reward', *claim])} (the paper: "
+             f"starts: {render.said(row['greedy_final', *claim])}; the paper's training-return "
+             f"metric: {render.said(row['reward', *claim])} (the paper: "
              f"+{PAPER['reward']:.1f} %).")
     return text + "\n"
 
@@ -534,7 +572,7 @@ def cell_markdown(rows: list[dict]) -> str:
 
 def _texts(rows: list, tests: list, evidence: Any) -> dict[str, str]:
     s, frames = evidence.settings, evidence.frames
-    return {"answer": _answer(rows) + "\n",
+    return {"answer": _answer(rows, tests) + "\n",
             "t_curve": t_curve_markdown(t_curve_rows(frames["t_curve"], s), s),
             "rrt_grid": rrt_markdown(rrt_rows(frames["rrt_grid"], evidence.per_seed, s)),
             "cells": cell_markdown(cell_rows(frames["cells"], s))}
