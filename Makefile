@@ -82,7 +82,7 @@ benchmarks: $(STAMP)
 	$(PY) benchmarks/codepaths.py | tee benchmarks/.codepaths.tmp && mv benchmarks/.codepaths.tmp benchmarks/codepaths_result.md
 	$(PY) benchmarks/verify.py | tee benchmarks/.verify.tmp && mv benchmarks/.verify.tmp benchmarks/verify_result.md
 	$(PY) benchmarks/intervals.py | tee benchmarks/.intervals.tmp && mv benchmarks/.intervals.tmp benchmarks/intervals_result.md
-	$(PY) benchmarks/commands.py | tee benchmarks/.commands.tmp && mv benchmarks/.commands.tmp benchmarks/commands_result.md
+	$(PY) benchmarks/commands.py --line benchmarks/commands_line.md | tee benchmarks/.commands.tmp && mv benchmarks/.commands.tmp benchmarks/commands_result.md
 	$(PY) benchmarks/callback.py | tee benchmarks/.callback.tmp && mv benchmarks/.callback.tmp benchmarks/callback_result.md
 	$(PY) -m replication.tools.readme
 

@@ -70,8 +70,11 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", nargs="+", choices=("env", "quick", "test", "verify"),
                         default=["env", "quick", "test", "verify"])
+    parser.add_argument("--line", metavar="FILE",
+                        help="also write the times as one sentence to FILE (the README's quick "
+                             "start pastes it)")
     args = parser.parse_args()
-    rows = []
+    rows, said = [], []
     with tempfile.TemporaryDirectory() as scratch:
         commands = _commands(Path(scratch))
         for name in args.only:
@@ -79,12 +82,19 @@ def main() -> int:
             print(f"[commands] {typed} ...", file=sys.stderr, flush=True)
             status, wall, load = _timed(processes)
             rows.append(f"| `{typed}` | {status} | {wall / 60:.1f} min ({wall:.0f} s) | {load:.2f} |")
+            said.append(f"`{typed}` {wall / 60:.1f} min" + ("" if status == 0 else
+                                                            f" (exit status {status})"))
     print("| command | exit status | wall time | load average at its start |")
     print("|---|---|---|---|")
     print("\n".join(rows))
     print(f"\nMeasured by `python benchmarks/commands.py` at `{_commit()}`, "
           f"{datetime.date.today().isoformat()}, {os.cpu_count()} cores, one command at a time "
           "(`make reproduce QUICK=1` on an empty store).")
+    if args.line:
+        Path(args.line).write_text(
+            f"Measured on this project's {os.cpu_count()}-core machine at `{_commit()}` "
+            f"({datetime.date.today().isoformat()}, one command at a time): " + ", ".join(said)
+            + " ([`benchmarks/commands_result.md`](benchmarks/commands_result.md)).\n")
     return 0
 
 
