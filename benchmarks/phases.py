@@ -45,6 +45,7 @@ fragment``), the first match of the call stack: greedy evaluation before the upd
 no part of."""
 
 
+
 def _cumulative(stats: pstats.Stats, pattern: str) -> float:
     name, _, where = pattern.partition("@")
     return sum(row[3] for (filename, _, func), row in stats.stats.items()
@@ -169,10 +170,13 @@ def main() -> None:
     args = parser.parse_args()
     stores = dict(item.split("=", 1) for item in args.store)
     stores = {stem: Path(path) for stem, path in stores.items()}
+    from replication.experiment.provenance import run_header
+
+    head = run_header("python benchmarks/phases.py " + " ".join(sys.argv[1:]))
     envs = ("cartpole", "highway")  # both: the training split of every study
     shares = {env: profile_chunk(env, args.profile_episodes, args.highway_steps)
               for env in envs}
-    text = table(stores, shares) + "\nTraining split by the profile of one chunk per env:\n\n"
+    text = head + "\n" + table(stores, shares) + "\nTraining split by the profile of one chunk per env:\n\n"
     text += "| env | phase of a training chunk | share |\n|---|---|---|\n"
     text += "".join(f"| {env} | {p} | {100 * s:.1f} % |\n" for env, parts in shares.items()
                     for p, s in parts.items())

@@ -23,7 +23,9 @@ import numpy as np
 import torch
 
 from replication.dqn import DQNConfig, StackedDQN
+from replication.experiment.provenance import run_header
 from replication.matmul import bmm
+
 
 
 def _seconds(fn, repeats: int, rounds: int = 5) -> float:
@@ -66,6 +68,7 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=300)
     args = parser.parse_args()
     torch.set_num_threads(1)
+    print(run_header(f"python benchmarks/update_gflops.py --seeds {args.seeds}"))
     config = DQNConfig()
     sizes = [4, *config.hidden, 2]
     update = update_seconds(args.seeds, args.updates, config)
@@ -84,8 +87,7 @@ def main() -> None:
           f"{h}) | {ours * 1e6:.0f} us | {shape_flops / ours / 1e9:.1f} |")
     print(f"| torch.bmm (MKL), the same shape | {mkl * 1e6:.0f} us | {shape_flops / mkl / 1e9:.1f} |")
     print(f"| MKL sgemm 1024 x 1024, one thread: the core's peak | | {peak / 1e9:.1f} |")
-    print(f"\nOne torch thread, core of pid {os.getpid()}, load average at the end "
-          f"{os.getloadavg()[0]:.2f}; `python benchmarks/update_gflops.py --seeds {args.seeds}`.")
+    print(f"\nOne torch thread; load average at the end {os.getloadavg()[0]:.2f}.")
 
 
 if __name__ == "__main__":

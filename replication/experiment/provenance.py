@@ -23,6 +23,7 @@ __all__ = [
     "code_fingerprint",
     "git_commit",
     "git_dirty",
+    "run_header",
     "package_versions",
     "atomic_write",
     "write_json",
@@ -109,6 +110,18 @@ def git_commit() -> str:
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return head + ("-dirty" if git_dirty() else "")
+
+
+def run_header(command: str) -> str:
+    """A benchmark result's first line: the command, the commit (`git_commit`), the date, the
+    cores and the load average at the start, so a number on a busy machine shows as such."""
+    import datetime
+    import os
+
+    commit = git_commit()
+    short = commit[:12] + ("-dirty" if commit.endswith("-dirty") else "")
+    return (f"Command: `{command}` at `{short}`, {datetime.date.today().isoformat()}, "
+            f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at the start.\n")
 
 
 def package_versions(names: tuple[str, ...] = PACKAGES) -> dict[str, str]:
