@@ -21,12 +21,14 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def main() -> None:
+    from replication.experiment.provenance import run_header
     from replication.studies import studies, study_spec
     from replication.studies.evidence import folder
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sample", type=int, default=2)
     args = parser.parse_args()
+    print(run_header(f"python benchmarks/verify.py --sample {args.sample}"))
     rows = []
     for name in studies():
         if not (folder(REPO / "figures", study_spec(name)) / "per_seed.csv").exists():
