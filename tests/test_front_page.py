@@ -26,21 +26,28 @@ def _outside_code(text: str) -> str:
 
 def test_the_readme_fits_a_front_page_and_opens_with_the_verdict():
     text = (REPO / "README.md").read_text()
-    # every study's plain sentences first, then how to start, the first study's summary and a
+    # every study's plain sentences first (the fourth study's answer first), then how to start, the first study's summary and a
     # module map that names every module; every study's table one click away, everything
     # exploratory elsewhere
     assert len(text.splitlines()) <= 300
     headings = re.findall(r"^## (.+)$", text, re.M)
     assert headings[:3] == ["The verdict", "Quick start", "The first study in detail"]
     verdict = text[text.index("## The verdict"):text.index("## Quick start")]
-    assert verdict.split("\n")[2] == "<!-- BEGIN generated: figures/studies/cartpole/plain.md -->"
-    for name in ("agent_coverage", "highway"):
+    # the first block answers "does coverage maximization give a policy that covers more?" in
+    # its first sentence; then every study with results, and the one still without them
+    first = re.search(r"<!-- BEGIN generated: ([^ ]+) -->", verdict).group(1)
+    assert first == "figures/studies/policy_coverage/plain.md"
+    answer = (REPO / first).read_text().split("? ", 1)
+    assert answer[0].startswith("Does coverage maximization give a policy")
+    assert re.match(r"(Yes|No|Not shown)\b[^.]*\.", answer[1])
+    for name in ("cartpole", "agent_coverage", "highway"):
         assert f"<!-- BEGIN generated: figures/studies/{name}/plain.md -->" in verdict
+    assert "replication/studies/highway_budget.py" in verdict
     assert "[glossary](#glossary)" in verdict and "figures/studies/README.md" in verdict
     first_screen = "\n".join(text.splitlines()[:60])
     assert "make verify" in first_screen and "make reproduce QUICK=1" in first_screen
     tables = (REPO / "figures/studies/README.md").read_text()
-    for name in ("cartpole", "agent_coverage", "highway"):
+    for name in ("cartpole", "agent_coverage", "highway", "policy_coverage"):
         assert f"<!-- BEGIN generated: figures/studies/{name}/table.md -->" in tables
 
 
