@@ -103,3 +103,8 @@ def test_the_rows_file_is_not_the_figures_sidecar():
     sidecar = json.loads((where / "verdict.json").read_text())
     rows = json.loads((where / "rows.json").read_text())
     assert "figure" in sidecar and rows["rows"]
+
+
+def test_a_sample_below_one_is_refused_naming_the_flag():
+    with pytest.raises(SystemExit, match="--sample 0 must be at least 1"):
+        verify.main(["--sample", "0"])

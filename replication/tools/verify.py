@@ -212,6 +212,9 @@ def _seeds(args: argparse.Namespace) -> list[int] | None:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parse(argv)
+    if args.sample < 1:
+        raise SystemExit(f"verify: --sample {args.sample} must be at least 1 (seeds retrained "
+                         "per method)")
     seeds = _seeds(args)
     names = [args.study] if args.study else list(studies())
     results = {name: verify_study(study_spec(name), args.figures, seeds, args.sample, args.draw,
