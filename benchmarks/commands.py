@@ -62,8 +62,9 @@ def _timed(processes: list[tuple[list[str], dict]]) -> tuple[int, float, float]:
 
 
 def _commit() -> str:
-    return subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=REPO,
-                          capture_output=True, text=True).stdout.strip()
+    from replication.experiment.provenance import git_commit
+
+    return git_commit()[:12]
 
 
 def main() -> int:

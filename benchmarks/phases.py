@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import functools
 import json
 import pstats
 import sys
@@ -127,7 +128,9 @@ def table(stores: dict[str, Path], shares: dict[str, dict[str, float]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+@functools.cache
 def _recorded() -> dict[str, dict]:
+    """Each notebook's latest recorded run (``figures/reproduce_times.json``), read once."""
     path = REPO / "figures" / "reproduce_times.json"
     return json.loads(path.read_text())["notebooks"] if path.exists() else {}
 

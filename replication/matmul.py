@@ -101,13 +101,14 @@ def _add_bias(out: np.ndarray, bias: np.ndarray) -> None:
                 out[n, r, j] = out[n, r, j] + bias[n, 0, j]
 
 
-def _checked(name: str, t: torch.Tensor, ndim: int = 3) -> np.ndarray:
+def _checked(name: str, t: torch.Tensor, ndim: int = 3, contiguous: bool = True) -> np.ndarray:
+    """`t` as a numpy view (a copy only where `contiguous` asks for rows and `t` has none)."""
     if t.dtype != torch.float32 or t.dim() != ndim:
         raise ValueError(f"{name} must be a float32 tensor of {ndim} dimensions, got "
                          f"{t.dtype} of shape {tuple(t.shape)}")
     if t.requires_grad:
         t = t.detach()
-    return (t if t.is_contiguous() else t.contiguous()).numpy()  # no copy, no dispatch if not needed
+    return (t.contiguous() if contiguous and not t.is_contiguous() else t).numpy()
 
 
 def bmm(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -119,9 +120,8 @@ def bmm(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
         raise ValueError(f"bmm: shapes {tuple(a.shape)} and {tuple(b.shape)} do not multiply")
     n, rows, width = a.shape[0], a.shape[1], w.shape[2]
     out = np.empty((n, rows, width), np.float32)
-    if width <= NARROW and rows >= NARROW_ROWS:
-        _checked("a", a)
-        _bmm_narrow(a.detach().numpy(), w, out)  # any strides: no copy of a transposed view
+    if width <= NARROW and rows >= NARROW_ROWS:  # any strides: no copy of a transposed view
+        _bmm_narrow(_checked("a", a, contiguous=False), w, out)
     else:
         _bmm(_checked("a", a), w, out)
     return torch.from_numpy(out)

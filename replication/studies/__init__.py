@@ -12,7 +12,13 @@ from replication.studies.registry import (register_study, studies, study_of_note
 from replication.studies.spec import (Endpoint, Evidence, EvidenceFile, Measure, Measured,
                                       Parameter, Study)
 
-from replication.studies import cartpole, agent_coverage, highway, highway_budget, policy_coverage  # noqa: E402,F401,I001  (in order)
+import importlib  # noqa: E402
+
+MODULES = ("cartpole", "agent_coverage", "highway", "highway_budget", "policy_coverage")
+"""The registered studies' modules, in registry order (each one's `register_study` call)."""
+for _name in MODULES:
+    importlib.import_module(f"{__name__}.{_name}")
+del _name
 
 __all__ = ["Study", "Endpoint", "Measure", "EvidenceFile", "Parameter", "Measured", "Evidence",
            "register_study", "study_spec", "studies", "study_of_notebook", "unregister_study"]

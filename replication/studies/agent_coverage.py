@@ -33,17 +33,17 @@ import numpy as np
 import pandas as pd
 
 from replication.analysis import stats
-from replication.analysis.endpoints import best_checkpoint, final_greedy
+from replication.analysis.endpoints import final_greedy
 from replication.analysis.report import PAPER_CARTPOLE as PAPER
-from replication.analysis.report import last_returns
 from replication.analysis.stats import MIN_BOOTSTRAP_RUNS
 from replication.dqn import DQNConfig
 from replication.experiment.config import CoverageConfig, TrainConfig
-from replication.experiment.measure import final_apc, setting_sensitivity
+from replication.experiment.measure import setting_sensitivity
 import replication.studies.render as render
 from replication.studies.measures import TERMINATION_BOUNDS, agent_lattice, cartpole_lattice_unit
 from replication.studies.registry import register_study
 from replication.studies.spec import Endpoint, EvidenceFile, Measure, Parameter, Study
+from replication.studies.values import agent_apc, best_greedy, training_return
 from replication.validation import check_int, check_positive
 
 __all__ = ["SEEDS", "METHODS", "COMPARISONS", "LEARNER", "LEARNER_RULE", "ENDPOINTS",
@@ -73,22 +73,8 @@ LEARNER_RULE = ("the winner of 03_learners' search for a stable learner (tuning 
 """How `LEARNER` was chosen: from exploratory seeds only, before any run of this study."""
 
 
-def _agent_apc(measured: Any, method: str) -> pd.Series:
-    # a run none of whose stored states reached step T has no agent APC: it covered nothing
-    apc = 100 * final_apc(measured.runs[method].coverage, "per-batch")
-    return apc.reindex(measured.seeds).fillna(0.0)
-
-
 def _lattice(measured: Any, method: str) -> pd.Series:
     return measured.extra["lattice"][method][1.0]
-
-
-def _reward(measured: Any, method: str) -> pd.Series:
-    return last_returns(measured.runs[method].episodes, measured.settings.last)
-
-
-def _best(measured: Any, method: str) -> pd.Series:
-    return best_checkpoint(measured.runs[method].greedy, measured.settings.selection_episodes)
 
 
 def _final(measured: Any, method: str) -> pd.Series:
@@ -105,13 +91,13 @@ ENDPOINTS = (
              "agent coverage: per-batch APC of the states from step {min_step}",
              "Does the paper's own measure rise when the states of the first {min_step} steps of "
              "every episode (where the start method placed the system) are left out?",
-             "percentage points", value=_agent_apc),
+             "percentage points", value=agent_apc),
     Endpoint("reward", "reward", "training return, last {last} episodes (the paper's metric)",
              "Under the learner chosen for stability, is the mean training return of episodes "
-             "{last_window} higher?", "return", value=_reward, paper=PAPER["reward"]),
+             "{last_window} higher?", "return", value=training_return, paper=PAPER["reward"]),
     Endpoint("greedy_best", "reward", "best greedy checkpoint, re-evaluated on fresh episodes",
              "Is the best network a run produced better, judged on greedy episodes that did "
-             "not choose it?", "return", value=_best),
+             "not choose it?", "return", value=best_greedy),
     Endpoint("greedy_final", "reward", "greedy return of the final network, fresh episodes",
              "Is the network a run ends with better, from the env's default starts?", "return",
              value=_final),

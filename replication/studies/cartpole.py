@@ -25,7 +25,6 @@ import pandas as pd
 
 from replication.analysis.endpoints import censoring, greedy_endpoints
 from replication.analysis.report import PAPER_CARTPOLE as PAPER
-from replication.analysis.report import last_returns
 from replication.analysis.stats import MIN_BOOTSTRAP_RUNS
 from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.experiment.measure import final_apc
@@ -33,6 +32,7 @@ import replication.studies.render as render
 from replication.studies.measures import final_reference_apc, lattice_table, random_policy_states
 from replication.studies.registry import register_study
 from replication.studies.spec import Endpoint, EvidenceFile, Measure, Parameter, Study
+from replication.studies.values import training_return
 from replication.validation import check_int
 
 __all__ = ["SEEDS", "EXPLORATORY_SEEDS", "METHODS", "COMPARISONS", "PAPER", "ENDPOINTS",
@@ -58,10 +58,6 @@ def _apc(measured: Any, method: str) -> pd.Series:
 
 def _lattice(measured: Any, method: str) -> pd.Series:
     return measured.extra["lattice"][method][measured.settings.lattice_primary]
-
-
-def _reward(measured: Any, method: str) -> pd.Series:
-    return last_returns(measured.runs[method].episodes, measured.settings.last)
 
 
 def _greedy(column: str):
@@ -90,7 +86,7 @@ ENDPOINTS = (
              "t-SNE and no reference region?", "cells", value=_lattice),
     Endpoint("reward", "reward", "training return, last {last} episodes (the paper's metric)",
              "Is the mean training return of episodes {last_window} higher?", "return",
-             value=_reward, paper=PAPER["reward"]),
+             value=training_return, paper=PAPER["reward"]),
     Endpoint("greedy_best", "reward", "best greedy checkpoint, re-evaluated on fresh episodes",
              "Is the best network a run produced better, judged on greedy episodes that did "
              "not choose it?", "return", value=_greedy("greedy_best")),

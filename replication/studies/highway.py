@@ -33,15 +33,14 @@ from typing import Any
 
 import pandas as pd
 
-from replication.analysis.endpoints import best_checkpoint, greedy_halves
-from replication.analysis.report import last_returns
+from replication.analysis.endpoints import greedy_halves
 from replication.analysis.stats import MIN_BOOTSTRAP_RUNS
 from replication.experiment.config import CoverageConfig, TrainConfig
-from replication.experiment.measure import final_apc
 import replication.studies.render as render
-from replication.studies.measures import final_apc_under, final_reference_apc
 from replication.studies.registry import register_study
 from replication.studies.spec import Endpoint, EvidenceFile, Measure, Parameter, Study
+from replication.studies.values import (agent_apc, balanced_apc, balanced_frame, best_greedy,
+                                        measure_all_states, measure_balanced, training_return)
 from replication.validation import check_int, check_positive
 
 __all__ = ["SEEDS", "METHODS", "COMPARISONS", "ENV", "ENV_ID", "MIN_STEP", "ENDPOINTS",
@@ -68,24 +67,6 @@ episode from highway-env's own starts (median 9, mean 11.8 steps over 200 episod
 rule as the second CartPole study's T."""
 
 
-def _balanced(measured: Any, method: str) -> pd.Series:
-    return 100 * measured.extra["balanced"][method].mean(axis=0).reindex(measured.seeds)
-
-
-def _agent_apc(measured: Any, method: str) -> pd.Series:
-    # a run none of whose stored states reached step T has no agent APC: it covered nothing
-    apc = 100 * final_apc(measured.runs[method].coverage, "per-batch")
-    return apc.reindex(measured.seeds).fillna(0.0)
-
-
-def _reward(measured: Any, method: str) -> pd.Series:
-    return last_returns(measured.runs[method].episodes, measured.settings.last)
-
-
-def _best(measured: Any, method: str) -> pd.Series:
-    return best_checkpoint(measured.runs[method].greedy, measured.settings.selection_episodes)
-
-
 def _half(column: str):
     def value(measured: Any, method: str) -> pd.Series:
         s = measured.settings
@@ -98,18 +79,18 @@ ENDPOINTS = (
     Endpoint("apc_balanced", "coverage", "APC, reference mode, balanced maps",
              "Does APC after the last batch rise when every batch is placed into maps fitted on "
              "the three methods' states in equal shares?", "percentage points",
-             value=_balanced, pooled=True),
+             value=balanced_apc, pooled=True),
     Endpoint("agent_apc", "coverage", "agent coverage: per-batch APC of the states from step "
              "{min_step}",
              "Does the paper's own measure rise when the states of the first {min_step} steps of "
              "every episode (where the start method placed the traffic) are left out?",
-             "percentage points", value=_agent_apc),
+             "percentage points", value=agent_apc),
     Endpoint("reward", "reward", "training return, last {last} episodes (the paper's metric)",
              "Is the mean training return of episodes {last_window} higher?", "return",
-             value=_reward),
+             value=training_return),
     Endpoint("greedy_best", "reward", "best greedy checkpoint, re-evaluated on fresh episodes",
              "Is the best network a run produced better, judged on greedy episodes that did "
-             "not choose it?", "return", value=_best),
+             "not choose it?", "return", value=best_greedy),
     Endpoint("greedy_early", "reward", "greedy return, checkpoints of episodes {early_window}",
              "Do the networks of the first half of training drive better from highway-env's "
              "own starts?", "return", value=_half("greedy_early")),
@@ -207,17 +188,6 @@ class Settings:
                                embedding_seeds=()) for seed in self.map_seeds]
 
 
-def _measure_balanced(measured: Any, root: Any, workers: Any, progress: bool) -> dict:
-    s = measured.settings
-    return final_reference_apc(measured.configs, measured.seeds, s.balanced_maps(), s.map_seeds,
-                               root, workers, progress)
-
-
-def _measure_all_states(measured: Any, root: Any, workers: Any, progress: bool) -> dict:
-    return final_apc_under(measured.configs, measured.seeds, measured.settings.all_states(),
-                           "per-batch", root, workers, progress)
-
-
 def _all_states_frame(measured: Any, per_seed: dict) -> pd.DataFrame:
     return pd.concat({m: (100 * apc).rename("apc") for m, apc in
                       measured.extra["all_states"].items()},
@@ -257,11 +227,6 @@ def secondary_markdown(frame: pd.DataFrame, settings: Any) -> str:
 def _texts(rows: list, equivalence: list, evidence: Any) -> dict[str, str]:
     frame = evidence.frames.get("all_states")
     return {} if frame is None else {"secondary": secondary_markdown(frame, evidence.settings)}
-
-
-def _balanced_frame(measured: Any, per_seed: dict) -> pd.DataFrame:
-    return pd.concat({m: f.stack().rename("apc") for m, f in measured.extra["balanced"].items()},
-                     names=["method", "map", "seed"]).reset_index()
 
 
 def _how(rows: list, evidence: Any) -> str:
@@ -311,9 +276,9 @@ STUDY = register_study(Study(
     families={"coverage": "highway: coverage up", "reward": "highway: reward up"},
     endpoints=ENDPOINTS, settings=Settings(), learner="highway-env's DQN recipe", env=ENV_ID,
     how=_how, plain=_plain, texts=_texts,
-    measures=(Measure("balanced", _measure_balanced, sample=False),
-              Measure("all_states", _measure_all_states, sample=False)),
-    evidence=(EvidenceFile("balanced", _balanced_frame),
+    measures=(Measure("balanced", measure_balanced, sample=False),
+              Measure("all_states", measure_all_states, sample=False)),
+    evidence=(EvidenceFile("balanced", balanced_frame),
               EvidenceFile("all_states", _all_states_frame, lambda frame, _: frame,
                            added_after=SECONDARY)),
     notebook="07_highway_verdict",

@@ -29,16 +29,15 @@ from typing import Any
 import pandas as pd
 
 from replication.analysis import stats
-from replication.analysis.endpoints import best_checkpoint, greedy_auc_steps
-from replication.analysis.report import last_returns
+from replication.analysis.endpoints import greedy_auc_steps
 from replication.analysis.stats import MIN_BOOTSTRAP_RUNS
 from replication.envs.registry import NO_EPISODE_LIMIT
 from replication.experiment.config import CoverageConfig, TrainConfig
-from replication.experiment.measure import final_apc
 import replication.studies.render as render
-from replication.studies.measures import final_apc_under, final_reference_apc
 from replication.studies.registry import register_study
 from replication.studies.spec import Endpoint, EvidenceFile, Measure, Parameter, Study
+from replication.studies.values import (agent_apc, balanced_apc, balanced_frame, best_greedy,
+                                        measure_all_states, measure_balanced, training_return)
 from replication.validation import check_int, check_positive
 
 __all__ = ["SEEDS", "METHODS", "COMPARISONS", "ENV", "ENV_ID", "BUDGET", "MARGIN", "ENDPOINTS",
@@ -71,24 +70,6 @@ def _all_states(measured: Any, method: str) -> pd.Series:
     return apc.reindex(measured.seeds)
 
 
-def _balanced(measured: Any, method: str) -> pd.Series:
-    return 100 * measured.extra["balanced"][method].mean(axis=0).reindex(measured.seeds)
-
-
-def _agent_apc(measured: Any, method: str) -> pd.Series:
-    # a run none of whose stored states reached step T has no agent APC: it covered nothing
-    apc = 100 * final_apc(measured.runs[method].coverage, "per-batch")
-    return apc.reindex(measured.seeds).fillna(0.0)
-
-
-def _reward(measured: Any, method: str) -> pd.Series:
-    return last_returns(measured.runs[method].episodes, measured.settings.last)
-
-
-def _best(measured: Any, method: str) -> pd.Series:
-    return best_checkpoint(measured.runs[method].greedy, measured.settings.selection_episodes)
-
-
 def _auc(measured: Any, method: str) -> pd.Series:
     return greedy_auc_steps(measured.runs[method].greedy, measured.settings.selection_episodes)
 
@@ -100,19 +81,19 @@ ENDPOINTS = (
              "rise by the end of the step budget?", "percentage points", value=_all_states),
     Endpoint("apc_balanced", "coverage", "APC, reference mode, balanced maps",
              "Does APC after the last batch rise when every batch is placed into maps fitted on "
-             "the three methods' states in equal shares?", "percentage points", value=_balanced,
+             "the three methods' states in equal shares?", "percentage points", value=balanced_apc,
              pooled=True),
     Endpoint("agent_apc", "coverage", "agent coverage: per-batch APC of the states from step "
              "{min_step}",
              "Does the paper's own measure rise when the states of the first {min_step} steps of "
              "every episode (where the start method placed the traffic) are left out?",
-             "percentage points", value=_agent_apc),
+             "percentage points", value=agent_apc),
     Endpoint("reward", "reward", "training return, last {last} episodes (the paper's metric)",
              "Is the mean training return of each run's last {last} episodes higher?", "return",
-             value=_reward),
+             value=training_return),
     Endpoint("greedy_best", "reward", "best greedy checkpoint, re-evaluated on fresh episodes",
              "Is the best network a run produced better, judged on greedy episodes that did "
-             "not choose it?", "return", value=_best),
+             "not choose it?", "return", value=best_greedy),
     Endpoint("greedy_auc", "reward", "greedy return over the step budget (area under the curve "
              "on an env-step axis)",
              "Do the networks of the whole run drive better from highway-env's own starts, "
@@ -203,22 +184,6 @@ class Settings:
                                reference="pooled", pooled_methods=METHODS,
                                reference_states=self.map_states, reference_seed=seed,
                                embedding_seeds=()) for seed in self.map_seeds]
-
-
-def _measure_all_states(measured: Any, root: Any, workers: Any, progress: bool) -> dict:
-    return final_apc_under(measured.configs, measured.seeds, measured.settings.all_states(),
-                           "per-batch", root, workers, progress)
-
-
-def _measure_balanced(measured: Any, root: Any, workers: Any, progress: bool) -> dict:
-    s = measured.settings
-    return final_reference_apc(measured.configs, measured.seeds, s.balanced_maps(), s.map_seeds,
-                               root, workers, progress)
-
-
-def _balanced_frame(measured: Any, per_seed: dict) -> pd.DataFrame:
-    return pd.concat({m: f.stack().rename("apc") for m, f in measured.extra["balanced"].items()},
-                     names=["method", "map", "seed"]).reset_index()
 
 
 def _how(rows: list, evidence: Any) -> str:
@@ -354,9 +319,9 @@ STUDY = register_study(Study(
     families={"coverage": "highway: coverage up", "reward": "highway: reward up"},
     endpoints=ENDPOINTS, settings=Settings(), learner="highway-env's DQN recipe", env=ENV_ID,
     how=_how, plain=_plain,
-    measures=(Measure("all_states", _measure_all_states),
-              Measure("balanced", _measure_balanced, sample=False)),
-    evidence=(EvidenceFile("balanced", _balanced_frame),),
+    measures=(Measure("all_states", measure_all_states),
+              Measure("balanced", measure_balanced, sample=False)),
+    evidence=(EvidenceFile("balanced", balanced_frame),),
     interval="studentized",
     non_inferiority={"reward": MARGIN, "greedy_best": MARGIN, "greedy_auc": MARGIN},
     notebook="09_highway_budget", inputs=("highway",),

@@ -34,9 +34,9 @@ import numpy as np
 import pandas as pd
 
 from replication.analysis import stats
-from replication.analysis.endpoints import best_checkpoint, greedy_auc_budget
+from replication.analysis.endpoints import greedy_auc_budget
+from replication.analysis.render import interval_cell
 from replication.analysis.report import PAPER_CARTPOLE as PAPER
-from replication.analysis.report import last_returns
 from replication.analysis.stats import MIN_BOOTSTRAP_RUNS
 from replication.experiment.config import CoverageConfig, TrainConfig
 from replication.experiment.evaluation import held_out
@@ -47,6 +47,7 @@ from replication.studies.measures import cartpole_lattice_unit, t_curve, trained
 from replication.studies.registry import register_study
 from replication.studies.spec import Endpoint, EvidenceFile, Measure, Parameter, Study
 from replication.studies.tuning import CANDIDATES
+from replication.studies.values import best_greedy, training_return
 from replication.validation import check_int, check_positive
 
 __all__ = ["SEEDS", "METHODS", "COMPARISONS", "LEARNER", "ENDPOINTS", "EQUIVALENCE_MARGIN",
@@ -137,14 +138,6 @@ def _final(measured: Any, method: str) -> pd.Series:
     return returns[returns["kind"] == "default"].groupby("seed")["return"].mean()
 
 
-def _reward(measured: Any, method: str) -> pd.Series:
-    return last_returns(measured.runs[method].episodes, measured.settings.last)
-
-
-def _best(measured: Any, method: str) -> pd.Series:
-    return best_checkpoint(measured.runs[method].greedy, measured.settings.selection_episodes)
-
-
 ENDPOINTS = (
     Endpoint("held_out_final", "policy", "final network, greedy return from the {grid}x{grid} "
              "held-out grid of starts over the termination box",
@@ -177,7 +170,7 @@ ENDPOINTS = (
              "episodes)?", "return", value=_final),
     Endpoint("reward", "reward", "training return, last {last} episodes (the paper's metric)",
              "Is the mean training return of episodes {last_window} higher (each method from "
-             "its own starts)?", "return", value=_reward, paper=PAPER["reward"]),
+             "its own starts)?", "return", value=training_return, paper=PAPER["reward"]),
 )
 """Every primary endpoint; each is tested for every pair of `COMPARISONS`."""
 
@@ -527,9 +520,8 @@ def rrt_markdown(rows: list[dict]) -> str:
              f"+{PAPER['apc']:.1f} % | APC vs uniform | agent lattice vs uniform |",
              "|" + "---|" * 7]
     for r in rows:
-        cells = [f"{r[k]['estimate']:+.1f} % [{r[k]['low']:+.1f}, {r[k]['high']:+.1f}], p "
-                 f"{render.p_cell(r[k]['p'])}" for k in ("apc vs baseline", "apc vs uniform",
-                                                          "agent_lattice vs uniform")]
+        cells = [f"{interval_cell(r[k])}, p {render.p_cell(r[k]['p'])}"
+                 for k in ("apc vs baseline", "apc vs uniform", "agent_lattice vs uniform")]
         lines.append(f"| {r['rrt_step']:g} | {r['epsilon_decay']:g} | {r['seeds']} | {cells[0]} | "
                      f"{render.PAPER_READING[r['paper']]} | {cells[1]} | {cells[2]} |")
     return ("\n".join(lines) + "\n\nExploratory: each setting's coverage runs on the study's "
@@ -562,8 +554,7 @@ def cell_markdown(rows: list[dict]) -> str:
              f"the paper's +{PAPER['apc']:.1f} % | coverage vs uniform |", "|" + "---|" * 6]
     for r in rows:
         means = " / ".join(f"{r[f'{m} APC %']:.1f}" for m in METHODS)
-        cells = [f"{r[k]['estimate']:+.1f} % [{r[k]['low']:+.1f}, {r[k]['high']:+.1f}]"
-                 for k in ("vs baseline", "vs uniform")]
+        cells = [interval_cell(r[k]) for k in ("vs baseline", "vs uniform")]
         lines.append(f"| {r['cell_size']:g} | {r['seeds']} | {means} | {cells[0]} | "
                      f"{render.PAPER_READING[r['paper']]} | {cells[1]} |")
     return ("\n".join(lines) + "\n\nExploratory: the same per-batch t-SNE fits counted on grids "
@@ -678,7 +669,7 @@ STUDY = register_study(Study(
     learner=("Double DQN with Polyak targets and a decaying learning rate (the tuning's best, "
              "short of its stability criterion)"),
     env="CartPole-v1", how=_how, plain=_plain, texts=_texts,
-    extra_columns={"handled_final": _handled, "greedy_best": _best},
+    extra_columns={"handled_final": _handled, "greedy_best": best_greedy},
     measures=(Measure("held_out", _measure_held_out),
               Measure("t_curve", _measure_t_curve),
               Measure("rrt_grid", _measure_rrt, sample=False)),
