@@ -271,3 +271,15 @@ def test_a_study_that_compares_a_method_it_does_not_train_is_refused():
         dataclasses.replace(TOY, families={"apc": "x"})
     with pytest.raises(ValueError, match="registered already"):
         register_study(study_spec("cartpole"))
+
+
+def test_a_study_run_in_small_chunks_gives_the_values_of_one_chunk_per_worker(toy, tmp_path):
+    from replication.studies.run import per_seed, run
+
+    whole = per_seed(run(toy, toy.settings, tmp_path / "a", workers=1, progress=False))
+    chunked = per_seed(run(toy, toy.settings, tmp_path / "b", workers=2, progress=False,
+                           chunk_size=3))
+    for method in toy.methods:
+        assert whole[method].to_numpy().tobytes() == chunked[method].to_numpy().tobytes()
+    with pytest.raises(ValueError, match="chunk_size must be a positive number of runs, got 0"):
+        run(toy, toy.settings, tmp_path / "c", workers=1, progress=False, chunk_size=0)

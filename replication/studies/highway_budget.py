@@ -344,6 +344,7 @@ STUDY = register_study(Study(
         Parameter("fresh_episodes", quick=2, tiny=1, minimum=1),
         Parameter("last", quick=10, tiny=2, minimum=1),
         Parameter("workers", tiny=1),
+        Parameter("chunk_size", minimum=0),
         Parameter("permutations", quick=2000, tiny=500, minimum=1),
         Parameter("resamples", quick=500, tiny=200, minimum=1),
     ),

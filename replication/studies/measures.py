@@ -29,11 +29,12 @@ rows."""
 
 def trained_and_measured(configs: dict[str, TrainConfig], seeds: list[int],
                          measure: CoverageConfig, root: str | Path, workers: int | None,
-                         progress: bool) -> dict[str, RunTables]:
+                         progress: bool, chunk_size: int | None = None) -> dict[str, RunTables]:
     """Train `configs` (method -> config) on `seeds` and measure them under `measure` (cached
-    in the store at `root`); method -> its tables, with that pass as ``coverage``."""
+    in the store at `root`; `chunk_size` runs per training chunk, default one chunk per
+    worker); method -> its tables, with that pass as ``coverage``."""
     run_sweep(configs.values(), seeds, coverage=measure, root=root, workers=workers,
-              progress=progress)
+              chunk_size=chunk_size, progress=progress)
     return {m: load(root, c, measure, seeds) for m, c in configs.items()}
 
 

@@ -20,9 +20,16 @@ __all__ = ["run", "per_seed", "per_seed_columns"]
 
 
 def run(study: Study, settings: Any, root: str | Path, workers: int | None = None,
-        progress: bool = True, seeds: list[int] | None = None) -> Measured:
+        progress: bool = True, seeds: list[int] | None = None,
+        chunk_size: int | None = None) -> Measured:
     """Train and measure `study` at `settings` (cached in the store at `root`): every method on
-    every seed, or on `seeds` alone (a sample: the pooled measurements are then skipped)."""
+    every seed, or on `seeds` alone (a sample: the pooled measurements are then skipped).
+    `chunk_size` runs train per chunk (default: one chunk per worker); any size gives the same
+    bytes, and a smaller one loses less to an interruption, since only finished chunks are
+    stored."""
+    if chunk_size is not None and chunk_size < 1:
+        raise ValueError(f"chunk_size must be a positive number of runs, got {chunk_size}; "
+                         "leave it out (or 0 in a notebook) for one chunk per worker")
     sample = seeds is not None
     chosen = sorted(int(s) for s in (settings.seeds if seeds is None else seeds))
     outside = sorted(set(chosen) - set(settings.seeds))
@@ -30,7 +37,8 @@ def run(study: Study, settings: Any, root: str | Path, workers: int | None = Non
         raise ValueError(f"seeds {outside} are not seeds of study {study.name!r} "
                          f"({study.seeds_text(settings)})")
     configs = {m: settings.train_config(m) for m in study.methods}
-    runs = trained_and_measured(configs, chosen, settings.coverage(), root, workers, progress)
+    runs = trained_and_measured(configs, chosen, settings.coverage(), root, workers, progress,
+                                chunk_size)
     measured = Measured(study, settings, chosen, configs, runs, {})
     for step in study.measures:
         if step.sample or not sample:
