@@ -1,11 +1,15 @@
-"""Where our highway-env step spends its time: ``python benchmarks/highway_profile.py [--steps 600]``.
+"""Where our highway-env step spends its time, and what a target speed-up needs:
+``python benchmarks/highway_profile.py [--steps 600] [--target 8]``.
 
 Steps our ``highway-fast-v0`` (`replication.envs.highway.make_highway`, default config, random
 actions, the reset seeds of ``benchmarks/highway.py``) under cProfile and sums each function's
 own time (cProfile's ``tottime``, so the shares add up to 100 %) into the parts of a simulation
-step named in `PARTS`, by the function's name and module. Prints the table that
-``benchmarks/highway_profile_result.md`` holds. Shares, not times, are the result: they hold
-under cProfile's overhead to the extent that it is the same per call.
+step named in `PARTS`, by the function's name and module. Shares, not times, are the result: they
+hold under cProfile's overhead to the extent that it is the same per call. Then measures today's
+ratio to highway-env's own env in the same run (``benchmarks/highway.py``'s `compare`) and says
+what `--target` needs (`needs`): how much of today's step must go, what the ratio would be if
+the largest parts took no time at all (Amdahl's bound), and how many Python calls a vehicle
+costs per simulation step. Prints what ``benchmarks/highway_profile_result.md`` holds.
 """
 
 from __future__ import annotations
@@ -14,9 +18,15 @@ import argparse
 import cProfile
 import pstats
 
+import sys
+from pathlib import Path
+
 import numpy as np
 
 from replication.envs.highway import make_highway
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import highway as bench  # noqa: E402  (benchmarks/highway.py: the ratio to highway-env's env)
 
 PARTS = (
     ("neighbour search", ("neighbour_vehicles", "_candidates", "_lanes_offsets", "__init__@fast/highway")),
@@ -52,24 +62,43 @@ def part_of(filename: str, name: str) -> str:
     return "everything else (env step, reward, wrappers, Python overhead)"
 
 
-def profile(steps: int) -> dict[str, float]:
+def profile(steps: int) -> tuple[dict[str, float], float]:
+    """(part -> share of the time, Python calls per vehicle and simulation step)."""
     env, _ = make_highway("highway-fast-v0")
     actions = np.random.default_rng(0).integers(5, size=steps)
-    profiler, episode, done = cProfile.Profile(), 0, True
+    profiler, episode, done, vehicle_steps = cProfile.Profile(), 0, True, 0
+    frames = env.unwrapped.config["simulation_frequency"] // env.unwrapped.config["policy_frequency"]
     for a in actions:
         if done:
             env.reset(seed=episode)
             episode += 1
+        vehicle_steps += frames * len(env.unwrapped.road.vehicles)
         profiler.enable()
         _, _, terminated, truncated, _ = env.step(int(a))
         profiler.disable()
         done = terminated or truncated
     shares: dict[str, float] = {}
+    calls = 0
     for (filename, _, name), row in pstats.Stats(profiler).stats.items():
         part = part_of(filename, name)
         shares[part] = shares.get(part, 0.0) + row[2]
+        calls += row[1]  # every call, recursive ones included
     total = sum(shares.values())
-    return {p: s / total for p, s in sorted(shares.items(), key=lambda kv: -kv[1])}
+    ordered = {p: s / total for p, s in sorted(shares.items(), key=lambda kv: -kv[1])}
+    return ordered, calls / vehicle_steps
+
+
+def needs(shares: dict[str, float], ratio: float, target: float) -> list[tuple[str, float, float]]:
+    """For the parts in order of share: (the parts up to this one, their summed share, today's
+    `ratio` if they took no time at all); the list ends with the first line reaching `target`."""
+    named = [(p, s) for p, s in shares.items() if not p.startswith("everything else")]
+    out, gone = [], 0.0
+    for part, share in named:
+        gone += share
+        out.append((part, gone, ratio / (1 - gone) if gone < 1 else float("inf")))
+        if out[-1][2] >= target:
+            break
+    return out
 
 
 def table(shares: dict[str, float], steps: int) -> str:
@@ -80,12 +109,40 @@ def table(shares: dict[str, float], steps: int) -> str:
             f"benchmarks/highway_profile.py --steps {steps}`).\n")
 
 
+def needs_text(shares: dict[str, float], calls: float, theirs: float, ours: float,
+               target: float, steps: int) -> str:
+    ratio = ours / theirs
+    lines = [f"\n### What {target:g}x needs\n",
+             f"Today, in the same run: highway-env's `highway-fast-v0` {theirs:.1f} steps/s, ours "
+             f"{ours:.1f} steps/s, **{ratio:.2f}x** ({steps} random-action steps each, "
+             f"`benchmarks/highway.py`'s `compare`). {target:g}x needs "
+             f"**{100 * max(0.0, 1 - ratio / target):.0f} %** of today's step gone. Our step makes "
+             f"**{calls:.0f} Python calls per vehicle and simulation step** (cProfile's count, "
+             "built-ins included).\n",
+             "| if these parts took no time at all | their share | the ratio (Amdahl's bound) |",
+             "|---|---|---|"]
+    lines += [f"| {' + '.join(p.split(' (')[0] for p, _ in list(shares.items())[:i + 1])} | "
+              f"{100 * gone:.1f} % | {bound:.2f}x |"
+              for i, (_, gone, bound) in enumerate(needs(shares, ratio, target))]
+    return "\n".join(lines) + "\n"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=600, help="env steps profiled")
+    parser.add_argument("--target", type=float, default=8.0, help="the speed-up asked for")
     parser.add_argument("--out", help="also write the table to this file")
     args = parser.parse_args()
-    text = table(profile(args.steps), args.steps)
+    if args.steps < 1 or args.target <= 1:
+        parser.error(f"--steps must be positive and --target above 1, got {args.steps} and "
+                     f"{args.target}")
+    from replication.experiment.provenance import run_header
+
+    head = run_header("python benchmarks/highway_profile.py " + " ".join(sys.argv[1:]))
+    shares, calls = profile(args.steps)
+    theirs, ours = bench.compare("highway-fast-v0", args.steps)
+    text = head + "\n" + table(shares, args.steps) + needs_text(shares, calls, theirs, ours,
+                                                                args.target, args.steps)
     print(text, end="")
     if args.out:
         from pathlib import Path

@@ -142,18 +142,32 @@ def outputs(folder: Path, run: Path) -> dict[str, bytes]:
     return found
 
 
+ON_THE_CLUSTER = ("01_cartpole", "03_learners", "04_beyond", "05_verdict", "06_agent_coverage",
+                  "07_highway_verdict")
+"""The notebooks the cluster test runs: one for each kind of task a notebook sends to a cluster,
+closed under `reproduce.DEPENDS` (01: CartPole training, per-batch and reference passes, the
+fit-size maps; 03: every learner; 04: the other envs, DESSCA's starts, batches by env steps; 05:
+a study and its pooled maps; 06: the t-SNE settings' refits; 07: highway training with greedy
+checkpoints). The others send nothing new (02 and 09: 07's and 04's tasks; 08: 05's and 06's;
+00: no scheduler), and all ten run in `tiny_runs`."""
+
+
 def test_make_reproduce_on_a_cluster_writes_the_bytes_of_local_runs_despite_a_killed_worker(
         cluster, tiny_runs, tmp_path):
-    """``make reproduce SCHEDULER=...`` at the tests' scale: every notebook side by side on the
-    two-worker cluster, worker w0 killed once it computes (a replacement joins), writes every
-    table, figure and displayed result of the notebooks run one by one on this machine."""
-    from replication.tools.reproduce import _scheduler, notebooks
+    """``make reproduce SCHEDULER=...`` at the tests' scale: a notebook of every kind of cluster
+    task (`ON_THE_CLUSTER`) side by side on the two-worker cluster, worker w0 killed once it
+    computes (a replacement joins), writes every table, figure and displayed result of the
+    same notebooks run on this machine."""
+    from replication.tools.reproduce import DEPENDS, _scheduler, notebooks
 
     address, processes = cluster
     assert _scheduler("05_verdict", address) == {"scheduler": address}
     assert _scheduler("00_apc", address) == {} and _scheduler("05_verdict", "") == {}
+    assert all(set(DEPENDS.get(s, ())) <= set(ON_THE_CLUSTER) for s in ON_THE_CLUSTER)
+    assert all(_scheduler(s, address) for s in ON_THE_CLUSTER)
     run = subprocess.Popen([sys.executable, "-m", "replication.tools.reproduce", "--tiny",
-                            "--into", str(tmp_path), "--scheduler", address], cwd=REPO,
+                            "--into", str(tmp_path), "--scheduler", address,
+                            "--only", *ON_THE_CLUSTER], cwd=REPO,
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     with distributed.Client(address, timeout="60s") as client:
         deadline = time.monotonic() + 300
@@ -166,7 +180,7 @@ def test_make_reproduce_on_a_cluster_writes_the_bytes_of_local_runs_despite_a_ki
                            "w2", "--no-nanny", env={**os.environ, **PINNED}))
     said, _ = run.communicate(timeout=1200)
     assert run.returncode == 0, said
-    stems = [p.stem for p in notebooks()]
+    stems = [p.stem for p in notebooks(list(ON_THE_CLUSTER))]
     assert f"{len(stems)} of {len(stems)} notebooks side by side on {address}" in said
     local: dict[str, bytes] = {}
     for stem in stems:
@@ -174,7 +188,7 @@ def test_make_reproduce_on_a_cluster_writes_the_bytes_of_local_runs_despite_a_ki
         for name, content in outputs(folder, folder).items():
             local[name.replace(f"{folder.name}/executed.ipynb", f"executed/{stem}.ipynb")] = content
     remote = outputs(tmp_path, tmp_path)
-    assert sorted(remote) == sorted(local) and len(local) > 80
+    assert sorted(remote) == sorted(local) and len(local) > 40
     differ = [name for name in local if remote[name] != local[name]]
     assert not differ, f"differ on the cluster: {differ}"
 
