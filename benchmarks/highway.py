@@ -5,7 +5,8 @@ For ``highway-fast-v0`` and ``highway-v0`` (their default configs) both envs tak
 actions from the same reset seeds, step by step in one process, so both see the same machine
 load; each step's wall time is added to its env's total, and every observation, reward and
 termination is checked equal on the way (the exactness the tests prove over 200 episodes).
-Prints env steps per second of each and the ratio (goal on ``highway-fast-v0``: >= 6x).
+Prints env steps per second of each and the ratio (goal on ``highway-fast-v0``: >= 8x, the
+fifth study's issue; ``benchmarks/highway_profile.py`` says what it needs).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 
 from replication.envs.highway import make_highway
 
-TARGET = 6.0
+TARGET = 8.0
 
 
 def compare(env_id: str, steps: int) -> tuple[float, float]:
@@ -49,13 +50,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=600, help="env steps per env id (highway-v0: a fifth)")
     args = parser.parse_args()
+    import sys
+
+    from replication.experiment.provenance import run_header
+
+    print(run_header(" ".join(["python benchmarks/highway.py", *sys.argv[1:]])))
     print("| env | highway-env's env (steps/s) | ours (steps/s) | speed-up | identical |")
     print("|---|---|---|---|---|")
     for env_id, steps in (("highway-fast-v0", args.steps), ("highway-v0", max(1, args.steps // 5))):
         theirs, ours = compare(env_id, steps)
         print(f"| `{env_id}` ({steps} steps) | {theirs:.1f} | {ours:.1f} | **{ours / theirs:.2f}x** | yes |")
     print(f"\nRandom actions, default configs, one process, both envs stepped alternately "
-          f"(`benchmarks/highway.py`). Goal on `highway-fast-v0`: >= {TARGET:.0f}x (the third speed issue's; the first set 3x). Ours (`replication/fast/highway.py`): "
+          f"(`benchmarks/highway.py`). Goal on `highway-fast-v0`: >= {TARGET:.0f}x (the fifth study's issue; the first set 3x, the third 6x). Ours (`replication/fast/highway.py`): "
           "`IndexedRoad` (neighbour search from per-lane tables computed once per simulation "
           "step; collision pre-checks of all pairs at once, only pairs provably apart skipped), "
           "`MemoStraightLane` (lane coordinates remembered by position within a step, and computed in Python floats where numpy's 2-vector dot rounds as a plain sum of products), "

@@ -138,7 +138,7 @@ def main() -> None:
                      f"{args.target}")
     from replication.experiment.provenance import run_header
 
-    head = run_header("python benchmarks/highway_profile.py " + " ".join(sys.argv[1:]))
+    head = run_header(" ".join(["python benchmarks/highway_profile.py", *sys.argv[1:]]))
     shares, calls = profile(args.steps)
     theirs, ours = bench.compare("highway-fast-v0", args.steps)
     text = head + "\n" + table(shares, args.steps) + needs_text(shares, calls, theirs, ours,
