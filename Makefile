@@ -80,6 +80,7 @@ benchmarks: $(STAMP)
 	$(PY) benchmarks/highway.py | tee benchmarks/.highway.tmp && mv benchmarks/.highway.tmp benchmarks/highway_result.md
 	$(PY) benchmarks/highway_profile.py | tee benchmarks/.highway_profile.tmp && mv benchmarks/.highway_profile.tmp benchmarks/highway_profile_result.md
 	$(PY) benchmarks/tsne_descent.py | tee benchmarks/.tsne.tmp && mv benchmarks/.tsne.tmp benchmarks/tsne_descent_result.md
+	$(PY) benchmarks/tsne_phases.py | tee benchmarks/.tsne_phases.tmp && mv benchmarks/.tsne_phases.tmp benchmarks/tsne_phases_result.md
 	$(PY) benchmarks/codepaths.py | tee benchmarks/.codepaths.tmp && mv benchmarks/.codepaths.tmp benchmarks/codepaths_result.md
 	$(PY) benchmarks/verify.py | tee benchmarks/.verify.tmp && mv benchmarks/.verify.tmp benchmarks/verify_result.md
 	$(PY) benchmarks/intervals.py | tee benchmarks/.intervals.tmp && mv benchmarks/.intervals.tmp benchmarks/intervals_result.md
