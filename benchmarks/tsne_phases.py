@@ -103,27 +103,34 @@ def _recorded_fit(x: np.ndarray, perplexity: float, affinities) -> tuple[float, 
     return seconds, calls, np.asarray(embedding).tobytes()
 
 
-def measure(n: int) -> dict:
+def measure(n: int, fits: int) -> dict:
+    """`fits` fits of each, alternating (medians of their seconds; phases summed, then scaled
+    to the median descent)."""
     x = bench.cartpole_states(n, 0)
     bench.timed_fit(td.TSNE, bench.cartpole_states(50, 0), 0)  # compile, or load the cache
     perplexity = _effective_perplexity(n, 30.0)
     start = time.perf_counter()
     affinities = _affinities(x, perplexity, 1)
     t_affinities = time.perf_counter() - start
-    t_theirs, theirs = bench.timed_fit(openTSNE.TSNE, x, 0)
-    t_ours, calls, ours = _recorded_fit(x, perplexity, affinities)
-    if ours != theirs:
-        raise AssertionError("our fit differs from openTSNE's")
-    seconds = dict.fromkeys(PHASES, 0.0)
-    y = None
-    for entry, P, gains, update, args, _ in calls:
-        if y is not None and y.tobytes() != entry.tobytes():
-            raise AssertionError("the kernel-by-kernel descent differs from _descend")
-        y = split_descent(entry.copy(), P.tocsr(), gains, update, *args, seconds)
-    if y.tobytes() != ours:
-        raise AssertionError("the kernel-by-kernel descent differs from the fit")
-    return {"n": n, "iterations": sum(c[4][0] for c in calls), "affinities": t_affinities,
-            "theirs": t_theirs, "ours": t_ours, "descend": sum(c[5] for c in calls),
+    theirs, ours, descend, seconds = [], [], [], dict.fromkeys(PHASES, 0.0)
+    for _ in range(fits):
+        t_theirs, their_map = bench.timed_fit(openTSNE.TSNE, x, 0)
+        t_ours, calls, our_map = _recorded_fit(x, perplexity, affinities)
+        if our_map != their_map:
+            raise AssertionError("our fit differs from openTSNE's")
+        theirs.append(t_theirs)
+        ours.append(t_ours)
+        descend.append(sum(c[5] for c in calls))
+        y = None
+        for entry, P, gains, update, args, _ in calls:
+            if y is not None and y.tobytes() != entry.tobytes():
+                raise AssertionError("the kernel-by-kernel descent differs from _descend")
+            y = split_descent(entry.copy(), P.tocsr(), gains, update, *args, seconds)
+        if y.tobytes() != our_map:
+            raise AssertionError("the kernel-by-kernel descent differs from the fit")
+    return {"n": n, "fits": fits, "iterations": sum(c[4][0] for c in calls),
+            "affinities": t_affinities, "theirs": float(np.median(theirs)),
+            "ours": float(np.median(ours)), "descend": float(np.median(descend)),
             "phases": seconds}
 
 
@@ -131,7 +138,7 @@ def text(found: dict, target: float) -> str:
     n, ours, theirs = found["n"], found["ours"], found["theirs"]
     descent = sum(found["phases"].values())
     ratio = theirs / ours
-    lines = [f"{n} states, {found['iterations']} iterations (`DEFAULT_TSNE`: "
+    lines = [f"{n} states, {found['fits']} fits of each (medians), {found['iterations']} iterations (`DEFAULT_TSNE`: "
              f"{dict(DEFAULT_TSNE)}), openTSNE {openTSNE.__version__}, one thread. In this run: "
              f"openTSNE's fit {theirs:.3f} s, ours {ours:.3f} s, **{ratio:.2f}x** (affinities "
              f"excluded, as in `benchmarks/tsne_descent.py`); the affinities themselves "
@@ -149,7 +156,7 @@ def text(found: dict, target: float) -> str:
                  f"Python around them) | {rest:.3f} | {100 * rest / ours:.1f} % | "
                  f"{ratio / (1 - rest / ours):.2f}x |")
     return "\n".join(lines) + ("\n\nThe compiled descent (`_descend`, one call per phase of "
-                               f"the fit) took {found['descend']:.3f} s; its phases are "
+                               f"the fit) took {found['descend']:.3f} s of our fit; its phases are "
                                "timed kernel by kernel from Python (`split_descent`, bitwise "
                                "the same map) and their shares of it stand for the seconds "
                                "above.\n")
@@ -159,14 +166,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--states", type=int, default=2000, help="states of the fit")
     parser.add_argument("--target", type=float, default=4.0, help="the ratio asked for")
+    parser.add_argument("--fits", type=int, default=5, help="fits of each, alternating")
     args = parser.parse_args()
-    if args.states < 100 or args.target <= 1:
-        parser.error(f"--states must be at least 100 and --target above 1, got {args.states} "
-                     f"and {args.target}")
+    if args.states < 100 or args.target <= 1 or args.fits < 1:
+        parser.error(f"--states must be at least 100, --target above 1 and --fits positive, "
+                     f"got {args.states}, {args.target} and {args.fits}")
     from replication.experiment.provenance import run_header
 
     print(run_header(" ".join(["python benchmarks/tsne_phases.py", *sys.argv[1:]])))
-    print(text(measure(args.states), args.target), end="")
+    print(text(measure(args.states, args.fits), args.target), end="")
 
 
 if __name__ == "__main__":
