@@ -82,8 +82,11 @@ def split_descent(y, P, gains, update, n_iter: int, rate: float, momentum: float
     return y
 
 
-def _recorded_fit(x: np.ndarray, perplexity: float, affinities) -> tuple[float, list, bytes]:
-    """Our fit, timed, with every compiled descent call's inputs and seconds recorded."""
+def _recorded_fit(x: np.ndarray, perplexity: float) -> tuple[float, list, bytes]:
+    """Our fit, timed (affinities excluded, and computed afresh: a fit scales them by the
+    exaggeration and back in place, which need not round back), with every compiled descent
+    call's inputs and seconds recorded."""
+    affinities = _affinities(x, perplexity, 1)
     calls, original = [], td.BarnesHutDescent._descend
 
     def recording(self, y, P, *args):
@@ -110,12 +113,12 @@ def measure(n: int, fits: int) -> dict:
     bench.timed_fit(td.TSNE, bench.cartpole_states(50, 0), 0)  # compile, or load the cache
     perplexity = _effective_perplexity(n, 30.0)
     start = time.perf_counter()
-    affinities = _affinities(x, perplexity, 1)
+    _affinities(x, perplexity, 1)
     t_affinities = time.perf_counter() - start
     theirs, ours, descend, seconds = [], [], [], dict.fromkeys(PHASES, 0.0)
     for _ in range(fits):
         t_theirs, their_map = bench.timed_fit(openTSNE.TSNE, x, 0)
-        t_ours, calls, our_map = _recorded_fit(x, perplexity, affinities)
+        t_ours, calls, our_map = _recorded_fit(x, perplexity)
         if our_map != their_map:
             raise AssertionError("our fit differs from openTSNE's")
         theirs.append(t_theirs)
