@@ -79,6 +79,7 @@ benchmarks: $(STAMP)
 	$(PY) benchmarks/rrt_step.py | tee benchmarks/.rrt.tmp && mv benchmarks/.rrt.tmp benchmarks/rrt_step_result.md
 	$(PY) benchmarks/highway.py | tee benchmarks/.highway.tmp && mv benchmarks/.highway.tmp benchmarks/highway_result.md
 	$(PY) benchmarks/highway_profile.py | tee benchmarks/.highway_profile.tmp && mv benchmarks/.highway_profile.tmp benchmarks/highway_profile_result.md
+	$(PY) benchmarks/compiled_math.py | tee benchmarks/.compiled_math.tmp && mv benchmarks/.compiled_math.tmp benchmarks/compiled_math_result.md
 	$(PY) benchmarks/tsne_descent.py | tee benchmarks/.tsne.tmp && mv benchmarks/.tsne.tmp benchmarks/tsne_descent_result.md
 	$(PY) benchmarks/tsne_phases.py | tee benchmarks/.tsne_phases.tmp && mv benchmarks/.tsne_phases.tmp benchmarks/tsne_phases_result.md
 	$(PY) benchmarks/codepaths.py | tee benchmarks/.codepaths.tmp && mv benchmarks/.codepaths.tmp benchmarks/codepaths_result.md
