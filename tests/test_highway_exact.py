@@ -211,3 +211,43 @@ def test_continuous_actions_are_identical_to_highway_envs_own(axes, clip, behavi
                          "lateral": lateral, "clip": clip}}
     actions = np.random.default_rng(seed).uniform(-1, 1, size=(10**4, longitudinal + lateral))
     assert _same_trajectories(env_id, 2, config, all_fast=False, actions=actions) > 0
+
+
+def test_the_road_steps_every_vehicle_at_once_where_it_applies_and_falls_back_elsewhere(
+        monkeypatch):
+    """`_step_all` runs on every simulation step of ``highway-fast-v0`` (the trajectories still
+    highway-env's own); it refuses, changing nothing, a road with history and a vehicle whose
+    speed is a float32 (highway-env's own update would round it otherwise)."""
+    from replication.fast import highway as fast
+
+    taken, original = [], fast._step_all
+    monkeypatch.setattr(fast, "_step_all", lambda road, dt: taken.append(original(road, dt))
+                        or taken[-1])
+    assert _same_trajectories("highway-fast-v0", 2, {"duration": 4}) > 0
+    assert taken and all(taken)
+    env, _ = make_highway("highway-fast-v0")
+    env.reset(seed=0)
+    road = env.unwrapped.road
+    before = [v.position.copy() for v in road.vehicles]
+    road.record_history = True
+    assert original(road, 0.2) is False
+    road.record_history = False
+    road.vehicles[1].speed = np.float32(road.vehicles[1].speed)
+    assert original(road, 0.2) is False
+    assert all(np.array_equal(a, v.position) for a, v in zip(before, road.vehicles))
+
+
+def test_a_wrong_lane_from_the_array_step_is_caught_by_the_trajectory_comparison(monkeypatch):
+    """The comparison with highway-env's env sees what `_step_all` gets wrong: here each
+    vehicle's closest lane taken one row off."""
+    from replication.fast import highway as fast
+
+    original = fast._closest_lanes
+
+    def off(table, position, heading):
+        rows = original(table, position, heading)
+        return None if rows is None else (rows + 1) % len(table[0])
+
+    monkeypatch.setattr(fast, "_closest_lanes", off)
+    with pytest.raises(AssertionError):
+        _same_trajectories("highway-fast-v0", 3, {"duration": 4})

@@ -6,7 +6,8 @@ highway-env is the proven one; otherwise it leaves highway-env's own code runnin
 
 The rewrites: lanes that remember their local coordinates (`MemoStraightLane`), a network that
 finds a position's closest lane from a table (`FastRoadNetwork`), a road that finds neighbours
-and collision candidates from arrays (`IndexedRoad`), a kinematic observation in numpy
+and collision candidates from arrays and steps every vehicle at once (`IndexedRoad`,
+`_step_all`: the kinematics and each vehicle's closest lane in arrays), a kinematic observation in numpy
 (`FastKinematicObservation`), and highway-env's IDM and steering code with scalar clips and
 cached kinematics (`FAST_VEHICLES`). `tests/test_highway_exact.py` proves them step by step
 against highway-env's own env.
@@ -210,6 +211,94 @@ def _near_pairs(vehicles: list, dt: float) -> list[list[int]]:
     return near
 
 
+def _lane_table(road: Any) -> tuple | None:
+    """The network's lanes as arrays for `_closest_lanes` (their indices and objects, starts,
+    directions, lengths and headings), or None unless every lane is a `MemoStraightLane` whose
+    coordinates are plain float sums (``_frame``); kept on the road, keyed by the lanes."""
+    lanes = [(( _from, _to, _id), lane) for _from, to_dict in road.network.graph.items()
+             for _to, lane_list in to_dict.items() for _id, lane in enumerate(lane_list)]
+    if type(road.network) is not FastRoadNetwork:
+        return None
+    key = tuple(id(lane) for _, lane in lanes)
+    cached = getattr(road, "_lane_arrays", None)
+    if cached is not None and cached[0] == key:
+        return cached[1]
+    table = None
+    if lanes and all(type(lane) is MemoStraightLane and lane._frame is not None
+                     for _, lane in lanes):
+        frames = np.array([lane._frame for _, lane in lanes], dtype=np.float64)
+        table = ([i for i, _ in lanes], [lane for _, lane in lanes], frames,
+                 np.array([float(lane.length) for _, lane in lanes]),
+                 np.array([lane.heading for _, lane in lanes], dtype=np.float64))
+    road._lane_arrays = (key, table)
+    return table
+
+
+def _closest_lanes(table: tuple, position: np.ndarray, heading: np.ndarray) -> np.ndarray | None:
+    """`FastRoadNetwork.get_closest_lane_index` of every vehicle at once: per vehicle the row
+    of the first smallest ``abs(r) + max(s - length, 0) + max(0 - s, 0) + 1.0 * angle``, with
+    `MemoStraightLane._coordinates`' plain sums and ``wrap_to_pi``'s remainder, elementwise
+    (the same roundings); None where a distance is NaN (highway-env's own rule then decides)."""
+    _, _, frames, length, lane_heading = table
+    d0 = position[:, :1] - frames[None, :, 0]
+    d1 = position[:, 1:] - frames[None, :, 1]
+    s = d0 * frames[None, :, 2] + d1 * frames[None, :, 3]
+    r = d0 * frames[None, :, 4] + d1 * frames[None, :, 5]
+    angle = np.abs(((heading[:, None] - lane_heading[None, :] + np.pi) % (2 * np.pi)) - np.pi)
+    d = np.abs(r) + np.maximum(s - length[None, :], 0) + np.maximum(0 - s, 0) + 1.0 * angle
+    if np.isnan(d).any():
+        return None
+    return np.argmin(d, axis=1)
+
+
+def _step_all(road: Any, dt: float) -> bool:
+    """Every vehicle's ``step(dt)`` at once, where all are `FAST_VEHICLES` on a network of
+    plain straight lanes without history: highway-env's ``Vehicle.step`` (after the IDM's
+    ``timer += dt``) in arrays, the same elementwise float64 operations in its order, its
+    ``clip_actions`` and impacts per vehicle, then each vehicle's closest lane
+    (`_closest_lanes`). False, having done nothing, where that does not apply."""
+    vehicles = road.vehicles
+    table = _lane_table(road) if vehicles and not road.record_history else None
+    if table is None or not all(type(v) in _FAST_TYPES for v in vehicles):
+        return False
+    if not all(type(v.position) is np.ndarray and v.position.dtype == np.float64
+               and v.position.shape == (2,) and type(v.speed) in _SCALARS
+               and type(v.heading) in _SCALARS for v in vehicles):
+        return False  # a float32 or another type would round otherwise in highway-env's code
+    for v in vehicles:
+        v.clip_actions()
+    steering = np.array([v.action["steering"] for v in vehicles], dtype=np.float64)
+    acceleration = np.array([v.action["acceleration"] for v in vehicles], dtype=np.float64)
+    speed = np.array([v.speed for v in vehicles], dtype=np.float64)
+    heading = np.array([v.heading for v in vehicles], dtype=np.float64)
+    half = np.array([v.LENGTH / 2 for v in vehicles], dtype=np.float64)
+    beta = np.arctan(1 / 2 * np.tan(steering))
+    angle = heading + beta
+    moved = np.stack([speed * np.cos(angle), speed * np.sin(angle)], axis=1) * dt
+    heading = heading + speed * np.sin(beta) / half * dt
+    new_speed = speed + acceleration * dt
+    position = np.empty((len(vehicles), 2))
+    for i, v in enumerate(vehicles):
+        if type(v) is _FAST_IDM:
+            v.timer += dt
+        v.position += moved[i]
+        if v.impact is not None:
+            v.position += v.impact
+            v.crashed = True
+            v.impact = None
+        v.heading = heading[i]
+        v.speed = new_speed[i] if type(v.speed) is np.float64 else float(new_speed[i])
+        position[i] = v.position
+    rows = _closest_lanes(table, position, heading)
+    indices, lanes = table[0], table[1]
+    for i, v in enumerate(vehicles):
+        if rows is None:
+            v.on_state_update()
+        else:
+            v.lane_index, v.lane = indices[rows[i]], lanes[rows[i]]
+    return True
+
+
 class IndexedRoad(Road):
     """highway-env's ``Road`` whose ``neighbour_vehicles`` reads per-lane tables of every
     vehicle's lane coordinates, computed once per lane and simulation step instead of once per
@@ -223,10 +312,12 @@ class IndexedRoad(Road):
     """The network's `MemoStraightLane` objects, whose answers `step` drops."""
 
     def step(self, dt: float) -> None:
-        """``Road.step``: every vehicle steps, then every pair and object is checked for a
-        collision in ``Road.step``'s order, except the pairs `_near_pairs` proves apart."""
-        for vehicle in self.vehicles:
-            vehicle.step(dt)
+        """``Road.step``: every vehicle steps (all at once in arrays, `_step_all`, where it
+        applies), then every pair and object is checked for a collision in ``Road.step``'s
+        order, except the pairs `_near_pairs` proves apart."""
+        if not _step_all(self, dt):
+            for vehicle in self.vehicles:
+                vehicle.step(dt)
         near = _near_pairs(self.vehicles, dt)
         for i, vehicle in enumerate(self.vehicles):
             for j in near[i]:
@@ -475,6 +566,10 @@ def _fast_vehicle_classes() -> dict:
 
 
 FAST_VEHICLES = _fast_vehicle_classes()
+_FAST_TYPES = frozenset(FAST_VEHICLES.values())
+_SCALARS = (float, int, np.float64)
+"""The types of speed and heading whose update `_step_all` computes as highway-env does."""
+_FAST_IDM = next(c for c in _FAST_TYPES if c.__name__ == "FastIDMVehicle")
 
 
 
