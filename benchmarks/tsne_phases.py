@@ -141,11 +141,13 @@ def text(found: dict, target: float) -> str:
     n, ours, theirs = found["n"], found["ours"], found["theirs"]
     descent = sum(found["phases"].values())
     ratio = theirs / ours
-    lines = [f"{n} states, {found['fits']} fits of each (medians), {found['iterations']} iterations (`DEFAULT_TSNE`: "
+    gone = 100 * max(0.0, 1 - ratio / target)
+    lines = [f"{n} states, {found['fits']} fits of each (medians), {found['iterations']} "
+             "iterations (`DEFAULT_TSNE`: "
              f"{dict(DEFAULT_TSNE)}), openTSNE {openTSNE.__version__}, one thread. In this run: "
              f"openTSNE's fit {theirs:.3f} s, ours {ours:.3f} s, **{ratio:.2f}x** (affinities "
              f"excluded, as in `benchmarks/tsne_descent.py`); the affinities themselves "
-             f"{found['affinities']:.3f} s. {target:g}x needs **{100 * max(0.0, 1 - ratio / target):.0f} %**"
+             f"{found['affinities']:.3f} s. {target:g}x needs **{gone:.0f} %**"
              f" of our fit gone.\n",
              "| phase of our fit | seconds | share of our fit | the ratio if it took no time "
              "(Amdahl's bound) |", "|---|---|---|---|"]
@@ -159,7 +161,8 @@ def text(found: dict, target: float) -> str:
                  f"Python around them) | {rest:.3f} | {100 * rest / ours:.1f} % | "
                  f"{ratio / (1 - rest / ours):.2f}x |")
     return "\n".join(lines) + ("\n\nThe compiled descent (`_descend`, one call per phase of "
-                               f"the fit) took {found['descend']:.3f} s of our fit; its phases are "
+                               f"the fit) took {found['descend']:.3f} s of our fit; its "
+                               "phases are "
                                "timed kernel by kernel from Python (`split_descent`, bitwise "
                                "the same map) and their shares of it stand for the seconds "
                                "above.\n")

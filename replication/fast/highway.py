@@ -7,10 +7,10 @@ highway-env is the proven one; otherwise it leaves highway-env's own code runnin
 The rewrites: lanes that remember their local coordinates (`MemoStraightLane`), a network that
 finds a position's closest lane from a table (`FastRoadNetwork`), a road that finds neighbours
 and collision candidates from arrays and steps every vehicle at once (`IndexedRoad`,
-`_step_all`: the kinematics and each vehicle's closest lane in arrays), a kinematic observation in numpy
-(`FastKinematicObservation`), and highway-env's IDM and steering code with scalar clips and
-cached kinematics (`FAST_VEHICLES`). `tests/test_highway_exact.py` proves them step by step
-against highway-env's own env.
+`_step_all`: the kinematics and each vehicle's closest lane in arrays), a kinematic
+observation in numpy (`FastKinematicObservation`), and highway-env's IDM and steering code with
+scalar clips and cached kinematics (`FAST_VEHICLES`). `tests/test_highway_exact.py` proves
+them step by step against highway-env's own env.
 """
 
 from __future__ import annotations
