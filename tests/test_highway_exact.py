@@ -215,16 +215,19 @@ def test_continuous_actions_are_identical_to_highway_envs_own(axes, clip, behavi
 
 def test_the_road_steps_every_vehicle_at_once_where_it_applies_and_falls_back_elsewhere(
         monkeypatch):
-    """`_step_all` runs on every simulation step of ``highway-fast-v0`` (the trajectories still
-    highway-env's own); it refuses, changing nothing, a road with history and a vehicle whose
-    speed is a float32 (highway-env's own update would round it otherwise)."""
+    """`_step_all` and `_act_all` run on every simulation step of ``highway-fast-v0`` (the
+    trajectories still highway-env's own); they refuse, changing nothing, a vehicle whose speed
+    is a float32 (highway-env's own update would round it otherwise), and `_step_all` a road
+    with history."""
     from replication.fast import highway as fast
 
     taken, original = [], fast._step_all
     monkeypatch.setattr(fast, "_step_all", lambda road, dt: taken.append(original(road, dt))
                         or taken[-1])
+    acted, act_all = [], fast._act_all
+    monkeypatch.setattr(fast, "_act_all", lambda road: acted.append(act_all(road)) or acted[-1])
     assert _same_trajectories("highway-fast-v0", 2, {"duration": 4}) > 0
-    assert taken and all(taken)
+    assert taken and all(taken) and acted and all(acted)
     env, _ = make_highway("highway-fast-v0")
     env.reset(seed=0)
     road = env.unwrapped.road
@@ -233,7 +236,7 @@ def test_the_road_steps_every_vehicle_at_once_where_it_applies_and_falls_back_el
     assert original(road, 0.2) is False
     road.record_history = False
     road.vehicles[1].speed = np.float32(road.vehicles[1].speed)
-    assert original(road, 0.2) is False
+    assert original(road, 0.2) is False and act_all(road) is False
     assert all(np.array_equal(a, v.position) for a, v in zip(before, road.vehicles))
 
 
@@ -249,5 +252,21 @@ def test_a_wrong_lane_from_the_array_step_is_caught_by_the_trajectory_comparison
         return None if rows is None else (rows + 1) % len(table[0])
 
     monkeypatch.setattr(fast, "_closest_lanes", off)
+    with pytest.raises(AssertionError):
+        _same_trajectories("highway-fast-v0", 3, {"duration": 4})
+
+
+def test_a_wrong_steering_from_the_array_act_is_caught_by_the_trajectory_comparison(monkeypatch):
+    """The comparison with highway-env's env sees what `_steering_all` gets wrong: here every
+    steering angle's sign."""
+    from replication.fast import highway as fast
+
+    original = fast._steering_all
+
+    def off(road, vehicles, table):
+        angles = original(road, vehicles, table)
+        return None if angles is None else [-a for a in angles]
+
+    monkeypatch.setattr(fast, "_steering_all", off)
     with pytest.raises(AssertionError):
         _same_trajectories("highway-fast-v0", 3, {"duration": 4})

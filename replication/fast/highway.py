@@ -6,8 +6,9 @@ highway-env is the proven one; otherwise it leaves highway-env's own code runnin
 
 The rewrites: lanes that remember their local coordinates (`MemoStraightLane`), a network that
 finds a position's closest lane from a table (`FastRoadNetwork`), a road that finds neighbours
-and collision candidates from arrays and steps every vehicle at once (`IndexedRoad`,
-`_step_all`: the kinematics and each vehicle's closest lane in arrays), a kinematic
+and collision candidates from arrays, and steers and steps every vehicle at once
+(`IndexedRoad`; `_act_all`: every steering angle in arrays after the lane decisions in vehicle
+order; `_step_all`: the kinematics and each vehicle's closest lane in arrays), a kinematic
 observation in numpy (`FastKinematicObservation`), and highway-env's IDM and steering code with
 scalar clips and cached kinematics (`FAST_VEHICLES`). `tests/test_highway_exact.py` proves
 them step by step against highway-env's own env.
@@ -299,6 +300,72 @@ def _step_all(road: Any, dt: float) -> bool:
     return True
 
 
+def _steering_all(road: Any, vehicles: list, table: tuple) -> list | None:
+    """`_steering_control` of each of `vehicles` toward its target lane, all at once: the same
+    elementwise float64 operations in its order (``not_zero``, the scalar clips and
+    ``wrap_to_pi`` as array operations that round alike); None where a target lane is not one
+    of the table's."""
+    rows_of = getattr(road, "_rows_of", None)
+    if rows_of is None or rows_of[0] is not table:
+        rows_of = road._rows_of = (table, {index: r for r, index in enumerate(table[0])})
+    try:
+        rows = np.array([rows_of[1][v.target_lane_index] for v in vehicles], dtype=np.int64)
+    except (KeyError, TypeError):
+        return None
+    frames, lane_heading = table[2][rows], table[4][rows]
+    position = np.array([v.position for v in vehicles], dtype=np.float64)
+    speed = np.array([v.speed for v in vehicles], dtype=np.float64)
+    heading = np.array([v.heading for v in vehicles], dtype=np.float64)
+    constants = np.array([(v.KP_LATERAL, v.KP_HEADING, v.LENGTH, v.MAX_STEERING_ANGLE)
+                          for v in vehicles], dtype=np.float64)
+    d0, d1 = position[:, 0] - frames[:, 0], position[:, 1] - frames[:, 1]
+    lateral = d0 * frames[:, 4] + d1 * frames[:, 5]
+    not_zero = np.where(np.abs(speed) > 1e-2, speed, np.where(speed >= 0, 1e-2, -1e-2))
+    lateral_speed_command = -constants[:, 0] * lateral
+    heading_command = np.arcsin(np.clip(lateral_speed_command / not_zero, -1, 1))
+    heading_ref = lane_heading + np.clip(heading_command, -np.pi / 4, np.pi / 4)
+    heading_rate_command = constants[:, 1] * (((heading_ref - heading + np.pi) % (2 * np.pi))
+                                              - np.pi)
+    slip_angle = np.arcsin(np.clip(constants[:, 2] / 2 / not_zero * heading_rate_command, -1, 1))
+    steering = np.clip(np.arctan(2 * np.tan(slip_angle)), -constants[:, 3], constants[:, 3])
+    return steering.tolist()
+
+
+def _act_all(road: Any) -> bool:
+    """``Road.act`` with every vehicle's steering computed at once (`_steering_all`), where all
+    are `FAST_VEHICLES` on plain straight lanes: first each vehicle's lane decisions in vehicle
+    order (``follow_road``, MOBIL and its aborts, which read the targets of the vehicles before
+    it), then the steering of all, then each vehicle's speed command and stored action in
+    vehicle order. A vehicle's act reads no other vehicle's action or speed command, and its
+    steering only its own target lane, so the order of what it computes is highway-env's. False,
+    having done nothing, where that does not apply."""
+    vehicles = road.vehicles
+    table = _lane_table(road) if vehicles else None
+    if table is None or not all(type(v) in _FAST_TYPES and type(v.speed) in _SCALARS
+                                and type(v.heading) in _SCALARS
+                                and type(v.position) is np.ndarray
+                                and v.position.dtype == np.float64
+                                and v.position.shape == (2,) for v in vehicles):
+        return False
+    acting = [v for v in vehicles if not (type(v) is _FAST_IDM and v.crashed)]
+    for v in acting:
+        v.follow_road()
+        if type(v) is _FAST_IDM and v.enable_lane_change:
+            v.change_lane_policy()
+    steering = _steering_all(road, acting, table)
+    if steering is None:
+        steering = [v.steering_control(v.target_lane_index) for v in acting]
+    for v, angle in zip(acting, steering):
+        if type(v) is _FAST_IDM:
+            _idm_finish(v, angle)
+        else:  # ControlledVehicle.act without a meta-action
+            action = {"steering": angle, "acceleration": v.speed_control(v.target_speed)}
+            action["steering"] = np.clip(action["steering"], -v.MAX_STEERING_ANGLE,
+                                         v.MAX_STEERING_ANGLE)
+            HighwayVehicle.act(v, action)
+    return True
+
+
 class IndexedRoad(Road):
     """highway-env's ``Road`` whose ``neighbour_vehicles`` reads per-lane tables of every
     vehicle's lane coordinates, computed once per lane and simulation step instead of once per
@@ -310,6 +377,13 @@ class IndexedRoad(Road):
 
     memo_lanes: list = []
     """The network's `MemoStraightLane` objects, whose answers `step` drops."""
+
+    def act(self) -> None:
+        """``Road.act``: every vehicle acts, its steering computed with all others' at once
+        (`_act_all`) where that applies."""
+        if not _act_all(self):
+            for vehicle in self.vehicles:
+                vehicle.act()
 
     def step(self, dt: float) -> None:
         """``Road.step``: every vehicle steps (all at once in arrays, `_step_all`, where it
@@ -457,12 +531,17 @@ def _idm_act(self, action: Any = None) -> None:
     """``IDMVehicle.act`` with scalar clips."""
     if self.crashed:
         return
-    action = {}
     self.follow_road()
     if self.enable_lane_change:
         self.change_lane_policy()
-    action["steering"] = _clip(self.steering_control(self.target_lane_index),
-                               -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
+    _idm_finish(self, self.steering_control(self.target_lane_index))
+
+
+def _idm_finish(self, steering: float) -> None:
+    """The rest of ``IDMVehicle.act`` once the lane decisions are made and `steering` computed:
+    the IDM acceleration in the current (and target) lane, clipped, and the stored action."""
+    action = {}
+    action["steering"] = _clip(steering, -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
     front_vehicle, rear_vehicle = self.road.neighbour_vehicles(self, self.lane_index)
     action["acceleration"] = self.acceleration(
         ego_vehicle=self, front_vehicle=front_vehicle, rear_vehicle=rear_vehicle)
