@@ -216,10 +216,10 @@ def _lane_table(road: Any) -> tuple | None:
     """The network's lanes as arrays for `_closest_lanes` (their indices and objects, starts,
     directions, lengths and headings), or None unless every lane is a `MemoStraightLane` whose
     coordinates are plain float sums (``_frame``); kept on the road, keyed by the lanes."""
-    lanes = [(( _from, _to, _id), lane) for _from, to_dict in road.network.graph.items()
-             for _to, lane_list in to_dict.items() for _id, lane in enumerate(lane_list)]
     if type(road.network) is not FastRoadNetwork:
         return None
+    lanes = [((_from, _to, _id), lane) for _from, to_dict in road.network.graph.items()
+             for _to, lane_list in to_dict.items() for _id, lane in enumerate(lane_list)]
     key = tuple(id(lane) for _, lane in lanes)
     cached = getattr(road, "_lane_arrays", None)
     if cached is not None and cached[0] == key:
