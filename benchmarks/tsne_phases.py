@@ -18,7 +18,6 @@ import sys
 import time
 from pathlib import Path
 
-import numba
 import numpy as np
 import openTSNE
 
@@ -29,27 +28,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import tsne_descent as bench  # noqa: E402  (benchmarks/tsne_descent.py: the states, the fits)
 
 PHASES = ("tree", "layout", "Z order", "repulsion", "normalization and attraction", "update")
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _repulsions(y, order, nodes, skip, m, theta, gradient, sums):
-    """`_gradient`'s repulsion loop: every point's traversal, in `order`."""
-    for i in order:
-        sums[i] = td._repulsion(y, i, nodes, skip, m, theta, gradient)
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _normalized_attraction(y, indptr, indices, p, gradient, sums):
-    """`_gradient` after the repulsion: the sum of q in point order, the normalization, the
-    attraction."""
-    sum_q = 0.0
-    for i in range(y.shape[0]):
-        sum_q += sums[i]
-    inverse = 1.0 / (sum_q + td.EPSILON)
-    for i in range(y.shape[0]):
-        gradient[i, 0] = gradient[i, 0] * inverse
-        gradient[i, 1] = gradient[i, 1] * inverse
-    td._attraction(y, indptr, indices, p, gradient)
 
 
 def split_descent(y, P, gains, update, n_iter: int, rate: float, momentum: float,
@@ -70,9 +48,9 @@ def split_descent(y, P, gains, update, n_iter: int, rate: float, momentum: float
         t2 = time.perf_counter()
         z = td._morton_order(y, ctr[0], length[0])
         t3 = time.perf_counter()
-        _repulsions(y, z, nodes, skip, m, theta, gradient, sums)
+        td._repulsions(y, z, nodes, skip, m, theta, gradient, sums)
         t4 = time.perf_counter()
-        _normalized_attraction(y, P.indptr, P.indices, P.data, gradient, sums)
+        td._normalized_attraction(y, P.indptr, P.indices, P.data, gradient, sums)
         t5 = time.perf_counter()
         td._step(y, gradient, gains, update, rate, momentum, min_gain, max_step_norm)
         t6 = time.perf_counter()

@@ -252,6 +252,15 @@ def _closest_lanes(table: tuple, position: np.ndarray, heading: np.ndarray) -> n
     return np.argmin(d, axis=1)
 
 
+def _all_plain(vehicles: list) -> bool:
+    """Whether every vehicle is one of `FAST_VEHICLES` with a float64 2-vector position and a
+    speed and heading of `_SCALARS` (a float32 or another type would round otherwise in
+    highway-env's own code): what `_step_all` and `_act_all` compute in arrays."""
+    return all(type(v) in _FAST_TYPES and type(v.position) is np.ndarray
+               and v.position.dtype == np.float64 and v.position.shape == (2,)
+               and type(v.speed) in _SCALARS and type(v.heading) in _SCALARS for v in vehicles)
+
+
 def _step_all(road: Any, dt: float) -> bool:
     """Every vehicle's ``step(dt)`` at once, where all are `FAST_VEHICLES` on a network of
     plain straight lanes without history: highway-env's ``Vehicle.step`` (after the IDM's
@@ -260,12 +269,8 @@ def _step_all(road: Any, dt: float) -> bool:
     (`_closest_lanes`). False, having done nothing, where that does not apply."""
     vehicles = road.vehicles
     table = _lane_table(road) if vehicles and not road.record_history else None
-    if table is None or not all(type(v) in _FAST_TYPES for v in vehicles):
+    if table is None or not _all_plain(vehicles):
         return False
-    if not all(type(v.position) is np.ndarray and v.position.dtype == np.float64
-               and v.position.shape == (2,) and type(v.speed) in _SCALARS
-               and type(v.heading) in _SCALARS for v in vehicles):
-        return False  # a float32 or another type would round otherwise in highway-env's code
     for v in vehicles:
         v.clip_actions()
     steering = np.array([v.action["steering"] for v in vehicles], dtype=np.float64)
@@ -341,11 +346,7 @@ def _act_all(road: Any) -> bool:
     having done nothing, where that does not apply."""
     vehicles = road.vehicles
     table = _lane_table(road) if vehicles else None
-    if table is None or not all(type(v) in _FAST_TYPES and type(v.speed) in _SCALARS
-                                and type(v.heading) in _SCALARS
-                                and type(v.position) is np.ndarray
-                                and v.position.dtype == np.float64
-                                and v.position.shape == (2,) for v in vehicles):
+    if table is None or not _all_plain(vehicles):
         return False
     acting = [v for v in vehicles if not (type(v) is _FAST_IDM and v.crashed)]
     for v in acting:

@@ -279,17 +279,30 @@ def _gradient(y, indptr, indices, p, theta, tree, stack, gradient):
         return False
     m = _thread(com, length, count, leaf, child, stack, order, size, nodes, skip)
     sums = np.empty(y.shape[0])
-    for i in _morton_order(y, ctr[0], length[0]):
+    _repulsions(y, _morton_order(y, ctr[0], length[0]), nodes, skip, m, theta, gradient, sums)
+    _normalized_attraction(y, indptr, indices, p, gradient, sums)
+    return True
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _repulsions(y, order, nodes, skip, m, theta, gradient, sums):
+    """Every point's `_repulsion`, visited in `order` (its sum of q into ``sums``)."""
+    for i in order:
         sums[i] = _repulsion(y, i, nodes, skip, m, theta, gradient)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _normalized_attraction(y, indptr, indices, p, gradient, sums):
+    """The repulsion normalized by the sum of q (summed in openTSNE's order, point 0 first),
+    then the attraction added."""
     sum_q = 0.0
-    for i in range(y.shape[0]):  # summed in openTSNE's order, point 0 first
+    for i in range(y.shape[0]):
         sum_q += sums[i]
     inverse = 1.0 / (sum_q + EPSILON)
     for i in range(y.shape[0]):
         gradient[i, 0] = gradient[i, 0] * inverse
         gradient[i, 1] = gradient[i, 1] * inverse
     _attraction(y, indptr, indices, p, gradient)
-    return True
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
