@@ -14,9 +14,12 @@ from replication.fast.highway import FAST_VEHICLES, FastKinematicObservation, In
 
 
 def _same_trajectories(env_id: str, episodes: int, config: dict, all_fast: bool = True,
-                       actions: np.ndarray | None = None) -> int:
+                       actions: np.ndarray | None = None, prepare=None,
+                       ends: list | None = None) -> int:
     """Steps both envs through `episodes` episodes (reset seeds 0, 1, ...) on the same `actions`
-    (default: random meta-actions), asserting every observation, reward and flag equal."""
+    (default: random meta-actions), asserting every observation, reward and flag equal.
+    `prepare(env)`, if given, edits both envs' scenes alike after each reset; `ends`, if given,
+    collects each episode's last ``(crashed, on_road)`` of our ego."""
     theirs = gym.make(env_id, config=config)
     ours, _ = make_highway(env_id, config)
     if actions is None:
@@ -25,6 +28,8 @@ def _same_trajectories(env_id: str, episodes: int, config: dict, all_fast: bool 
     for episode in range(episodes):
         o_theirs, _ = theirs.reset(seed=episode)
         o_ours, _ = ours.reset(seed=episode)
+        if prepare is not None:
+            prepare(theirs.unwrapped), prepare(ours.unwrapped)
         assert np.array_equal(o_theirs, o_ours), episode
         done = False
         while not done:
@@ -36,6 +41,8 @@ def _same_trajectories(env_id: str, episodes: int, config: dict, all_fast: bool 
             assert np.array_equal(t[0], o[0]), (episode, steps)
             assert (t[1], t[2], t[3]) == (o[1], o[2], o[3]), (episode, steps)
             done = t[2] or t[3]
+        if ends is not None:
+            ends.append((ours.unwrapped.vehicle.crashed, ours.unwrapped.vehicle.on_road))
     assert isinstance(ours.unwrapped.road, IndexedRoad)
     fast = set(FAST_VEHICLES.values())
     assert all(type(v) in fast for v in ours.unwrapped.road.vehicles) or not all_fast
@@ -270,3 +277,151 @@ def test_a_wrong_steering_from_the_array_act_is_caught_by_the_trajectory_compari
     monkeypatch.setattr(fast, "_steering_all", off)
     with pytest.raises(AssertionError):
         _same_trajectories("highway-fast-v0", 3, {"duration": 4})
+
+
+def _branch_lines(function, markers: dict) -> dict:
+    """name -> line number in `function`'s source of the n-th line containing a text, for
+    ``markers`` of name -> (text, n)."""
+    import inspect
+
+    lines, first = inspect.getsourcelines(function)
+    found = {}
+    for name, (text, n) in markers.items():
+        hits = [first + k for k, line in enumerate(lines) if text in line]
+        found[name] = hits[n]
+    return found
+
+
+def _lines_run(functions: list):
+    """A context manager recording the (code, line) pairs run in `functions`' code objects."""
+    import contextlib
+    import sys
+
+    codes = {f.__code__ for f in functions}
+    seen: set = set()
+
+    def local(frame, event, arg):
+        if event == "line":
+            seen.add((frame.f_code, frame.f_lineno))
+        return local
+
+    def tracer(frame, event, arg):
+        return local if frame.f_code in codes else None
+
+    @contextlib.contextmanager
+    def running():
+        previous = sys.gettrace()
+        sys.settrace(tracer)
+        try:
+            yield seen
+        finally:
+            sys.settrace(previous)
+
+    return running()
+
+
+def _routes_slow_and_a_forbidden_lane(env) -> None:
+    """Edits a fresh scene alike in both envs so that MOBIL's rarer branches come up: every
+    third IDM vehicle gets a route to a lane of the road (its route branch), every second one a
+    politeness of 0.5 (highway-env's default 0 hides the followers' terms), one vehicle moves
+    below 1 m/s with its lane-change timer run out, and the leftmost lane is forbidden."""
+    from highway_env.vehicle.behavior import IDMVehicle
+
+    road = env.road
+    lanes = road.network.graph["0"]["1"]
+    lanes[0].forbidden = True
+    others = [v for v in road.vehicles if isinstance(v, IDMVehicle)]
+    for k, v in enumerate(others[::3]):
+        v.route = [("0", "1", k % len(lanes))]
+    for v in others[1::2]:
+        v.POLITENESS = 0.5
+    others[1].speed, others[1].timer = 0.5, 2.0
+
+
+def test_every_branch_of_mobil_and_the_lane_change_policy_is_taken_in_identical_episodes():
+    """highway-env's own ``change_lane_policy`` and ``mobil``, traced in its env while ours runs
+    beside it on the same actions: every branch is taken (an abort, a side lane not reachable,
+    a vehicle too slow, a route in the wrong direction and one that brakes too hard, braking
+    imposed on the new follower, too small a gain, a lane change accepted, a timer not run
+    out), and every observation, reward and flag is the same, MOBIL at once in ours."""
+    from highway_env.vehicle.behavior import IDMVehicle
+
+    policy = _branch_lines(IDMVehicle.change_lane_policy, {
+        "abort": ("self.target_lane_index = self.lane_index", 0), "not due": ("return", 1),
+        "not reachable": ("continue", 0), "too slow": ("continue", 1),
+        "accepted": ("self.target_lane_index = lane_index", 0)})
+    mobil = _branch_lines(IDMVehicle.mobil, {
+        "new follower brakes": ("return False", 0), "wrong direction": ("return False", 1),
+        "route brakes": ("return False", 2), "no gain": ("return False", 3),
+        "all clear": ("return True", 0)})
+    with _lines_run([IDMVehicle.change_lane_policy, IDMVehicle.mobil]) as seen:
+        steps = _same_trajectories("highway-fast-v0", 6, {"duration": 8},
+                                   prepare=_routes_slow_and_a_forbidden_lane)
+    lines = {line for _, line in seen}
+    missing = [name for name, line in {**policy, **mobil}.items() if line not in lines]
+    assert steps > 0 and not missing, missing
+
+
+def test_crashes_and_off_road_ends_are_identical_to_highway_envs_own():
+    """Episodes that end in a crash and episodes that end off the road (``offroad_terminal``,
+    a steering ego) both come up, every step the same as highway-env's."""
+    ends: list = []
+    config = {"duration": 20, "offroad_terminal": True,
+              "action": {"type": "ContinuousAction", "longitudinal": True, "lateral": True}}
+    actions = np.random.default_rng(3).uniform(-1, 1, size=(10**4, 2))
+    _same_trajectories("highway-fast-v0", 8, config, all_fast=False, actions=actions, ends=ends)
+    _same_trajectories("highway-fast-v0", 8, {"duration": 20}, ends=ends)
+    assert any(crashed for crashed, _ in ends), ends
+    assert any(not on_road and not crashed for crashed, on_road in ends), ends
+
+
+def _abort_scene(env) -> list:
+    """Four vehicles on three lanes, all at 25 m/s: the ego far ahead; then j (lane 0) and, 30 m
+    behind it, i (lane 2), both changing into lane 1; k (lane 2), 30 m ahead of j, changing
+    into lane 1 too. j sees k within its desired gap and aborts; i sees j within its gap but k
+    beyond it. Returns [ego, j, i, k] (road order)."""
+    road = env.road
+    lanes = road.network.graph["0"]["1"]
+    ego, j, i, k = road.vehicles[:4]
+    del road.vehicles[4:]
+    for v, lane, x in ((ego, 1, 400.0), (j, 0, 130.0), (i, 2, 100.0), (k, 2, 160.0)):
+        v.lane_index = ("0", "1", lane)
+        v.lane = lanes[lane]
+        v.position = lanes[lane].position(x, 0.0)
+        v.heading, v.speed = lanes[lane].heading_at(x), 25.0
+        v.target_lane_index = ("0", "1", 1) if v is not ego else v.lane_index
+    return [ego, j, i, k]
+
+
+def test_an_abort_reads_the_targets_the_vehicles_before_it_have_just_decided(monkeypatch):
+    """The one order-dependent check of ``Road.act``: j, acting before i, aborts its change into
+    lane 1, so i, which would abort for j's old target, goes on. Ours replays the aborts in
+    vehicle order and keeps highway-env's decisions; reading every target as it stood before
+    the act (what deciding all at once would read) makes i abort, and is caught."""
+    from replication.fast import highway as fast
+
+    def decisions(env_id_env):
+        road = env_id_env.road
+        _abort_scene(env_id_env)
+        road.act()
+        return [(v.target_lane_index, v.action["acceleration"]) for v in road.vehicles]
+
+    theirs = gym.make("highway-fast-v0", config={"lanes_count": 3})
+    ours, _ = make_highway("highway-fast-v0", {"lanes_count": 3})
+    theirs.reset(seed=0), ours.reset(seed=0)
+    expected = decisions(theirs.unwrapped)
+    assert [t[2] for t, _ in expected[1:]] == [0, 1, 1]  # j aborted; i and k go on
+    assert decisions(ours.unwrapped) == expected
+
+    start = {}
+    lane_decisions, aborts = fast._lane_decisions, fast._aborts
+
+    def at_once(road, acting, scene):
+        start["targets"] = [v.target_lane_index for v in road.vehicles]
+        lane_decisions(road, acting, scene)
+
+    monkeypatch.setattr(fast, "_lane_decisions", at_once)
+    monkeypatch.setattr(fast, "_aborts", lambda v, vs, seen: aborts(v, vs, start["targets"]))
+    ours.reset(seed=0)
+    wrong = decisions(ours.unwrapped)
+    assert wrong != expected and wrong[2][0][2] == 2  # i aborted too

@@ -305,16 +305,22 @@ def _step_all(road: Any, dt: float) -> bool:
     return True
 
 
+def _rows_of(road: Any, table: tuple) -> dict:
+    """Lane index -> row of `table`, kept on the road while the table is the same."""
+    rows_of = getattr(road, "_rows_of", None)
+    if rows_of is None or rows_of[0] is not table:
+        rows_of = road._rows_of = (table, {index: r for r, index in enumerate(table[0])})
+    return rows_of[1]
+
+
 def _steering_all(road: Any, vehicles: list, table: tuple) -> list | None:
     """`_steering_control` of each of `vehicles` toward its target lane, all at once: the same
     elementwise float64 operations in its order (``not_zero``, the scalar clips and
     ``wrap_to_pi`` as array operations that round alike); None where a target lane is not one
     of the table's."""
-    rows_of = getattr(road, "_rows_of", None)
-    if rows_of is None or rows_of[0] is not table:
-        rows_of = road._rows_of = (table, {index: r for r, index in enumerate(table[0])})
+    rows_of = _rows_of(road, table)
     try:
-        rows = np.array([rows_of[1][v.target_lane_index] for v in vehicles], dtype=np.int64)
+        rows = np.array([rows_of[v.target_lane_index] for v in vehicles], dtype=np.int64)
     except (KeyError, TypeError):
         return None
     frames, lane_heading = table[2][rows], table[4][rows]
@@ -336,28 +342,231 @@ def _steering_all(road: Any, vehicles: list, table: tuple) -> list | None:
     return steering.tolist()
 
 
+class _Scene:
+    """Every vehicle's state and coordinates in every lane of `table` as arrays, for one
+    ``Road.act`` (which moves nothing: positions, speeds, headings and lanes stay; only targets
+    and actions change), with `MemoStraightLane._coordinates`' plain sums elementwise.
+    ``ok`` is False where a vehicle's lane is not one of the table's."""
+
+    def __init__(self, road: Any, table: tuple) -> None:
+        vehicles, lanes, frames, length = road.vehicles, table[1], table[2], table[3]
+        self.vehicles, self.rows_of = vehicles, _rows_of(road, table)
+        self.index = {id(v): i for i, v in enumerate(vehicles)}
+        rows = [self.rows_of.get(v.lane_index, -1) for v in vehicles]
+        self.ok = all(r >= 0 and lanes[r] is v.lane for r, v in zip(rows, vehicles))
+        self.lane_row = np.array(rows, dtype=np.int64)
+        position = np.array([v.position for v in vehicles], dtype=np.float64)
+        self.speed = np.array([v.speed for v in vehicles], dtype=np.float64)
+        heading = np.array([v.heading for v in vehicles], dtype=np.float64)
+        self.direction = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+        self.velocity = self.speed[:, None] * self.direction
+        d0 = position[None, :, 0] - frames[:, 0, None]
+        d1 = position[None, :, 1] - frames[:, 1, None]
+        self.s = d0 * frames[:, 2, None] + d1 * frames[:, 3, None]
+        lateral = np.abs(d0 * frames[:, 4, None] + d1 * frames[:, 5, None])
+        width = np.array([lane.width for lane in lanes], dtype=np.float64)[:, None]
+        margin = np.array([lane.VEHICLE_LENGTH for lane in lanes], dtype=np.float64)[:, None]
+        self.on = (lateral <= width / 2 + 1) & (-margin <= self.s) & (self.s < length[:, None]
+                                                                       + margin)
+        forbidden = np.array([bool(lane.forbidden) for lane in lanes])[:, None]
+        self.reachable = (~forbidden & (lateral <= 2 * width) & (0 <= self.s)
+                          & (self.s < length[:, None] + margin))
+        self.wanted = np.array([_wanted_speed(v) for v in vehicles], dtype=np.float64)
+
+    def neighbours(self, ego: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``Road.neighbour_vehicles`` of each vehicle ``ego[q]`` in lane row ``rows[q]`` (a
+        road without objects or connected-lane search): among the other vehicles on the lane,
+        the front one is the nearest at or ahead of the ego's ``s`` (the last of equals), the
+        rear one the nearest behind (the first of equals); indices, -1 for none."""
+        queries, count = np.arange(len(ego)), self.s.shape[1]
+        s_q, own = self.s[rows], self.s[rows, ego]
+        on = self.on[rows]
+        on[queries, ego] = False
+        ahead, behind = on & (own[:, None] <= s_q), on & (s_q < own[:, None])
+        nearest = np.where(ahead, s_q, np.inf).min(axis=1)
+        ties = ahead & (s_q == nearest[:, None])
+        front = np.where(ties.any(axis=1), count - 1 - np.argmax(ties[:, ::-1], axis=1), -1)
+        nearest = np.where(behind, s_q, -np.inf).max(axis=1)
+        ties = behind & (s_q == nearest[:, None])
+        rear = np.where(ties.any(axis=1), np.argmax(ties, axis=1), -1)
+        return front, rear
+
+    def accelerations(self, constants: np.ndarray, ego: np.ndarray,
+                      front: np.ndarray) -> np.ndarray:
+        """``IDMVehicle.acceleration(ego_vehicle, front_vehicle)`` of the vehicle whose
+        (COMFORT_ACC_MAX, COMFORT_ACC_MIN, DELTA, DISTANCE_WANTED, TIME_WANTED) are
+        ``constants[q]``, for each query: ``np.power``, ``not_zero`` and the clips elementwise,
+        the projected dot a plain sum (`_dot_is_plain`); 0 where ``ego[q]`` is -1 (none), no
+        gap term where ``front[q]`` is -1."""
+        comfort, comfort_min, delta, d0, tau = constants.T
+        e, f = np.where(ego >= 0, ego, 0), np.where(front >= 0, front, 0)
+        v = self.speed[e]
+        acc = comfort * (1 - np.power(np.where(0 > v, 0.0, v) / np.abs(_not_zero(self.wanted[e])),
+                                      delta))
+        rows = self.lane_row[e]
+        d = self.s[rows, f] - self.s[rows, e]
+        dv_xy = self.velocity[e] - self.velocity[f]
+        dv = dv_xy[:, 0] * self.direction[e, 0] + dv_xy[:, 1] * self.direction[e, 1]
+        gap = d0 + v * tau + v * dv / (2 * np.sqrt(-comfort * comfort_min))
+        acc = np.where(front >= 0, acc - comfort * np.power(gap / _not_zero(d), 2), acc)
+        return np.where(ego >= 0, acc, 0.0)
+
+
+def _wanted_speed(v: Any) -> float:
+    """The target speed ``IDMVehicle.acceleration`` reads of `v`, clipped by its lane's limit."""
+    wanted = getattr(v, "target_speed", 0)
+    if v.lane and v.lane.speed_limit is not None:
+        wanted = _clip(wanted, 0, v.lane.speed_limit)
+    return wanted
+
+
+def _constants(vehicles: list) -> np.ndarray:
+    """The IDM constants `_Scene.accelerations` takes, a row per vehicle."""
+    return np.array([(v.COMFORT_ACC_MAX, v.COMFORT_ACC_MIN, v.DELTA, v.DISTANCE_WANTED,
+                      v.TIME_WANTED) for v in vehicles], dtype=np.float64)
+
+
+def _idm_accelerations(scene: _Scene, idm: list) -> list:
+    """The acceleration each of the IDM vehicles `idm` stores in its ``act``: the IDM toward the
+    front vehicle of its lane and, mid lane change, of its target lane, the smaller, clipped by
+    ``ACC_MAX`` (`_idm_finish`'s arithmetic, all at once)."""
+    ego = np.array([scene.index[id(v)] for v in idm], dtype=np.int64)
+    changing = np.array([k for k, v in enumerate(idm) if v.lane_index != v.target_lane_index],
+                        dtype=np.int64)
+    target = np.array([scene.rows_of[idm[k].target_lane_index] for k in changing.tolist()],
+                      dtype=np.int64)
+    queries = np.concatenate([ego, ego[changing]])
+    front, _ = scene.neighbours(queries, np.concatenate([scene.lane_row[ego], target]))
+    constants = _constants(idm)
+    acc = scene.accelerations(constants[np.concatenate([np.arange(len(idm)), changing])],
+                              queries, front)
+    own, mid = acc[:len(idm)], acc[len(idm):]
+    own[changing] = np.where(mid < own[changing], mid, own[changing])
+    limit = np.array([v.ACC_MAX for v in idm], dtype=np.float64)
+    return np.where(own < -limit, -limit, np.where(own > limit, limit, own)).tolist()
+
+
+def _mobil_all(scene: _Scene, due: list) -> None:
+    """``change_lane_policy``'s decision of each vehicle of `due` (IDM vehicles on their target
+    lane, without a route, whose timer has run out: the timer is reset) at once: each side lane
+    in ``side_lanes``' order that is reachable while the vehicle moves (``|speed| >= 1``) and
+    that ``IDMVehicle.mobil`` accepts becomes its target, the last such. MOBIL reads positions,
+    speeds, lanes and target speeds, none of which ``Road.act`` changes, and no other vehicle's
+    target lane: so the order of decisions is free."""
+    pairs = []
+    for v in due:
+        v.timer = 0
+        i = scene.index[id(v)]
+        for lane_index in v.road.network.side_lanes(v.lane_index):
+            row = scene.rows_of[lane_index]
+            if scene.reachable[row, i] and not np.abs(v.speed) < 1:
+                pairs.append((v, i, row, lane_index))
+    if not pairs:
+        return
+    ego = np.array([i for _, i, _, _ in pairs], dtype=np.int64)
+    new_front, new_rear = scene.neighbours(ego, np.array([r for _, _, r, _ in pairs]))
+    old_front, old_rear = scene.neighbours(ego, scene.lane_row[ego])
+    constants = _constants([v for v, _, _, _ in pairs])
+    a = scene.accelerations(np.tile(constants, (6, 1)),
+                            np.concatenate([new_rear, new_rear, ego, ego, old_rear, old_rear]),
+                            np.concatenate([new_front, ego, new_front, old_front, ego, old_front]))
+    new_a, new_pred_a, self_pred_a, self_a, old_a, old_pred_a = a.reshape(6, len(pairs))
+    braking = np.array([v.LANE_CHANGE_MAX_BRAKING_IMPOSED for v, _, _, _ in pairs])
+    politeness = np.array([v.POLITENESS for v, _, _, _ in pairs], dtype=np.float64)
+    gain = np.array([v.LANE_CHANGE_MIN_ACC_GAIN for v, _, _, _ in pairs], dtype=np.float64)
+    jerk = self_pred_a - self_a + politeness * (new_pred_a - new_a + old_pred_a - old_a)
+    accept = ~(new_pred_a < -braking) & ~(jerk < gain)
+    for (v, _, _, lane_index), yes in zip(pairs, accept.tolist()):
+        if yes:
+            v.target_lane_index = lane_index
+
+
+def _aborts(vehicle: Any, vehicles: list, seen: list) -> None:
+    """``change_lane_policy`` of `vehicle` mid lane change: it aborts (targets its own lane again)
+    when another controlled vehicle, not on the target lane, already targets it within the
+    desired gap ahead. The others' targets are `seen`: what highway-env's ``Road.act`` shows at
+    this vehicle's turn (the vehicles before it have decided, those after it not yet)."""
+    from highway_env.vehicle.controller import ControlledVehicle
+
+    target = vehicle.target_lane_index
+    if vehicle.lane_index[:2] != target[:2]:
+        return
+    for v, v_target in zip(vehicles, seen):
+        if (v is not vehicle and v.lane_index != target and isinstance(v, ControlledVehicle)
+                and v_target == target):
+            d = vehicle.lane_distance_to(v)
+            if 0 < d < vehicle.desired_gap(vehicle, v):
+                vehicle.target_lane_index = vehicle.lane_index
+                break
+
+
+def _lane_decisions(road: Any, acting: list, scene: _Scene) -> None:
+    """Every acting vehicle's ``follow_road`` (in vehicle order: it may draw from the road's
+    generator), then MOBIL for all vehicles due at once (`_mobil_all`; a vehicle with a route
+    runs highway-env's own policy), then the aborts in vehicle order (`_aborts`), each reading
+    the targets as highway-env's sequential ``Road.act`` would show them."""
+    vehicles = road.vehicles
+    seen = [v.target_lane_index for v in vehicles]
+    for v in acting:
+        v.follow_road()
+    lane_changing = [v for v in acting if type(v) is _FAST_IDM and v.enable_lane_change]
+    deciding = {id(v) for v in lane_changing if v.lane_index != v.target_lane_index}
+    due = [v for v in lane_changing if id(v) not in deciding
+           and highway_utils.do_every(v.LANE_CHANGE_DELAY, v.timer)]
+    for v in due:
+        if v.route:
+            v.change_lane_policy()
+    _mobil_all(scene, [v for v in due if not v.route])
+    for i, v in enumerate(vehicles):
+        if id(v) in deciding:
+            _aborts(v, vehicles, seen)
+        seen[i] = v.target_lane_index
+
+
+def _not_zero(x: np.ndarray, eps: float = 1e-2) -> np.ndarray:
+    """highway-env's ``utils.not_zero`` elementwise."""
+    return np.where(np.abs(x) > eps, x, np.where(x >= 0, eps, -eps))
+
+
 def _act_all(road: Any) -> bool:
-    """``Road.act`` with every vehicle's steering computed at once (`_steering_all`), where all
-    are `FAST_VEHICLES` on plain straight lanes: first each vehicle's lane decisions in vehicle
-    order (``follow_road``, MOBIL and its aborts, which read the targets of the vehicles before
-    it), then the steering of all, then each vehicle's speed command and stored action in
-    vehicle order. A vehicle's act reads no other vehicle's action or speed command, and its
-    steering only its own target lane, so the order of what it computes is highway-env's. False,
-    having done nothing, where that does not apply."""
+    """``Road.act`` for all vehicles at once where all are `FAST_VEHICLES` on plain straight
+    lanes: first the lane decisions (`_lane_decisions`: MOBIL at once, the order-dependent parts
+    in vehicle order), then the steering of all (`_steering_all`), then the IDM accelerations of
+    all (`_idm_accelerations`), then each vehicle's stored action in vehicle order. A vehicle's
+    act reads no other vehicle's action or speed command, its steering and acceleration only
+    targets decided before, so what it computes is highway-env's. Where a road object,
+    connected-lane search or a lane outside the table stands in the way, the lane decisions and
+    accelerations run per vehicle (highway-env's order). False, having done nothing, where
+    nothing applies."""
     vehicles = road.vehicles
     table = _lane_table(road) if vehicles else None
     if table is None or not _all_plain(vehicles):
         return False
     acting = [v for v in vehicles if not (type(v) is _FAST_IDM and v.crashed)]
-    for v in acting:
-        v.follow_road()
-        if type(v) is _FAST_IDM and v.enable_lane_change:
-            v.change_lane_policy()
+    scene = None
+    if not road.objects and not road.neighbour_vehicles_connected_lanes:
+        scene = _Scene(road, table)
+    if scene is not None and scene.ok:
+        _lane_decisions(road, acting, scene)
+    else:
+        scene = None
+        for v in acting:
+            v.follow_road()
+            if type(v) is _FAST_IDM and v.enable_lane_change:
+                v.change_lane_policy()
     steering = _steering_all(road, acting, table)
     if steering is None:
         steering = [v.steering_control(v.target_lane_index) for v in acting]
+    idm = [v for v in acting if type(v) is _FAST_IDM]
+    accelerations = {}
+    if scene is not None and all(v.target_lane_index in scene.rows_of for v in idm):
+        accelerations = dict(zip(map(id, idm), _idm_accelerations(scene, idm)))
     for v, angle in zip(acting, steering):
-        if type(v) is _FAST_IDM:
+        if id(v) in accelerations:
+            HighwayVehicle.act(v, {"steering": _clip(angle, -v.MAX_STEERING_ANGLE,
+                                                     v.MAX_STEERING_ANGLE),
+                                   "acceleration": accelerations[id(v)]})
+        elif type(v) is _FAST_IDM:
             _idm_finish(v, angle)
         else:  # ControlledVehicle.act without a meta-action
             action = {"steering": angle, "acceleration": v.speed_control(v.target_speed)}
