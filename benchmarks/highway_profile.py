@@ -29,13 +29,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import highway as bench  # noqa: E402  (benchmarks/highway.py: the ratio to highway-env's env)
 
 PARTS = (
-    ("neighbour search", ("neighbour_vehicles", "_candidates", "_lanes_offsets", "__init__@fast/highway")),
+    ("neighbour search and the act's scene", ("neighbour_vehicles", "_candidates", "_lanes_offsets",
+                                              "__init__@fast/highway", "neighbours@fast/highway")),
     ("lane coordinates", ("local_coordinates", "_coordinates", "position@lane", "heading_at",
-                          "on_lane", "local_angle", "distance_with_heading", "lane_distance_to")),
+                          "on_lane", "local_angle", "distance_with_heading", "lane_distance_to",
+                          "_rows_of")),
     ("closest lane", ("get_closest_lane_index", "get_lane", "_closest_lanes", "_lane_table")),
     ("IDM and MOBIL", ("_idm_act", "_idm_finish", "_act_all", "_idm_acceleration",
                        "_idm_desired_gap", "change_lane_policy", "mobil", "follow_road",
-                       "do_every", "side_lanes", "is_reachable_from")),
+                       "do_every", "side_lanes", "is_reachable_from", "_lane_decisions",
+                       "_mobil_all", "_aborts", "_idm_accelerations", "accelerations@fast/highway",
+                       "_constants", "_wanted_speed", "_not_zero@fast/highway")),
     ("steering and speed control", ("_steering_control", "_steering_all", "speed_control",
                                     "wrap_to_pi", "not_zero", "_clip", "act@controller",
                                     "act@kinematics", "clip_actions")),
@@ -122,9 +126,9 @@ def needs_text(shares: dict[str, float], calls: float, theirs: float, ours: floa
              "built-ins included).\n",
              "| if these parts took no time at all | their share | the ratio (Amdahl's bound) |",
              "|---|---|---|"]
-    lines += [f"| {' + '.join(p.split(' (')[0] for p, _ in list(shares.items())[:i + 1])} | "
-              f"{100 * gone:.1f} % | {bound:.2f}x |"
-              for i, (_, gone, bound) in enumerate(needs(shares, ratio, target))]
+    rows = needs(shares, ratio, target)
+    lines += [f"| {' + '.join(p.split(' (')[0] for p, _, _ in rows[:i + 1])} | "
+              f"{100 * gone:.1f} % | {bound:.2f}x |" for i, (_, gone, bound) in enumerate(rows)]
     return "\n".join(lines) + "\n"
 
 
