@@ -6,9 +6,10 @@ highway-env is the proven one; otherwise it leaves highway-env's own code runnin
 
 The rewrites: lanes that remember their local coordinates (`MemoStraightLane`), a network that
 finds a position's closest lane from a table (`FastRoadNetwork`), a road that finds neighbours
-and collision candidates from arrays, and steers and steps every vehicle at once
-(`IndexedRoad`; `_act_all`: every steering angle in arrays after the lane decisions in vehicle
-order; `_step_all`: the kinematics and each vehicle's closest lane in arrays), a kinematic
+and collision candidates from arrays, and acts and steps every vehicle at once (`IndexedRoad`;
+`_act_all`: MOBIL, steering and the IDM for all vehicles in arrays from one `_Scene`, the
+order-dependent aborts replayed in vehicle order; `_step_all`: the kinematics and each vehicle's
+closest lane in arrays), a kinematic
 observation in numpy (`FastKinematicObservation`), and highway-env's IDM and steering code with
 scalar clips and cached kinematics (`FAST_VEHICLES`). `tests/test_highway_exact.py` proves
 them step by step against highway-env's own env.
