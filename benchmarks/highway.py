@@ -63,11 +63,13 @@ def main() -> None:
     print(f"\nRandom actions, default configs, one process, both envs stepped alternately "
           f"(`benchmarks/highway.py`). Goal on `highway-fast-v0`: >= {TARGET:.0f}x (the fifth study's issue; the first set 3x, the third 6x). Ours (`replication/fast/highway.py`): "
           "`IndexedRoad` (neighbour search from per-lane tables computed once per simulation "
-          "step; every vehicle's steering, kinematic step and closest lane at once, in arrays; collision "
+          "step; every vehicle's lane decisions (MOBIL, the aborts replayed in vehicle order), IDM "
+          "acceleration, steering, kinematic step and closest lane at once, in arrays; collision "
           "pre-checks of all pairs at once, only pairs provably apart skipped), "
           "`MemoStraightLane` (lane coordinates remembered by position within a step, and computed in Python floats where numpy's 2-vector dot rounds as a plain sum of products), "
           "`FastRoadNetwork` (closest lane without np.argmin of a list), `FAST_VEHICLES` "
-          "(highway-env's IDM/MOBIL and steering code with scalar clips, cached direction and "
+          "(highway-env's IDM/MOBIL and steering code with scalar clips, where the arrays do not "
+          "apply; cached direction and "
           "velocity) and `FastKinematicObservation` (numpy instead of pandas); every float is "
           "highway-env's, and every step above was checked equal.")
 

@@ -29,7 +29,8 @@ def _same_trajectories(env_id: str, episodes: int, config: dict, all_fast: bool 
         o_theirs, _ = theirs.reset(seed=episode)
         o_ours, _ = ours.reset(seed=episode)
         if prepare is not None:
-            prepare(theirs.unwrapped), prepare(ours.unwrapped)
+            prepare(theirs.unwrapped)
+            prepare(ours.unwrapped)
         assert np.array_equal(o_theirs, o_ours), episode
         done = False
         while not done:
@@ -400,15 +401,16 @@ def test_an_abort_reads_the_targets_the_vehicles_before_it_have_just_decided(mon
     the act (what deciding all at once would read) makes i abort, and is caught."""
     from replication.fast import highway as fast
 
-    def decisions(env_id_env):
-        road = env_id_env.road
-        _abort_scene(env_id_env)
+    def decisions(env):
+        road = env.road
+        _abort_scene(env)
         road.act()
         return [(v.target_lane_index, v.action["acceleration"]) for v in road.vehicles]
 
     theirs = gym.make("highway-fast-v0", config={"lanes_count": 3})
     ours, _ = make_highway("highway-fast-v0", {"lanes_count": 3})
-    theirs.reset(seed=0), ours.reset(seed=0)
+    theirs.reset(seed=0)
+    ours.reset(seed=0)
     expected = decisions(theirs.unwrapped)
     assert [t[2] for t, _ in expected[1:]] == [0, 1, 1]  # j aborted; i and k go on
     assert decisions(ours.unwrapped) == expected

@@ -236,16 +236,23 @@ def _lane_table(road: Any) -> tuple | None:
     return table
 
 
+def _lane_coordinates(frames: np.ndarray, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(s, lateral) of every vehicle position (rows of `position`) in every lane (rows of
+    `frames`, `MemoStraightLane._frame`), lanes x vehicles: `MemoStraightLane._coordinates`'
+    plain sums elementwise."""
+    d0 = position[None, :, 0] - frames[:, 0, None]
+    d1 = position[None, :, 1] - frames[:, 1, None]
+    s = d0 * frames[:, 2, None] + d1 * frames[:, 3, None]
+    return s, d0 * frames[:, 4, None] + d1 * frames[:, 5, None]
+
+
 def _closest_lanes(table: tuple, position: np.ndarray, heading: np.ndarray) -> np.ndarray | None:
     """`FastRoadNetwork.get_closest_lane_index` of every vehicle at once: per vehicle the row
     of the first smallest ``abs(r) + max(s - length, 0) + max(0 - s, 0) + 1.0 * angle``, with
     `MemoStraightLane._coordinates`' plain sums and ``wrap_to_pi``'s remainder, elementwise
     (the same roundings); None where a distance is NaN (highway-env's own rule then decides)."""
     _, _, frames, length, lane_heading = table
-    d0 = position[:, :1] - frames[None, :, 0]
-    d1 = position[:, 1:] - frames[None, :, 1]
-    s = d0 * frames[None, :, 2] + d1 * frames[None, :, 3]
-    r = d0 * frames[None, :, 4] + d1 * frames[None, :, 5]
+    s, r = (c.T for c in _lane_coordinates(frames, position))
     angle = np.abs(((heading[:, None] - lane_heading[None, :] + np.pi) % (2 * np.pi)) - np.pi)
     d = np.abs(r) + np.maximum(s - length[None, :], 0) + np.maximum(0 - s, 0) + 1.0 * angle
     if np.isnan(d).any():
@@ -332,7 +339,7 @@ def _steering_all(road: Any, vehicles: list, table: tuple) -> list | None:
                           for v in vehicles], dtype=np.float64)
     d0, d1 = position[:, 0] - frames[:, 0], position[:, 1] - frames[:, 1]
     lateral = d0 * frames[:, 4] + d1 * frames[:, 5]
-    not_zero = np.where(np.abs(speed) > 1e-2, speed, np.where(speed >= 0, 1e-2, -1e-2))
+    not_zero = _not_zero(speed)
     lateral_speed_command = -constants[:, 0] * lateral
     heading_command = np.arcsin(np.clip(lateral_speed_command / not_zero, -1, 1))
     heading_ref = lane_heading + np.clip(heading_command, -np.pi / 4, np.pi / 4)
@@ -351,7 +358,7 @@ class _Scene:
 
     def __init__(self, road: Any, table: tuple) -> None:
         vehicles, lanes, frames, length = road.vehicles, table[1], table[2], table[3]
-        self.vehicles, self.rows_of = vehicles, _rows_of(road, table)
+        self.rows_of = _rows_of(road, table)
         self.index = {id(v): i for i, v in enumerate(vehicles)}
         rows = [self.rows_of.get(v.lane_index, -1) for v in vehicles]
         self.ok = all(r >= 0 and lanes[r] is v.lane for r, v in zip(rows, vehicles))
@@ -361,10 +368,8 @@ class _Scene:
         heading = np.array([v.heading for v in vehicles], dtype=np.float64)
         self.direction = np.stack([np.cos(heading), np.sin(heading)], axis=1)
         self.velocity = self.speed[:, None] * self.direction
-        d0 = position[None, :, 0] - frames[:, 0, None]
-        d1 = position[None, :, 1] - frames[:, 1, None]
-        self.s = d0 * frames[:, 2, None] + d1 * frames[:, 3, None]
-        lateral = np.abs(d0 * frames[:, 4, None] + d1 * frames[:, 5, None])
+        self.s, lateral = _lane_coordinates(frames, position)
+        lateral = np.abs(lateral)
         width = np.array([lane.width for lane in lanes], dtype=np.float64)[:, None]
         margin = np.array([lane.VEHICLE_LENGTH for lane in lanes], dtype=np.float64)[:, None]
         self.on = (lateral <= width / 2 + 1) & (-margin <= self.s) & (self.s < length[:, None]
@@ -544,13 +549,12 @@ def _act_all(road: Any) -> bool:
     if table is None or not _all_plain(vehicles):
         return False
     acting = [v for v in vehicles if not (type(v) is _FAST_IDM and v.crashed)]
-    scene = None
-    if not road.objects and not road.neighbour_vehicles_connected_lanes:
-        scene = _Scene(road, table)
-    if scene is not None and scene.ok:
+    scene = None if road.objects or road.neighbour_vehicles_connected_lanes else _Scene(road, table)
+    if scene is not None and not scene.ok:
+        scene = None
+    if scene is not None:
         _lane_decisions(road, acting, scene)
     else:
-        scene = None
         for v in acting:
             v.follow_road()
             if type(v) is _FAST_IDM and v.enable_lane_change:
@@ -590,8 +594,7 @@ class IndexedRoad(Road):
     """The network's `MemoStraightLane` objects, whose answers `step` drops."""
 
     def act(self) -> None:
-        """``Road.act``: every vehicle acts, its steering computed with all others' at once
-        (`_act_all`) where that applies."""
+        """``Road.act``: every vehicle acts, all at once (`_act_all`) where that applies."""
         if not _act_all(self):
             for vehicle in self.vehicles:
                 vehicle.act()
@@ -771,9 +774,7 @@ def _idm_acceleration(self, ego_vehicle: Any, front_vehicle: Any = None,
     utils = highway_utils
     if not ego_vehicle or not isinstance(ego_vehicle, HighwayVehicle):
         return 0
-    ego_target_speed = getattr(ego_vehicle, "target_speed", 0)
-    if ego_vehicle.lane and ego_vehicle.lane.speed_limit is not None:
-        ego_target_speed = _clip(ego_target_speed, 0, ego_vehicle.lane.speed_limit)
+    ego_target_speed = _wanted_speed(ego_vehicle)
     acceleration = self.COMFORT_ACC_MAX * (1 - np.power(
         max(ego_vehicle.speed, 0) / abs(utils.not_zero(ego_target_speed)), self.DELTA))
     if front_vehicle:
