@@ -38,15 +38,16 @@ def split_descent(y, P, gains, update, n_iter: int, rate: float, momentum: float
     capacity = 4 * td._capacity(len(y))
     tree, stack = td._tree_arrays(capacity), np.zeros(capacity, np.int64)
     ctr, com, length, count, leaf, child, order, size, nodes, skip = tree
-    sums = np.empty(len(y))
-    for _ in range(n_iter):
+    sums, z = np.empty(len(y)), None
+    for k in range(n_iter):
         t0 = time.perf_counter()
         if td._build_tree(y, ctr, com, length, count, leaf, child) < 0:
             raise RuntimeError("tree arrays too small: raise the capacity of this benchmark")
         t1 = time.perf_counter()
         m = td._thread(com, length, count, leaf, child, stack, order, size, nodes, skip)
         t2 = time.perf_counter()
-        z = td._morton_order(y, ctr[0], length[0])
+        if k % td.REORDER == 0:  # as `td._descend` reorders
+            z = td._morton_order(y, ctr[0], length[0])
         t3 = time.perf_counter()
         td._repulsions(y, z, nodes, skip, m, theta, gradient, sums)
         t4 = time.perf_counter()

@@ -128,3 +128,43 @@ def test_squares_alone_would_decide_some_borderline_nodes_otherwise():
 def test_a_negative_theta_is_left_to_openTSNE():
     y, P = np.zeros((5, 2)), sp.random(5, 5, density=0.5, format="csr", random_state=0)
     assert not tsne_descent._covered(y, P, kl_divergence_bh, 1, None, False, None, False, -0.1)
+
+
+def _gradients(y: np.ndarray, P, theta: float) -> tuple[bytes, bytes]:
+    """One gradient of `y`, ours (`_gradient`) and openTSNE's (``kl_divergence_bh``)."""
+    capacity = tsne_descent._capacity(len(y))
+    tree, stack = tsne_descent._tree_arrays(capacity), np.zeros(capacity, np.int64)
+    ours, points = np.zeros_like(y), np.empty(len(y), np.int64)
+    assert tsne_descent._gradient(y, P.indptr, P.indices, P.data, theta, tree, stack, ours,
+                                  points, True)
+    _, theirs = kl_divergence_bh(y, P, 1, {"theta": theta})
+    return ours.tobytes(), theirs.tobytes()
+
+
+def test_nodes_inside_the_criterions_margin_are_decided_as_openTSNE_decides_them():
+    """Theta set one ulp either side of point 0's ``side / sqrt(distance)`` for each internal
+    node in turn: the squares cannot decide, so `_lanes` leaves it to `_settle` where point 0's
+    traversal reaches the node, and must leave it alone where point 0 waits inside a summarized
+    subtree while other points visit it. Ours equals openTSNE's at every such theta, and for
+    some nodes the two thetas give different gradients (the node is reached, the ulp matters)."""
+    x = _states(200, 13)
+    P = _affinities(x, _effective_perplexity(len(x), 30.0), 1).P.tocsr()
+    y = np.random.default_rng(13).normal(size=(len(x), 2)) * 5
+    capacity = tsne_descent._capacity(len(y))
+    ctr, com, length, count, leaf, child, order, size, nodes, skip = (
+        tsne_descent._tree_arrays(capacity))
+    tsne_descent._build_tree(y, ctr, com, length, count, leaf, child)
+    m = tsne_descent._thread(com, length, count, leaf, child, np.zeros(capacity, np.int64), order,
+                             size, nodes, skip)
+    reached = 0
+    for row in range(1, m):
+        if nodes[row, 2] <= 0:
+            continue
+        d0, d1 = nodes[row, 0] - y[0, 0], nodes[row, 1] - y[0, 1]
+        distance = tsne_descent.EPSILON + d0 * d0
+        distance = distance + d1 * d1
+        at = nodes[row, 2] / np.sqrt(distance)
+        above, below = _gradients(y, P, np.nextafter(at, np.inf)), _gradients(y, P, at)
+        assert above[0] == above[1] and below[0] == below[1], f"node row {row}"
+        reached += below[1] != above[1]
+    assert reached >= 3

@@ -5,10 +5,11 @@ Why: the per-batch APC mode fits one t-SNE map per batch, over a thousand small 
 CartPole sweep. openTSNE builds its quad tree with a Python constructor and an allocation per
 node, traverses it recursively, and updates gains and momentum with some twenty NumPy calls per
 iteration on small arrays; here the whole iteration loop runs in one compiled call, the tree in
-preallocated flat arrays, laid out in traversal order so that each point's traversal is one
-forward scan (`_thread`), the points visited in Z order so that the CPU predicts the scans'
-branches (`_morton_order`), and the Barnes-Hut criterion decided from squares where that is sure
-(`_summarizes`). ``benchmarks/tsne_descent_result.md`` gives the ratio per map size.
+preallocated flat arrays, laid out in traversal order so that a point's traversal is one forward
+scan (`_thread`), and `LANES` neighbouring points (in Z order, `_morton_order`) scan it side by
+side, each adding only what its own traversal adds, so that the loop over them has no branch
+and runs in vector registers (`_lanes`); the Barnes-Hut criterion is decided from squares where
+that is sure (`_sure`). ``benchmarks/tsne_descent_result.md`` gives the ratio per map size.
 
 Exact, not an approximation: every value goes through the same IEEE float64 operations in the same
 order as the openTSNE 1.0.4 wheel we pin (``environment.txt``). That wheel is compiled with fused
@@ -178,52 +179,104 @@ outside any rounding error of either form (a few units of 1.1e-16)."""
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _sure(squared, bound):
+    """Whether ``side^2 < theta^2 distance`` (``squared < bound``) surely holds, and whether it
+    surely fails, outside a relative margin of `SURE` (NaN: surely fails, as the expression)."""
+    return squared < bound * (1.0 - SURE), not squared <= bound * (1.0 + SURE)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _summarizes(side, distance, theta, theta2):
     """openTSNE's Barnes-Hut criterion ``side / sqrt(distance) < theta`` (theta >= 0), decided
     from squares where they are sure: ``side^2 < theta^2 distance`` is computed with relative
     error below 1e-15, so outside a margin of `SURE` it gives the rounded expression's answer;
     inside it, the rounded expression decides (`tests/test_tsne_descent.py`)."""
-    squared, bound = side * side, theta2 * distance
-    if squared < bound * (1.0 - SURE):
+    sure, fails = _sure(side * side, theta2 * distance)
+    if sure:
         return True
-    if not squared <= bound * (1.0 + SURE):  # above the margin, or NaN (as the expression)
+    if fails:
         return False
     return side / np.sqrt(distance) < theta
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _repulsion(y, i, nodes, skip, m, theta, gradient):
-    """Point i's unnormalized repulsive gradient into ``gradient[i]``; returns its sum of q.
+LANES = 32
+"""Points whose traversals `_repulsions` runs side by side (consecutive in Z order): enough for
+the lanes' loop to fill vector registers, few enough that neighbours' traversals mostly
+coincide (``benchmarks/tsne_phases.py`` times the phase)."""
 
-    openTSNE's ``_estimate_negative_gradient_single`` over the `_thread` layout (the same
-    visits in the same order, so the sums accumulate alike), with the wheel's fusions:
-    ``sum_q += q * n`` and ``g += (q * q * n) * (com - y)`` each round once."""
-    p0, p1 = y[i, 0], y[i, 1]
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _lanes(y, points, nodes, skip, m, theta, gradient, sums, work, resume, pending):
+    """The unnormalized repulsive gradient of each of `points` into `gradient`, its sum of q
+    into `sums`: openTSNE's ``_estimate_negative_gradient_single`` per point, all of them
+    walking the `_thread` layout together.
+
+    A row is visited while any point's own traversal visits it; a point whose traversal is
+    inside a summarized subtree waits (``resume``: the row its own scan goes on from). So each
+    point adds the same nodes in the same order as its lone scan, with the wheel's fusions
+    (``sum_q += q * n`` and ``g += (q * q * n) * (com - y)`` round once), and the loop over
+    points has no branch: every point's terms are computed and kept only where its own
+    traversal takes them. Nodes the squared criterion leaves unsure (`_summarizes`'s margin)
+    are decided afterwards by the rounded expression (`_settle`)."""
+    lanes = len(points)
+    p0, p1, g0, g1, sq = work[0], work[1], work[2], work[3], work[4]
+    for l in range(lanes):
+        p0[l], p1[l] = y[points[l], 0], y[points[l], 1]
+        g0[l] = g1[l] = sq[l] = 0.0
+        resume[l] = 0
     theta2 = theta * theta
-    g0 = g1 = sum_q = 0.0
     r = 0
     while r < m:
-        d0 = nodes[r, 0] - p0
-        d1 = nodes[r, 1] - p1
-        side = nodes[r, 2]
-        if side < 0 and abs(d0) < EPSILON and abs(d1) < EPSILON:
-            r += 1  # the point's own leaf
-            continue
-        distance = EPSILON + d0 * d0
-        distance = distance + d1 * d1
-        if side < 0 or _summarizes(side, distance, theta, theta2):
+        c0, c1, side, n = nodes[r, 0], nodes[r, 1], nodes[r, 2], nodes[r, 3]
+        row, after, jump = np.int32(r), np.int32(r + 1), np.int32(skip[r])
+        squared, leaf = side * side, side < 0
+        unsure, next_row = 0, np.int32(m)
+        for l in range(lanes):
+            d0 = c0 - p0[l]
+            d1 = c1 - p1[l]
+            distance = EPSILON + d0 * d0
+            distance = distance + d1 * d1
+            sure, open_ = _sure(squared, theta2 * distance)
+            own = (abs(d0) < EPSILON) & (abs(d1) < EPSILON)
+            active = row >= resume[l]
+            take = active & ((leaf & (not own)) | ((not leaf) & sure))
+            pending[l] = active & (not leaf) & (not sure) & (not open_)
+            unsure += pending[l]
             q = 1.0 / (distance + 1.0)
-            n = nodes[r, 3]
-            sum_q = _fma(q, n, sum_q)
             coefficient = (q * q) * n
-            g0 = _fma(coefficient, d0, g0)
-            g1 = _fma(coefficient, d1, g1)
-            r = skip[r]
-        else:
-            r += 1
-    gradient[i, 0] = g0
-    gradient[i, 1] = g1
-    return sum_q
+            sq[l] = _fma(q, n, sq[l]) if take else sq[l]
+            g0[l] = _fma(coefficient, d0, g0[l]) if take else g0[l]
+            g1[l] = _fma(coefficient, d1, g1[l]) if take else g1[l]
+            resume[l] = jump if take else (after if active else resume[l])
+            next_row = min(next_row, resume[l])
+        if unsure:
+            next_row = _settle(c0, c1, side, n, jump, theta, m, lanes, work, resume, pending)
+        r = next_row
+    for l in range(lanes):
+        gradient[points[l], 0], gradient[points[l], 1], sums[points[l]] = g0[l], g1[l], sq[l]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _settle(c0, c1, side, n, jump, theta, m, lanes, work, resume, pending):
+    """The pending points of `_lanes`' row (left open, nothing added) decided by openTSNE's
+    rounded criterion, as `_summarizes` decides inside its margin; returns the next row."""
+    p0, p1, g0, g1, sq = work[0], work[1], work[2], work[3], work[4]
+    next_row = np.int32(m)
+    for l in range(lanes):
+        if pending[l]:
+            d0 = c0 - p0[l]
+            d1 = c1 - p1[l]
+            distance = EPSILON + d0 * d0
+            distance = distance + d1 * d1
+            if _summarizes(side, distance, theta, theta * theta):
+                q = 1.0 / (distance + 1.0)
+                coefficient = (q * q) * n
+                sq[l] = _fma(q, n, sq[l])
+                g0[l] = _fma(coefficient, d0, g0[l])
+                g1[l] = _fma(coefficient, d1, g1[l])
+                resume[l] = jump
+        next_row = min(next_row, resume[l])
+    return next_row
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -239,9 +292,8 @@ def _spread(v):
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _morton_order(y, ctr, length):
     """The points in Z order (a 16-bit Morton code of each position in the tree's root square,
-    centre `ctr` and side `length`). Neighbouring points traverse the tree alike, so visiting
-    them one after the other lets the CPU predict the traversal's branches; only the order of
-    whole per-point traversals changes, never a value."""
+    centre `ctr` and side `length`). Neighbouring points traverse the tree alike, so `_lanes`
+    groups them; only the order of whole per-point traversals changes, never a value."""
     lo0, lo1 = ctr[0] - length / 2, ctr[1] - length / 2
     scale = 65535.0 / max(length, 1e-300)
     keys = np.empty(y.shape[0], np.int64)
@@ -272,23 +324,31 @@ def _attraction(y, indptr, indices, p, gradient):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _gradient(y, indptr, indices, p, theta, tree, stack, gradient):
-    """openTSNE's ``kl_divergence_bh`` gradient; False when the tree arrays are too small."""
+def _gradient(y, indptr, indices, p, theta, tree, stack, gradient, points, reorder):
+    """openTSNE's ``kl_divergence_bh`` gradient; False when the tree arrays are too small.
+    `points`: the order of the repulsions' traversals, made the Z order first if `reorder`."""
     ctr, com, length, count, leaf, child, order, size, nodes, skip = tree
     if _build_tree(y, ctr, com, length, count, leaf, child) < 0:
         return False
     m = _thread(com, length, count, leaf, child, stack, order, size, nodes, skip)
+    if reorder:
+        points[:] = _morton_order(y, ctr[0], length[0])
     sums = np.empty(y.shape[0])
-    _repulsions(y, _morton_order(y, ctr[0], length[0]), nodes, skip, m, theta, gradient, sums)
+    _repulsions(y, points, nodes, skip, m, theta, gradient, sums)
     _normalized_attraction(y, indptr, indices, p, gradient, sums)
     return True
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _repulsions(y, order, nodes, skip, m, theta, gradient, sums):
-    """Every point's `_repulsion`, visited in `order` (its sum of q into ``sums``)."""
-    for i in order:
-        sums[i] = _repulsion(y, i, nodes, skip, m, theta, gradient)
+    """Every point's repulsion (`_lanes`), `LANES` consecutive points of `order` at a time (the
+    work arrays are reused; a group uses as many of their entries as it has points)."""
+    work = (np.empty(LANES), np.empty(LANES), np.empty(LANES), np.empty(LANES),
+            np.empty(LANES))
+    resume, pending = np.empty(LANES, np.int32), np.empty(LANES, np.bool_)
+    for start in range(0, len(order), LANES):
+        _lanes(y, order[start:start + LANES], nodes, skip, m, theta, gradient, sums, work,
+               resume, pending)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -332,14 +392,21 @@ def _step(y, gradient, gains, update, learning_rate, momentum, min_gain, max_ste
             y[i, d] = y[i, d] - mean
 
 
+REORDER = 10
+"""Iterations between Z orders of the points: they move little in that time, and the order of
+whole traversals changes no value (it only keeps `_lanes`' neighbours close)."""
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _descend(y, indptr, indices, p, gains, update, start, n_iter, learning_rate, momentum,
              min_gain, max_step_norm, theta, tree, stack):
     """Iterations ``start .. n_iter - 1`` in place; returns the iteration whose tree did not fit
     (nothing of it done yet), or `n_iter` when all ran."""
     gradient = np.zeros_like(y)
+    points = np.empty(y.shape[0], np.int64)
     for iteration in range(start, n_iter):
-        if not _gradient(y, indptr, indices, p, theta, tree, stack, gradient):
+        reorder = (iteration - start) % REORDER == 0
+        if not _gradient(y, indptr, indices, p, theta, tree, stack, gradient, points, reorder):
             return iteration
         _step(y, gradient, gains, update, learning_rate, momentum, min_gain, max_step_norm)
     return n_iter
