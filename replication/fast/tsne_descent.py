@@ -205,6 +205,29 @@ the lanes' loop to fill vector registers, few enough that neighbours' traversals
 coincide (``benchmarks/tsne_phases.py`` times the phase)."""
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _offset(c0, c1, p0, p1):
+    """A node's offset from a point and their squared distance (+ `EPSILON`), as openTSNE."""
+    d0 = c0 - p0
+    d1 = c1 - p1
+    distance = EPSILON + d0 * d0
+    return d0, d1, distance + d1 * d1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _keep(take, active, d0, d1, distance, n, after, jump, g0, g1, sum_q, resume):
+    """A point's sums ``g0, g1, sum_q`` with a node of `n` points added where it `take`s the
+    node (the wheel's fusions: ``sum_q += q * n`` and ``g += (q * q * n) * d`` round once), and
+    the row its scan goes on from: the subtree's end if it took the node, the next row if it
+    opened it, unchanged while it waits."""
+    q = 1.0 / (distance + 1.0)
+    coefficient = (q * q) * n
+    return (_fma(coefficient, d0, g0) if take else g0,
+            _fma(coefficient, d1, g1) if take else g1,
+            _fma(q, n, sum_q) if take else sum_q,
+            jump if take else (after if active else resume))
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _lanes(y, points, nodes, skip, m, theta, gradient, sums, work, resume, pending):
     """The unnormalized repulsive gradient of each of `points` into `gradient`, its sum of q
@@ -219,7 +242,7 @@ def _lanes(y, points, nodes, skip, m, theta, gradient, sums, work, resume, pendi
     traversal takes them. Nodes the squared criterion leaves unsure (`_summarizes`'s margin)
     are decided afterwards by the rounded expression (`_settle`)."""
     lanes = len(points)
-    p0, p1, g0, g1, sq = work[0], work[1], work[2], work[3], work[4]
+    p0, p1, g0, g1, sq = work
     for l in range(lanes):
         p0[l], p1[l] = y[points[l], 0], y[points[l], 1]
         g0[l] = g1[l] = sq[l] = 0.0
@@ -229,26 +252,25 @@ def _lanes(y, points, nodes, skip, m, theta, gradient, sums, work, resume, pendi
     while r < m:
         c0, c1, side, n = nodes[r, 0], nodes[r, 1], nodes[r, 2], nodes[r, 3]
         row, after, jump = np.int32(r), np.int32(r + 1), np.int32(skip[r])
-        squared, leaf = side * side, side < 0
-        unsure, next_row = 0, np.int32(m)
-        for l in range(lanes):
-            d0 = c0 - p0[l]
-            d1 = c1 - p1[l]
-            distance = EPSILON + d0 * d0
-            distance = distance + d1 * d1
-            sure, open_ = _sure(squared, theta2 * distance)
-            own = (abs(d0) < EPSILON) & (abs(d1) < EPSILON)
-            active = row >= resume[l]
-            take = active & ((leaf & (not own)) | ((not leaf) & sure))
-            pending[l] = active & (not leaf) & (not sure) & (not open_)
-            unsure += pending[l]
-            q = 1.0 / (distance + 1.0)
-            coefficient = (q * q) * n
-            sq[l] = _fma(q, n, sq[l]) if take else sq[l]
-            g0[l] = _fma(coefficient, d0, g0[l]) if take else g0[l]
-            g1[l] = _fma(coefficient, d1, g1[l]) if take else g1[l]
-            resume[l] = jump if take else (after if active else resume[l])
-            next_row = min(next_row, resume[l])
+        squared, unsure, next_row = side * side, 0, np.int32(m)
+        if side < 0:  # a leaf: every point but those it holds adds it
+            for l in range(lanes):
+                d0, d1, distance = _offset(c0, c1, p0[l], p1[l])
+                active = row >= resume[l]
+                take = active & (not ((abs(d0) < EPSILON) & (abs(d1) < EPSILON)))
+                g0[l], g1[l], sq[l], resume[l] = _keep(take, active, d0, d1, distance, n, after,
+                                                       jump, g0[l], g1[l], sq[l], resume[l])
+                next_row = min(next_row, resume[l])
+        else:
+            for l in range(lanes):
+                d0, d1, distance = _offset(c0, c1, p0[l], p1[l])
+                sure, fails = _sure(squared, theta2 * distance)
+                active = row >= resume[l]
+                pending[l] = active & (not sure) & (not fails)
+                unsure += pending[l]
+                g0[l], g1[l], sq[l], resume[l] = _keep(active & sure, active, d0, d1, distance, n,
+                                                       after, jump, g0[l], g1[l], sq[l], resume[l])
+                next_row = min(next_row, resume[l])
         if unsure:
             next_row = _settle(c0, c1, side, n, jump, theta, m, lanes, work, resume, pending)
         r = next_row
@@ -260,21 +282,14 @@ def _lanes(y, points, nodes, skip, m, theta, gradient, sums, work, resume, pendi
 def _settle(c0, c1, side, n, jump, theta, m, lanes, work, resume, pending):
     """The pending points of `_lanes`' row (left open, nothing added) decided by openTSNE's
     rounded criterion, as `_summarizes` decides inside its margin; returns the next row."""
-    p0, p1, g0, g1, sq = work[0], work[1], work[2], work[3], work[4]
+    p0, p1, g0, g1, sq = work
     next_row = np.int32(m)
     for l in range(lanes):
         if pending[l]:
-            d0 = c0 - p0[l]
-            d1 = c1 - p1[l]
-            distance = EPSILON + d0 * d0
-            distance = distance + d1 * d1
+            d0, d1, distance = _offset(c0, c1, p0[l], p1[l])
             if _summarizes(side, distance, theta, theta * theta):
-                q = 1.0 / (distance + 1.0)
-                coefficient = (q * q) * n
-                sq[l] = _fma(q, n, sq[l])
-                g0[l] = _fma(coefficient, d0, g0[l])
-                g1[l] = _fma(coefficient, d1, g1[l])
-                resume[l] = jump
+                g0[l], g1[l], sq[l], resume[l] = _keep(True, True, d0, d1, distance, n, jump,
+                                                       jump, g0[l], g1[l], sq[l], resume[l])
         next_row = min(next_row, resume[l])
     return next_row
 
