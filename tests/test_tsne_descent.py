@@ -168,3 +168,9 @@ def test_nodes_inside_the_criterions_margin_are_decided_as_openTSNE_decides_them
         assert above[0] == above[1] and below[0] == below[1], f"node row {row}"
         reached += below[1] != above[1]
     assert reached >= 3
+
+
+def test_a_tree_beyond_the_lanes_int32_rows_is_refused_naming_the_switch(monkeypatch):
+    monkeypatch.setattr(tsne_descent, "MAX_ROWS", 100)
+    with pytest.raises(ValueError, match="COVERAGE_DRL_NO_REWRITES=1"):
+        _fit(tsne_descent.TSNE, _states(50, 9), 9)

@@ -199,6 +199,9 @@ def _summarizes(side, distance, theta, theta2):
     return side / np.sqrt(distance) < theta
 
 
+MAX_ROWS = 2**31 - 1
+"""The most tree nodes `_lanes` can address (it keeps rows as int32, for vector width)."""
+
 LANES = 32
 """Points whose traversals `_repulsions` runs side by side (consecutive in Z order): enough for
 the lanes' loop to fill vector registers, few enough that neighbours' traversals mostly
@@ -491,6 +494,10 @@ class BarnesHutDescent(gradient_descent):
         """`_descend` with tree arrays that grow (x2) until every iteration's tree fits."""
         capacity, done = _capacity(len(y)), 0
         while done < n_iter:
+            if capacity > MAX_ROWS:
+                raise ValueError(f"a quad tree of more than {MAX_ROWS} nodes for {len(y)} "
+                                 "points: too large for the compiled descent; set "
+                                 "COVERAGE_DRL_NO_REWRITES=1 to run openTSNE's own")
             tree, stack = _tree_arrays(capacity), np.zeros(capacity, np.int64)
             done = _descend(y, P.indptr, P.indices, P.data, self.gains, self.update, done,
                             n_iter, learning_rate, momentum, min_gain, max_step_norm, theta,
