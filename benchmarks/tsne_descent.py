@@ -10,8 +10,10 @@ states is the sweep's per-batch fit, 2000 `CoverageTracker`'s default, 5000 a re
 
 from __future__ import annotations
 
+import sys
 import time
 
+import replication  # noqa: F401  (first: its code-path pins act before numpy loads)
 import gymnasium as gym
 import numpy as np
 import openTSNE
@@ -43,6 +45,9 @@ def timed_fit(cls, x: np.ndarray, seed: int) -> tuple[float, bytes]:
 
 
 def main() -> None:
+    from replication.experiment.provenance import run_header
+
+    print(run_header(" ".join(["python benchmarks/tsne_descent.py", *sys.argv[1:]])))
     timed_fit(tsne_descent.TSNE, cartpole_states(50, 0), 0)  # compile (or load numba's cache)
     print(f"openTSNE {openTSNE.__version__}, settings {dict(DEFAULT_TSNE)}\n")
     print("| states | fits | openTSNE's loop (s) | ours (s) | ratio | same bytes |")
