@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import time
 
+import replication  # noqa: F401  (first: its code-path pins act before numpy loads)
 import numpy as np
 import openTSNE
 

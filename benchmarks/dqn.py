@@ -30,6 +30,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 
+import replication  # noqa: F401  (first: its code-path pins act before numpy loads)
 import numpy as np
 from scipy.stats import bootstrap
 

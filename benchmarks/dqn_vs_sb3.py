@@ -30,6 +30,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import replication  # noqa: F401  (first: its code-path pins act before numpy loads)
 import numpy as np
 from scipy.stats import bootstrap
 

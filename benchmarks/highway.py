@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import time
 
+import replication  # noqa: F401  (first: its code-path pins act before numpy loads)
 import gymnasium as gym
 import highway_env  # noqa: F401
 import numpy as np

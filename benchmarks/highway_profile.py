@@ -21,6 +21,7 @@ import pstats
 import sys
 from pathlib import Path
 
+import replication  # noqa: F401  (first: its code-path pins act before numpy loads)
 import numpy as np
 
 from replication.envs.highway import make_highway

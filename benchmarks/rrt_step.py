@@ -12,6 +12,7 @@ lower is better spread. Also: the share of probes within 0.25 of a node. Each en
 
 from __future__ import annotations
 
+import replication  # noqa: F401  (first: its code-path pins act before numpy loads)
 import numpy as np
 from scipy.spatial import cKDTree
 

@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+import replication  # noqa: F401  (first: its code-path pins act before numpy loads)
 import numpy as np
 import openTSNE
 
