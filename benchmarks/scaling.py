@@ -303,7 +303,9 @@ def main() -> None:
                  "run recorded (plus the measured pool start):\n\n"
                  + prediction_table(recorded, startup(2)))
     if args.store:
-        text += "\n" + prediction_table(task_costs(args.store))
+        text += (f"\nReplayed from the task times recorded in `{args.store}` (`python "
+                 f"benchmarks/scaling.py --store {args.store}`): the engine's schedule of those "
+                 "tasks on each worker count.\n\n" + prediction_table(task_costs(args.store)))
     print(text, end="")
     if args.out:
         args.out.write_text(text)
