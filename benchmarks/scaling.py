@@ -28,6 +28,7 @@ import argparse
 import heapq
 import json
 import math
+import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -277,7 +278,9 @@ def main() -> None:
     parser.add_argument("--pilot-seeds", default="900,901",
                         help="the pilot's seeds, none of the study's (default 900,901)")
     args = parser.parse_args()
-    text = ""
+    from replication.experiment.provenance import run_header
+
+    text = run_header(" ".join(["python benchmarks/scaling.py", *sys.argv[1:]])) + "\n"
     if args.study:
         seeds = [int(s) for s in args.pilot_seeds.split(",")]
         table, wall = pilot(args.study, seeds)
