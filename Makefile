@@ -45,13 +45,13 @@ readme: $(STAMP)
 	$(PY) -m replication.tools.readme
 
 # The suite, then every notebook as its users run it: nbval at smoke scale (COVERAGE_DRL_QUICK=1,
-# outputs into data/quick and figures/quick). Both run on TEST_WORKERS processes (pytest-xdist;
-# auto: one per core): each test file whole on one of them, each notebook too, and notebooks
-# that read one another's outputs on the same one, in name order (tests/notebook_groups.py).
+# outputs into data/quick and figures/quick). The suite runs on TEST_WORKERS processes
+# (pytest-xdist; auto: one per core), each test file whole on one of them; nbval runs in one
+# (under xdist its cells ran in kernels without their notebook's earlier cells).
 TEST_WORKERS ?= auto
 test: $(STAMP)
 	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile
-	COVERAGE_DRL_QUICK=1 $(PY) -m pytest -p no:cacheprovider -p tests.notebook_groups -n $(TEST_WORKERS) --dist loadgroup --nbval-lax --nbval-cell-timeout=600 notebooks/
+	COVERAGE_DRL_QUICK=1 $(PY) -m pytest -p no:cacheprovider --nbval-lax --nbval-cell-timeout=600 notebooks/
 
 # Every registered study (STUDY=name: one): its table rebuilt from its committed per-seed
 # evidence, then a sample of its seeds retrained from an empty store and compared bitwise
