@@ -44,14 +44,14 @@ reproduce: $(STAMP)
 readme: $(STAMP)
 	$(PY) -m replication.tools.readme
 
-# The suite, then every notebook as its users run it: nbval at smoke scale (COVERAGE_DRL_QUICK=1,
-# outputs into data/quick and figures/quick). The suite runs on TEST_WORKERS processes
-# (pytest-xdist; auto: one per core), each test file whole on one of them; nbval runs in one
-# (under xdist its cells ran in kernels without their notebook's earlier cells).
+# The suite on TEST_WORKERS processes (pytest-xdist; auto: one per core), each test file whole on
+# one of them, the longest first (tests/conftest.py: LONGEST_FIRST); tests/test_nbval.py among them
+# runs every notebook as its users run it, cell by cell under `pytest --nbval-lax` in a process of
+# its own, at the smallest scale each notebook's guard accepts (COVERAGE_DRL_QUICK=smallest;
+# outputs into data/quick and figures/quick).
 TEST_WORKERS ?= auto
 test: $(STAMP)
-	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile
-	COVERAGE_DRL_QUICK=1 $(PY) -m pytest -p no:cacheprovider --nbval-lax --nbval-cell-timeout=600 notebooks/
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder
 
 # Every registered study (STUDY=name: one): its table rebuilt from its committed per-seed
 # evidence, then a sample of its seeds retrained from an empty store and compared bitwise

@@ -5,6 +5,20 @@ import replication  # noqa: F401
 
 import pytest  # noqa: E402
 
+LONGEST_FIRST = ("test_notebooks.py", "test_cluster.py", "test_nbval.py", "test_highway_exact.py",
+                 "test_store_integrity.py", "test_front_page.py", "test_digests.py",
+                 "test_cli.py", "test_determinism.py", "test_engine.py")
+"""The test files that take longest (``pytest --durations``), longest first: collected first, so
+that under ``make test`` (``--dist loadfile --no-loadscope-reorder``: files in collection order)
+the xdist workers start on them and finish together rather than one waiting on a long file
+started last."""
+
+
+def pytest_collection_modifyitems(items):
+    """`LONGEST_FIRST`'s files first, each file's tests in their own order."""
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
 
 @pytest.fixture(autouse=True, scope="session")
 def _sb3_logs_in_a_test_folder(tmp_path_factory):
@@ -87,41 +101,79 @@ def _side_by_side(jobs: dict) -> dict:
     return {stem: errors[stem] for stem in jobs}
 
 
-@pytest.fixture(scope="session")
-def notebooks_side_by_side():
-    """`_side_by_side`, for the notebook tests."""
-    return _side_by_side
+def _once_per_session(tmp_path_factory, name: str, compute):
+    """`compute()`'s picklable result, computed once per test session: under pytest-xdist each
+    worker is a session of its own, so the first worker to ask computes it under a file lock in
+    the run's shared temporary folder and the others read it (pytest-xdist's documented recipe
+    for session fixtures that must run once)."""
+    import os
+    import pickle
+
+    from filelock import FileLock
+
+    root = tmp_path_factory.getbasetemp()
+    if "PYTEST_XDIST_WORKER" in os.environ:
+        root = root.parent  # the folder every worker's own basetemp lies in
+    done = root / f"{name}.pickle"
+    with FileLock(str(done) + ".lock"):
+        if done.exists():
+            return pickle.loads(done.read_bytes())
+        result = compute()
+        partial = done.with_suffix(".partial")
+        partial.write_bytes(pickle.dumps(result))
+        partial.replace(done)
+        return result
+
+
+def _picklable(error: BaseException | None) -> BaseException | None:
+    """`error`, or a RuntimeError carrying its text where it does not survive pickling (a
+    papermill error's constructor takes more than its message)."""
+    import pickle
+
+    if error is None:
+        return None
+    try:
+        pickle.loads(pickle.dumps(error))
+        return error
+    except Exception:  # noqa: BLE001 -- any exception type a notebook raised
+        return RuntimeError(f"{type(error).__name__}: {error}")
 
 
 @pytest.fixture(scope="session")
 def tiny_runs(tmp_path_factory):
-    """``run(stem)``: the notebook executed once per test session at the tests' scale (its
-    ``tiny`` values over its ``quick`` ones, as ``reproduce --tiny`` passes them) into a folder
-    of its own, returned with whether the runs left the committed ``figures/`` and ``data/``
-    untouched. The first call runs every notebook, as many at once as there are cores (each
-    in a process of its own, one worker each). Shared by the notebook tests and the cluster
-    test that compares with them."""
+    """``run(stem)``: the notebook executed once per test run at the tests' scale (its ``tiny``
+    values over its ``quick`` ones, as ``reproduce --tiny`` passes them) into a folder of its
+    own, returned with whether the runs left the committed ``figures/`` and ``data/`` (their
+    smoke folders aside) untouched. The first call runs every notebook, as many at once as
+    there are cores (each in a process of its own, one worker each), once for all xdist
+    workers (`_once_per_session`). Shared by the notebook tests and the cluster test that
+    compares with them."""
     from replication.experiment.paths import REPO
     from replication.tools.reproduce import notebooks, plan
 
-    done: dict[str, tuple] = {}
+    smoke = [REPO / "data" / "quick", REPO / "figures" / "quick"]
 
     def snapshot(folder):
-        return {str(p): p.stat().st_mtime_ns for p in folder.rglob("*") if p.is_file()}
+        """Every file's time, the smoke folders aside (``make test`` runs nbval into them
+        beside the suite)."""
+        return {str(p): p.stat().st_mtime_ns for p in folder.rglob("*")
+                if p.is_file() and not any(p.is_relative_to(q) for q in smoke)}
 
-    def run_all():
+    def run_all() -> dict:
         folders = {p.stem: tmp_path_factory.mktemp(p.stem) for p in notebooks()}
         committed = {name: snapshot(REPO / name) for name in ("figures", "data")}
         errors = _side_by_side({stem: (plan("tiny", folder).parameters[stem],
                                        folder / "executed.ipynb")
                                 for stem, folder in folders.items()})
         untouched = {name: snapshot(REPO / name) for name in ("figures", "data")} == committed
-        for stem, folder in folders.items():
-            done[stem] = folder, untouched, errors[stem]
+        return {stem: (folder, untouched, _picklable(errors[stem]))
+                for stem, folder in folders.items()}
+
+    done: dict[str, tuple] = {}
 
     def run(stem: str):
         if not done:
-            run_all()
+            done.update(_once_per_session(tmp_path_factory, "tiny_runs", run_all))
         folder, untouched, error = done[stem]
         if error is not None:
             raise error

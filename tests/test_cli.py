@@ -125,6 +125,22 @@ def _after_the_first_chunk(tmp_path) -> None:
         time.sleep(0.05)
 
 
+def test_a_local_pools_workers_ignore_ctrl_c_from_their_start_and_this_process_keeps_it():
+    """Ctrl-C is blocked in a worker before its initializer has run (while it imports), then
+    ignored; this process's own mask is as before the pool started."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from replication.experiment.engine import WORKERS, _ignore_interrupt
+
+    mask = signal.SIG_BLOCK, []  # pthread_sigmask(SIG_BLOCK, []) reads the mask
+    with ProcessPoolExecutor(1, mp_context=WORKERS) as bare:  # no initializer runs in it
+        assert signal.SIGINT in bare.submit(signal.pthread_sigmask, *mask).result()
+    with ProcessPoolExecutor(1, mp_context=WORKERS, initializer=_ignore_interrupt) as pool:
+        assert pool.submit(signal.getsignal, signal.SIGINT).result() == signal.SIG_IGN
+        assert signal.SIGINT not in pool.submit(signal.pthread_sigmask, *mask).result()
+    assert signal.SIGINT not in signal.pthread_sigmask(*mask)
+
+
 def test_ctrl_c_on_a_pool_stops_within_seconds_says_what_it_stopped_and_keeps_the_rest(tmp_path):
     proc = _pool_run(tmp_path)
     _after_the_first_chunk(tmp_path)

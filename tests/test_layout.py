@@ -116,3 +116,12 @@ def test_the_layer_check_finds_an_upward_import():
 def test_every_import_points_down_the_layers():
     found = upward(imports())
     assert not found, "imports up the layers: " + "; ".join(f"{m} -> {d}" for m, d in found)
+
+
+def test_the_files_scheduled_first_are_test_files_of_the_suite():
+    """`conftest.LONGEST_FIRST` names files that exist (a renamed one would silently lose its
+    place at the head of the queue)."""
+    from conftest import LONGEST_FIRST
+
+    missing = [name for name in LONGEST_FIRST if not (REPO / "tests" / name).exists()]
+    assert not missing, missing

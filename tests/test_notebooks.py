@@ -11,8 +11,9 @@ from papermill.exceptions import PapermillExecutionError
 from replication.studies import evidence as files
 from replication.studies import study_of_notebook
 from replication.studies.publish import rebuild
-from replication.tools.notebook import (SCALE, _parameters_cell, check_parameters,
-                                        quick_parameters, rules, scale_values, smallest)
+from replication.tools.notebook import (QUICK_DIRS, QUICK_ENV, SCALE, SMALLEST, _bound,
+                                        _parameters_cell, check_parameters, quick_parameters,
+                                        rules, scale_values, smallest)
 from replication.experiment.paths import NOTEBOOKS
 from replication.tools import verify
 from replication.tools.reproduce import KERNEL, notebooks, plan
@@ -132,28 +133,19 @@ def test_notebook_runs_and_writes_only_into_its_folders(notebook, tiny_runs):
     assert untouched, "the notebook wrote into the committed figures/ or data/"
 
 
-@pytest.fixture(scope="module")
-def smallest_runs(tmp_path_factory, notebooks_side_by_side):
-    """Each notebook run with every scale parameter (runs, episodes, k, step budgets, k_steps)
-    at the minimum its rule declares, the rest at the tiny values: its lowered parameters and
-    its error (None: it ran to the end), the notebooks side by side."""
-    lowered, jobs = {}, {}
-    for notebook in ALL:
-        folder = tmp_path_factory.mktemp(f"smallest_{notebook.stem}")
-        tests = scale_of_the_tests(notebook.stem, folder)
-        lowered[notebook.stem] = smallest(notebook.stem, tests)
-        jobs[notebook.stem] = {**tests, **lowered[notebook.stem]}, folder / "executed.ipynb"
-    errors = notebooks_side_by_side(jobs)
-    return {stem: (lowered[stem], errors[stem]) for stem in jobs}
-
-
 @pytest.mark.parametrize("notebook", ALL, ids=[p.stem for p in ALL])
-def test_notebook_runs_to_the_end_at_the_smallest_scale_its_guard_accepts(notebook,
-                                                                         smallest_runs):
-    lowered, error = smallest_runs[notebook.stem]
-    assert set(lowered) & set(SCALE), "the notebook declares no scale parameter"
-    if error is not None:
-        raise error
+def test_the_smallest_mode_puts_every_scale_parameter_at_its_minimum(notebook, monkeypatch):
+    stem = notebook.stem
+    monkeypatch.setenv(QUICK_ENV, SMALLEST)
+    values = guarded(stem)
+    scale = {n: r for n, r in rules(stem).items() if n in SCALE and r.minimum is not None}
+    assert scale, "the notebook declares no scale parameter with a minimum"
+    assert {n: values[n] for n in scale} == {n: _bound(r.minimum, values) for n, r in scale.items()}
+    assert {k: values[k] for k in QUICK_DIRS} == QUICK_DIRS  # the smoke folders
+    unscaled = {k: v for k, v in tiny(stem).items() if k not in SCALE}
+    assert {k: values[k] for k in unscaled} == unscaled  # the tests' other values
+    monkeypatch.setenv(QUICK_ENV, "1")
+    assert {n: guarded(stem)[n] for n in scale} != {n: values[n] for n in scale}
 
 
 def guarded(stem: str, **injected) -> dict:

@@ -24,7 +24,7 @@ import math
 import os
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
-from multiprocessing import get_context
+from multiprocessing.context import SpawnContext, SpawnProcess
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -126,7 +126,7 @@ def run_sweep(
         jobs += split(pairs, chunk_size or max(1, math.ceil(len(pairs) / workers)))
     in_process = executor is None and workers == 1
     pool = executor or (_InProcess() if in_process else ProcessPoolExecutor(
-        max_workers=workers, mp_context=get_context("spawn"), initializer=_ignore_interrupt))
+        max_workers=workers, mp_context=WORKERS, initializer=_ignore_interrupt))
     sweep = _Sweep(configs, seeds, coverage, root, reuse_stale, workers, chunk_size)
     to_train = sum(len(s) for parts in jobs for _, s in parts)
     try:
@@ -164,10 +164,38 @@ class Interrupted(KeyboardInterrupt):
 
 def _ignore_interrupt() -> None:
     """A pool worker's initializer: Ctrl-C reaches the sweep's own process only, which stops
-    its workers itself (`_stop_in_flight`)."""
+    its workers itself (`_stop_in_flight`). The worker starts with Ctrl-C blocked
+    (`_WorkerProcess`); here it is ignored, then unblocked, so one held meanwhile is discarded."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+class _WorkerProcess(SpawnProcess):
+    """A spawned pool worker that no Ctrl-C interrupts while it still imports, before its
+    initializer runs, so none prints a worker's traceback: it is started with Ctrl-C blocked, a
+    mask it keeps across exec. In this process a Ctrl-C meanwhile is held and delivered right
+    after the start."""
+
+    def start(self) -> None:
+        import signal
+
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            super().start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+class _Workers(SpawnContext):
+    """The spawn start method with `_WorkerProcess` workers."""
+
+    Process = _WorkerProcess
+
+
+WORKERS = _Workers()
+"""The local pool's multiprocessing context (`run_sweep`)."""
 
 
 def _stop_in_flight(pool: ProcessPoolExecutor, training: dict) -> int:

@@ -328,9 +328,9 @@ STUDY = register_study(Study(
     parameters=(
         Parameter("runs", quick=10, tiny=10, minimum=MIN_BOOTSTRAP_RUNS, maximum=len(SEEDS),
                   why="the intervals need 10 seeds; the study has 50 fresh ones"),
-        Parameter("env_steps", quick=600, tiny=200, minimum="k_steps",
+        Parameter("env_steps", quick=600, tiny=100, minimum="k_steps",
                   why="a run needs one batch of k_steps env steps"),
-        Parameter("k_steps", quick=200, tiny=100, minimum=41,
+        Parameter("k_steps", quick=200, tiny=50, minimum=41,
                   why="a batch must outlast highway's longest episode (40 steps)"),
         Parameter("states_per_batch", quick=200, tiny=100, minimum=50),
         Parameter("min_step", quick=5, tiny=2, minimum=0),

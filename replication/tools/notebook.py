@@ -11,8 +11,10 @@ the notebook with a ValueError naming them.
 environment variable ``COVERAGE_DRL_QUICK=1`` the guard sets every parameter that papermill did
 not inject to the notebook's smoke-scale value, the ``quick`` value its parameters cell declares
 beside the default (`declarations`; the values of ``make reproduce QUICK=1``, which also send
-outputs to ``data/quick`` and ``figures/quick``).
-Values papermill injected still win.
+outputs to ``data/quick`` and ``figures/quick``). With ``COVERAGE_DRL_QUICK=smallest`` they are
+the smallest scale the guard accepts instead (`smallest`, over the tests' ``tiny`` values; what
+``make test``'s nbval runs, so each declared minimum is shown to run to the end), into the same
+folders. Values papermill injected still win.
 """
 
 from __future__ import annotations
@@ -24,12 +26,14 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["check_parameters", "QUICK_ENV", "quick_parameters", "Rule", "rules", "check_rules",
+__all__ = ["check_parameters", "QUICK_ENV", "SMALLEST", "quick_parameters", "Rule", "rules", "check_rules",
            "smallest", "SCALE", "declarations", "scale_values", "bound_names", "ANNOTATION",
            "QUICK_DIRS"]
 
 INJECTED_HEADER = "# Parameters"
 QUICK_ENV = "COVERAGE_DRL_QUICK"
+SMALLEST = "smallest"
+"""`QUICK_ENV`'s value for the smallest accepted scale rather than the smoke scale."""
 
 
 def quick_parameters() -> dict[str, dict]:
@@ -61,6 +65,8 @@ def _apply_quick(namespace: dict, notebook: str | None, known: list[str],
     values = quick_parameters().get(notebook)
     if values is None:
         raise ValueError(f"{QUICK_ENV} is set but there is no notebook {notebook!r}")
+    if os.environ[QUICK_ENV] == SMALLEST:
+        values = smallest(notebook, {**values, **scale_values(notebook, "tiny"), **QUICK_DIRS})
     unknown = sorted(set(values) - set(known))
     if unknown:
         raise ValueError(f"{notebook}'s quick values set unknown parameter(s) {unknown}")
