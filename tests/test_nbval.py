@@ -21,4 +21,3 @@ def test_every_notebook_runs_cell_by_cell_in_a_kernel_at_the_smallest_scale_its_
                           capture_output=True, text=True)
     assert done.returncode == 0, (done.stdout + done.stderr)[-20000:]
     assert " passed" in done.stdout and "no tests ran" not in done.stdout, done.stdout[-2000:]
-
