@@ -148,10 +148,11 @@ def tiny_runs(tmp_path_factory):
     there are cores (each in a process of its own, one worker each), once for all xdist
     workers (`_once_per_session`). Shared by the notebook tests and the cluster test that
     compares with them."""
-    from replication.experiment.paths import REPO
+    from replication.experiment.paths import NOTEBOOKS, REPO
+    from replication.tools.notebook import QUICK_DIRS
     from replication.tools.reproduce import notebooks, plan
 
-    smoke = [REPO / "data" / "quick", REPO / "figures" / "quick"]
+    smoke = [(NOTEBOOKS / folder).resolve() for folder in QUICK_DIRS.values()]
 
     def snapshot(folder):
         """Every file's time, the smoke folders aside (``make test`` runs nbval into them

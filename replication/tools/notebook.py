@@ -66,7 +66,7 @@ def _apply_quick(namespace: dict, notebook: str | None, known: list[str],
     if values is None:
         raise ValueError(f"{QUICK_ENV} is set but there is no notebook {notebook!r}")
     if os.environ[QUICK_ENV] == SMALLEST:
-        values = smallest(notebook, {**values, **scale_values(notebook, "tiny"), **QUICK_DIRS})
+        values = smallest(notebook, {**values, **scale_values(notebook, "tiny")})
     unknown = sorted(set(values) - set(known))
     if unknown:
         raise ValueError(f"{notebook}'s quick values set unknown parameter(s) {unknown}")
