@@ -28,36 +28,69 @@ __all__ = ["bmm", "baddbmm", "sqrt"]
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _row(a: np.ndarray, b: np.ndarray, out: np.ndarray, n: int, r: int) -> None:
-    """``out[n, r] = a[n, r] @ b[n]`` in column order."""
-    o = out[n, r]
+    """``out[n, r] = a[n, r] @ b[n]`` in column order, four columns per pass over the entries
+    (each entry's four additions in order, so the sum is the same)."""
+    o, columns = out[n, r], a.shape[2]
     o[:] = 0
-    for c in range(a.shape[2]):
+    c = 0
+    while c + 4 <= columns:
+        x0, x1, x2, x3 = a[n, r, c], a[n, r, c + 1], a[n, r, c + 2], a[n, r, c + 3]
+        w0, w1, w2, w3 = b[n, c], b[n, c + 1], b[n, c + 2], b[n, c + 3]
+        for j in range(o.shape[0]):
+            o[j] = (((o[j] + x0 * w0[j]) + x1 * w1[j]) + x2 * w2[j]) + x3 * w3[j]
+        c += 4
+    while c < columns:
         x, w = a[n, r, c], b[n, c]
         for j in range(o.shape[0]):
             o[j] = o[j] + x * w[j]
+        c += 1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _rows4(a: np.ndarray, b: np.ndarray, out: np.ndarray, n: int, r: int) -> None:
+    """`_row` for rows ``r .. r + 3`` at once: each pass loads four rows of `b` once for four rows
+    of `out` (sixteen products per entry load and store, which keeps the core computing rather
+    than moving entries), every entry still its own sum in column order."""
+    o0, o1, o2, o3 = out[n, r], out[n, r + 1], out[n, r + 2], out[n, r + 3]
+    o0[:] = 0
+    o1[:] = 0
+    o2[:] = 0
+    o3[:] = 0
+    columns, c = a.shape[2], 0
+    while c + 4 <= columns:
+        w0, w1, w2, w3 = b[n, c], b[n, c + 1], b[n, c + 2], b[n, c + 3]
+        p, q, s, t = a[n, r], a[n, r + 1], a[n, r + 2], a[n, r + 3]
+        p0, p1, p2, p3 = p[c], p[c + 1], p[c + 2], p[c + 3]
+        q0, q1, q2, q3 = q[c], q[c + 1], q[c + 2], q[c + 3]
+        s0, s1, s2, s3 = s[c], s[c + 1], s[c + 2], s[c + 3]
+        t0, t1, t2, t3 = t[c], t[c + 1], t[c + 2], t[c + 3]
+        for j in range(o0.shape[0]):
+            o0[j] = (((o0[j] + p0 * w0[j]) + p1 * w1[j]) + p2 * w2[j]) + p3 * w3[j]
+            o1[j] = (((o1[j] + q0 * w0[j]) + q1 * w1[j]) + q2 * w2[j]) + q3 * w3[j]
+            o2[j] = (((o2[j] + s0 * w0[j]) + s1 * w1[j]) + s2 * w2[j]) + s3 * w3[j]
+            o3[j] = (((o3[j] + t0 * w0[j]) + t1 * w1[j]) + t2 * w2[j]) + t3 * w3[j]
+        c += 4
+    while c < columns:
+        x0, x1, x2, x3 = a[n, r, c], a[n, r + 1, c], a[n, r + 2, c], a[n, r + 3, c]
+        w = b[n, c]
+        for j in range(w.shape[0]):
+            o0[j] = o0[j] + x0 * w[j]
+            o1[j] = o1[j] + x1 * w[j]
+            o2[j] = o2[j] + x2 * w[j]
+            o3[j] = o3[j] + x3 * w[j]
+        c += 1
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _bmm(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
-    """``out[n] = a[n] @ b[n]`` for (N, R, C) @ (N, C, M): four rows share each load of a row of
-    `b` (each entry still its own sum, in column order), the last ``R % 4`` rows one by one."""
-    rows, columns = a.shape[1], a.shape[2]
+    """``out[n] = a[n] @ b[n]`` for (N, R, C) @ (N, C, M), `b` with contiguous rows and `a` of
+    any strides (a transposed view is read in place): four rows at a time, the last ``R % 4``
+    one by one."""
+    rows = a.shape[1]
     for n in range(a.shape[0]):
         r = 0
         while r + 4 <= rows:
-            o0, o1, o2, o3 = out[n, r], out[n, r + 1], out[n, r + 2], out[n, r + 3]
-            o0[:] = 0
-            o1[:] = 0
-            o2[:] = 0
-            o3[:] = 0
-            for c in range(columns):
-                x0, x1, x2, x3 = a[n, r, c], a[n, r + 1, c], a[n, r + 2, c], a[n, r + 3, c]
-                w = b[n, c]
-                for j in range(w.shape[0]):
-                    o0[j] = o0[j] + x0 * w[j]
-                    o1[j] = o1[j] + x1 * w[j]
-                    o2[j] = o2[j] + x2 * w[j]
-                    o3[j] = o3[j] + x3 * w[j]
+            _rows4(a, b, out, n, r)
             r += 4
         while r < rows:
             _row(a, b, out, n, r)
@@ -77,12 +110,22 @@ def _bmm_narrow(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
             for c in range(columns):
                 at[c, r] = a[n, r, c]
         o[:] = 0
-        for c in range(columns):
+        c = 0
+        while c + 4 <= columns:  # four columns per pass, each entry's additions in order
+            x0, x1, x2, x3 = at[c], at[c + 1], at[c + 2], at[c + 3]
+            for j in range(width):
+                oj, w0, w1 = o[j], b[n, c, j], b[n, c + 1, j]
+                w2, w3 = b[n, c + 2, j], b[n, c + 3, j]
+                for r in range(rows):
+                    oj[r] = (((oj[r] + x0[r] * w0) + x1[r] * w1) + x2[r] * w2) + x3[r] * w3
+            c += 4
+        while c < columns:
             x = at[c]
             for j in range(width):
                 w, oj = b[n, c, j], o[j]
                 for r in range(rows):
                     oj[r] = oj[r] + x[r] * w
+            c += 1
         for r in range(rows):
             for j in range(width):
                 out[n, r, j] = o[j, r]
@@ -112,18 +155,16 @@ def _checked(name: str, t: torch.Tensor, ndim: int = 3, contiguous: bool = True)
 
 
 def bmm(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """``a[n] @ b[n]`` for float32 (N, R, C) and (N, C, M) tensors (transposed views are copied
-    to rows first), as the module defines it."""
+    """``a[n] @ b[n]`` for float32 (N, R, C) and (N, C, M) tensors, as the module defines it (`a`
+    of any strides is read in place; a transposed `b` is copied to rows first)."""
     w = _checked("b", b)
     if a.dim() != 3 or a.shape[0] != w.shape[0] or a.shape[2] != w.shape[1]:
         _checked("a", a)
         raise ValueError(f"bmm: shapes {tuple(a.shape)} and {tuple(b.shape)} do not multiply")
     n, rows, width = a.shape[0], a.shape[1], w.shape[2]
     out = np.empty((n, rows, width), np.float32)
-    if width <= NARROW and rows >= NARROW_ROWS:  # any strides: no copy of a transposed view
-        _bmm_narrow(_checked("a", a, contiguous=False), w, out)
-    else:
-        _bmm(_checked("a", a), w, out)
+    kernel = _bmm_narrow if width <= NARROW and rows >= NARROW_ROWS else _bmm
+    kernel(_checked("a", a, contiguous=False), w, out)  # both read `a` of any strides in place
     return torch.from_numpy(out)
 
 
