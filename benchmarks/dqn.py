@@ -37,7 +37,7 @@ from scipy.stats import bootstrap
 from replication.dqn import DQNConfig
 from replication.envs.registry import ZOO_STEPS, zoo_dqn
 
-TARGET_RATIO = 20.0
+TARGET_RATIO = 25.0  # issue 48 (was 20)
 CORE = sorted(os.sched_getaffinity(0))[0]
 
 

@@ -3,7 +3,8 @@
 
 Times `StackedDQN.update` (one gradient step of every seed on its own replay batch: the online
 and target forwards, the loss, the backward, clipping, Adam) at the default CartPole DQN, and
-divides the matrix products' floating-point operations by it: the update's achieved GFLOP/s.
+divides the matrix products' floating-point operations by it: the update's achieved GFLOP/s;
+then the same products alone, so the update splits into its products and the rest.
 Beside it, on the same core in the same run: our portable product (`replication.matmul`, no
 fused multiply-add, a fixed summation order) on the update's largest shape, torch's own ``bmm``
 (MKL) on that shape, and MKL's single-thread ``sgemm`` on 1024 x 1024 matrices, the core's
@@ -24,7 +25,7 @@ import torch
 
 from replication.dqn import DQNConfig, StackedDQN
 from replication.experiment.provenance import run_header
-from replication.matmul import bmm
+from replication.matmul import baddbmm, bmm
 
 
 
@@ -62,6 +63,27 @@ def update_seconds(seeds: int, updates: int, config: DQNConfig) -> float:
     return _seconds(lambda: dqn.update(dqn._replay_batch(), mask), updates)
 
 
+def products_seconds(seeds: int, sizes: list[int], batch: int, double_q: bool) -> float:
+    """Seconds of the update's matrix products alone, the same calls on the same shapes as
+    `StackedDQN.update` makes them (forwards with their biases, then the backward's products of
+    transposed views), without anything between them."""
+    layers = [(torch.randn(seeds, a, b), torch.randn(seeds, 1, b))
+              for a, b in zip(sizes[:-1], sizes[1:])]
+    inputs = [torch.randn(seeds, batch, a) for a in sizes[:-1]]
+    grads = [torch.randn(seeds, batch, b) for b in sizes[1:]]
+
+    def products() -> None:
+        for _ in range(3 if double_q else 2):  # online (saved), target (and online on s')
+            for (w, bias), x in zip(layers, inputs):
+                baddbmm(bias, x, w)
+        for j in range(len(layers) - 1, -1, -1):
+            bmm(inputs[j].transpose(1, 2), grads[j])
+            if j:
+                bmm(grads[j], layers[j][0].transpose(1, 2))
+
+    return _seconds(products, 100)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=50)
@@ -72,6 +94,7 @@ def main() -> None:
     config = DQNConfig()
     sizes = [4, *config.hidden, 2]
     update = update_seconds(args.seeds, args.updates, config)
+    products = products_seconds(args.seeds, sizes, config.batch_size, config.double_q)
     flops = args.seeds * product_flops(sizes, config.batch_size, config.double_q)
     h = config.hidden[0]
     a, b = torch.randn(args.seeds, config.batch_size, h), torch.randn(args.seeds, h, h)
@@ -83,6 +106,10 @@ def main() -> None:
     print("| what | time | GFLOP/s |\n|---|---|---|")
     print(f"| one update of {args.seeds} seeds (batch {config.batch_size}, {sizes}), its products' "
           f"{flops / 1e6:.1f} MFLOP | {update * 1e3:.2f} ms | {flops / update / 1e9:.1f} |")
+    print(f"| its products alone (the same calls on the same shapes, nothing between) | "
+          f"{products * 1e3:.2f} ms | {flops / products / 1e9:.1f} |")
+    print(f"| the rest of it (replay sampling, ReLUs, the loss and its gradient, bias sums, "
+          f"clipping, Adam, the calls) | {(update - products) * 1e3:.2f} ms | |")
     print(f"| our portable product ({args.seeds}, {config.batch_size}, {h}) @ ({args.seeds}, {h}, "
           f"{h}) | {ours * 1e6:.0f} us | {shape_flops / ours / 1e9:.1f} |")
     print(f"| torch.bmm (MKL), the same shape | {mkl * 1e6:.0f} us | {shape_flops / mkl / 1e9:.1f} |")

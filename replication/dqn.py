@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from replication.fast.torch import adam_update, backward, hand_backward
-from replication.matmul import baddbmm, bmm, sqrt
+from replication.matmul import baddbmm, bmm, mlp_rows, sqrt
 from replication.seeding import rng
 
 __all__ = ["DQNConfig", "StackedDQN", "Params", "forward", "q_values", "init_params"]
@@ -240,6 +240,7 @@ class StackedDQN:
         """Env steps taken (shared by all active seeds)."""
         self._slot_seed = np.arange(self.n)  # row j holds seed index _slot_seed[j]
         sizes = [obs_dim, *map(int, config.hidden), n_actions]
+        self._sizes = np.array(sizes)
         stacked = init_params(seeds, sizes)
         self._shapes = [tuple(p.shape[1:]) for p in stacked]
         self.flat = torch.cat([p.flatten(1) for p in stacked], 1)
@@ -297,10 +298,9 @@ class StackedDQN:
 
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
         """Epsilon-greedy actions (N,) on each seed's own network and stream (0 where inactive)."""
-        with torch.no_grad():
-            q_now = forward(self.params, torch.as_tensor(obs[self._slot_seed])[:, None, :])[:, 0]
+        q_now = mlp_rows(self.flat.numpy(), self._sizes, obs[self._slot_seed])
         greedy = np.zeros(self.n, dtype=np.int64)
-        greedy[self._slot_seed] = q_now.argmax(-1).numpy()
+        greedy[self._slot_seed] = torch.from_numpy(q_now).argmax(-1).numpy()
         u = self._act_uniforms.draw()
         random = (u[:, 1] * self.n_actions).astype(np.int64)
         actions = np.where(u[:, 0] < self.epsilon, random, greedy)

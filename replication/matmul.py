@@ -23,43 +23,42 @@ import numba
 import numpy as np
 import torch
 
-__all__ = ["bmm", "baddbmm", "sqrt"]
+__all__ = ["bmm", "baddbmm", "mlp_rows", "sqrt"]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _row(a: np.ndarray, b: np.ndarray, out: np.ndarray, n: int, r: int) -> None:
-    """``out[n, r] = a[n, r] @ b[n]`` in column order, four columns per pass over the entries
-    (each entry's four additions in order, so the sum is the same)."""
-    o, columns = out[n, r], a.shape[2]
+def _row(a: np.ndarray, b: np.ndarray, o: np.ndarray) -> None:
+    """``o = a @ b`` for one row `a` (C,) and `b` (C, M), in column order, four columns per pass
+    over the entries (each entry's four additions in order, so the sum is the same)."""
     o[:] = 0
-    c = 0
+    columns, c = a.shape[0], 0
     while c + 4 <= columns:
-        x0, x1, x2, x3 = a[n, r, c], a[n, r, c + 1], a[n, r, c + 2], a[n, r, c + 3]
-        w0, w1, w2, w3 = b[n, c], b[n, c + 1], b[n, c + 2], b[n, c + 3]
+        x0, x1, x2, x3 = a[c], a[c + 1], a[c + 2], a[c + 3]
+        w0, w1, w2, w3 = b[c], b[c + 1], b[c + 2], b[c + 3]
         for j in range(o.shape[0]):
             o[j] = (((o[j] + x0 * w0[j]) + x1 * w1[j]) + x2 * w2[j]) + x3 * w3[j]
         c += 4
     while c < columns:
-        x, w = a[n, r, c], b[n, c]
+        x, w = a[c], b[c]
         for j in range(o.shape[0]):
             o[j] = o[j] + x * w[j]
         c += 1
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _rows4(a: np.ndarray, b: np.ndarray, out: np.ndarray, n: int, r: int) -> None:
-    """`_row` for rows ``r .. r + 3`` at once: each pass loads four rows of `b` once for four rows
-    of `out` (sixteen products per entry load and store, which keeps the core computing rather
-    than moving entries), every entry still its own sum in column order."""
-    o0, o1, o2, o3 = out[n, r], out[n, r + 1], out[n, r + 2], out[n, r + 3]
+def _rows4(a: np.ndarray, b: np.ndarray, out: np.ndarray, r: int) -> None:
+    """`_row` for rows ``r .. r + 3`` of `a` (R, C) at once: each pass loads four rows of `b`
+    once for four rows of `out` (sixteen products per entry loaded and stored, which keeps the
+    core computing rather than moving entries), every entry still its own sum in column order."""
+    o0, o1, o2, o3 = out[r], out[r + 1], out[r + 2], out[r + 3]
+    p, q, s, t = a[r], a[r + 1], a[r + 2], a[r + 3]
     o0[:] = 0
     o1[:] = 0
     o2[:] = 0
     o3[:] = 0
-    columns, c = a.shape[2], 0
+    columns, c = a.shape[1], 0
     while c + 4 <= columns:
-        w0, w1, w2, w3 = b[n, c], b[n, c + 1], b[n, c + 2], b[n, c + 3]
-        p, q, s, t = a[n, r], a[n, r + 1], a[n, r + 2], a[n, r + 3]
+        w0, w1, w2, w3 = b[c], b[c + 1], b[c + 2], b[c + 3]
         p0, p1, p2, p3 = p[c], p[c + 1], p[c + 2], p[c + 3]
         q0, q1, q2, q3 = q[c], q[c + 1], q[c + 2], q[c + 3]
         s0, s1, s2, s3 = s[c], s[c + 1], s[c + 2], s[c + 3]
@@ -71,8 +70,7 @@ def _rows4(a: np.ndarray, b: np.ndarray, out: np.ndarray, n: int, r: int) -> Non
             o3[j] = (((o3[j] + t0 * w0[j]) + t1 * w1[j]) + t2 * w2[j]) + t3 * w3[j]
         c += 4
     while c < columns:
-        x0, x1, x2, x3 = a[n, r, c], a[n, r + 1, c], a[n, r + 2, c], a[n, r + 3, c]
-        w = b[n, c]
+        w, x0, x1, x2, x3 = b[c], p[c], q[c], s[c], t[c]
         for j in range(w.shape[0]):
             o0[j] = o0[j] + x0 * w[j]
             o1[j] = o1[j] + x1 * w[j]
@@ -82,19 +80,24 @@ def _rows4(a: np.ndarray, b: np.ndarray, out: np.ndarray, n: int, r: int) -> Non
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _product(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """``out = a @ b`` for `a` (R, C) of any strides, `b` (C, M) with contiguous rows: four rows
+    at a time, the last ``R % 4`` one by one."""
+    rows, r = a.shape[0], 0
+    while r + 4 <= rows:
+        _rows4(a, b, out, r)
+        r += 4
+    while r < rows:
+        _row(a[r], b, out[r])
+        r += 1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _bmm(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
-    """``out[n] = a[n] @ b[n]`` for (N, R, C) @ (N, C, M), `b` with contiguous rows and `a` of
-    any strides (a transposed view is read in place): four rows at a time, the last ``R % 4``
-    one by one."""
-    rows = a.shape[1]
+    """``out[n] = a[n] @ b[n]`` for (N, R, C) @ (N, C, M), `a` of any strides (a transposed view
+    is read in place)."""
     for n in range(a.shape[0]):
-        r = 0
-        while r + 4 <= rows:
-            _rows4(a, b, out, n, r)
-            r += 4
-        while r < rows:
-            _row(a, b, out, n, r)
-            r += 1
+        _product(a[n], b[n], out[n])
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -144,6 +147,45 @@ def _add_bias(out: np.ndarray, bias: np.ndarray) -> None:
                 out[n, r, j] = out[n, r, j] + bias[n, 0, j]
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _mlp_rows(flat: np.ndarray, sizes: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+    """Row n of `out` is ``x[n]`` through the ReLU MLP whose weights are row n of `flat`."""
+    for n in range(flat.shape[0]):
+        h, start = x[n].copy(), 0
+        for layer in range(len(sizes) - 1):
+            fan_in, fan_out = sizes[layer], sizes[layer + 1]
+            weights = flat[n, start:start + fan_in * fan_out].reshape((fan_in, fan_out))
+            bias = flat[n, start + fan_in * fan_out:start + (fan_in + 1) * fan_out]
+            start += (fan_in + 1) * fan_out
+            o = np.empty(fan_out, np.float32)
+            _row(h, weights, o)
+            last = layer == len(sizes) - 2
+            for j in range(fan_out):
+                o[j] = o[j] + bias[j]
+                if not last and o[j] < 0:  # torch's relu: a nan stays nan
+                    o[j] = 0
+            h = o
+        out[n] = h
+
+
+def mlp_rows(flat: np.ndarray, sizes: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """One input per row through a ReLU MLP per row, in one call: `flat` (N, P) holds row n's
+    layers as ``W0 (in, h0), b0 (h0,), W1, b1, ...`` row-major (`replication.dqn.StackedDQN.flat`),
+    `sizes` the layer widths, `x` (N, in). The same bytes as `baddbmm` layer by layer with
+    ``torch.relu_`` between (`tests/test_matmul.py`), without a torch call per layer: the acting
+    step of N seeds at every env step."""
+    sizes = np.asarray(sizes, np.int64)
+    expected = int(sum((a + 1) * b for a, b in zip(sizes[:-1], sizes[1:])))
+    if flat.dtype != np.float32 or x.dtype != np.float32:
+        raise ValueError(f"mlp_rows: flat and x must be float32, got {flat.dtype} and {x.dtype}")
+    if flat.ndim != 2 or flat.shape[1] != expected or x.shape != (flat.shape[0], sizes[0]):
+        raise ValueError(f"mlp_rows: flat {flat.shape} and x {x.shape} do not fit layer widths "
+                         f"{sizes.tolist()} (flat needs {expected} columns, x {sizes[0]})")
+    out = np.empty((flat.shape[0], sizes[-1]), np.float32)
+    _mlp_rows(np.ascontiguousarray(flat), sizes, np.ascontiguousarray(x), out)
+    return out
+
+
 def _checked(name: str, t: torch.Tensor, ndim: int = 3, contiguous: bool = True) -> np.ndarray:
     """`t` as a numpy view (a copy only where `contiguous` asks for rows and `t` has none)."""
     if t.dtype != torch.float32 or t.dim() != ndim:
@@ -156,15 +198,16 @@ def _checked(name: str, t: torch.Tensor, ndim: int = 3, contiguous: bool = True)
 
 def bmm(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """``a[n] @ b[n]`` for float32 (N, R, C) and (N, C, M) tensors, as the module defines it (`a`
-    of any strides is read in place; a transposed `b` is copied to rows first)."""
-    w = _checked("b", b)
-    if a.dim() != 3 or a.shape[0] != w.shape[0] or a.shape[2] != w.shape[1]:
-        _checked("a", a)
+    of any strides is read in place, `b` copied to rows first where it has none)."""
+    x, w = _checked("a", a, contiguous=False), _checked("b", b, contiguous=False)
+    if x.shape[0] != w.shape[0] or x.shape[2] != w.shape[1]:
         raise ValueError(f"bmm: shapes {tuple(a.shape)} and {tuple(b.shape)} do not multiply")
-    n, rows, width = a.shape[0], a.shape[1], w.shape[2]
-    out = np.empty((n, rows, width), np.float32)
-    kernel = _bmm_narrow if width <= NARROW and rows >= NARROW_ROWS else _bmm
-    kernel(_checked("a", a, contiguous=False), w, out)  # both read `a` of any strides in place
+    rows, width = x.shape[1], w.shape[2]
+    out = np.empty((x.shape[0], rows, width), np.float32)
+    if width <= NARROW and rows >= NARROW_ROWS:
+        _bmm_narrow(x, w, out)  # reads `b` of any strides
+    else:
+        _bmm(x, np.ascontiguousarray(w), out)
     return torch.from_numpy(out)
 
 

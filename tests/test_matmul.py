@@ -7,8 +7,8 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from replication.dqn import init_params, q_values
-from replication.matmul import baddbmm, bmm
+from replication.dqn import forward, init_params, q_values
+from replication.matmul import baddbmm, bmm, mlp_rows
 
 
 def _definition(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -93,3 +93,27 @@ def test_a_wrong_dtype_or_rank_is_refused_naming_it(bad):
 def test_shapes_that_do_not_multiply_are_refused():
     with pytest.raises(ValueError, match="do not multiply"):
         bmm(torch.zeros((2, 3, 4)), torch.zeros((2, 5, 5)))
+
+
+@pytest.mark.parametrize("sizes", [[4, 64, 64, 2], [3, 5], [7, 9, 1, 6, 3]])
+def test_the_one_call_mlp_equals_the_products_layer_by_layer(sizes):
+    """`mlp_rows` (the acting step) against `forward` (baddbmm, then torch's relu), seed by seed,
+    on inputs that include huge values, zeros and a nan."""
+    seeds = list(range(6))
+    layers = init_params(seeds, sizes)
+    flat = torch.cat([p.flatten(1) for p in layers], 1).numpy()
+    x = _random((len(seeds), sizes[0]), 12) * np.float32(3)
+    x[1] = 0
+    x[2, 0] = np.float32(3e38)
+    x[3, -1] = np.nan
+    got = mlp_rows(flat, np.array(sizes), x)
+    want = forward(layers, torch.from_numpy(x)[:, None, :])[:, 0].numpy()
+    assert np.array_equal(got.view(np.int32), want.view(np.int32))
+
+
+def test_the_one_call_mlp_names_widths_that_do_not_fit():
+    flat = np.zeros((2, 10), np.float32)
+    with pytest.raises(ValueError, match=r"flat needs 13 columns"):
+        mlp_rows(flat, np.array([2, 3, 1]), np.zeros((2, 2), np.float32))
+    with pytest.raises(ValueError, match="float32"):
+        mlp_rows(np.zeros((2, 13), np.float32), np.array([2, 3, 1]), np.zeros((2, 2)))
