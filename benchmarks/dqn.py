@@ -36,8 +36,9 @@ from scipy.stats import bootstrap
 
 from replication.dqn import DQNConfig
 from replication.envs.registry import ZOO_STEPS, zoo_dqn
+from replication.experiment.provenance import run_header
 
-TARGET_RATIO = 25.0  # issue 48 (was 20)
+TARGET_RATIO = 25.0
 CORE = sorted(os.sched_getaffinity(0))[0]
 
 
@@ -154,6 +155,7 @@ def main() -> None:
                         help="env steps of the zoo runs (the zoo's budget)")
     args = parser.parse_args()
     config = DQNConfig()
+    print(run_header("python benchmarks/dqn.py"))
     print(f"DQNConfig: {config}\n\nAll runs pinned to core {CORE}, one at a time, one torch "
           "thread, denormals flushed. Ours: N seeds trained together; SB3: one seed at a time; "
           "env steps per second per seed-step.\n")
