@@ -5,7 +5,9 @@ Every entry is ``out[n, r, j] = ((a[n, r, 0] * b[n, 0, j] + a[n, r, 1] * b[n, 1,
 summed in column order from 0, each multiply and add rounded to float32 (numba without fast-math
 contracts nothing into fused multiply-adds), then ``+ bias[n, 0, j]`` where a bias is given. That
 is the arithmetic of the definition, so a row's result depends on nothing but that row: not on how
-many rows go in at once, where it falls among them, or which CPU runs it.
+many rows go in at once, where it falls among them, or which CPU runs it. The kernels keep tiles
+of four rows by sixteen entries in 8-wide vector registers through the sum (`_tile`), which moves
+where a partial sum lives, never the order of its additions.
 
 Why not BLAS: MKL picks its kernel by shape and by CPU vendor (``MKL_CBWR=AVX2`` and
 ``COMPATIBLE`` each trained otherwise on an AMD EPYC than on an Intel Xeon, `data/README.md`),
@@ -22,8 +24,114 @@ from __future__ import annotations
 import numba
 import numpy as np
 import torch
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic, models, register_model
 
 __all__ = ["bmm", "baddbmm", "mlp_rows", "sqrt"]
+
+
+# ----------------------------------------------------------------------------- 8-wide vectors
+# Eight float32 lanes as one LLVM vector, so a tile of `out` stays in registers while its sums run
+# over the columns (LLVM's own vectorizer keeps them in memory). Each lane's multiply and add are
+# IEEE float32 operations with no fast-math flags, never contracted into a fused multiply-add: a
+# lane computes what the scalar code would.
+
+_F8 = ir.VectorType(ir.FloatType(), 8)
+
+
+class _Vec8(types.Type):
+    def __init__(self) -> None:
+        super().__init__(name="Vec8f32")
+
+
+_vec8 = _Vec8()
+
+
+@register_model(_Vec8)
+class _Vec8Model(models.PrimitiveModel):
+    def __init__(self, dmm, fe_type) -> None:
+        super().__init__(dmm, fe_type, _F8)
+
+
+def _row_vector(a) -> bool:
+    return isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C" and a.dtype == types.float32
+
+
+def _address(context, builder, array_type, array, index):
+    data = context.make_array(array_type)(context, builder, array).data
+    return builder.bitcast(builder.gep(data, [index]), ir.PointerType(_F8))
+
+
+@intrinsic
+def _load8(typingctx, a, i):
+    """``a[i:i + 8]`` of a contiguous float32 row (the caller keeps ``i + 8 <= len(a)``)."""
+    if not _row_vector(a):
+        return None
+    return _vec8(a, i), lambda context, builder, sig, args: builder.load(
+        _address(context, builder, sig.args[0], args[0], args[1]), align=4)
+
+
+@intrinsic
+def _store8(typingctx, a, i, v):
+    """``a[i:i + 8] = v``."""
+    if not _row_vector(a):
+        return None
+
+    def codegen(context, builder, sig, args):
+        builder.store(args[2], _address(context, builder, sig.args[0], args[0], args[1]), align=4)
+        return context.get_dummy_value()
+    return types.none(a, i, v), codegen
+
+
+@intrinsic
+def _splat8(typingctx, x):
+    """`x` (float32) in all eight lanes."""
+    def codegen(context, builder, sig, args):
+        lane0 = builder.insert_element(ir.Constant(_F8, ir.Undefined), args[0],
+                                       ir.Constant(ir.IntType(32), 0))
+        return builder.shuffle_vector(lane0, ir.Constant(_F8, ir.Undefined),
+                                      ir.Constant(ir.VectorType(ir.IntType(32), 8), [0] * 8))
+    return _vec8(types.float32), codegen
+
+
+@intrinsic
+def _muladd8(typingctx, acc, x, w):
+    """``acc + x * w`` lane by lane: the product rounded, then the sum rounded."""
+    return _vec8(_vec8, _vec8, _vec8), lambda context, builder, sig, args: builder.fadd(
+        args[0], builder.fmul(args[1], args[2]))
+
+
+@intrinsic
+def _zero8(typingctx):
+    return _vec8(), lambda context, builder, sig, args: ir.Constant(_F8, [0.0] * 8)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _tile(a: np.ndarray, b: np.ndarray, out: np.ndarray, r: int, j: int) -> None:
+    """``out[r:r + 4, j:j + 16] = a[r:r + 4] @ b[:, j:j + 16]``, every entry its sum in column
+    order, the sixteen entries of each of the four rows in two vectors held through the sum."""
+    c00, c01, c10, c11 = _zero8(), _zero8(), _zero8(), _zero8()
+    c20, c21, c30, c31 = _zero8(), _zero8(), _zero8(), _zero8()
+    p, q, s, t = a[r], a[r + 1], a[r + 2], a[r + 3]
+    for c in range(a.shape[1]):
+        w = b[c]
+        w0, w1 = _load8(w, j), _load8(w, j + 8)
+        x = _splat8(p[c])
+        c00, c01 = _muladd8(c00, x, w0), _muladd8(c01, x, w1)
+        x = _splat8(q[c])
+        c10, c11 = _muladd8(c10, x, w0), _muladd8(c11, x, w1)
+        x = _splat8(s[c])
+        c20, c21 = _muladd8(c20, x, w0), _muladd8(c21, x, w1)
+        x = _splat8(t[c])
+        c30, c31 = _muladd8(c30, x, w0), _muladd8(c31, x, w1)
+    for o, lo, hi in ((out[r], c00, c01), (out[r + 1], c10, c11), (out[r + 2], c20, c21),
+                      (out[r + 3], c30, c31)):
+        _store8(o, j, lo)
+        _store8(o, j + 8, hi)
+
+
+# ----------------------------------------------------------------------------- the products
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -46,24 +154,24 @@ def _row(a: np.ndarray, b: np.ndarray, o: np.ndarray) -> None:
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _rows4(a: np.ndarray, b: np.ndarray, out: np.ndarray, r: int) -> None:
-    """`_row` for rows ``r .. r + 3`` of `a` (R, C) at once: each pass loads four rows of `b`
-    once for four rows of `out` (sixteen products per entry loaded and stored, which keeps the
-    core computing rather than moving entries), every entry still its own sum in column order."""
+def _rows4(a: np.ndarray, b: np.ndarray, out: np.ndarray, r: int, j0: int) -> None:
+    """`_row` for rows ``r .. r + 3`` of `a` (R, C) at once, in the columns of `out` from `j0`
+    (those `_tile` leaves): each pass loads four rows of `b` once for four rows of `out`, every
+    entry still its own sum in column order."""
     o0, o1, o2, o3 = out[r], out[r + 1], out[r + 2], out[r + 3]
     p, q, s, t = a[r], a[r + 1], a[r + 2], a[r + 3]
-    o0[:] = 0
-    o1[:] = 0
-    o2[:] = 0
-    o3[:] = 0
-    columns, c = a.shape[1], 0
+    o0[j0:] = 0
+    o1[j0:] = 0
+    o2[j0:] = 0
+    o3[j0:] = 0
+    columns, width, c = a.shape[1], out.shape[1], 0
     while c + 4 <= columns:
         w0, w1, w2, w3 = b[c], b[c + 1], b[c + 2], b[c + 3]
         p0, p1, p2, p3 = p[c], p[c + 1], p[c + 2], p[c + 3]
         q0, q1, q2, q3 = q[c], q[c + 1], q[c + 2], q[c + 3]
         s0, s1, s2, s3 = s[c], s[c + 1], s[c + 2], s[c + 3]
         t0, t1, t2, t3 = t[c], t[c + 1], t[c + 2], t[c + 3]
-        for j in range(o0.shape[0]):
+        for j in range(j0, width):
             o0[j] = (((o0[j] + p0 * w0[j]) + p1 * w1[j]) + p2 * w2[j]) + p3 * w3[j]
             o1[j] = (((o1[j] + q0 * w0[j]) + q1 * w1[j]) + q2 * w2[j]) + q3 * w3[j]
             o2[j] = (((o2[j] + s0 * w0[j]) + s1 * w1[j]) + s2 * w2[j]) + s3 * w3[j]
@@ -71,7 +179,7 @@ def _rows4(a: np.ndarray, b: np.ndarray, out: np.ndarray, r: int) -> None:
         c += 4
     while c < columns:
         w, x0, x1, x2, x3 = b[c], p[c], q[c], s[c], t[c]
-        for j in range(w.shape[0]):
+        for j in range(j0, width):
             o0[j] = o0[j] + x0 * w[j]
             o1[j] = o1[j] + x1 * w[j]
             o2[j] = o2[j] + x2 * w[j]
@@ -81,11 +189,16 @@ def _rows4(a: np.ndarray, b: np.ndarray, out: np.ndarray, r: int) -> None:
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _product(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
-    """``out = a @ b`` for `a` (R, C) of any strides, `b` (C, M) with contiguous rows: four rows
-    at a time, the last ``R % 4`` one by one."""
-    rows, r = a.shape[0], 0
+    """``out = a @ b`` for `a` (R, C) of any strides, `b` (C, M) and `out` contiguous: tiles of
+    four rows by sixteen columns in vectors (`_tile`), the columns past the last tile and the
+    last ``R % 4`` rows by the loops above."""
+    rows, width, r = a.shape[0], out.shape[1], 0
+    tiled = width - width % 16
     while r + 4 <= rows:
-        _rows4(a, b, out, r)
+        for j in range(0, tiled, 16):
+            _tile(a, b, out, r, j)
+        if tiled < width:
+            _rows4(a, b, out, r, tiled)
         r += 4
     while r < rows:
         _row(a[r], b, out[r])

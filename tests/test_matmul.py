@@ -24,7 +24,8 @@ def _random(shape, seed):
     return np.random.default_rng(seed).standard_normal(shape).astype(np.float32)
 
 
-@pytest.mark.parametrize("shape", [(3, 1, 4, 64), (2, 7, 64, 64), (5, 64, 64, 2), (1, 13, 3, 5)])
+@pytest.mark.parametrize("shape", [(3, 1, 4, 64), (2, 7, 64, 64), (5, 64, 64, 2), (1, 13, 3, 5),
+                                   (3, 9, 8, 40)])
 def test_every_entry_is_the_sum_in_column_order(shape):
     n, r, c, m = shape
     a, b = _random((n, r, c), 0), _random((n, c, m), 1)
@@ -62,7 +63,7 @@ def test_a_narrow_product_of_many_rows_is_the_definition_whatever_the_strides(wi
 
 @settings(max_examples=30, deadline=None)
 @given(rows=st.integers(1, 70), cuts=st.lists(st.integers(1, 69), max_size=6),
-       inner=st.sampled_from([1, 4, 5, 64]), width=st.sampled_from([1, 2, 9, 64]))
+       inner=st.sampled_from([1, 4, 5, 64]), width=st.sampled_from([1, 2, 9, 40, 64]))
 def test_any_rows_at_once_equal_the_same_rows_split_any_other_way(rows, cuts, inner, width):
     a, b = _random((2, rows, inner), rows), _random((2, inner, width), inner)
     whole = bmm(torch.from_numpy(a), torch.from_numpy(b)).numpy()
