@@ -31,7 +31,7 @@ import math
 import numpy as np
 import torch
 
-from replication.fast.torch import adam_update, backward, hand_backward
+from replication.fast.torch import adam_update, forward_flat, gradient, hand_backward
 from replication.matmul import baddbmm, bmm, mlp_rows, sqrt
 from replication.seeding import rng
 
@@ -151,19 +151,11 @@ def init_params(seeds: list[int], sizes: list[int]) -> Params:
 
 def forward(params: Params, x: torch.Tensor) -> torch.Tensor:
     """Q-values (N, B, actions) of inputs (N, B, obs_dim), seed by seed."""
-    return forward_saved(params, x)[0]
-
-
-def forward_saved(params: Params, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
-    """Q-values (N, B, actions) and the input of every layer (x and the hidden ReLU outputs),
-    which `backward` needs."""
-    inputs = [x]
     for j in range(0, len(params), 2):
         x = baddbmm(params[j + 1], x, params[j])
         if j + 2 < len(params):
             x = torch.relu_(x)
-            inputs.append(x)
-    return x, inputs
+    return x
 
 
 class _Linear(torch.autograd.Function):
@@ -381,9 +373,10 @@ class StackedDQN:
         (classic) or the online network's (`DQNConfig.double_q`)."""
         c = self.config
         with torch.no_grad():
-            q_target = forward(self.target, b_next)
+            q_target = torch.from_numpy(forward_flat(self.target_flat, self._sizes, b_next)[-1])
             if c.double_q:
-                best = forward(self.params, b_next).argmax(-1, keepdim=True)
+                online = torch.from_numpy(forward_flat(self.flat, self._sizes, b_next)[-1])
+                best = online.argmax(-1, keepdim=True)
                 q_next = q_target.gather(-1, best)[..., 0]
             else:
                 q_next = q_target.max(-1).values
@@ -393,14 +386,13 @@ class StackedDQN:
         """One gradient step of every row on its own batch (obs, next_obs, action, reward,
         terminated; each with a leading row axis); rows where `mask` is 0 learn nothing.
 
-        The loss of row i is ``mask_i * mean_b smooth_l1(q_ib, y_ib)``; its gradient is taken by
-        `backward`, the kernels autograd would run for it (the loss's own: a mean's and a
-        mask's gradient, then ``smooth_l1_loss_backward`` and the gather's scatter)."""
+        The loss of row i is ``mask_i * mean_b smooth_l1(q_ib, y_ib)``; its gradient is
+        `_gradient`'s (autograd's where the rewrite is off)."""
         c = self.config
         b_obs, b_next, b_act, b_rew, b_term = batch
         y = self.targets(b_next, b_rew, b_term)
-        gradient = self._gradient if hand_backward() else self._autograd_gradient
-        grad = gradient(b_obs, b_act[..., None], y, mask)
+        take = self._gradient if hand_backward() else self._autograd_gradient
+        grad = take(b_obs, b_act[..., None], y, mask)
         with torch.no_grad():
             # per-seed gradient-norm clipping (SB3: clip_grad_norm_ of each model), one row each
             norms = sqrt(grad.pow(2).sum(1, keepdim=True))
@@ -409,15 +401,10 @@ class StackedDQN:
 
     def _gradient(self, b_obs: torch.Tensor, index: torch.Tensor, y: torch.Tensor,
                   mask: torch.Tensor) -> torch.Tensor:
-        """The loss's gradient (rows, P) by `backward` and the loss's own backward kernels."""
-        layers = self.params
-        with torch.no_grad():
-            z, inputs = forward_saved(layers, b_obs)
-            q = z.gather(-1, index)[..., 0]
-            grad_loss = mask[:, None].expand(q.shape) / q.shape[-1]
-            grad_q = torch.ops.aten.smooth_l1_loss_backward(grad_loss, q, y, 0, 1.0)
-            grad_z = torch.zeros_like(z).scatter_add_(-1, index, grad_q[..., None])
-            return torch.cat([g.flatten(1) for g in backward(layers, inputs, grad_z)], 1)
+        """The loss's gradient (rows, P) by `replication.fast.torch.gradient`: the kernels
+        autograd would run for it (the loss's own: a mean's and a mask's gradient, then
+        ``smooth_l1_loss_backward`` and the gather's scatter; then the layers')."""
+        return gradient(self.flat, self._sizes, b_obs, index[..., 0], y, mask)
 
     def _autograd_gradient(self, b_obs: torch.Tensor, index: torch.Tensor, y: torch.Tensor,
                            mask: torch.Tensor) -> torch.Tensor:

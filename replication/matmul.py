@@ -28,7 +28,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic, models, register_model
 
-__all__ = ["bmm", "baddbmm", "mlp_rows", "sqrt"]
+__all__ = ["bmm", "baddbmm", "mlp_rows", "product", "sqrt"]
 
 
 # ----------------------------------------------------------------------------- 8-wide vectors
@@ -206,50 +206,57 @@ def _product(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _bmm(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
-    """``out[n] = a[n] @ b[n]`` for (N, R, C) @ (N, C, M), `a` of any strides (a transposed view
-    is read in place)."""
-    for n in range(a.shape[0]):
-        _product(a[n], b[n], out[n])
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _bmm_narrow(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
-    """`_bmm` for products a few columns wide (a Q-value head), where its loop over columns is
-    too short to fill a vector: each entry the same sum in column order, the rows side by side
-    (`a[n]` is copied transposed to a scratch block first, so `a` may have any strides)."""
-    rows, columns, width = a.shape[1], a.shape[2], b.shape[2]
+def _narrow(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """`_product` for products a few columns wide (a Q-value head), where a row's entries are
+    too few to fill a vector: each entry the same sum in column order, the rows side by side
+    (`a` is copied transposed to a scratch block first, so it may have any strides, as `b`)."""
+    rows, columns, width = a.shape[0], a.shape[1], b.shape[1]
     at = np.empty((columns, rows), np.float32)
-    o = np.empty((width, rows), np.float32)
-    for n in range(a.shape[0]):
-        for r in range(rows):
-            for c in range(columns):
-                at[c, r] = a[n, r, c]
-        o[:] = 0
-        c = 0
-        while c + 4 <= columns:  # four columns per pass, each entry's additions in order
-            x0, x1, x2, x3 = at[c], at[c + 1], at[c + 2], at[c + 3]
-            for j in range(width):
-                oj, w0, w1 = o[j], b[n, c, j], b[n, c + 1, j]
-                w2, w3 = b[n, c + 2, j], b[n, c + 3, j]
-                for r in range(rows):
-                    oj[r] = (((oj[r] + x0[r] * w0) + x1[r] * w1) + x2[r] * w2) + x3[r] * w3
-            c += 4
-        while c < columns:
-            x = at[c]
-            for j in range(width):
-                w, oj = b[n, c, j], o[j]
-                for r in range(rows):
-                    oj[r] = oj[r] + x[r] * w
-            c += 1
-        for r in range(rows):
-            for j in range(width):
-                out[n, r, j] = o[j, r]
+    o = np.zeros((width, rows), np.float32)
+    for r in range(rows):
+        for c in range(columns):
+            at[c, r] = a[r, c]
+    c = 0
+    while c + 4 <= columns:  # four columns per pass, each entry's additions in order
+        x0, x1, x2, x3 = at[c], at[c + 1], at[c + 2], at[c + 3]
+        for j in range(width):
+            oj, w0, w1, w2, w3 = o[j], b[c, j], b[c + 1, j], b[c + 2, j], b[c + 3, j]
+            for r in range(rows):
+                oj[r] = (((oj[r] + x0[r] * w0) + x1[r] * w1) + x2[r] * w2) + x3[r] * w3
+        c += 4
+    while c < columns:
+        x = at[c]
+        for j in range(width):
+            w, oj = b[c, j], o[j]
+            for r in range(rows):
+                oj[r] = oj[r] + x[r] * w
+        c += 1
+    for r in range(rows):
+        for j in range(width):
+            out[r, j] = o[j, r]
 
 
 NARROW = 4
-"""Products at most this many columns wide (and at least `NARROW_ROWS` rows) go to `_bmm_narrow`."""
+"""Products at most this many columns wide (and at least `NARROW_ROWS` rows) go to `_narrow`."""
 NARROW_ROWS = 16
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def product(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """``out = a @ b`` as the module defines it, for float32 `a` (R, C) of any strides, `b` (C, M)
+    and `out` (R, M) contiguous: the kernel of one seed's product, for other numba kernels
+    (`replication.fast.kernels`) to call."""
+    if out.shape[1] <= NARROW and a.shape[0] >= NARROW_ROWS:
+        _narrow(a, b, out)
+    else:
+        _product(a, b, out)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _bmm(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """``out[n] = a[n] @ b[n]`` for (N, R, C) @ (N, C, M), `a` of any strides."""
+    for n in range(a.shape[0]):
+        product(a[n], b[n], out[n])
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -315,12 +322,8 @@ def bmm(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     x, w = _checked("a", a, contiguous=False), _checked("b", b, contiguous=False)
     if x.shape[0] != w.shape[0] or x.shape[2] != w.shape[1]:
         raise ValueError(f"bmm: shapes {tuple(a.shape)} and {tuple(b.shape)} do not multiply")
-    rows, width = x.shape[1], w.shape[2]
-    out = np.empty((x.shape[0], rows, width), np.float32)
-    if width <= NARROW and rows >= NARROW_ROWS:
-        _bmm_narrow(x, w, out)  # reads `b` of any strides
-    else:
-        _bmm(x, np.ascontiguousarray(w), out)
+    out = np.empty((x.shape[0], x.shape[1], w.shape[2]), np.float32)
+    _bmm(x, np.ascontiguousarray(w), out)
     return torch.from_numpy(out)
 
 

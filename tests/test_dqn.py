@@ -246,7 +246,7 @@ def test_zoo_preset_reads_the_zoo_recipe():
 
 
 def _autograd_update(learner, batch, mask):
-    """The update as it was written before `replication.fast.torch.backward` and the fused Adam
+    """The update as it was written before `replication.fast.torch.gradient` and the fused Adam
     kernels: autograd for the gradient (through the portable products, `dqn.forward_autograd`),
     one torch kernel per Adam operation, the correctly rounded square root."""
     import math

@@ -54,7 +54,7 @@ def test_transposed_views_multiply_as_their_values():
 @pytest.mark.parametrize("width", [1, 2, 4])
 @pytest.mark.parametrize("transposed", [False, True])
 def test_a_narrow_product_of_many_rows_is_the_definition_whatever_the_strides(width, transposed):
-    """The Q-value head's products (`_bmm_narrow`), from a contiguous or a transposed `a`."""
+    """The Q-value head's products (`_narrow`), from a contiguous or a transposed `a`."""
     a, b = _random((3, 64, 40), 10 + width), _random((3, 40, width), 11)
     ta = (torch.from_numpy(a.transpose(0, 2, 1).copy()).transpose(1, 2) if transposed
           else torch.from_numpy(a))

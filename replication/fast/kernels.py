@@ -1,4 +1,5 @@
-"""Numba kernels (one thread, no fast-math) of the stacked DQN's optimizer step.
+"""Numba kernels (one thread, no fast-math) of the stacked DQN's update: its layers forward and
+backward and its loss's gradient for all seeds in one call each, and its optimizer step.
 
 Adam's gradient scaling and update are eleven torch kernels over (rows, P) tensors that do not
 fit a core's cache together (grad, m, v and the weights), each streaming them once more; these
@@ -20,7 +21,9 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["adam_moments", "adam_step"]
+from replication.matmul import product
+
+__all__ = ["adam_moments", "adam_step", "layer_forward", "td_gradient", "layer_backward"]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -58,3 +61,61 @@ def adam_step(weights: np.ndarray, m: np.ndarray, v: np.ndarray, root_v: np.ndar
             root = root_v[r, k] if v[r, k] != 0 else np.float32(0)
             denom = root / root_correction + eps
             weights[r, k] = weights[r, k] - (m[r, k] / denom) * step_size
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def layer_forward(x: np.ndarray, flat: np.ndarray, start: int, fan_in: int, fan_out: int,
+                  relu: bool, out: np.ndarray) -> None:
+    """Row n of `out` (N, B, fan_out) is ``x[n] @ W + b`` of row n's layer that starts at column
+    `start` of `flat` (`replication.dqn.StackedDQN.flat`'s layout: W row-major, then b), then
+    torch's ReLU where `relu` (a nan stays nan): `replication.matmul.baddbmm`'s bytes, then
+    ``torch.relu_``'s."""
+    end = start + fan_in * fan_out
+    for n in range(x.shape[0]):
+        o, bias = out[n], flat[n, end:end + fan_out]
+        product(x[n], flat[n, start:end].reshape((fan_in, fan_out)), o)
+        for r in range(o.shape[0]):
+            for j in range(fan_out):
+                v = o[r, j] + bias[j]
+                o[r, j] = np.float32(0) if relu and v < 0 else v
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def td_gradient(z: np.ndarray, actions: np.ndarray, y: np.ndarray, mask: np.ndarray,
+                grad_z: np.ndarray) -> None:
+    """`grad_z` (N, B, A): the gradient by the Q-values `z` of ``sum_n mask_n * mean_b
+    smooth_l1(z[n, b, a_nb] - y_nb)`` (beta 1), as torch's kernels compute it: the mask over the
+    batch size, ``smooth_l1_loss_backward`` (``-g``, ``g`` or ``x * g``), the gather's
+    ``scatter_add_`` onto zeros (``0 + d``, so a -0 becomes +0 as there)."""
+    batch = np.float32(z.shape[1])
+    for n in range(z.shape[0]):
+        g = mask[n] / batch
+        for b in range(z.shape[1]):
+            a = actions[n, b]
+            x = z[n, b, a] - y[n, b]
+            d = g if x >= 1 else (-g if x <= -1 else x * g)
+            grad_z[n, b, :] = 0
+            grad_z[n, b, a] = grad_z[n, b, a] + d
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def layer_backward(x: np.ndarray, grad: np.ndarray, flat: np.ndarray, start: int, fan_in: int,
+                   fan_out: int, grad_flat: np.ndarray, grad_in: np.ndarray) -> None:
+    """For the layer of `layer_forward` with input `x` (N, B, fan_in) and output gradient `grad`
+    (N, B, fan_out): row n's weight gradient ``x[n]^T @ grad[n]`` into its place in `grad_flat`
+    (N, P), and where `grad_in` has rows, the gradient of the previous ReLU's output,
+    ``threshold_backward(grad[n] @ W^T, x[n], 0)`` (zero where ``x <= 0``; a nan passes): the
+    products of ``derivatives.yaml``'s formulas as `replication.matmul.bmm` gives them."""
+    end = start + fan_in * fan_out
+    weights_t = np.empty((fan_out, fan_in), np.float32)
+    for n in range(x.shape[0]):
+        product(x[n].T, grad[n], grad_flat[n, start:end].reshape((fan_in, fan_out)))
+        if grad_in.shape[0] == 0:
+            continue
+        weights_t[:] = flat[n, start:end].reshape((fan_in, fan_out)).T
+        g, xn = grad_in[n], x[n]
+        product(grad[n], weights_t, g)
+        for r in range(g.shape[0]):
+            for i in range(fan_in):
+                if xn[r, i] <= 0:
+                    g[r, i] = 0

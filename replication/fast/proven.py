@@ -51,7 +51,7 @@ PROVEN = {
                            "(replication.fast.gymnasium.cartpole_vector_step)"),
     "adam": Proof("torch", "2.13.0", "torch's Adam arithmetic (replication.fast.torch)"),
     "backward": Proof("torch", "2.13.0", "autograd's backward of the DQN "
-                      "(replication.fast.torch.backward, aten op signatures)"),
+                      "(replication.fast.torch.gradient, aten op signatures)"),
     "knn_tree": Proof("scikit-learn", "1.9.1", "openTSNE's neighbour query in reference "
                       "placement (replication.fast.neighbors; reads scikit-learn's private "
                       "_fit_method)"),

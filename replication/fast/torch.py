@@ -9,35 +9,61 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from replication.fast.kernels import adam_moments, adam_step
+from replication.fast.kernels import (adam_moments, adam_step, layer_backward, layer_forward,
+                                       td_gradient)
 from replication.fast.proven import enabled
-from replication.matmul import bmm, sqrt
+from replication.matmul import sqrt
 
-__all__ = ["backward", "hand_backward", "adam_update"]
-
-Params = list[torch.Tensor]
-
+__all__ = ["forward_flat", "gradient", "hand_backward", "adam_update"]
 
 def hand_backward() -> bool:
-    """Whether `backward` replaces autograd (the proven torch is installed, `enabled`)."""
+    """Whether `gradient` replaces autograd (the proven torch is installed, `enabled`)."""
     return enabled("backward")
 
 
-def backward(params: Params, inputs: list[torch.Tensor], grad: torch.Tensor) -> Params:
-    """The gradients of every layer tensor of `params` given the gradient (N, B, actions) of the
-    output of `forward_saved` and its saved `inputs`: the kernels autograd runs for a linear layer
-    and ``relu`` (``derivatives.yaml``: ``grad @ W^T``, ``x^T @ grad``, the bias summed over the
-    batch, ``threshold_backward`` on the ReLU output; the products are `replication.matmul`'s, as
-    `_Linear` gives them to autograd), called directly, so the gradients are autograd's bit for
-    bit without building its graph (`tests/test_dqn.py`)."""
-    grads: Params = [torch.empty(0)] * len(params)
-    for j in range(len(params) - 2, -1, -2):
-        x = inputs[j // 2]
-        grads[j] = bmm(x.transpose(1, 2), grad)
-        grads[j + 1] = grad.sum(1, keepdim=True)
-        if j:
-            grad = torch.ops.aten.threshold_backward(bmm(grad, params[j].transpose(1, 2)), x, 0)
-    return grads
+def _layers(sizes: np.ndarray):
+    """(start column, fan_in, fan_out) of every layer in a flat row (`StackedDQN.flat`)."""
+    start = 0
+    for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+        yield start, int(fan_in), int(fan_out)
+        start += (int(fan_in) + 1) * int(fan_out)
+
+
+def forward_flat(flat: torch.Tensor, sizes: np.ndarray, x: torch.Tensor) -> list[np.ndarray]:
+    """Every layer's input and the output (N, B, actions) of the MLPs whose weights are the rows
+    of `flat` on inputs `x` (N, B, in), one kernel call per layer (`kernels.layer_forward`): the
+    bytes of `replication.dqn.forward` layer by layer."""
+    f = flat.numpy()
+    outputs = [np.ascontiguousarray(x.numpy())]
+    for layer, (start, fan_in, fan_out) in enumerate(_layers(sizes)):
+        out = np.empty((f.shape[0], x.shape[1], fan_out), np.float32)
+        layer_forward(outputs[-1], f, start, fan_in, fan_out, layer < len(sizes) - 2, out)
+        outputs.append(out)
+    return outputs
+
+
+def gradient(flat: torch.Tensor, sizes: np.ndarray, b_obs: torch.Tensor, actions: torch.Tensor,
+             y: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """The gradient (N, P) of ``sum_n mask_n * mean_b smooth_l1(Q_n(s_nb)[a_nb], y_nb)`` by the
+    weights `flat`, the kernels autograd runs for it called directly (``derivatives.yaml``: the
+    loss's backward, then per layer ``x^T @ grad``, the bias summed over the batch, ``grad @ W^T``
+    and ``threshold_backward``), so the gradient is autograd's bit for bit without its graph
+    (`tests/test_dqn.py`). The products and the elementwise steps are one numba call per layer
+    (`replication.fast.kernels`); the bias sums stay torch's own reduction."""
+    f, layers = flat.numpy(), list(_layers(sizes))
+    inputs = forward_flat(flat, sizes, b_obs)
+    z = inputs.pop()
+    grad = np.empty_like(z)
+    td_gradient(z, actions.numpy(), y.numpy(), mask.numpy(), grad)
+    grad_flat = np.empty_like(f)
+    for layer in range(len(layers) - 1, -1, -1):
+        start, fan_in, fan_out = layers[layer]
+        grad_in = np.empty((f.shape[0], grad.shape[1], fan_in) if layer else (0, 0, 0), np.float32)
+        layer_backward(inputs[layer], grad, f, start, fan_in, fan_out, grad_flat, grad_in)
+        bias = start + fan_in * fan_out
+        grad_flat[:, bias:bias + fan_out] = torch.from_numpy(grad).sum(1).numpy()
+        grad = grad_in
+    return torch.from_numpy(grad_flat)
 
 
 def adam_update(flat: torch.Tensor, m: torch.Tensor, v: torch.Tensor, grad: torch.Tensor,
