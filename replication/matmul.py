@@ -270,22 +270,22 @@ def _add_bias(out: np.ndarray, bias: np.ndarray) -> None:
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _mlp_rows(flat: np.ndarray, sizes: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
     """Row n of `out` is ``x[n]`` through the ReLU MLP whose weights are row n of `flat`."""
+    widest = sizes.max()
+    h, o = np.empty(widest, np.float32), np.empty(widest, np.float32)
     for n in range(flat.shape[0]):
-        h, start = x[n].copy(), 0
+        h[:sizes[0]] = x[n]
+        start = 0
         for layer in range(len(sizes) - 1):
             fan_in, fan_out = sizes[layer], sizes[layer + 1]
             weights = flat[n, start:start + fan_in * fan_out].reshape((fan_in, fan_out))
             bias = flat[n, start + fan_in * fan_out:start + (fan_in + 1) * fan_out]
             start += (fan_in + 1) * fan_out
-            o = np.empty(fan_out, np.float32)
-            _row(h, weights, o)
+            _row(h[:fan_in], weights, o[:fan_out])
             last = layer == len(sizes) - 2
             for j in range(fan_out):
-                o[j] = o[j] + bias[j]
-                if not last and o[j] < 0:  # torch's relu: a nan stays nan
-                    o[j] = 0
-            h = o
-        out[n] = h
+                v = o[j] + bias[j]
+                h[j] = np.float32(0) if not last and v < 0 else v  # torch's relu: nan stays
+        out[n] = h[:sizes[-1]]
 
 
 def mlp_rows(flat: np.ndarray, sizes: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -295,7 +295,7 @@ def mlp_rows(flat: np.ndarray, sizes: np.ndarray, x: np.ndarray) -> np.ndarray:
     ``torch.relu_`` between (`tests/test_matmul.py`), without a torch call per layer: the acting
     step of N seeds at every env step."""
     sizes = np.asarray(sizes, np.int64)
-    expected = int(sum((a + 1) * b for a, b in zip(sizes[:-1], sizes[1:])))
+    expected = int(((sizes[:-1] + 1) * sizes[1:]).sum())
     if flat.dtype != np.float32 or x.dtype != np.float32:
         raise ValueError(f"mlp_rows: flat and x must be float32, got {flat.dtype} and {x.dtype}")
     if flat.ndim != 2 or flat.shape[1] != expected or x.shape != (flat.shape[0], sizes[0]):
