@@ -9,8 +9,9 @@ two timed trainings ever compete for a core. The one exception is untimed: the S
 parity test, whose returns alone are used, train one per core at once (a seed's returns do not
 depend on its speed).
 
-1. **Throughput**, `--reps` repetitions (median reported): ours trains `--seeds` seeds batched for
-   `--throughput-episodes` episodes; SB3 trains one seed for as many episodes.
+1. **Throughput**, `--reps` pairs of runs: ours trains `--seeds` seeds batched for
+   `--throughput-episodes` episodes, then SB3 one seed for as many episodes; the ratio is the
+   median of the pairs' ratios (`paired_ratio`), since the host's speed drifts between runs.
 2. **Learning parity**, decided by a margin fixed before any run (`--margin`, return points), on
    two per-seed measures of `--parity-seeds` seeds of each (`PARITY_METRICS`: the mean return of
    episodes 901-1000, and the mean over all 1000 episodes), each with the 95 % bootstrap interval
@@ -130,14 +131,22 @@ def _learning_runs(function, calls: list[tuple]) -> list:
 
 def throughput(args: argparse.Namespace, config: DQNConfig, episodes: int | None,
                steps: int | None, seeds: int, sb3_seeds: int) -> tuple[list[float], list[float]]:
+    """Env steps per second of `args.reps` runs of ours and of ``max(reps, sb3_seeds)`` SB3
+    seeds, ours and SB3 alternating (the first `args.reps` of each are pairs run back to back)."""
     ours, sb3 = [], []
-    for rep in range(args.reps):
-        _, n, seconds = _child(ours_run, list(range(seeds)), episodes, steps, config)
-        ours.append(n / seconds)
     for rep in range(max(args.reps, sb3_seeds)):
+        if rep < args.reps:
+            _, n, seconds = _child(ours_run, list(range(seeds)), episodes, steps, config)
+            ours.append(n / seconds)
         _, n, seconds = _child(sb3_run, rep, episodes, steps, config)
         sb3.append(n / seconds)
     return ours, sb3
+
+
+def paired_ratio(ours: list[float], sb3: list[float]) -> float:
+    """The median over the back-to-back pairs of ours / SB3: a drift of the host's speed from
+    minute to minute (shared machines) touches both runs of a pair alike."""
+    return float(np.median([o / s for o, s in zip(ours, sb3)]))
 
 
 def main() -> None:
@@ -160,13 +169,14 @@ def main() -> None:
           "thread, denormals flushed. Ours: N seeds trained together; SB3: one seed at a time; "
           "env steps per second per seed-step.\n")
     ours, sb3 = throughput(args, config, args.throughput_episodes, None, args.seeds, args.reps)
-    ratio = np.median(ours) / np.median(sb3)
+    ratio = paired_ratio(ours, sb3)
     print("| | runs | median env steps / s | all runs |\n|---|---|---|---|")
     print(f"| ours, {args.seeds} seeds batched, {args.throughput_episodes} episodes | {len(ours)} | "
           f"{np.median(ours):.0f} | {', '.join(f'{r:.0f}' for r in ours)} |")
     print(f"| SB3, one seed, {args.throughput_episodes} episodes | {len(sb3)} | {np.median(sb3):.0f} | "
           f"{', '.join(f'{r:.0f}' for r in sb3)} |")
-    print(f"\n**throughput ratio ours / SB3: {ratio:.1f}x** (target >= {TARGET_RATIO:.0f}x: "
+    print(f"\n**throughput ratio ours / SB3: {ratio:.1f}x** (the median of the {len(ours)} pairs' "
+          f"ratios, each pair run back to back; target >= {TARGET_RATIO:.0f}x: "
           f"{'met' if ratio >= TARGET_RATIO else 'missed'})\n")
     parity(args, config)
     zoo = zoo_dqn("cartpole")
@@ -174,7 +184,7 @@ def main() -> None:
                                args.zoo_sb3_seeds)
     print(f"\nzoo preset ({args.zoo_steps} env steps; ours {args.zoo_seeds} seeds batched): "
           f"ours {np.median(z_ours):.0f}, SB3 {np.median(z_sb3):.0f} env steps / s per seed-step: "
-          f"**{np.median(z_ours) / np.median(z_sb3):.1f}x**")
+          f"**{paired_ratio(z_ours, z_sb3):.1f}x** (the median of the pairs' ratios)")
 
 
 PARITY_METRICS = {
