@@ -1,5 +1,5 @@
 """Our lockstep DQN against stable-baselines3's DQN, same hyperparameters, on CartPole-v1, on a
-fair protocol: ``python benchmarks/dqn.py [--reps 3] [--parity-seeds 20] [--margin 30] ...``.
+fair protocol: ``python benchmarks/dqn.py [--reps 7] [--parity-seeds 20] [--margin 30] ...``.
 
 What is compared: **N seeds trained together by one process (ours) against one seed at a time
 (SB3)**, in env steps per second per seed-step. Everything runs in this process's child
@@ -129,13 +129,13 @@ def _learning_runs(function, calls: list[tuple]) -> list:
         return list(pool.map(function, *zip(*calls)))
 
 
-def throughput(args: argparse.Namespace, config: DQNConfig, episodes: int | None,
-               steps: int | None, seeds: int, sb3_seeds: int) -> tuple[list[float], list[float]]:
-    """Env steps per second of `args.reps` runs of ours and of ``max(reps, sb3_seeds)`` SB3
-    seeds, ours and SB3 alternating (the first `args.reps` of each are pairs run back to back)."""
+def throughput(reps: int, config: DQNConfig, episodes: int | None, steps: int | None,
+               seeds: int, sb3_seeds: int) -> tuple[list[float], list[float]]:
+    """Env steps per second of `reps` runs of ours and of ``max(reps, sb3_seeds)`` SB3 seeds,
+    ours and SB3 alternating (the first `reps` of each are pairs run back to back)."""
     ours, sb3 = [], []
-    for rep in range(max(args.reps, sb3_seeds)):
-        if rep < args.reps:
+    for rep in range(max(reps, sb3_seeds)):
+        if rep < reps:
             _, n, seconds = _child(ours_run, list(range(seeds)), episodes, steps, config)
             ours.append(n / seconds)
         _, n, seconds = _child(sb3_run, rep, episodes, steps, config)
@@ -152,13 +152,14 @@ def paired_ratio(ours: list[float], sb3: list[float]) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=50, help="seeds batched in our throughput runs")
-    parser.add_argument("--reps", type=int, default=3, help="repetitions of each throughput run")
+    parser.add_argument("--reps", type=int, default=7, help="pairs of throughput runs")
     parser.add_argument("--throughput-episodes", type=int, default=300)
     parser.add_argument("--parity-seeds", type=int, default=20, help="seeds of each for parity")
     parser.add_argument("--episodes", type=int, default=1000, help="episodes of the parity runs")
     parser.add_argument("--margin", type=float, default=30.0,
                         help="equivalence margin of the parity test, return points")
     parser.add_argument("--zoo-seeds", type=int, default=10)
+    parser.add_argument("--zoo-reps", type=int, default=3, help="pairs of zoo throughput runs")
     parser.add_argument("--zoo-sb3-seeds", type=int, default=3)
     parser.add_argument("--zoo-steps", type=int, default=ZOO_STEPS["cartpole"],
                         help="env steps of the zoo runs (the zoo's budget)")
@@ -168,7 +169,8 @@ def main() -> None:
     print(f"DQNConfig: {config}\n\nAll runs pinned to core {CORE}, one at a time, one torch "
           "thread, denormals flushed. Ours: N seeds trained together; SB3: one seed at a time; "
           "env steps per second per seed-step.\n")
-    ours, sb3 = throughput(args, config, args.throughput_episodes, None, args.seeds, args.reps)
+    ours, sb3 = throughput(args.reps, config, args.throughput_episodes, None, args.seeds,
+                           args.reps)
     ratio = paired_ratio(ours, sb3)
     print("| | runs | median env steps / s | all runs |\n|---|---|---|---|")
     print(f"| ours, {args.seeds} seeds batched, {args.throughput_episodes} episodes | {len(ours)} | "
@@ -180,7 +182,7 @@ def main() -> None:
           f"{'met' if ratio >= TARGET_RATIO else 'missed'})\n")
     parity(args, config)
     zoo = zoo_dqn("cartpole")
-    z_ours, z_sb3 = throughput(args, zoo, None, args.zoo_steps, args.zoo_seeds,
+    z_ours, z_sb3 = throughput(args.zoo_reps, zoo, None, args.zoo_steps, args.zoo_seeds,
                                args.zoo_sb3_seeds)
     print(f"\nzoo preset ({args.zoo_steps} env steps; ours {args.zoo_seeds} seeds batched): "
           f"ours {np.median(z_ours):.0f}, SB3 {np.median(z_sb3):.0f} env steps / s per seed-step: "
