@@ -64,9 +64,9 @@ def update_seconds(seeds: int, updates: int, config: DQNConfig) -> float:
 
 
 def products_seconds(seeds: int, sizes: list[int], batch: int, double_q: bool) -> float:
-    """Seconds of the update's matrix products alone, the same calls on the same shapes as
-    `StackedDQN.update` makes them (forwards with their biases, then the backward's products of
-    transposed views), without anything between them."""
+    """Seconds of the update's matrix products alone, on the same shapes as `StackedDQN.update`
+    (forwards with their biases, then the backward's products of transposed views), each one
+    `replication.matmul` call over all seeds, without anything between them."""
     layers = [(torch.randn(seeds, a, b), torch.randn(seeds, 1, b))
               for a, b in zip(sizes[:-1], sizes[1:])]
     inputs = [torch.randn(seeds, batch, a) for a in sizes[:-1]]
@@ -106,7 +106,7 @@ def main() -> None:
     print("| what | time | GFLOP/s |\n|---|---|---|")
     print(f"| one update of {args.seeds} seeds (batch {config.batch_size}, {sizes}), its products' "
           f"{flops / 1e6:.1f} MFLOP | {update * 1e3:.2f} ms | {flops / update / 1e9:.1f} |")
-    print(f"| its products alone (the same calls on the same shapes, nothing between) | "
+    print(f"| its products alone (the same shapes, one `bmm` call each, nothing between) | "
           f"{products * 1e3:.2f} ms | {flops / products / 1e9:.1f} |")
     print(f"| the rest of it (replay sampling, ReLUs, the loss and its gradient, bias sums, "
           f"clipping, Adam, the calls) | {(update - products) * 1e3:.2f} ms | |")
