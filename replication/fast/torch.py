@@ -50,6 +50,9 @@ def gradient(flat: torch.Tensor, sizes: np.ndarray, b_obs: torch.Tensor, actions
     and ``threshold_backward``), so the gradient is autograd's bit for bit without its graph
     (`tests/test_dqn.py`). The products and the elementwise steps are one numba call per layer
     (`replication.fast.kernels`); the bias sums stay torch's own reduction."""
+    if not flat.dtype == b_obs.dtype == y.dtype == mask.dtype == torch.float32:
+        raise ValueError(f"gradient: weights, observations, targets and mask must be float32, "
+                         f"got {flat.dtype}, {b_obs.dtype}, {y.dtype}, {mask.dtype}")
     f, layers = flat.numpy(), list(_layers(sizes))
     inputs = forward_flat(flat, sizes, b_obs)
     z = inputs.pop()
