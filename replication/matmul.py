@@ -319,11 +319,11 @@ def _checked(name: str, t: torch.Tensor, ndim: int = 3, contiguous: bool = True)
 def bmm(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """``a[n] @ b[n]`` for float32 (N, R, C) and (N, C, M) tensors, as the module defines it (`a`
     of any strides is read in place, `b` copied to rows first where it has none)."""
-    x, w = _checked("a", a, contiguous=False), _checked("b", b, contiguous=False)
+    x, w = _checked("a", a, contiguous=False), _checked("b", b)
     if x.shape[0] != w.shape[0] or x.shape[2] != w.shape[1]:
         raise ValueError(f"bmm: shapes {tuple(a.shape)} and {tuple(b.shape)} do not multiply")
     out = np.empty((x.shape[0], x.shape[1], w.shape[2]), np.float32)
-    _bmm(x, np.ascontiguousarray(w), out)
+    _bmm(x, w, out)
     return torch.from_numpy(out)
 
 
