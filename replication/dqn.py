@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from replication.fast.torch import adam_update, forward_flat, gradient, hand_backward
-from replication.matmul import baddbmm, bmm, mlp_rows, sqrt
+from replication.matmul import baddbmm, bmm, flat_layout, mlp_rows, sqrt
 from replication.seeding import rng
 
 __all__ = ["DQNConfig", "StackedDQN", "Params", "forward", "q_values", "init_params"]
@@ -221,8 +221,9 @@ class StackedDQN:
     so the batched work shrinks. Every method takes and returns arrays over all N seeds (index
     ``i`` = position in `seeds`), whatever rows remain, so callers never see slots.
 
-    All weights of a row live in one flat row of ``flat`` (rows, P); `params` are views of it
-    (shapes as `init_params`), so the gradient, its clipping and Adam are a handful of kernels
+    All weights of a row live in one flat row of ``flat`` (rows, P), layer after layer as
+    `replication.matmul.flat_layout` places them; `params` are views of it (shapes as
+    `init_params`), so the gradient, its clipping and Adam are a handful of kernels
     over one (rows, P) tensor instead of a few per layer tensor (`benchmarks/dqn.py`).
     """
 
@@ -232,10 +233,8 @@ class StackedDQN:
         """Env steps taken (shared by all active seeds)."""
         self._slot_seed = np.arange(self.n)  # row j holds seed index _slot_seed[j]
         sizes = [obs_dim, *map(int, config.hidden), n_actions]
-        self._sizes = np.array(sizes)
-        stacked = init_params(seeds, sizes)
-        self._shapes = [tuple(p.shape[1:]) for p in stacked]
-        self.flat = torch.cat([p.flatten(1) for p in stacked], 1)
+        self._layout = flat_layout(sizes)
+        self.flat = torch.cat([p.flatten(1) for p in init_params(seeds, sizes)], 1)
         self.target_flat = self.flat.clone()
         self.adam_m = torch.zeros_like(self.target_flat)
         self.adam_v = torch.zeros_like(self.target_flat)
@@ -252,11 +251,11 @@ class StackedDQN:
 
     def _views(self, flat: torch.Tensor) -> Params:
         """The layer tensors of `flat` (rows, P) as views, shapes as `init_params`."""
-        out, start = [], 0
-        for shape in self._shapes:
-            size = math.prod(shape)
-            out.append(flat[:, start:start + size].view(flat.shape[0], *shape))
-            start += size
+        out, rows = [], flat.shape[0]
+        for start, fan_in, fan_out in self._layout.tolist():
+            end = start + fan_in * fan_out
+            out += [flat[:, start:end].view(rows, fan_in, fan_out),
+                    flat[:, end:end + fan_out].view(rows, 1, fan_out)]
         return out
 
     @property
@@ -290,7 +289,7 @@ class StackedDQN:
 
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
         """Epsilon-greedy actions (N,) on each seed's own network and stream (0 where inactive)."""
-        q_now = mlp_rows(self.flat.numpy(), self._sizes, obs[self._slot_seed])
+        q_now = mlp_rows(self.flat.numpy(), self._layout, obs[self._slot_seed])
         greedy = np.zeros(self.n, dtype=np.int64)
         greedy[self._slot_seed] = torch.from_numpy(q_now).argmax(-1).numpy()
         u = self._act_uniforms.draw()
@@ -373,9 +372,9 @@ class StackedDQN:
         (classic) or the online network's (`DQNConfig.double_q`)."""
         c = self.config
         with torch.no_grad():
-            q_target = torch.from_numpy(forward_flat(self.target_flat, self._sizes, b_next)[-1])
+            q_target = torch.from_numpy(forward_flat(self.target_flat, self._layout, b_next)[-1])
             if c.double_q:
-                online = torch.from_numpy(forward_flat(self.flat, self._sizes, b_next)[-1])
+                online = torch.from_numpy(forward_flat(self.flat, self._layout, b_next)[-1])
                 best = online.argmax(-1, keepdim=True)
                 q_next = q_target.gather(-1, best)[..., 0]
             else:
@@ -404,7 +403,7 @@ class StackedDQN:
         """The loss's gradient (rows, P) by `replication.fast.torch.gradient`: the kernels
         autograd would run for it (the loss's own: a mean's and a mask's gradient, then
         ``smooth_l1_loss_backward`` and the gather's scatter; then the layers')."""
-        return gradient(self.flat, self._sizes, b_obs, index[..., 0], y, mask)
+        return gradient(self.flat, self._layout, b_obs, index[..., 0], y, mask)
 
     def _autograd_gradient(self, b_obs: torch.Tensor, index: torch.Tensor, y: torch.Tensor,
                            mask: torch.Tensor) -> torch.Tensor:

@@ -28,7 +28,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic, models, register_model
 
-__all__ = ["bmm", "baddbmm", "mlp_rows", "product", "sqrt"]
+__all__ = ["bmm", "baddbmm", "flat_layout", "mlp_rows", "product", "sqrt"]
 
 
 # ----------------------------------------------------------------------------- 8-wide vectors
@@ -267,42 +267,56 @@ def _add_bias(out: np.ndarray, bias: np.ndarray) -> None:
                 out[n, r, j] = out[n, r, j] + bias[n, 0, j]
 
 
+def flat_layout(sizes) -> np.ndarray:
+    """Where each layer of a ReLU MLP with layer widths `sizes` lives in one flat row of weights:
+    (layers, 3) int64 rows ``(start column, fan_in, fan_out)``, the layer's ``W`` (fan_in,
+    fan_out) row-major from ``start``, then its ``b`` (fan_out,), layer after layer. The one
+    definition of `replication.dqn.StackedDQN.flat`'s layout, which `mlp_rows`,
+    `replication.fast.torch` and `StackedDQN`'s views read."""
+    sizes = np.asarray(sizes, np.int64)
+    if sizes.ndim != 1 or len(sizes) < 2 or (sizes < 1).any():
+        raise ValueError(f"layer widths must be two or more positive ints, got {sizes.tolist()}")
+    fan_in, fan_out = sizes[:-1], sizes[1:]
+    starts = np.concatenate([[0], np.cumsum((fan_in + 1) * fan_out)[:-1]])
+    return np.stack([starts, fan_in, fan_out], axis=1)
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _mlp_rows(flat: np.ndarray, sizes: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+def _mlp_rows(flat: np.ndarray, layout: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
     """Row n of `out` is ``x[n]`` through the ReLU MLP whose weights are row n of `flat`."""
-    widest = sizes.max()
+    widest = max(layout[:, 1].max(), layout[:, 2].max())
     h, o = np.empty(widest, np.float32), np.empty(widest, np.float32)
+    last = layout.shape[0] - 1
     for n in range(flat.shape[0]):
-        h[:sizes[0]] = x[n]
-        start = 0
-        for layer in range(len(sizes) - 1):
-            fan_in, fan_out = sizes[layer], sizes[layer + 1]
-            weights = flat[n, start:start + fan_in * fan_out].reshape((fan_in, fan_out))
-            bias = flat[n, start + fan_in * fan_out:start + (fan_in + 1) * fan_out]
-            start += (fan_in + 1) * fan_out
+        h[:layout[0, 1]] = x[n]
+        for layer in range(layout.shape[0]):
+            start, fan_in, fan_out = layout[layer, 0], layout[layer, 1], layout[layer, 2]
+            end = start + fan_in * fan_out
+            weights = flat[n, start:end].reshape((fan_in, fan_out))
+            bias = flat[n, end:end + fan_out]
             _row(h[:fan_in], weights, o[:fan_out])
-            last = layer == len(sizes) - 2
             for j in range(fan_out):
                 v = o[j] + bias[j]
-                h[j] = np.float32(0) if not last and v < 0 else v  # torch's relu: nan stays
-        out[n] = h[:sizes[-1]]
+                h[j] = np.float32(0) if layer != last and v < 0 else v  # torch's relu: nan stays
+        out[n] = h[:layout[last, 2]]
 
 
-def mlp_rows(flat: np.ndarray, sizes: np.ndarray, x: np.ndarray) -> np.ndarray:
+def mlp_rows(flat: np.ndarray, layout: np.ndarray, x: np.ndarray) -> np.ndarray:
     """One input per row through a ReLU MLP per row, in one call: `flat` (N, P) holds row n's
-    layers as ``W0 (in, h0), b0 (h0,), W1, b1, ...`` row-major (`replication.dqn.StackedDQN.flat`),
-    `sizes` the layer widths, `x` (N, in). The same bytes as `baddbmm` layer by layer with
-    ``torch.relu_`` between (`tests/test_matmul.py`), without a torch call per layer: the acting
-    step of N seeds at every env step."""
-    sizes = np.asarray(sizes, np.int64)
-    expected = int(((sizes[:-1] + 1) * sizes[1:]).sum())
+    layers as `layout` (`flat_layout`'s) places them (`replication.dqn.StackedDQN.flat`), `x`
+    (N, in). The same bytes as `baddbmm` layer by layer with ``torch.relu_`` between
+    (`tests/test_matmul.py`), without a torch call per layer: the acting step of N seeds at
+    every env step (so the layout is the caller's, computed once)."""
+    start, fan_in, fan_out = (int(v) for v in layout[-1])
+    expected, width = start + (fan_in + 1) * fan_out, int(layout[0, 1])
     if flat.dtype != np.float32 or x.dtype != np.float32:
         raise ValueError(f"mlp_rows: flat and x must be float32, got {flat.dtype} and {x.dtype}")
-    if flat.ndim != 2 or flat.shape[1] != expected or x.shape != (flat.shape[0], sizes[0]):
+    if flat.ndim != 2 or flat.shape[1] != expected or x.shape != (flat.shape[0], width):
+        sizes = [width, *layout[:, 2].tolist()]
         raise ValueError(f"mlp_rows: flat {flat.shape} and x {x.shape} do not fit layer widths "
-                         f"{sizes.tolist()} (flat needs {expected} columns, x {sizes[0]})")
-    out = np.empty((flat.shape[0], sizes[-1]), np.float32)
-    _mlp_rows(np.ascontiguousarray(flat), sizes, np.ascontiguousarray(x), out)
+                         f"{sizes} (flat needs {expected} columns, x {width})")
+    out = np.empty((flat.shape[0], fan_out), np.float32)
+    _mlp_rows(np.ascontiguousarray(flat), layout, np.ascontiguousarray(x), out)
     return out
 
 

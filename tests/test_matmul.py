@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from replication.dqn import forward, init_params, q_values
-from replication.matmul import baddbmm, bmm, mlp_rows
+from replication.matmul import baddbmm, bmm, flat_layout, mlp_rows
 
 
 def _definition(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -107,14 +107,36 @@ def test_the_one_call_mlp_equals_the_products_layer_by_layer(sizes):
     x[1] = 0
     x[2, 0] = np.float32(3e38)
     x[3, -1] = np.nan
-    got = mlp_rows(flat, np.array(sizes), x)
+    got = mlp_rows(flat, flat_layout(sizes), x)
     want = forward(layers, torch.from_numpy(x)[:, None, :])[:, 0].numpy()
     assert np.array_equal(got.view(np.int32), want.view(np.int32))
+
+
+def test_the_flat_layout_is_each_layer_w_then_b_in_the_order_of_init_params():
+    """The layout's columns against `init_params`' layers concatenated (what `StackedDQN.flat`
+    is), marked layer by layer."""
+    sizes = [3, 5, 2]
+    layers = init_params([0], sizes)
+    for k, p in enumerate(layers):
+        p.fill_(k)
+    flat = torch.cat([p.flatten(1) for p in layers], 1)[0].numpy()
+    assert flat_layout(sizes).tolist() == [[0, 3, 5], [20, 5, 2]]
+    for layer, (start, fan_in, fan_out) in enumerate(flat_layout(sizes)):
+        end = start + fan_in * fan_out
+        assert (flat[start:end] == 2 * layer).all()
+        assert (flat[end:end + fan_out] == 2 * layer + 1).all()
+    assert flat_layout(sizes)[-1, 0] + (5 + 1) * 2 == len(flat)  # nothing after the last b
+
+
+@pytest.mark.parametrize("sizes", [[4], [4, 0, 2], [[4, 2]]])
+def test_a_flat_layout_of_bad_widths_is_refused_naming_them(sizes):
+    with pytest.raises(ValueError, match="layer widths must be two or more positive ints"):
+        flat_layout(sizes)
 
 
 def test_the_one_call_mlp_names_widths_that_do_not_fit():
     flat = np.zeros((2, 10), np.float32)
     with pytest.raises(ValueError, match=r"flat needs 13 columns"):
-        mlp_rows(flat, np.array([2, 3, 1]), np.zeros((2, 2), np.float32))
+        mlp_rows(flat, flat_layout([2, 3, 1]), np.zeros((2, 2), np.float32))
     with pytest.raises(ValueError, match="float32"):
-        mlp_rows(np.zeros((2, 13), np.float32), np.array([2, 3, 1]), np.zeros((2, 2)))
+        mlp_rows(np.zeros((2, 13), np.float32), flat_layout([2, 3, 1]), np.zeros((2, 2)))

@@ -67,7 +67,7 @@ def adam_step(weights: np.ndarray, m: np.ndarray, v: np.ndarray, root_v: np.ndar
 def layer_forward(x: np.ndarray, flat: np.ndarray, start: int, fan_in: int, fan_out: int,
                   relu: bool, out: np.ndarray) -> None:
     """Row n of `out` (N, B, fan_out) is ``x[n] @ W + b`` of row n's layer that starts at column
-    `start` of `flat` (`replication.dqn.StackedDQN.flat`'s layout: W row-major, then b), then
+    `start` of `flat` (`replication.matmul.flat_layout`: W row-major, then b), then
     torch's ReLU where `relu` (a nan stays nan): `replication.matmul.baddbmm`'s bytes, then
     ``torch.relu_``'s."""
     end = start + fan_in * fan_out

@@ -21,28 +21,21 @@ def hand_backward() -> bool:
     return enabled("backward")
 
 
-def _layers(sizes: np.ndarray):
-    """(start column, fan_in, fan_out) of every layer in a flat row (`StackedDQN.flat`)."""
-    start = 0
-    for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
-        yield start, int(fan_in), int(fan_out)
-        start += (int(fan_in) + 1) * int(fan_out)
-
-
-def forward_flat(flat: torch.Tensor, sizes: np.ndarray, x: torch.Tensor) -> list[np.ndarray]:
+def forward_flat(flat: torch.Tensor, layout: np.ndarray, x: torch.Tensor) -> list[np.ndarray]:
     """Every layer's input and the output (N, B, actions) of the MLPs whose weights are the rows
-    of `flat` on inputs `x` (N, B, in), one kernel call per layer (`kernels.layer_forward`): the
-    bytes of `replication.dqn.forward` layer by layer."""
+    of `flat` (placed as `layout`, `replication.matmul.flat_layout`'s) on inputs `x` (N, B, in),
+    one kernel call per layer (`kernels.layer_forward`): the bytes of `replication.dqn.forward`
+    layer by layer."""
     f = flat.numpy()
     outputs = [np.ascontiguousarray(x.numpy())]
-    for layer, (start, fan_in, fan_out) in enumerate(_layers(sizes)):
+    for layer, (start, fan_in, fan_out) in enumerate(layout.tolist()):
         out = np.empty((f.shape[0], x.shape[1], fan_out), np.float32)
-        layer_forward(outputs[-1], f, start, fan_in, fan_out, layer < len(sizes) - 2, out)
+        layer_forward(outputs[-1], f, start, fan_in, fan_out, layer < len(layout) - 1, out)
         outputs.append(out)
     return outputs
 
 
-def gradient(flat: torch.Tensor, sizes: np.ndarray, b_obs: torch.Tensor, actions: torch.Tensor,
+def gradient(flat: torch.Tensor, layout: np.ndarray, b_obs: torch.Tensor, actions: torch.Tensor,
              y: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     """The gradient (N, P) of ``sum_n mask_n * mean_b smooth_l1(Q_n(s_nb)[a_nb], y_nb)`` by the
     weights `flat`, the kernels autograd runs for it called directly (``derivatives.yaml``: the
@@ -53,8 +46,8 @@ def gradient(flat: torch.Tensor, sizes: np.ndarray, b_obs: torch.Tensor, actions
     if not flat.dtype == b_obs.dtype == y.dtype == mask.dtype == torch.float32:
         raise ValueError(f"gradient: weights, observations, targets and mask must be float32, "
                          f"got {flat.dtype}, {b_obs.dtype}, {y.dtype}, {mask.dtype}")
-    f, layers = flat.numpy(), list(_layers(sizes))
-    inputs = forward_flat(flat, sizes, b_obs)
+    f, layers = flat.numpy(), layout.tolist()
+    inputs = forward_flat(flat, layout, b_obs)
     z = inputs.pop()
     grad = np.empty_like(z)
     td_gradient(z, actions.numpy(), y.numpy(), mask.numpy(), grad)
