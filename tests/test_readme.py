@@ -83,15 +83,28 @@ def test_a_run_under_a_minute_and_a_half_is_said_in_seconds():
     assert "took 54 min on 2 cores" in run_time_sentence("01", {**r, "seconds": 3249})
 
 
+def test_the_total_is_told_against_the_budget_and_the_goal_apart():
+    from replication.tools.times import total_sentence
+
+    r = {"cores": 2, "git_commit": "0" * 40, "date": "2026-12-25"}
+    said = total_sentence({"a": {**r, "seconds": 50 * 60}, "b": {**r, "seconds": 30 * 60}})
+    assert "about 80 min on 2 cores, within the 90-minute target and above the 60-minute goal" in said
+    said = total_sentence({"a": {**r, "seconds": 100 * 60}})
+    assert "above the 90-minute target and above the 60-minute goal" in said
+
+
 def test_the_readme_says_the_recorded_paper_scale_time():
     import json
 
     from replication.experiment.paths import REPO
-    from replication.tools.times import total_sentence
+    from replication.tools.times import GOAL_MINUTES, TARGET_MINUTES, total_sentence
 
     record = json.loads((REPO / "figures" / "reproduce_times.json").read_text())["notebooks"]
     said = total_sentence(record)
     total = sum(r["seconds"] for r in record.values())
-    assert f"about {total / 60:.0f} min" in said and ("above" in said) == (total > 3600)
+    assert f"about {total / 60:.0f} min" in said
+    for minutes, what in ((TARGET_MINUTES, "target"), (GOAL_MINUTES, "goal")):
+        side = "above" if total > 60 * minutes else "within"
+        assert f"{side} the {minutes}-minute {what}" in said
     assert said.strip() in (REPO / "README.md").read_text()
     assert (REPO / "figures" / "reproduce_total.md").read_text() == said

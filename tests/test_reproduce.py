@@ -85,8 +85,15 @@ def test_reproduce_lists_the_cells_that_take_the_time(tmp_path, monkeypatch):
     del record["notebooks"]["90_ok"]["cells"]
     path.write_text(json.dumps(record))
     (tmp_path / "figures" / "reproduce_times.md").unlink()
+    (tmp_path / "figures" / "reproduce_total.md").unlink()
     assert reproduce.main(["--tables"]) == 0
     assert (tmp_path / "figures" / "reproduce_times.md").read_text() == table
+    assert "the 90-minute target" in (tmp_path / "figures" / "reproduce_total.md").read_text()
+    # without data's record (a fresh clone), from the committed one in the figures
+    path.unlink()
+    (tmp_path / "figures" / "reproduce_times.md").unlink()
+    assert reproduce.main(["--tables"]) == 0
+    assert "| `90_ok` |" in (tmp_path / "figures" / "reproduce_times.md").read_text()
 
 
 def test_unknown_notebook_is_refused(monkeypatch):

@@ -17,8 +17,8 @@ cell; results already written stay as they are (every write is atomic).
 
 Wall times are recorded per notebook in ``<data>/reproduce.json`` (with the commit and whether
 the tree was dirty) and, at paper scale, as the table ``figures/reproduce_times.md`` that the
-README includes, with the cells that took at least `MIN_CELL_SECONDS` (``--tables`` rewrites that
-table without running anything). A full run ends with the reproduction report
+README includes, with the cells that took at least `MIN_CELL_SECONDS` (``--tables`` rewrites it,
+the run-time sentences and the total without running anything). A full run ends with the report
 (``figures/reproduction_report.md``); ``--only`` runs skip it, and ``--report`` writes it without
 running anything. A paper-scale run on a dirty tree says so loudly: its figures would come from
 code that is in no commit.
@@ -167,8 +167,10 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
                         help="a dask scheduler (tcp://HOST:8786): every notebook with a "
                              "scheduler parameter runs its sweeps on that cluster")
     parser.add_argument("--tables", action="store_true",
-                        help="run nothing: rewrite figures/reproduce_times.md from data/reproduce.json, "
-                             "taking missing per-cell times from the executed copies")
+                        help="run nothing: rewrite figures/reproduce_times.md, the run-time "
+                             "sentences and the README's total from data/reproduce.json (else "
+                             "figures/reproduce_times.json), taking missing per-cell times from "
+                             "the executed copies")
     parser.add_argument("--report", action="store_true",
                         help="run nothing: rewrite figures/reproduction_report.md, the headlines now in "
                              "figures/ beside those committed at HEAD (after --only runs, which skip it)")

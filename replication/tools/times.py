@@ -15,8 +15,8 @@ from typing import Any
 from replication.experiment.paths import DATA, FIGURES, executed_path
 
 __all__ = ["MIN_CELL_SECONDS", "cell_times", "times_markdown", "record_times", "TIMES",
-           "RUN_TIMES", "run_time_sentence", "total_sentence", "TOTAL", "rewrite_tables",
-           "write_unrecorded"]
+           "RUN_TIMES", "run_time_sentence", "total_sentence", "TOTAL", "TARGET_MINUTES",
+           "GOAL_MINUTES", "rewrite_tables", "write_unrecorded"]
 
 
 MIN_CELL_SECONDS = 20
@@ -145,17 +145,27 @@ def run_time_sentence(name: str, r: dict | None) -> str:
             "`figures/quick`), or pass smaller parameters.\n")
 
 
+TARGET_MINUTES = 90
+"""The time budget of `make reproduce` at paper scale on 2 cores, every notebook included."""
+GOAL_MINUTES = 60
+"""The goal beyond it: everything reruns in an hour on a laptop's 2 cores."""
+
+
+def _against(total_minutes: float, minutes: int) -> str:
+    return f"{'above' if total_minutes > minutes else 'within'} the {minutes}-minute"
+
+
 def total_sentence(record: dict[str, dict]) -> str:
     """How long `make reproduce` takes at paper scale, from the recorded runs, for the README's
-    commands (a sum of each notebook's latest run: the runs may come from different commits)."""
-    total = sum(r["seconds"] for r in record.values())
+    commands (a sum of each notebook's latest run: the runs may come from different commits),
+    against the budget (`TARGET_MINUTES`) and the goal (`GOAL_MINUTES`)."""
+    total = sum(r["seconds"] for r in record.values()) / 60
     cores = sorted({r["cores"] for r in record.values()})
-    budget = "above" if total > 3600 else "within"
-    return (f"At paper scale `make reproduce` takes about {total / 60:.0f} min on "
-            f"{'/'.join(map(str, cores))} cores, {budget} the 60-minute target: the sum of each "
-            f"notebook's latest recorded run ({len(record)} notebooks, "
-            "[`figures/reproduce_times.md`](figures/reproduce_times.md), which also says where "
-            "the time goes).\n")
+    return (f"At paper scale `make reproduce` takes about {total:.0f} min on "
+            f"{'/'.join(map(str, cores))} cores, {_against(total, TARGET_MINUTES)} target and "
+            f"{_against(total, GOAL_MINUTES)} goal: the sum of each notebook's latest recorded "
+            f"run ({len(record)} notebooks, [`figures/reproduce_times.md`]"
+            "(figures/reproduce_times.md), which also says where the time goes).\n")
 
 
 TOTAL = "reproduce_total.md"
@@ -183,12 +193,21 @@ def write_unrecorded(known: set[str], figures: Path = FIGURES) -> list[str]:
 
 
 def rewrite_tables(data: Path = DATA, figures: Path = FIGURES) -> int:
-    """``--tables``: the table of `figures` rewritten from the record in `data`, nothing run."""
+    """``--tables``: the table, the run-time sentences and the README's total of `figures`
+    rewritten from the record (`data`'s ``reproduce.json``, else the committed one in
+    `figures`), nothing run."""
     path = data / "reproduce.json"
-    if not path.exists():
-        print(f"{path} is missing: run `make reproduce` first", file=sys.stderr)
+    if path.exists():
+        record = json.loads(path.read_text()).get("notebooks", {})
+    elif (figures / TIMES).exists():
+        record = _committed_times(figures)
+    else:
+        print(f"{path} and {figures / TIMES} are missing: run `make reproduce` first",
+              file=sys.stderr)
         return 1
-    record = _with_cells(json.loads(path.read_text()).get("notebooks", {}), data)
+    record = _with_cells(record, data)
     (figures / "reproduce_times.md").write_text(times_markdown(record))
-    print("[reproduce] figures/reproduce_times.md rewritten from data/reproduce.json")
+    _write_run_times(record, figures)
+    print(f"[reproduce] {figures}/reproduce_times.md, its run-time sentences and total rewritten "
+          "from the record")
     return 0
