@@ -26,9 +26,9 @@ import numpy as np
 import torch
 from llvmlite import ir
 from numba import types
-from numba.extending import intrinsic, models, register_model
+from numba.extending import intrinsic, models, overload, register_model
 
-__all__ = ["bmm", "baddbmm", "flat_layout", "mlp_rows", "product", "sqrt"]
+__all__ = ["bmm", "baddbmm", "flat_layout", "mlp_rows", "product", "sqrt", "transpose"]
 
 
 # ----------------------------------------------------------------------------- 8-wide vectors
@@ -131,6 +131,90 @@ def _tile(a: np.ndarray, b: np.ndarray, out: np.ndarray, r: int, j: int) -> None
         _store8(o, j + 8, hi)
 
 
+def _shuffle8(mask: list[int]):
+    """An intrinsic picking eight lanes of two vectors (0-7: the first's, 8-15: the second's)."""
+    @intrinsic
+    def shuffle(typingctx, a, b):
+        lanes = ir.Constant(ir.VectorType(ir.IntType(32), 8), mask)
+        return _vec8(_vec8, _vec8), lambda context, builder, sig, args: builder.shuffle_vector(
+            args[0], args[1], lanes)
+    return shuffle
+
+
+# the three steps of an 8 x 8 transpose (AVX's unpack, shuffle and 128-bit permute patterns)
+_unpack_lo = _shuffle8([0, 8, 1, 9, 4, 12, 5, 13])
+_unpack_hi = _shuffle8([2, 10, 3, 11, 6, 14, 7, 15])
+_pairs_lo = _shuffle8([0, 1, 8, 9, 4, 5, 12, 13])
+_pairs_hi = _shuffle8([2, 3, 10, 11, 6, 7, 14, 15])
+_halves_lo = _shuffle8([0, 1, 2, 3, 8, 9, 10, 11])
+_halves_hi = _shuffle8([4, 5, 6, 7, 12, 13, 14, 15])
+
+
+@numba.njit(cache=True, nogil=True)
+def _block8(a: np.ndarray, r: int, c: int, out: np.ndarray) -> None:
+    """``out[c:c + 8, r:r + 8] = a[r:r + 8, c:c + 8].T`` in registers (a copy: no arithmetic)."""
+    t0 = _unpack_lo(_load8(a[r], c), _load8(a[r + 1], c))
+    t1 = _unpack_hi(_load8(a[r], c), _load8(a[r + 1], c))
+    t2 = _unpack_lo(_load8(a[r + 2], c), _load8(a[r + 3], c))
+    t3 = _unpack_hi(_load8(a[r + 2], c), _load8(a[r + 3], c))
+    t4 = _unpack_lo(_load8(a[r + 4], c), _load8(a[r + 5], c))
+    t5 = _unpack_hi(_load8(a[r + 4], c), _load8(a[r + 5], c))
+    t6 = _unpack_lo(_load8(a[r + 6], c), _load8(a[r + 7], c))
+    t7 = _unpack_hi(_load8(a[r + 6], c), _load8(a[r + 7], c))
+    u0, u1, u2, u3 = _pairs_lo(t0, t2), _pairs_hi(t0, t2), _pairs_lo(t1, t3), _pairs_hi(t1, t3)
+    u4, u5, u6, u7 = _pairs_lo(t4, t6), _pairs_hi(t4, t6), _pairs_lo(t5, t7), _pairs_hi(t5, t7)
+    _store8(out[c], r, _halves_lo(u0, u4))
+    _store8(out[c + 1], r, _halves_lo(u1, u5))
+    _store8(out[c + 2], r, _halves_lo(u2, u6))
+    _store8(out[c + 3], r, _halves_lo(u3, u7))
+    _store8(out[c + 4], r, _halves_hi(u0, u4))
+    _store8(out[c + 5], r, _halves_hi(u1, u5))
+    _store8(out[c + 6], r, _halves_hi(u2, u6))
+    _store8(out[c + 7], r, _halves_hi(u3, u7))
+
+
+@numba.njit(cache=True, nogil=True)
+def transpose(a: np.ndarray, out: np.ndarray) -> None:
+    """``out[:] = a.T`` for contiguous float32 `a` (R, C) and `out` (C, R): 8 x 8 blocks through
+    vector shuffles, the edges entry by entry (for the kernels whose sums need a's columns as
+    rows; a scalar transpose cost the DQN's narrow products more than their arithmetic)."""
+    rows, columns = a.shape
+    r8, c8 = rows - rows % 8, columns - columns % 8
+    for r in range(0, r8, 8):
+        for c in range(0, c8, 8):
+            _block8(a, r, c, out)
+    for r in range(rows):
+        for c in range(c8 if r < r8 else 0, columns):
+            out[c, r] = a[r, c]
+
+
+def _columns(a: np.ndarray) -> np.ndarray:
+    """(C, R) rows holding the columns of `a` (R, C), inside numba kernels only: ``a.T`` itself
+    where that is C-contiguous (`a` a transposed row-major array), else a copy (`transpose`
+    where `a` has rows, entry by entry at other strides)."""
+    raise NotImplementedError("_columns is called from numba kernels only")
+
+
+@overload(_columns)
+def _columns_by_layout(a):
+    if a.layout == "F":
+        return lambda a: a.T
+    if a.layout == "C":
+        def by_blocks(a):
+            at = np.empty((a.shape[1], a.shape[0]), np.float32)
+            transpose(a, at)
+            return at
+        return by_blocks
+
+    def by_entries(a):
+        at = np.empty((a.shape[1], a.shape[0]), np.float32)
+        for r in range(a.shape[0]):
+            for c in range(a.shape[1]):
+                at[c, r] = a[r, c]
+        return at
+    return by_entries
+
+
 # ----------------------------------------------------------------------------- the products
 
 
@@ -209,13 +293,10 @@ def _product(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
 def _narrow(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
     """`_product` for products a few columns wide (a Q-value head), where a row's entries are
     too few to fill a vector: each entry the same sum in column order, the rows side by side
-    (`a` is copied transposed to a scratch block first, so it may have any strides, as `b`)."""
+    (over `a`'s columns as rows, `_columns`, so `a` may have any strides, as `b`)."""
     rows, columns, width = a.shape[0], a.shape[1], b.shape[1]
-    at = np.empty((columns, rows), np.float32)
+    at = _columns(a)
     o = np.zeros((width, rows), np.float32)
-    for r in range(rows):
-        for c in range(columns):
-            at[c, r] = a[r, c]
     c = 0
     while c + 4 <= columns:  # four columns per pass, each entry's additions in order
         x0, x1, x2, x3 = at[c], at[c + 1], at[c + 2], at[c + 3]

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from replication.dqn import forward, init_params, q_values
-from replication.matmul import baddbmm, bmm, flat_layout, mlp_rows
+from replication.matmul import baddbmm, bmm, flat_layout, mlp_rows, product, transpose
 
 
 def _definition(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -59,6 +59,26 @@ def test_a_narrow_product_of_many_rows_is_the_definition_whatever_the_strides(wi
     ta = (torch.from_numpy(a.transpose(0, 2, 1).copy()).transpose(1, 2) if transposed
           else torch.from_numpy(a))
     assert np.array_equal(bmm(ta, torch.from_numpy(b)).numpy(), _definition(a, b))
+
+
+@pytest.mark.parametrize("layout", ["rows", "columns", "strided"])
+def test_a_narrow_product_reads_a_of_each_layout_as_its_values(layout):
+    """`product` compiled for `a` row-major (its columns copied by 8 x 8 blocks, with edges: 61
+    rows, 37 columns), column-major (``a.T`` read in place) and strided (copied entry by entry)."""
+    a, b = _random((61, 37), 20), _random((37, 2), 21)
+    given_a = {"rows": a, "columns": np.asfortranarray(a),
+               "strided": np.repeat(a, 2, axis=1)[:, ::2]}[layout]
+    out = np.empty((61, 2), np.float32)
+    product(given_a, b, out)
+    assert np.array_equal(out, _definition(a, b))
+
+
+@pytest.mark.parametrize("shape", [(64, 64), (8, 8), (61, 37), (3, 70), (70, 3), (0, 4)])
+def test_the_block_transpose_is_the_transpose(shape):
+    a = _random(shape, 22)
+    out = np.full(shape[::-1], np.nan, np.float32)
+    transpose(a, out)
+    assert np.array_equal(out, a.T)
 
 
 @settings(max_examples=30, deadline=None)

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from replication.matmul import product
+from replication.matmul import product, transpose
 
 __all__ = ["adam_moments", "adam_step", "layer_forward", "td_gradient", "layer_backward"]
 
@@ -112,7 +112,7 @@ def layer_backward(x: np.ndarray, grad: np.ndarray, flat: np.ndarray, start: int
         product(x[n].T, grad[n], grad_flat[n, start:end].reshape((fan_in, fan_out)))
         if grad_in.shape[0] == 0:
             continue
-        weights_t[:] = flat[n, start:end].reshape((fan_in, fan_out)).T
+        transpose(flat[n, start:end].reshape((fan_in, fan_out)), weights_t)
         g, xn = grad_in[n], x[n]
         product(grad[n], weights_t, g)
         for r in range(g.shape[0]):
