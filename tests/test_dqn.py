@@ -287,7 +287,7 @@ def test_hand_written_backward_and_fused_adam_equal_autograd_and_torch_kernels_b
     config = DQNConfig(**variant)
     learner = StackedDQN([0, 1, 2], 4, 2, config)
     g = torch.Generator().manual_seed(2)
-    zeros = 0  # second moments of exactly 0 take their own path (`kernels.adam_moments`)
+    zeros = 0  # second moments of exactly 0 (units that never fire): sqrt(0), then + eps
     for step in range(300):
         learner.t = 10 + step
         batch = (3 * torch.randn(3, 64, 4, generator=g) - 2, 3 * torch.randn(3, 64, 4, generator=g),

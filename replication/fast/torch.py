@@ -9,8 +9,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from replication.fast.kernels import (adam_moments, adam_step, layer_backward, layer_forward,
-                                       td_gradient)
+from replication.fast.kernels import adam, layer_backward, layer_forward, td_gradient
 from replication.fast.proven import enabled
 from replication.matmul import sqrt
 
@@ -67,9 +66,9 @@ def adam_update(flat: torch.Tensor, m: torch.Tensor, v: torch.Tensor, grad: torc
                 root_correction: float, eps: float) -> None:
     """In place, one Adam update of `flat` (rows, P) by ``grad * scale`` with moments `m`, `v`.
 
-    The elementwise work is two fused numba passes (`replication.fast.kernels`) around the
-    square root (`replication.matmul.sqrt`, correctly rounded); they do exactly the operations of
-    the torch kernels ``g = grad * scale``, ``m.mul_(b1).add_(g * (1 - b1))``,
+    The elementwise work is one numba pass (`replication.fast.kernels.adam`, its square root
+    correctly rounded as `replication.matmul.sqrt`'s); it does exactly the operations of the
+    torch kernels ``g = grad * scale``, ``m.mul_(b1).add_(g * (1 - b1))``,
     ``v.mul_(b2).add_((g * g).mul_(1 - b2))``, ``denom = sqrt(v).div_(rc).add_(eps)``,
     ``flat.sub_((m / denom).mul_(step))``, which run instead where the rewrite is off.
 
@@ -78,7 +77,7 @@ def adam_update(flat: torch.Tensor, m: torch.Tensor, v: torch.Tensor, grad: torc
     tensor's last few elements, so a seed's result depended on where its rows fell in the
     stacked tensor. Plain multiply, add, sqrt and divide are correctly rounded in both loops.
     """
-    if not enabled("adam"):  # the torch kernels the numba passes replicate
+    if not enabled("adam"):  # the torch kernels the numba pass replicates
         g = grad if scale is None else grad * scale
         m.mul_(b1).add_(g * (1 - b1))
         v.mul_(b2).add_((g * g).mul_(1 - b2))
@@ -87,8 +86,5 @@ def adam_update(flat: torch.Tensor, m: torch.Tensor, v: torch.Tensor, grad: torc
         return
     f32 = np.float32
     scale = np.ones(len(grad), f32) if scale is None else scale.numpy()[:, 0]
-    m_, v_, v_nonzero = m.numpy(), v.numpy(), torch.empty_like(v)
-    adam_moments(grad.numpy(), scale, m_, v_, v_nonzero.numpy(), f32(b1), f32(1 - b1), f32(b2),
-                 f32(1 - b2))
-    adam_step(flat.numpy(), m_, v_, sqrt(v_nonzero).numpy(), f32(root_correction), f32(eps),
-              f32(step_size))
+    adam(flat.numpy(), grad.numpy(), scale, m.numpy(), v.numpy(), f32(b1), f32(1 - b1), f32(b2),
+         f32(1 - b2), f32(root_correction), f32(eps), f32(step_size))
