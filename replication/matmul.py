@@ -179,6 +179,8 @@ def transpose(a: np.ndarray, out: np.ndarray) -> None:
     vector shuffles, the edges entry by entry (for the kernels whose sums need a's columns as
     rows; a scalar transpose cost the DQN's narrow products more than their arithmetic)."""
     rows, columns = a.shape
+    if out.shape[0] != columns or out.shape[1] != rows:  # the blocks write through raw pointers
+        raise ValueError("transpose: out must have a's shape reversed")
     r8, c8 = rows - rows % 8, columns - columns % 8
     for r in range(0, r8, 8):
         for c in range(0, c8, 8):

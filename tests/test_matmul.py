@@ -81,6 +81,11 @@ def test_the_block_transpose_is_the_transpose(shape):
     assert np.array_equal(out, a.T)
 
 
+def test_a_transpose_into_the_wrong_shape_is_refused():
+    with pytest.raises(ValueError, match="a's shape reversed"):
+        transpose(np.zeros((16, 8), np.float32), np.zeros((16, 8), np.float32))
+
+
 @settings(max_examples=30, deadline=None)
 @given(rows=st.integers(1, 70), cuts=st.lists(st.integers(1, 69), max_size=6),
        inner=st.sampled_from([1, 4, 5, 64]), width=st.sampled_from([1, 2, 9, 40, 64]))
