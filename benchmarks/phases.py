@@ -113,19 +113,53 @@ def _env_of(root: Path) -> str:
     return "highway" if (root / "highway").exists() else "cartpole"
 
 
-def table(stores: dict[str, Path], shares: dict[str, dict[str, float]]) -> str:
+def split_rows(stores: dict[str, Path], shares: dict[str, dict[str, float]]
+               ) -> dict[str, tuple[dict[str, float], float, bool]]:
+    """Per notebook: (its rows, its recorded cores x wall, whether they are split by phase)."""
+    out = {}
+    for stem in sorted(set(stores) | set(_recorded())):
+        split = stem in stores
+        rows, budget = _store_rows(stores[stem], stem, shares) if split else _cell_rows(stem)
+        out[stem] = rows, budget, split
+    return out
+
+
+def table(rows: dict[str, tuple[dict[str, float], float, bool]]) -> str:
     """Rows per notebook: split by phase where its store is here, else its cells of >= 20 s."""
     lines = ["| notebook | phase | core-seconds | share of the notebook's recorded cores x wall |",
              "|---|---|---|---|"]
-    for stem in sorted(set(stores) | set(_recorded())):
-        rows, budget = (_store_rows(stores[stem], stem, shares) if stem in stores
-                        else _cell_rows(stem))
-        for phase, value in sorted(rows.items(), key=lambda kv: -kv[1]):
+    for stem, (phases, budget, _) in rows.items():
+        for phase, value in sorted(phases.items(), key=lambda kv: -kv[1]):
             lines.append(f"| `{stem}` | {phase} | {value:.0f} | {100 * value / budget:.1f} % |")
     total = sum(2 * row["seconds"] for row in _recorded().values())
     lines.append(f"| **all** | recorded wall time x 2 cores | **{total:.0f}** | "
                  f"{total / 120:.1f} min of 2 cores |")
     return "\n".join(lines) + "\n"
+
+
+def distance(rows: dict[str, tuple[dict[str, float], float, bool]]) -> str:
+    """How far the recorded total is from the budget and the goal, and which phases hold it: each
+    phase summed over the notebooks split by phase, with the total it would leave at zero cost."""
+    from replication.tools.times import GOAL_MINUTES, TARGET_MINUTES
+
+    total = sum(2 * row["seconds"] for row in _recorded().values())
+    phases: dict[str, float] = {}
+    for stem, (parts, _, split) in rows.items():
+        for phase, value in parts.items():
+            key = phase if split else "notebooks not split by phase (their stores are not here)"
+            phases[key] = phases.get(key, 0.0) + value
+    minutes = total / 120
+    text = (f"\n**The distance.** The recorded total is {minutes:.0f} min of 2 cores: "
+            f"{minutes / TARGET_MINUTES:.1f} times the {TARGET_MINUTES}-minute budget, "
+            f"{minutes / GOAL_MINUTES:.1f} times the {GOAL_MINUTES}-minute goal. Each phase over "
+            "every notebook, and the total if that phase cost nothing:\n\n"
+            "| phase, all notebooks | core-seconds | share of the total | the total without it |\n"
+            "|---|---|---|---|\n")
+    for phase, value in sorted(phases.items(), key=lambda kv: -kv[1]):
+        if value > 0:
+            text += (f"| {phase} | {value:.0f} | {100 * value / total:.1f} % | "
+                     f"{(total - value) / 120:.0f} min |\n")
+    return text
 
 
 @functools.cache
@@ -179,7 +213,9 @@ def main() -> None:
     envs = ("cartpole", "highway")  # both: the training split of every study
     shares = {env: profile_chunk(env, args.profile_episodes, args.highway_steps)
               for env in envs}
-    text = head + "\n" + table(stores, shares) + "\nTraining split by the profile of one chunk per env:\n\n"
+    rows = split_rows(stores, shares)
+    text = head + "\n" + table(rows) + distance(rows)
+    text += "\nTraining split by the profile of one chunk per env:\n\n"
     text += "| env | phase of a training chunk | share |\n|---|---|---|\n"
     text += "".join(f"| {env} | {p} | {100 * s:.1f} % |\n" for env, parts in shares.items()
                     for p, s in parts.items())
