@@ -138,19 +138,23 @@ def table(rows: dict[str, tuple[dict[str, float], float, bool]]) -> str:
 
 
 def distance(rows: dict[str, tuple[dict[str, float], float, bool]]) -> str:
-    """How far the recorded total is from the budget and the goal, and which phases hold it: each
-    phase summed over the notebooks split by phase, with the total it would leave at zero cost."""
+    """How far the total is from the budget and the goal, and which phases hold it: each phase
+    summed over the notebooks, with the total it would leave at zero cost. A notebook whose
+    store records more work than its run's cores x wall (a resumed run) counts by that work."""
     from replication.tools.times import GOAL_MINUTES, TARGET_MINUTES
 
-    total = sum(2 * row["seconds"] for row in _recorded().values())
+    recorded = sum(2 * row["seconds"] for row in _recorded().values())
+    total = sum(max(budget, sum(parts.values())) for parts, budget, _ in rows.values())
     phases: dict[str, float] = {}
     for stem, (parts, _, split) in rows.items():
         for phase, value in parts.items():
             key = phase if split else "notebooks not split by phase (their stores are not here)"
             phases[key] = phases.get(key, 0.0) + value
     minutes = total / 120
-    text = (f"\n**The distance.** The recorded total is {minutes:.0f} min of 2 cores: "
-            f"{minutes / TARGET_MINUTES:.1f} times the {TARGET_MINUTES}-minute budget, "
+    text = (f"\n**The distance.** The recorded total is {recorded / 120:.0f} min of 2 cores"
+            + (f"; {minutes:.0f} min with each resumed notebook counted by the work its store "
+               "records" if total > recorded else "") +
+            f": {minutes / TARGET_MINUTES:.1f} times the {TARGET_MINUTES}-minute budget, "
             f"{minutes / GOAL_MINUTES:.1f} times the {GOAL_MINUTES}-minute goal. Each phase over "
             "every notebook, and the total if that phase cost nothing:\n\n"
             "| phase, all notebooks | core-seconds | share of the total | the total without it |\n"

@@ -93,6 +93,19 @@ def test_the_total_is_told_against_the_budget_and_the_goal_apart():
     assert "above the 90-minute target and above the 60-minute goal" in said
 
 
+def test_a_resumed_run_makes_its_row_and_the_total_a_lower_bound():
+    from replication.tools.times import times_markdown, total_sentence
+
+    r = {"cores": 2, "git_commit": "0" * 40, "date": "2026-12-25", "seconds": 600}
+    record = {"a": {**r, "store_chunks_at_start": 0}, "b": {**r, "store_chunks_at_start": 12}}
+    said = total_sentence(record)
+    assert "takes at least 20 min" in said and "`b` resumed a store" in said and "`a`" not in said
+    table = times_markdown(record)
+    assert "| `b` | 10.0 min (600 s) (resumed: a lower bound) |" in table
+    assert "| `a` | 10.0 min (600 s) |" in table
+    assert "about 20 min" in total_sentence({"a": record["a"], "c": {**r, "resumed": False}})
+
+
 def test_the_readme_says_the_recorded_paper_scale_time():
     import json
 
@@ -102,7 +115,8 @@ def test_the_readme_says_the_recorded_paper_scale_time():
     record = json.loads((REPO / "figures" / "reproduce_times.json").read_text())["notebooks"]
     said = total_sentence(record)
     total = sum(r["seconds"] for r in record.values())
-    assert f"about {total / 60:.0f} min" in said
+    partial = any(r.get("resumed") or r.get("store_chunks_at_start") for r in record.values())
+    assert f"{'at least' if partial else 'about'} {total / 60:.0f} min" in said
     for minutes, what in ((TARGET_MINUTES, "target"), (GOAL_MINUTES, "goal")):
         side = "above" if total > 60 * minutes else "within"
         assert f"{side} the {minutes}-minute {what}" in said

@@ -56,6 +56,15 @@ def test_reproduce_records_wall_times(tmp_path, monkeypatch):
     assert (tmp_path / "figures" / "notebooks" / "90_ok.ipynb").exists()
     assert (tmp_path / "figures" / "notebook_times" / "90_ok.md").exists()
     assert not (REPO / "figures" / "notebooks" / "90_ok.ipynb").exists()
+    assert record["notebooks"]["90_ok"]["store_chunks_at_start"] == 0
+    # a run that starts on a store holding results is recorded as resumed: a lower bound
+    chunk = tmp_path / "data" / "runs" / "cartpole" / "baseline" / "abc" / "chunks"
+    chunk.mkdir(parents=True)
+    (chunk / "0.json").write_text("{}")
+    assert reproduce.main([]) == 0
+    record = json.loads((tmp_path / "data" / "reproduce.json").read_text())
+    assert record["notebooks"]["90_ok"]["store_chunks_at_start"] == 1
+    assert "(resumed: a lower bound)" in (tmp_path / "figures" / "reproduce_times.md").read_text()
 
 
 def test_reproduce_lists_the_cells_that_take_the_time(tmp_path, monkeypatch):

@@ -40,7 +40,7 @@ from replication.experiment.paths import DATA, FIGURES, NOTEBOOKS, executed_path
 from replication.tools.executed import publish
 from replication.tools.notebook import quick_parameters, scale_values
 from replication.tools.reproduction import committed_headlines, write_report
-from replication.tools.times import record_times, rewrite_tables, write_unrecorded
+from replication.tools.times import record_times, rewrite_tables, stored_chunks, write_unrecorded
 
 __all__ = ["notebooks", "quick_parameters", "execute_notebook", "main", "KERNEL", "Plan", "plan"]
 
@@ -210,14 +210,16 @@ def main(argv: list[str] | None = None) -> int:
         return _side_by_side(todo, run, args.scheduler)
     committed = committed_headlines() if run.paper else {}
     times: dict[str, float] = {}
+    at_start = stored_chunks(run.data)  # > 0: this run resumes a store (`times.resumed`)
+    held = {p.stem: at_start for p in todo}
     known = {p.stem for p in notebooks()}
     for notebook in todo:
         if (seconds := _one(notebook, run)) is None:
             return 1
         times[notebook.stem] = seconds
-        record_times({notebook.stem: seconds}, run, {}, known)  # kept if a later one fails
+        record_times({notebook.stem: seconds}, run, {}, known, held)  # kept if a later one fails
     report = write_report(committed, FIGURES) if run.paper and not args.only else {}
-    record_times(times, run, report, known)
+    record_times(times, run, report, known, held)
     _where(run, times, reported=bool(report))
     return 0
 

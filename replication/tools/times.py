@@ -16,7 +16,7 @@ from replication.experiment.paths import DATA, FIGURES, executed_path
 
 __all__ = ["MIN_CELL_SECONDS", "cell_times", "times_markdown", "record_times", "TIMES",
            "RUN_TIMES", "run_time_sentence", "total_sentence", "TOTAL", "TARGET_MINUTES",
-           "GOAL_MINUTES", "rewrite_tables", "write_unrecorded"]
+           "GOAL_MINUTES", "rewrite_tables", "write_unrecorded", "resumed", "stored_chunks"]
 
 
 MIN_CELL_SECONDS = 20
@@ -45,12 +45,30 @@ def cell_times(executed: Path, minimum: float | None = None) -> list[dict]:
     return cells
 
 
+def resumed(r: dict) -> bool:
+    """Whether a recorded run started on a store that already held results (`stored_chunks`
+    before its first notebook): its times leave out whatever it reused. Notebooks of one run in
+    sequence reuse each other's results; that is the run's own time, not a resumption. A run
+    recorded before the count was kept carries ``resumed: true`` where its commit says so."""
+    return bool(r.get("store_chunks_at_start") or r.get("resumed"))
+
+
+def stored_chunks(data: Path) -> int:
+    """The chunks of results a data folder's store holds (their manifests), before a run."""
+    from replication.experiment.paths import store_root
+
+    root = store_root(data)
+    return sum(1 for _ in root.rglob("chunks/*.json")) if root.exists() else 0
+
+
 def times_markdown(record: dict[str, dict]) -> str:
     """The latest recorded wall time of every notebook, with the commit and date of its run, then
-    the cells that took most of it."""
+    the cells that took most of it. A resumed run (`resumed`) is marked: its time is a lower
+    bound of a run from an empty store."""
     lines = ["| notebook | wall time | measured at commit | on |", "|---|---|---|---|"]
     for name, r in sorted(record.items()):
-        lines.append(f"| `{name}` | {r['seconds'] / 60:.1f} min ({r['seconds']:.0f} s) | "
+        mark = " (resumed: a lower bound)" if resumed(r) else ""
+        lines.append(f"| `{name}` | {r['seconds'] / 60:.1f} min ({r['seconds']:.0f} s){mark} | "
                      f"`{r['git_commit'][:12]}` | {r['date']} |")
     total = sum(r["seconds"] for r in record.values())
     commits = {r["git_commit"] for r in record.values()}
@@ -62,7 +80,8 @@ def times_markdown(record: dict[str, dict]) -> str:
         "cores, notebooks in sequence; each notebook's latest run (`--only` runs update their rows). "
         "A run reuses whatever the store already holds (results of the same config and code), so "
         "these are the times of those runs; on an empty store every run is trained and measured "
-        "first.\n")
+        "first. A row marked resumed started on a store that already held results (the chunks "
+        "it found are recorded as `store_chunks_at_start`): its time leaves those out.\n")
     cells = [(name, c) for name, r in sorted(record.items()) for c in r.get("cells", [])]
     if cells:
         rows = ["| notebook | cell | under the heading | its first line | wall time |",
@@ -84,7 +103,10 @@ def _with_cells(record: dict[str, dict], data: Path) -> dict[str, dict]:
     return record
 
 
-def record_times(times: dict[str, float], run: Any, report: dict, known: set[str]) -> None:
+def record_times(times: dict[str, float], run: Any, report: dict, known: set[str],
+                 held: dict[str, int] | None = None) -> None:
+    """Record this run's notebook `times` (and the store's chunks when the run started, `held`)
+    in `run`'s data folder and, at paper scale, in the committed table and sentences."""
     import datetime
 
     from replication.experiment.provenance import git_commit, git_dirty, write_json
@@ -96,8 +118,10 @@ def record_times(times: dict[str, float], run: Any, report: dict, known: set[str
     if path.exists():
         previous.update(json.loads(path.read_text()).get("notebooks", {}))
     today = datetime.date.today().isoformat()
+    held = held or {}
     record = {**previous, **{name: {"seconds": seconds, "git_commit": commit, "date": today,
-                                    "cores": os.cpu_count(), "git_dirty": git_dirty()}
+                                    "cores": os.cpu_count(), "git_dirty": git_dirty(),
+                                    "store_chunks_at_start": held.get(name)}
                              for name, seconds in times.items()}}
     record = _with_cells({name: r for name, r in record.items() if name in known}, data)
     from replication.experiment.codepaths import machine
@@ -158,14 +182,21 @@ def _against(total_minutes: float, minutes: int) -> str:
 def total_sentence(record: dict[str, dict]) -> str:
     """How long `make reproduce` takes at paper scale, from the recorded runs, for the README's
     commands (a sum of each notebook's latest run: the runs may come from different commits),
-    against the budget (`TARGET_MINUTES`) and the goal (`GOAL_MINUTES`)."""
+    against the budget (`TARGET_MINUTES`) and the goal (`GOAL_MINUTES`); a sum with resumed
+    rows is a lower bound, and says which."""
     total = sum(r["seconds"] for r in record.values()) / 60
     cores = sorted({r["cores"] for r in record.values()})
-    return (f"At paper scale `make reproduce` takes about {total:.0f} min on "
+    partial = sorted(name for name, r in record.items() if resumed(r))
+    about = (f"at least {total:.0f} min" if partial else f"about {total:.0f} min")
+    said = (f"At paper scale `make reproduce` takes {about} on "
             f"{'/'.join(map(str, cores))} cores, {_against(total, TARGET_MINUTES)} target and "
             f"{_against(total, GOAL_MINUTES)} goal: the sum of each notebook's latest recorded "
             f"run ({len(record)} notebooks, [`figures/reproduce_times.md`]"
-            "(figures/reproduce_times.md), which also says where the time goes).\n")
+            "(figures/reproduce_times.md), which also says where the time goes)")
+    if partial:
+        said += (f"; {', '.join(f'`{n}`' for n in partial)} resumed a store that already held "
+                 "results, so its row is a lower bound")
+    return said + ".\n"
 
 
 TOTAL = "reproduce_total.md"
