@@ -94,7 +94,7 @@ def test_the_total_is_told_against_the_budget_and_the_goal_apart():
 
 
 def test_a_resumed_run_makes_its_row_and_the_total_a_lower_bound():
-    from replication.tools.times import times_markdown, total_sentence
+    from replication.tools.times import run_time_sentence, times_markdown, total_sentence
 
     r = {"cores": 2, "git_commit": "0" * 40, "date": "2026-12-25", "seconds": 600}
     record = {"a": {**r, "store_chunks_at_start": 0}, "b": {**r, "store_chunks_at_start": 12}}
@@ -104,6 +104,8 @@ def test_a_resumed_run_makes_its_row_and_the_total_a_lower_bound():
     assert "| `b` | 10.0 min (600 s) (resumed: a lower bound) |" in table
     assert "| `a` | 10.0 min (600 s) |" in table
     assert "about 20 min" in total_sentence({"a": record["a"], "c": {**r, "resumed": False}})
+    assert "so from an empty store it takes longer" in run_time_sentence("b", record["b"])
+    assert "takes longer" not in run_time_sentence("a", record["a"])
 
 
 def test_the_readme_says_the_recorded_paper_scale_time():

@@ -162,7 +162,9 @@ def run_time_sentence(name: str, r: dict | None) -> str:
         took = f"{r['seconds'] / 60:.0f} min" if r["seconds"] >= 90 else f"{r['seconds']:.0f} s"
         said = (f"**Run time.** At its defaults this notebook took {took} on "
                 f"{r['cores']} cores (`make reproduce` at commit `{r['git_commit'][:12]}`, "
-                f"{r['date']}; results already in the store are reused). ")
+                f"{r['date']}; results already in the store are reused)"
+                + (": that run resumed a store holding earlier results, so from an empty store "
+                   "it takes longer. " if resumed(r) else ". "))
     return (said + "For a smoke-scale run, start "
             "JupyterLab with `COVERAGE_DRL_QUICK=1 make lab` (each parameter's `quick` value, "
             "declared beside it or in the notebook's study, outputs to `data/quick` and "
