@@ -131,7 +131,7 @@ def table(rows: dict[str, tuple[dict[str, float], float, bool]]) -> str:
     for stem, (phases, budget, _) in rows.items():
         for phase, value in sorted(phases.items(), key=lambda kv: -kv[1]):
             lines.append(f"| `{stem}` | {phase} | {value:.0f} | {100 * value / budget:.1f} % |")
-    total = sum(2 * row["seconds"] for row in _recorded().values())
+    total = _recorded_core_seconds()
     lines.append(f"| **all** | recorded wall time x 2 cores | **{total:.0f}** | "
                  f"{total / 120:.1f} min of 2 cores |")
     return "\n".join(lines) + "\n"
@@ -143,7 +143,7 @@ def distance(rows: dict[str, tuple[dict[str, float], float, bool]]) -> str:
     store records more work than its run's cores x wall (a resumed run) counts by that work."""
     from replication.tools.times import GOAL_MINUTES, TARGET_MINUTES
 
-    recorded = sum(2 * row["seconds"] for row in _recorded().values())
+    recorded = _recorded_core_seconds()
     total = sum(max(budget, sum(parts.values())) for parts, budget, _ in rows.values())
     phases: dict[str, float] = {}
     for stem, (parts, _, split) in rows.items():
@@ -164,6 +164,11 @@ def distance(rows: dict[str, tuple[dict[str, float], float, bool]]) -> str:
             text += (f"| {phase} | {value:.0f} | {100 * value / total:.1f} % | "
                      f"{(total - value) / 120:.0f} min |\n")
     return text
+
+
+def _recorded_core_seconds() -> float:
+    """Every notebook's recorded wall time x 2 cores, summed."""
+    return sum(2 * row["seconds"] for row in _recorded().values())
 
 
 @functools.cache

@@ -211,15 +211,14 @@ def main(argv: list[str] | None = None) -> int:
     committed = committed_headlines() if run.paper else {}
     times: dict[str, float] = {}
     at_start = stored_chunks(run.data)  # > 0: this run resumes a store (`times.resumed`)
-    held = {p.stem: at_start for p in todo}
     known = {p.stem for p in notebooks()}
     for notebook in todo:
         if (seconds := _one(notebook, run)) is None:
             return 1
         times[notebook.stem] = seconds
-        record_times({notebook.stem: seconds}, run, {}, known, held)  # kept if a later one fails
+        record_times({notebook.stem: seconds}, run, {}, known, at_start)  # kept if a later one fails
     report = write_report(committed, FIGURES) if run.paper and not args.only else {}
-    record_times(times, run, report, known, held)
+    record_times(times, run, report, known, at_start)
     _where(run, times, reported=bool(report))
     return 0
 

@@ -104,9 +104,10 @@ def _with_cells(record: dict[str, dict], data: Path) -> dict[str, dict]:
 
 
 def record_times(times: dict[str, float], run: Any, report: dict, known: set[str],
-                 held: dict[str, int] | None = None) -> None:
-    """Record this run's notebook `times` (and the store's chunks when the run started, `held`)
-    in `run`'s data folder and, at paper scale, in the committed table and sentences."""
+                 at_start: int | None = None) -> None:
+    """Record this run's notebook `times` (and the store's chunks when the run started,
+    `at_start`) in `run`'s data folder and, at paper scale, in the committed table and
+    sentences."""
     import datetime
 
     from replication.experiment.provenance import git_commit, git_dirty, write_json
@@ -118,10 +119,9 @@ def record_times(times: dict[str, float], run: Any, report: dict, known: set[str
     if path.exists():
         previous.update(json.loads(path.read_text()).get("notebooks", {}))
     today = datetime.date.today().isoformat()
-    held = held or {}
     record = {**previous, **{name: {"seconds": seconds, "git_commit": commit, "date": today,
                                     "cores": os.cpu_count(), "git_dirty": git_dirty(),
-                                    "store_chunks_at_start": held.get(name)}
+                                    "store_chunks_at_start": at_start}
                              for name, seconds in times.items()}}
     record = _with_cells({name: r for name, r in record.items() if name in known}, data)
     from replication.experiment.codepaths import machine
