@@ -9,10 +9,11 @@ finds a position's closest lane from a table (`FastRoadNetwork`), a road that fi
 and collision candidates from arrays, and acts and steps every vehicle at once (`IndexedRoad`;
 `_act_all`: MOBIL, steering and the IDM for all vehicles in arrays from one `_Scene`, the
 order-dependent aborts replayed in vehicle order; `_step_all`: the kinematics and each vehicle's
-closest lane in arrays), a kinematic
-observation in numpy (`FastKinematicObservation`), and highway-env's IDM and steering code with
-scalar clips and cached kinematics (`FAST_VEHICLES`). `tests/test_highway_exact.py` proves
-them step by step against highway-env's own env.
+closest lane in arrays; the neighbour search, the IDM and the collision pre-check are
+`replication.fast.traffic`'s numba kernels), a kinematic observation in numpy
+(`FastKinematicObservation`), and highway-env's IDM and steering code with scalar clips and
+cached kinematics (`FAST_VEHICLES`). `tests/test_highway_exact.py` proves them step by step
+against highway-env's own env.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.kinematics import Vehicle as HighwayVehicle
 from highway_env.vehicle.objects import Landmark
 
+from replication.fast import traffic
 from replication.fast.proven import enabled
 
 __all__ = ["speed_up", "MemoStraightLane", "FastRoadNetwork", "IndexedRoad",
@@ -199,16 +201,11 @@ def _near_pairs(vehicles: list, dt: float) -> list[list[int]]:
     position = np.array([v.position for v in vehicles], dtype=np.float64)
     diagonal = np.array([v.diagonal for v in vehicles], dtype=np.float64)
     speed = np.array([v.speed for v in vehicles], dtype=np.float64)
-    delta = position[None, :, :] - position[:, None, :]
-    distance = np.sqrt((delta * delta).sum(-1))
-    bound = (diagonal[:, None] + diagonal[None, :]) / 2 + speed[:, None] * dt
-    far = distance > bound * (1 + 1e-9) + 1e-9  # NaN compares false: kept
     # handle_collisions returns at once unless one of the two checks collisions and both are
     # collidable
     tested = (checks[:, None] | checks[None, :]) & collidable[:, None] & collidable[None, :]
-    rows, cols = np.nonzero(np.triu(tested & ~far, 1))
     near: list[list[int]] = [[] for _ in range(n)]
-    for i, j in zip(rows.tolist(), cols.tolist()):
+    for i, j in traffic.near_pairs(position, diagonal, speed, dt, tested).tolist():
         near[i].append(j)
     return near
 
@@ -378,24 +375,24 @@ class _Scene:
         self.reachable = (~forbidden & (lateral <= 2 * width) & (0 <= self.s)
                           & (self.s < length[:, None] + margin))
         self.wanted = np.array([_wanted_speed(v) for v in vehicles], dtype=np.float64)
+        self.end = np.array([lane.length - lane.VEHICLE_LENGTH / 2 for lane in lanes],
+                            dtype=np.float64)
+        """Per lane row, the ``s`` past which ``AbstractLane.after_end`` is true."""
+
+    def past_end(self, vehicles: list) -> list:
+        """For each of `vehicles`, whether its target lane's ``after_end`` may hold: True where
+        its ``s`` there is past the end or the target lane is not one of the table's."""
+        rows = np.array([self.rows_of.get(v.target_lane_index, -1) for v in vehicles],
+                        dtype=np.int64)
+        index = np.array([self.index[id(v)] for v in vehicles], dtype=np.int64)
+        return ((rows < 0) | (self.s[rows, index] > self.end[rows])).tolist()
 
     def neighbours(self, ego: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``Road.neighbour_vehicles`` of each vehicle ``ego[q]`` in lane row ``rows[q]`` (a
         road without objects or connected-lane search): among the other vehicles on the lane,
         the front one is the nearest at or ahead of the ego's ``s`` (the last of equals), the
         rear one the nearest behind (the first of equals); indices, -1 for none."""
-        queries, count = np.arange(len(ego)), self.s.shape[1]
-        s_q, own = self.s[rows], self.s[rows, ego]
-        on = self.on[rows]
-        on[queries, ego] = False
-        ahead, behind = on & (own[:, None] <= s_q), on & (s_q < own[:, None])
-        nearest = np.where(ahead, s_q, np.inf).min(axis=1)
-        ties = ahead & (s_q == nearest[:, None])
-        front = np.where(ties.any(axis=1), count - 1 - np.argmax(ties[:, ::-1], axis=1), -1)
-        nearest = np.where(behind, s_q, -np.inf).max(axis=1)
-        ties = behind & (s_q == nearest[:, None])
-        rear = np.where(ties.any(axis=1), np.argmax(ties, axis=1), -1)
-        return front, rear
+        return traffic.neighbours(self.s, self.on, ego, rows)
 
     def accelerations(self, constants: np.ndarray, ego: np.ndarray,
                       front: np.ndarray) -> np.ndarray:
@@ -404,18 +401,8 @@ class _Scene:
         ``constants[q]``, for each query: ``np.power``, ``not_zero`` and the clips elementwise,
         the projected dot a plain sum (`_dot_is_plain`); 0 where ``ego[q]`` is -1 (none), no
         gap term where ``front[q]`` is -1."""
-        comfort, comfort_min, delta, d0, tau = constants.T
-        e, f = np.where(ego >= 0, ego, 0), np.where(front >= 0, front, 0)
-        v = self.speed[e]
-        acc = comfort * (1 - np.power(np.where(0 > v, 0.0, v) / np.abs(_not_zero(self.wanted[e])),
-                                      delta))
-        rows = self.lane_row[e]
-        d = self.s[rows, f] - self.s[rows, e]
-        dv_xy = self.velocity[e] - self.velocity[f]
-        dv = dv_xy[:, 0] * self.direction[e, 0] + dv_xy[:, 1] * self.direction[e, 1]
-        gap = d0 + v * tau + v * dv / (2 * np.sqrt(-comfort * comfort_min))
-        acc = np.where(front >= 0, acc - comfort * np.power(gap / _not_zero(d), 2), acc)
-        return np.where(ego >= 0, acc, 0.0)
+        return traffic.accelerations(self.speed, self.wanted, self.s, self.lane_row,
+                                     self.velocity, self.direction, constants, ego, front)
 
 
 def _wanted_speed(v: Any) -> float:
@@ -508,13 +495,14 @@ def _aborts(vehicle: Any, vehicles: list, seen: list) -> None:
 
 def _lane_decisions(road: Any, acting: list, scene: _Scene) -> None:
     """Every acting vehicle's ``follow_road`` (in vehicle order: it may draw from the road's
-    generator), then MOBIL for all vehicles due at once (`_mobil_all`; a vehicle with a route
+    generator; it does nothing unless its target lane ends behind it, `_Scene.past_end`), then MOBIL for all vehicles due at once (`_mobil_all`; a vehicle with a route
     runs highway-env's own policy), then the aborts in vehicle order (`_aborts`), each reading
     the targets as highway-env's sequential ``Road.act`` would show them."""
     vehicles = road.vehicles
     seen = [v.target_lane_index for v in vehicles]
-    for v in acting:
-        v.follow_road()
+    for v, past in zip(acting, scene.past_end(acting)):
+        if past:
+            v.follow_road()
     lane_changing = [v for v in acting if type(v) is _FAST_IDM and v.enable_lane_change]
     deciding = {id(v) for v in lane_changing if v.lane_index != v.target_lane_index}
     due = [v for v in lane_changing if id(v) not in deciding

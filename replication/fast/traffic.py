@@ -1,0 +1,103 @@
+"""Numba kernels (one thread, no fast-math) of the highway scene's per-step arithmetic: the
+neighbour search, the IDM accelerations and the collision pre-check of `replication.fast.highway`.
+
+Each does, vehicle by vehicle, the float64 operations the numpy expressions they replace did
+element by element, in the same order (numba without ``fastmath`` contracts nothing into fused
+multiply-adds; ``x ** y`` of floats is the C library's ``pow``, as ``np.power`` of two arrays), so every
+value is the same; what goes is numpy's cost per call on arrays of some twenty vehicles.
+`tests/test_highway_exact.py` checks whole trajectories against highway-env's own env and each
+kernel against its numpy expression. Pure numbers: nothing here imports highway-env.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+__all__ = ["neighbours", "accelerations", "near_pairs"]
+
+
+@numba.njit(cache=True, nogil=True)
+def neighbours(s: np.ndarray, on: np.ndarray, ego: np.ndarray,
+               rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each query q, among the vehicles j != ``ego[q]`` on lane row ``rows[q]``
+    (``on[row, j]``, coordinates ``s[row, j]``): the front one, the nearest with ``s >=`` the
+    ego's (the last of equals), and the rear one, the nearest with ``s <`` the ego's (the first
+    of equals); -1 for none. NaN coordinates compare false, so are neither."""
+    count = s.shape[1]
+    front = np.full(len(ego), -1, dtype=np.int64)
+    rear = np.full(len(ego), -1, dtype=np.int64)
+    for q in range(len(ego)):
+        row, e = rows[q], ego[q]
+        own = s[row, e]
+        for j in range(count):
+            if j == e or not on[row, j]:
+                continue
+            s_j = s[row, j]
+            if own <= s_j and (front[q] < 0 or s_j <= s[row, front[q]]):
+                front[q] = j
+            if s_j < own and (rear[q] < 0 or s_j > s[row, rear[q]]):
+                rear[q] = j
+    return front, rear
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _not_zero(x: float, eps: float = 1e-2) -> float:
+    """highway-env's ``utils.not_zero``."""
+    if abs(x) > eps:
+        return x
+    return eps if x >= 0 else -eps
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def accelerations(speed: np.ndarray, wanted: np.ndarray, s: np.ndarray, lane_row: np.ndarray,
+                  velocity: np.ndarray, direction: np.ndarray, constants: np.ndarray,
+                  ego: np.ndarray, front: np.ndarray) -> np.ndarray:
+    """``IDMVehicle.acceleration(ego_vehicle, front_vehicle)`` for each query q: the vehicle
+    ``ego[q]`` (-1: none, 0) with the IDM constants ``constants[q]`` (COMFORT_ACC_MAX,
+    COMFORT_ACC_MIN, DELTA, DISTANCE_WANTED, TIME_WANTED) behind ``front[q]`` (-1: no gap term),
+    the gap measured along the ego's lane row. ``np.power(x, 2)`` of a Python 2 is numpy's
+    square, ``x * x`` (the C library's ``pow`` differs from it in about one input in a
+    thousand); ``np.power`` by the array of DELTAs is ``pow``."""
+    acc = np.zeros(len(ego))
+    for q in range(len(ego)):
+        e, f = ego[q], front[q]
+        if e < 0:
+            continue
+        comfort, comfort_min, delta = constants[q, 0], constants[q, 1], constants[q, 2]
+        v = speed[e]
+        a = comfort * (1 - ((0.0 if 0 > v else v) / abs(_not_zero(wanted[e]))) ** delta)
+        if f >= 0:
+            row = lane_row[e]
+            d = s[row, f] - s[row, e]
+            dv = ((velocity[e, 0] - velocity[f, 0]) * direction[e, 0]
+                  + (velocity[e, 1] - velocity[f, 1]) * direction[e, 1])
+            gap = (constants[q, 3] + v * constants[q, 4]
+                   + v * dv / (2 * np.sqrt(-comfort * comfort_min)))
+            ratio = gap / _not_zero(d)
+            a = a - comfort * (ratio * ratio)
+        acc[q] = a
+    return acc
+
+
+@numba.njit(cache=True, nogil=True)
+def near_pairs(position: np.ndarray, diagonal: np.ndarray, speed: np.ndarray, dt: float,
+               tested: np.ndarray) -> np.ndarray:
+    """The pairs (i, j), i < j, rows in ascending order, with ``tested[i, j]`` that are not
+    provably apart: ``|p_j - p_i|`` (a plain sum of squares) is not above the spherical bound
+    ``(d_i + d_j) / 2 + v_i dt`` by a relative margin of 1e-9 (NaN: kept)."""
+    n = len(position)
+    out = np.empty((n * (n - 1) // 2, 2), dtype=np.int64)
+    k = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            if not tested[i, j]:
+                continue
+            d0 = position[j, 0] - position[i, 0]
+            d1 = position[j, 1] - position[i, 1]
+            distance = np.sqrt(d0 * d0 + d1 * d1)
+            bound = (diagonal[i] + diagonal[j]) / 2 + speed[i] * dt
+            if not distance > bound * (1 + 1e-9) + 1e-9:
+                out[k, 0], out[k, 1] = i, j
+                k += 1
+    return out[:k]

@@ -1,0 +1,119 @@
+"""The highway scene's kernels (`replication.fast.traffic`) give the bits of the numpy expressions
+they replaced, ties, infinities and NaNs included (whole trajectories: tests/test_highway_exact.py)."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from replication.fast import traffic
+
+
+def _numpy_neighbours(s, on, ego, rows):
+    queries, count = np.arange(len(ego)), s.shape[1]
+    s_q, own = s[rows], s[rows, ego]
+    on = on[rows]
+    on[queries, ego] = False
+    ahead, behind = on & (own[:, None] <= s_q), on & (s_q < own[:, None])
+    nearest = np.where(ahead, s_q, np.inf).min(axis=1)
+    ties = ahead & (s_q == nearest[:, None])
+    front = np.where(ties.any(axis=1), count - 1 - np.argmax(ties[:, ::-1], axis=1), -1)
+    nearest = np.where(behind, s_q, -np.inf).max(axis=1)
+    ties = behind & (s_q == nearest[:, None])
+    rear = np.where(ties.any(axis=1), np.argmax(ties, axis=1), -1)
+    return front, rear
+
+
+def _not_zero(x, eps=1e-2):
+    return np.where(np.abs(x) > eps, x, np.where(x >= 0, eps, -eps))
+
+
+def _numpy_accelerations(speed, wanted, s, lane_row, velocity, direction, constants, ego, front):
+    comfort, comfort_min, delta, d0, tau = constants.T
+    e, f = np.where(ego >= 0, ego, 0), np.where(front >= 0, front, 0)
+    v = speed[e]
+    acc = comfort * (1 - np.power(np.where(0 > v, 0.0, v) / np.abs(_not_zero(wanted[e])), delta))
+    rows = lane_row[e]
+    d = s[rows, f] - s[rows, e]
+    dv_xy = velocity[e] - velocity[f]
+    dv = dv_xy[:, 0] * direction[e, 0] + dv_xy[:, 1] * direction[e, 1]
+    gap = d0 + v * tau + v * dv / (2 * np.sqrt(-comfort * comfort_min))
+    acc = np.where(front >= 0, acc - comfort * np.power(gap / _not_zero(d), 2), acc)
+    return np.where(ego >= 0, acc, 0.0)
+
+
+def _scene(seed: int, lanes: int, count: int, special: bool):
+    """Coordinates on a coarse grid (so that ties occur), some off their lanes; with `special`,
+    some infinite or NaN."""
+    rng = np.random.default_rng(seed)
+    s = rng.integers(-3, 4, size=(lanes, count)).astype(np.float64) * 7.5
+    if special:
+        s.flat[rng.integers(s.size, size=3)] = [np.inf, -np.inf, np.nan]
+    on = rng.random((lanes, count)) < 0.7
+    return rng, s, on
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), lanes=st.integers(1, 5), count=st.integers(1, 30),
+       special=st.booleans())
+def test_neighbours_are_the_numpy_expressions_including_ties_and_nans(seed, lanes, count, special):
+    rng, s, on = _scene(seed, lanes, count, special)
+    queries = int(rng.integers(1, 3 * count + 1))
+    ego, rows = rng.integers(count, size=queries), rng.integers(lanes, size=queries)
+    got = traffic.neighbours(s, on, ego, rows)
+    want = _numpy_neighbours(s, on.copy(), ego, rows)
+    assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), count=st.integers(1, 30))
+def test_idm_accelerations_are_the_numpy_expressions_bit_for_bit(seed, count):
+    rng = np.random.default_rng(seed)
+    lanes = 4
+    s = rng.normal(size=(lanes, count)) * 60
+    speed = rng.normal(25, 8, size=count)
+    speed[rng.random(count) < 0.1] = rng.uniform(-1e-2, 1e-2)  # not_zero's and the clip's edges
+    wanted = np.where(rng.random(count) < 0.1, 0.0, rng.normal(28, 4, size=count))
+    heading = rng.normal(scale=0.1, size=count)
+    direction = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+    velocity = speed[:, None] * direction
+    queries = 200 * count  # enough that a pow-taken square (one in a thousand) would show
+    ego = np.where(rng.random(queries) < 0.1, -1, rng.integers(count, size=queries))
+    front = np.where(rng.random(queries) < 0.2, -1, rng.integers(count, size=queries))
+    lane_row = rng.integers(lanes, size=count)
+    tie, e0, f0 = rng.random(queries) < 0.1, np.maximum(ego, 0), np.maximum(front, 0)
+    s[lane_row[e0[tie]], f0[tie]] = s[lane_row[e0[tie]], e0[tie]]  # d = 0 reaches not_zero
+    constants = np.tile([3.0, -5.0, 4.0, 10.0, 1.5], (queries, 1))
+    constants[:, 0] *= rng.uniform(0.5, 2, size=queries)
+    args = (speed, wanted, s, lane_row, velocity, direction, constants, ego, front)
+    got, want = traffic.accelerations(*args), _numpy_accelerations(*args)
+    assert got.tobytes() == want.tobytes()
+
+
+def test_a_square_taken_by_pow_would_differ_from_numpys_power_of_two():
+    """Why `accelerations` squares by a product: ``np.power(x, 2)`` is numpy's square, and the C
+    library's ``pow(x, 2.0)`` (what ``x ** y`` compiles to for a run-time y) differs from it on
+    some inputs, so the check above can tell the two apart."""
+    import math
+
+    x = np.random.default_rng(0).normal(size=20000) * 1e3
+    assert np.array_equal(np.power(x, 2), x * x)
+    assert any(math.pow(v, 2.0) != v * v for v in x.tolist())
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), count=st.integers(1, 30))
+def test_near_pairs_are_the_numpy_pre_check(seed, count):
+    rng = np.random.default_rng(seed)
+    position = rng.normal(size=(count, 2)) * [40.0, 4.0]
+    if count > 2:
+        position[1] = np.nan
+    diagonal = rng.uniform(4, 6, size=count)
+    speed = rng.normal(25, 5, size=count)
+    tested = rng.random((count, count)) < 0.8
+    delta = position[None, :, :] - position[:, None, :]
+    distance = np.sqrt((delta * delta).sum(-1))
+    bound = (diagonal[:, None] + diagonal[None, :]) / 2 + speed[:, None] * 0.2
+    far = distance > bound * (1 + 1e-9) + 1e-9
+    want = np.stack(np.nonzero(np.triu(tested & ~far, 1)), axis=1)
+    got = traffic.near_pairs(position, diagonal, speed, 0.2, tested)
+    assert np.array_equal(got, want)
