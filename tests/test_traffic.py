@@ -2,6 +2,7 @@
 they replaced, ties, infinities and NaNs included (whole trajectories: tests/test_highway_exact.py)."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -50,6 +51,34 @@ def _scene(seed: int, lanes: int, count: int, special: bool):
         s.flat[rng.integers(s.size, size=3)] = [np.inf, -np.inf, np.nan]
     on = rng.random((lanes, count)) < 0.7
     return rng, s, on
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), lanes=st.integers(1, 5), count=st.integers(1, 30))
+def test_lane_scene_is_the_numpy_expressions_on_and_off_every_lane(seed, lanes, count):
+    rng = np.random.default_rng(seed)
+    heading = rng.normal(scale=0.3, size=lanes)
+    frames = np.stack([rng.normal(size=lanes) * 50, np.arange(lanes) * 4.0, np.cos(heading),
+                       np.sin(heading), -np.sin(heading), np.cos(heading)], axis=1)
+    position = np.stack([rng.uniform(-100, 600, size=count), rng.uniform(-6, 4 * lanes + 2,
+                                                                         size=count)], axis=1)
+    position[rng.random(count) < 0.1] = np.nan
+    position[0] = frames[0, :2] + 10 * frames[0, 2:4]  # on lane 0, 10 m from its start
+    width, margin = np.full(lanes, 4.0), np.full(lanes, 5.0)
+    length = rng.uniform(100, 500, size=lanes)
+    forbidden = rng.random(lanes) < 0.3
+    s, on, reachable = traffic.lane_scene(frames, position, width, margin, length, forbidden)
+    d0 = position[None, :, 0] - frames[:, 0, None]
+    d1 = position[None, :, 1] - frames[:, 1, None]
+    want_s = d0 * frames[:, 2, None] + d1 * frames[:, 3, None]
+    lateral = np.abs(d0 * frames[:, 4, None] + d1 * frames[:, 5, None])
+    w, m, ln = width[:, None], margin[:, None], length[:, None]
+    want_on = (lateral <= w / 2 + 1) & (-m <= want_s) & (want_s < ln + m)
+    want_reachable = (~forbidden[:, None] & (lateral <= 2 * w) & (0 <= want_s)
+                      & (want_s < ln + m))
+    assert s.tobytes() == want_s.tobytes()
+    assert np.array_equal(on, want_on) and np.array_equal(reachable, want_reachable)
+    assert on[0, 0] and s[0, 0] == pytest.approx(10)
 
 
 @settings(max_examples=60, deadline=None)

@@ -261,9 +261,18 @@ def _all_plain(vehicles: list) -> bool:
     """Whether every vehicle is one of `FAST_VEHICLES` with a float64 2-vector position and a
     speed and heading of `_SCALARS` (a float32 or another type would round otherwise in
     highway-env's own code): what `_step_all` and `_act_all` compute in arrays."""
-    return all(type(v) in _FAST_TYPES and type(v.position) is np.ndarray
-               and v.position.dtype == np.float64 and v.position.shape == (2,)
-               and type(v.speed) in _SCALARS and type(v.heading) in _SCALARS for v in vehicles)
+    for v in vehicles:
+        p = v.position
+        if not (type(v) in _FAST_TYPES and type(p) is np.ndarray
+                and (p.dtype is _FLOAT64 or p.dtype == np.float64) and p.shape == (2,)
+                and type(v.speed) in _SCALARS and type(v.heading) in _SCALARS):
+            return False
+    return True
+
+
+_FLOAT64 = np.dtype(np.float64)
+"""numpy's float64 dtype object, which new float64 arrays share: an identity test first, the
+comparison only for others (an unpickled array's)."""
 
 
 def _step_all(road: Any, dt: float) -> bool:
@@ -365,15 +374,11 @@ class _Scene:
         heading = np.array([v.heading for v in vehicles], dtype=np.float64)
         self.direction = np.stack([np.cos(heading), np.sin(heading)], axis=1)
         self.velocity = self.speed[:, None] * self.direction
-        self.s, lateral = _lane_coordinates(frames, position)
-        lateral = np.abs(lateral)
-        width = np.array([lane.width for lane in lanes], dtype=np.float64)[:, None]
-        margin = np.array([lane.VEHICLE_LENGTH for lane in lanes], dtype=np.float64)[:, None]
-        self.on = (lateral <= width / 2 + 1) & (-margin <= self.s) & (self.s < length[:, None]
-                                                                       + margin)
-        forbidden = np.array([bool(lane.forbidden) for lane in lanes])[:, None]
-        self.reachable = (~forbidden & (lateral <= 2 * width) & (0 <= self.s)
-                          & (self.s < length[:, None] + margin))
+        width = np.array([lane.width for lane in lanes], dtype=np.float64)
+        margin = np.array([lane.VEHICLE_LENGTH for lane in lanes], dtype=np.float64)
+        forbidden = np.array([bool(lane.forbidden) for lane in lanes])
+        self.s, self.on, self.reachable = traffic.lane_scene(frames, position, width, margin,
+                                                             length, forbidden)
         self.wanted = np.array([_wanted_speed(v) for v in vehicles], dtype=np.float64)
         self.end = np.array([lane.length - lane.VEHICLE_LENGTH / 2 for lane in lanes],
                             dtype=np.float64)

@@ -14,7 +14,33 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["neighbours", "accelerations", "near_pairs"]
+__all__ = ["lane_scene", "neighbours", "accelerations", "near_pairs"]
+
+
+@numba.njit(cache=True, nogil=True)
+def lane_scene(frames: np.ndarray, position: np.ndarray, width: np.ndarray, margin: np.ndarray,
+               length: np.ndarray, forbidden: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every vehicle (rows of `position`) in every straight lane (rows of `frames`: start,
+    direction, lateral direction): ``s``, the longitudinal coordinate (highway-env's
+    ``local_coordinates`` as a plain sum of products), whether it is ``on`` the lane
+    (``on_lane`` with margin 1) and whether the lane is ``reachable`` from it
+    (``is_reachable_from``), lanes x vehicles."""
+    lanes, count = len(frames), len(position)
+    s = np.empty((lanes, count))
+    on = np.empty((lanes, count), dtype=np.bool_)
+    reachable = np.empty((lanes, count), dtype=np.bool_)
+    for k in range(lanes):
+        end = length[k] + margin[k]
+        for i in range(count):
+            d0, d1 = position[i, 0] - frames[k, 0], position[i, 1] - frames[k, 1]
+            s_i = d0 * frames[k, 2] + d1 * frames[k, 3]
+            lateral = abs(d0 * frames[k, 4] + d1 * frames[k, 5])
+            s[k, i] = s_i
+            on[k, i] = lateral <= width[k] / 2 + 1 and -margin[k] <= s_i and s_i < end
+            reachable[k, i] = (not forbidden[k] and lateral <= 2 * width[k] and 0 <= s_i
+                               and s_i < end)
+    return s, on, reachable
 
 
 @numba.njit(cache=True, nogil=True)
