@@ -146,3 +146,30 @@ def test_near_pairs_are_the_numpy_pre_check(seed, count):
     want = np.stack(np.nonzero(np.triu(tested & ~far, 1)), axis=1)
     got = traffic.near_pairs(position, diagonal, speed, 0.2, tested)
     assert np.array_equal(got, want)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), lanes=st.integers(1, 5), count=st.integers(1, 30),
+       nan=st.booleans())
+def test_closest_lanes_are_the_numpy_argmin_and_a_nan_is_refused(seed, lanes, count, nan):
+    rng = np.random.default_rng(seed)
+    lane_heading = np.where(rng.random(lanes) < 0.5, 0.0, rng.normal(scale=3, size=lanes))
+    frames = np.stack([rng.normal(size=lanes) * 50, np.arange(lanes) * 4.0,
+                       np.cos(lane_heading), np.sin(lane_heading), -np.sin(lane_heading),
+                       np.cos(lane_heading)], axis=1)
+    length = rng.uniform(50, 500, size=lanes)
+    position = np.stack([rng.uniform(-100, 600, size=count),
+                         rng.integers(-1, lanes + 1, size=count) * 4.0], axis=1)  # ties
+    heading = rng.normal(scale=4, size=count)
+    if nan:
+        heading[rng.integers(count)] = np.nan
+    d0 = position[None, :, 0] - frames[:, 0, None]
+    d1 = position[None, :, 1] - frames[:, 1, None]
+    s = (d0 * frames[:, 2, None] + d1 * frames[:, 3, None]).T
+    r = (d0 * frames[:, 4, None] + d1 * frames[:, 5, None]).T
+    angle = np.abs(((heading[:, None] - lane_heading[None, :] + np.pi) % (2 * np.pi)) - np.pi)
+    d = np.abs(r) + np.maximum(s - length[None, :], 0) + np.maximum(0 - s, 0) + 1.0 * angle
+    rows, numbers = traffic.closest_lanes(frames, length, lane_heading, position, heading)
+    assert numbers == (not np.isnan(d).any())
+    if numbers:
+        assert np.array_equal(rows, np.argmin(d, axis=1))

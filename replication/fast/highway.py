@@ -233,28 +233,13 @@ def _lane_table(road: Any) -> tuple | None:
     return table
 
 
-def _lane_coordinates(frames: np.ndarray, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(s, lateral) of every vehicle position (rows of `position`) in every lane (rows of
-    `frames`, `MemoStraightLane._frame`), lanes x vehicles: `MemoStraightLane._coordinates`'
-    plain sums elementwise."""
-    d0 = position[None, :, 0] - frames[:, 0, None]
-    d1 = position[None, :, 1] - frames[:, 1, None]
-    s = d0 * frames[:, 2, None] + d1 * frames[:, 3, None]
-    return s, d0 * frames[:, 4, None] + d1 * frames[:, 5, None]
-
-
 def _closest_lanes(table: tuple, position: np.ndarray, heading: np.ndarray) -> np.ndarray | None:
-    """`FastRoadNetwork.get_closest_lane_index` of every vehicle at once: per vehicle the row
-    of the first smallest ``abs(r) + max(s - length, 0) + max(0 - s, 0) + 1.0 * angle``, with
-    `MemoStraightLane._coordinates`' plain sums and ``wrap_to_pi``'s remainder, elementwise
-    (the same roundings); None where a distance is NaN (highway-env's own rule then decides)."""
+    """`FastRoadNetwork.get_closest_lane_index` of every vehicle at once (`traffic.closest_lanes`:
+    `MemoStraightLane._coordinates`' plain sums, the same roundings); None where a distance is
+    NaN (highway-env's own rule then decides)."""
     _, _, frames, length, lane_heading = table
-    s, r = (c.T for c in _lane_coordinates(frames, position))
-    angle = np.abs(((heading[:, None] - lane_heading[None, :] + np.pi) % (2 * np.pi)) - np.pi)
-    d = np.abs(r) + np.maximum(s - length[None, :], 0) + np.maximum(0 - s, 0) + 1.0 * angle
-    if np.isnan(d).any():
-        return None
-    return np.argmin(d, axis=1)
+    rows, numbers = traffic.closest_lanes(frames, length, lane_heading, position, heading)
+    return rows if numbers else None
 
 
 def _all_plain(vehicles: list) -> bool:

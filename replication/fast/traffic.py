@@ -14,7 +14,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["lane_scene", "neighbours", "accelerations", "near_pairs"]
+__all__ = ["lane_scene", "closest_lanes", "neighbours", "accelerations", "near_pairs"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -41,6 +41,36 @@ def lane_scene(frames: np.ndarray, position: np.ndarray, width: np.ndarray, marg
             reachable[k, i] = (not forbidden[k] and lateral <= 2 * width[k] and 0 <= s_i
                                and s_i < end)
     return s, on, reachable
+
+
+@numba.njit(cache=True, nogil=True)
+def _maximum(a: float, b: float) -> float:
+    """``np.maximum`` of two floats (a NaN in `a` is kept)."""
+    return a if a >= b or a != a else b
+
+
+@numba.njit(cache=True, nogil=True)
+def closest_lanes(frames: np.ndarray, length: np.ndarray, lane_heading: np.ndarray,
+                  position: np.ndarray, heading: np.ndarray) -> tuple[np.ndarray, bool]:
+    """highway-env's ``RoadNetwork.get_closest_lane_index`` of every vehicle over the straight
+    lanes `frames`: per vehicle the first lane of smallest ``abs(r) + max(s - length, 0) +
+    max(0 - s, 0) + 1.0 * angle`` (``distance_with_heading``, the angle wrapped to pi by the
+    remainder numpy takes too). The flag is False, the rows unfinished, where a distance is
+    NaN (highway-env's own rule must then decide)."""
+    rows = np.zeros(len(position), dtype=np.int64)
+    for i in range(len(position)):
+        best = 0.0
+        for k in range(len(frames)):
+            d0, d1 = position[i, 0] - frames[k, 0], position[i, 1] - frames[k, 1]
+            s = d0 * frames[k, 2] + d1 * frames[k, 3]
+            r = d0 * frames[k, 4] + d1 * frames[k, 5]
+            angle = abs(((heading[i] - lane_heading[k] + np.pi) % (2 * np.pi)) - np.pi)
+            d = abs(r) + _maximum(s - length[k], 0.0) + _maximum(0 - s, 0.0) + 1.0 * angle
+            if d != d:
+                return rows, False
+            if k == 0 or d < best:
+                rows[i], best = k, d
+    return rows, True
 
 
 @numba.njit(cache=True, nogil=True)
