@@ -173,3 +173,52 @@ def test_closest_lanes_are_the_numpy_argmin_and_a_nan_is_refused(seed, lanes, co
     assert numbers == (not np.isnan(d).any())
     if numbers:
         assert np.array_equal(rows, np.argmin(d, axis=1))
+
+
+def _numpy_steering(frames, lane_heading, position, speed, heading, constants):
+    d0, d1 = position[:, 0] - frames[:, 0], position[:, 1] - frames[:, 1]
+    lateral = d0 * frames[:, 4] + d1 * frames[:, 5]
+    not_zero = _not_zero(speed)
+    lateral_speed_command = -constants[:, 0] * lateral
+    heading_command = np.arcsin(np.clip(lateral_speed_command / not_zero, -1, 1))
+    heading_ref = lane_heading + np.clip(heading_command, -np.pi / 4, np.pi / 4)
+    heading_rate_command = constants[:, 1] * (((heading_ref - heading + np.pi) % (2 * np.pi))
+                                              - np.pi)
+    slip_angle = np.arcsin(np.clip(constants[:, 2] / 2 / not_zero * heading_rate_command, -1, 1))
+    return np.clip(np.arctan(2 * np.tan(slip_angle)), -constants[:, 3], constants[:, 3])
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), count=st.integers(1, 40))
+def test_steering_is_the_numpy_expressions_bit_for_bit_clips_and_nans_included(seed, count):
+    rng = np.random.default_rng(seed)
+    lane_heading = np.where(rng.random(count) < 0.5, 0.0, rng.normal(scale=2, size=count))
+    frames = np.stack([rng.normal(size=count) * 50, rng.integers(0, 4, size=count) * 4.0,
+                       np.cos(lane_heading), np.sin(lane_heading), -np.sin(lane_heading),
+                       np.cos(lane_heading)], axis=1)
+    position = np.stack([rng.uniform(-100, 600, size=count), rng.normal(6, 6, size=count)],
+                        axis=1)
+    speed = np.where(rng.random(count) < 0.15, rng.uniform(-2e-2, 2e-2, size=count),
+                     rng.normal(20, 10, size=count))
+    heading = rng.normal(scale=1.5, size=count)
+    heading[rng.random(count) < 0.05] = np.nan
+    constants = np.tile([1 / 0.6 * 0.2, 1 / 0.2, 5.0, np.pi / 3], (count, 1))  # highway-env's
+    constants[:, :3] *= rng.uniform(0.2, 5, size=(count, 3))  # and clip-reaching gains
+    args = (frames, lane_heading, position, speed, heading, constants)
+    got, want = traffic.steering(*args), _numpy_steering(*args)
+    assert got.tobytes() == want.tobytes()
+
+
+def test_a_road_of_the_ego_alone_acts_and_steps():
+    """No other vehicle: the array act and step run on empty IDM sets (nothing to stack)."""
+    import gymnasium as gym
+    import highway_env  # noqa: F401
+
+    from replication.fast.highway import _act_all, _step_all, speed_up
+
+    env = gym.make("highway-fast-v0", config={"vehicles_count": 0}).unwrapped
+    env.reset(seed=0)
+    for part in ("observation", "road", "vehicles"):
+        speed_up(env, part)
+    assert len(env.road.vehicles) == 1
+    assert _act_all(env.road) and _step_all(env.road, 0.2)

@@ -313,10 +313,11 @@ def _rows_of(road: Any, table: tuple) -> dict:
 
 
 def _steering_all(road: Any, vehicles: list, table: tuple) -> list | None:
-    """`_steering_control` of each of `vehicles` toward its target lane, all at once: the same
-    elementwise float64 operations in its order (``not_zero``, the scalar clips and
-    ``wrap_to_pi`` as array operations that round alike); None where a target lane is not one
-    of the table's."""
+    """`_steering_control` of each of `vehicles` toward its target lane, all at once
+    (`traffic.steering`: the same float64 operations in its order); None where a target lane is
+    not one of the table's."""
+    if not vehicles:
+        return []
     rows_of = _rows_of(road, table)
     try:
         rows = np.array([rows_of[v.target_lane_index] for v in vehicles], dtype=np.int64)
@@ -328,17 +329,7 @@ def _steering_all(road: Any, vehicles: list, table: tuple) -> list | None:
     heading = np.array([v.heading for v in vehicles], dtype=np.float64)
     constants = np.array([(v.KP_LATERAL, v.KP_HEADING, v.LENGTH, v.MAX_STEERING_ANGLE)
                           for v in vehicles], dtype=np.float64)
-    d0, d1 = position[:, 0] - frames[:, 0], position[:, 1] - frames[:, 1]
-    lateral = d0 * frames[:, 4] + d1 * frames[:, 5]
-    not_zero = _not_zero(speed)
-    lateral_speed_command = -constants[:, 0] * lateral
-    heading_command = np.arcsin(np.clip(lateral_speed_command / not_zero, -1, 1))
-    heading_ref = lane_heading + np.clip(heading_command, -np.pi / 4, np.pi / 4)
-    heading_rate_command = constants[:, 1] * (((heading_ref - heading + np.pi) % (2 * np.pi))
-                                              - np.pi)
-    slip_angle = np.arcsin(np.clip(constants[:, 2] / 2 / not_zero * heading_rate_command, -1, 1))
-    steering = np.clip(np.arctan(2 * np.tan(slip_angle)), -constants[:, 3], constants[:, 3])
-    return steering.tolist()
+    return traffic.steering(frames, lane_heading, position, speed, heading, constants).tolist()
 
 
 class _Scene:
@@ -413,6 +404,8 @@ def _idm_accelerations(scene: _Scene, idm: list) -> list:
     """The acceleration each of the IDM vehicles `idm` stores in its ``act``: the IDM toward the
     front vehicle of its lane and, mid lane change, of its target lane, the smaller, clipped by
     ``ACC_MAX`` (`_idm_finish`'s arithmetic, all at once)."""
+    if not idm:
+        return []
     ego = np.array([scene.index[id(v)] for v in idm], dtype=np.int64)
     changing = np.array([k for k, v in enumerate(idm) if v.lane_index != v.target_lane_index],
                         dtype=np.int64)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["lane_scene", "closest_lanes", "neighbours", "accelerations", "near_pairs"]
+__all__ = ["lane_scene", "closest_lanes", "steering", "neighbours", "accelerations", "near_pairs"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -71,6 +71,38 @@ def closest_lanes(frames: np.ndarray, length: np.ndarray, lane_heading: np.ndarr
             if k == 0 or d < best:
                 rows[i], best = k, d
     return rows, True
+
+
+@numba.njit(cache=True, nogil=True)
+def _clip(x: float, low: float, high: float) -> float:
+    """``np.clip`` of a float64 array, element by element: numpy's ``min(max(x, low), high)``
+    with its NaN rule (a NaN `x` stays) and its ties (``a > b ? a : b``)."""
+    x = x if x != x else (x if x > low else low)
+    return x if x != x else (x if x < high else high)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def steering(frames: np.ndarray, lane_heading: np.ndarray, position: np.ndarray,
+             speed: np.ndarray, heading: np.ndarray, constants: np.ndarray) -> np.ndarray:
+    """highway-env's ``ControlledVehicle.steering_control`` of each vehicle i toward the straight
+    lane ``frames[i]`` (heading ``lane_heading[i]``), its constants ``constants[i]``
+    (KP_LATERAL, KP_HEADING, LENGTH, MAX_STEERING_ANGLE): ``not_zero``, the clips, ``wrap_to_pi``'s
+    remainder and the C library's ``asin``, ``tan`` and ``atan`` (numpy's, on the pinned code
+    path) in its order."""
+    out = np.empty(len(position))
+    for i in range(len(position)):
+        d0, d1 = position[i, 0] - frames[i, 0], position[i, 1] - frames[i, 1]
+        lateral = d0 * frames[i, 4] + d1 * frames[i, 5]
+        not_zero = _not_zero(speed[i])
+        lateral_speed_command = -constants[i, 0] * lateral
+        heading_command = np.arcsin(_clip(lateral_speed_command / not_zero, -1.0, 1.0))
+        heading_ref = lane_heading[i] + _clip(heading_command, -np.pi / 4, np.pi / 4)
+        heading_rate_command = constants[i, 1] * (
+            ((heading_ref - heading[i] + np.pi) % (2 * np.pi)) - np.pi)
+        slip_angle = np.arcsin(_clip(constants[i, 2] / 2 / not_zero * heading_rate_command,
+                                     -1.0, 1.0))
+        out[i] = _clip(np.arctan(2 * np.tan(slip_angle)), -constants[i, 3], constants[i, 3])
+    return out
 
 
 @numba.njit(cache=True, nogil=True)
