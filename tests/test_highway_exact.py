@@ -427,3 +427,27 @@ def test_an_abort_reads_the_targets_the_vehicles_before_it_have_just_decided(mon
     ours.reset(seed=0)
     wrong = decisions(ours.unwrapped)
     assert wrong != expected and wrong[2][0][2] == 2  # i aborted too
+
+
+def test_close_objects_are_highway_envs_for_every_option_of_the_query():
+    """`IndexedRoad.close_objects_to` (the observation's query, in arrays) returns the objects
+    and order of highway-env's ``Road.close_objects_to`` for every vehicle as observer, behind or
+    not, sorted or not, with and without a count."""
+    from highway_env.road.road import Road
+
+    env, _ = make_highway("highway-fast-v0", {"duration": 6})
+    compared = 0
+    for seed in range(3):
+        env.reset(seed=seed)
+        for step in range(6):
+            road = env.unwrapped.road
+            for vehicle in road.vehicles[::4]:
+                for options in ({}, {"see_behind": False}, {"sort": False}, {"count": 4},
+                                {"see_behind": False, "count": 3, "vehicles_only": True}):
+                    ours = road.close_objects_to(vehicle, 80.0, **options)
+                    theirs = Road.close_objects_to(road, vehicle, 80.0, **options)
+                    assert [id(v) for v in ours] == [id(v) for v in theirs], (seed, step, options)
+                    compared += bool(theirs)
+            if env.step(int(step % 5))[2]:
+                break
+    assert compared > 50

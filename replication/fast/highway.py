@@ -595,6 +595,40 @@ class IndexedRoad(Road):
             cache = self._tables = {"key": key, "candidates": candidates}
         return cache["candidates"], cache
 
+    def close_objects_to(self, vehicle: Any, distance: float, count: int | None = None,
+                         see_behind: bool = True, sort: bool = True,
+                         vehicles_only: bool = False) -> list:
+        """``Road.close_objects_to`` (the observation's query) with the distances and lane
+        offsets of all vehicles in arrays, where no road object takes part and the vehicle's
+        lane computes plain sums (`MemoStraightLane._frame`): ``np.linalg.norm`` of a 2-vector
+        is the root of its plain dot (`_dot_is_plain`), ``lane_distance_to`` the difference of
+        two ``_coordinates``; the order is the same stable sort by the absolute offset. Else,
+        or with a NaN offset among those sorted, highway-env's own code."""
+        lane = vehicle.lane
+        if ((self.objects and not vehicles_only) or type(lane) is not MemoStraightLane
+                or lane._frame is None or not _all_plain(self.vehicles)
+                or not _all_plain([vehicle])):
+            return super().close_objects_to(vehicle, distance, count, see_behind, sort,
+                                            vehicles_only)
+        s0, s1, u0, u1, _, _ = lane._frame
+        position = np.array([v.position for v in self.vehicles], dtype=np.float64)
+        d = position - vehicle.position
+        near = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) < distance
+        offset = (position[:, 0] - s0) * u0 + (position[:, 1] - s1) * u1
+        own = lane._coordinates(*vehicle.position.tolist())[0]
+        offset = offset - own
+        if not see_behind:
+            near &= -2 * vehicle.LENGTH < offset
+        keep = [i for i in np.flatnonzero(near).tolist() if self.vehicles[i] is not vehicle]
+        if sort:
+            key = np.abs(offset[keep])
+            if np.isnan(key).any():
+                return super().close_objects_to(vehicle, distance, count, see_behind, sort,
+                                                vehicles_only)
+            keep = [keep[k] for k in np.argsort(key, kind="stable").tolist()]
+        objects_ = [self.vehicles[i] for i in keep]
+        return objects_[:count] if count else objects_
+
     def neighbour_vehicles(self, vehicle: Any, lane_index: Any = None) -> tuple:
         lane_index = lane_index or vehicle.lane_index
         if not lane_index:
