@@ -295,12 +295,13 @@ def _step_all(road: Any, dt: float) -> bool:
         v.speed = new_speed[i] if type(v.speed) is np.float64 else float(new_speed[i])
         position[i] = v.position
     rows = _closest_lanes(table, position, heading)
-    indices, lanes = table[0], table[1]
-    for i, v in enumerate(vehicles):
-        if rows is None:
+    if rows is None:
+        for v in vehicles:
             v.on_state_update()
-        else:
-            v.lane_index, v.lane = indices[rows[i]], lanes[rows[i]]
+        return True
+    indices, lanes = table[0], table[1]
+    for v, row in zip(vehicles, rows.tolist()):
+        v.lane_index, v.lane = indices[row], lanes[row]
     return True
 
 
