@@ -501,11 +501,6 @@ def _lane_decisions(road: Any, acting: list, scene: _Scene) -> None:
         seen[i] = v.target_lane_index
 
 
-def _not_zero(x: np.ndarray, eps: float = 1e-2) -> np.ndarray:
-    """highway-env's ``utils.not_zero`` elementwise."""
-    return np.where(np.abs(x) > eps, x, np.where(x >= 0, eps, -eps))
-
-
 def _act_all(road: Any) -> bool:
     """``Road.act`` for all vehicles at once where all are `FAST_VEHICLES` on plain straight
     lanes: first the lane decisions (`_lane_decisions`: MOBIL at once, the order-dependent parts
