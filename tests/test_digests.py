@@ -23,12 +23,13 @@ FAST = ("mountaincar/baseline", "highway/coverage")
 # geometry and t-SNE's initialization; MKL reaches no stored number (the DQN's products and square
 # roots are `replication.matmul`'s), nor do ATen's, numba's and oneDNN's kernels (all the ops they
 # run are exact in any vector width): they are pinned so that none can start to. numpy's own
-# choice ("": nothing disabled) moves highway's states where the CPU has AVX-512, whose SVML loops
-# round float64 ``power`` and ``arcsin`` otherwise; elsewhere it is the pinned path.
+# choice ("": nothing disabled) no longer moves a stored byte either, AVX-512 or not: the float64
+# ``power`` and ``arcsin`` whose AVX-512 SVML loops round otherwise (they moved highway's states)
+# are now `replication.fast.traffic`'s calls of the C library; numpy stays pinned so that
+# highway-env's own code, the exactness tests' reference, rounds as those calls do.
 OTHER = {"MKL_CBWR": ("COMPATIBLE", False), "OPENBLAS_CORETYPE": ("Prescott", True),
          "ATEN_CPU_CAPABILITY": ("default", False), "NUMBA_CPU_NAME": ("generic", False),
-         "ONEDNN_MAX_CPU_ISA": ("SSE41", False),
-         "NPY_DISABLE_CPU_FEATURES": ("", "avx512f" in codepaths.cpu_flags())}
+         "ONEDNN_MAX_CPU_ISA": ("SSE41", False), "NPY_DISABLE_CPU_FEATURES": ("", False)}
 
 
 def _fast_digests(**env):

@@ -53,7 +53,8 @@ LOADS = {"MKL_CBWR": "torch", "ATEN_CPU_CAPABILITY": "torch", "ONEDNN_MAX_CPU_IS
 DECIDES_BYTES = ("OPENBLAS_CORETYPE", "NUMBA_CPU_NAME", "NPY_DISABLE_CPU_FEATURES")
 """The pins that still decide a stored byte: OpenBLAS (t-SNE's initialization and neighbour
 search), numba's target (the compiled kernels of `replication.fast`) and numpy's ufunc loops
-(highway-env's kinematics). Torch's three (MKL, ATen, oneDNN) are set too but no longer decide
+(highway-env's own code where the rewrites do not apply, and its equality with the rewrites,
+which call the C library's functions as the pinned loops do). Torch's three (MKL, ATen, oneDNN) are set too but no longer decide
 one: the DQN's products and square root have a fixed order of their own (`replication.matmul`,
 checked by ``tests/test_digests.py``), so one of them set otherwise or too late is not warned
 about."""
