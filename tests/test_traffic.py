@@ -1,5 +1,6 @@
-"""The highway scene's kernels (`replication.fast.traffic`) give the bits of the numpy expressions
-they replaced, ties, infinities and NaNs included (whole trajectories: tests/test_highway_exact.py)."""
+"""The highway scene's kernels (`replication.fast.traffic`) give the bits of the numpy
+expressions they replaced, ties, infinities and NaNs included (whole trajectories:
+tests/test_highway_exact.py)."""
 
 import numpy as np
 import pytest

@@ -479,9 +479,10 @@ def _aborts(vehicle: Any, vehicles: list, seen: list) -> None:
 
 def _lane_decisions(road: Any, acting: list, scene: _Scene) -> None:
     """Every acting vehicle's ``follow_road`` (in vehicle order: it may draw from the road's
-    generator; it does nothing unless its target lane ends behind it, `_Scene.past_end`), then MOBIL for all vehicles due at once (`_mobil_all`; a vehicle with a route
-    runs highway-env's own policy), then the aborts in vehicle order (`_aborts`), each reading
-    the targets as highway-env's sequential ``Road.act`` would show them."""
+    generator; it does nothing unless its target lane ends behind it, `_Scene.past_end`), then
+    MOBIL for all vehicles due at once (`_mobil_all`; a vehicle with a route runs highway-env's
+    own policy), then the aborts in vehicle order (`_aborts`), each reading the targets as
+    highway-env's sequential ``Road.act`` would show them."""
     vehicles = road.vehicles
     seen = [v.target_lane_index for v in vehicles]
     for v, past in zip(acting, scene.past_end(acting)):

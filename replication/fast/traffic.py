@@ -1,12 +1,15 @@
-"""Numba kernels (one thread, no fast-math) of the highway scene's per-step arithmetic: the
-neighbour search, the IDM accelerations and the collision pre-check of `replication.fast.highway`.
+"""Numba kernels (one thread, no fast-math) of the highway scene's per-step arithmetic over all
+vehicles, for `replication.fast.highway`: lane coordinates and flags, closest lanes, steering,
+neighbour search, IDM accelerations and the collision pre-check.
 
-Each does, vehicle by vehicle, the float64 operations the numpy expressions they replace did
-element by element, in the same order (numba without ``fastmath`` contracts nothing into fused
-multiply-adds; ``x ** y`` of floats is the C library's ``pow``, as ``np.power`` of two arrays), so every
-value is the same; what goes is numpy's cost per call on arrays of some twenty vehicles.
-`tests/test_highway_exact.py` checks whole trajectories against highway-env's own env and each
-kernel against its numpy expression. Pure numbers: nothing here imports highway-env.
+Each does, vehicle by vehicle, the float64 operations of the numpy expressions it replaces, in
+the same order (numba without ``fastmath`` contracts nothing into fused multiply-adds), so every
+value is the same; what goes is numpy's cost per call on arrays of some twenty vehicles. Their
+``pow``, ``asin``, ``tan`` and ``atan`` are the C library's, which is what numpy's pinned loops
+call too (`replication.experiment.codepaths`); numpy's square of ``np.power(x, 2)`` stays a
+product. `tests/test_traffic.py` checks each kernel against its numpy expression,
+`tests/test_highway_exact.py` whole trajectories against highway-env's own env. Pure numbers:
+nothing here imports highway-env.
 """
 
 from __future__ import annotations
