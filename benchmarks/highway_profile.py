@@ -45,7 +45,7 @@ PARTS = (
                        "_lane_decisions",
                        "_mobil_all", "_aborts", "_idm_accelerations", "accelerations@fast/highway",
                        "accelerations@fast/traffic",
-                       "_constants", "_wanted_speed", "_not_zero@fast/traffic")),
+                       "_constants", "_wanted_speed")),
     ("steering and speed control", ("_steering_control", "_steering_all",
                                     "steering@fast/traffic", "speed_control",
                                     "wrap_to_pi", "not_zero", "_clip", "act@controller",

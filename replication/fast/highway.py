@@ -357,9 +357,9 @@ class _Scene:
         self.s, self.on, self.reachable = traffic.lane_scene(frames, position, width, margin,
                                                              length, forbidden)
         self.wanted = np.array([_wanted_speed(v) for v in vehicles], dtype=np.float64)
-        self.end = np.array([lane.length - lane.VEHICLE_LENGTH / 2 for lane in lanes],
-                            dtype=np.float64)
-        """Per lane row, the ``s`` past which ``AbstractLane.after_end`` is true."""
+        self.end = length - margin / 2
+        """Per lane row, the ``s`` past which ``AbstractLane.after_end`` is true
+        (``length - VEHICLE_LENGTH / 2``)."""
 
     def past_end(self, vehicles: list) -> list:
         """For each of `vehicles`, whether its target lane's ``after_end`` may hold: True where
@@ -380,9 +380,9 @@ class _Scene:
                       front: np.ndarray) -> np.ndarray:
         """``IDMVehicle.acceleration(ego_vehicle, front_vehicle)`` of the vehicle whose
         (COMFORT_ACC_MAX, COMFORT_ACC_MIN, DELTA, DISTANCE_WANTED, TIME_WANTED) are
-        ``constants[q]``, for each query: ``np.power``, ``not_zero`` and the clips elementwise,
-        the projected dot a plain sum (`_dot_is_plain`); 0 where ``ego[q]`` is -1 (none), no
-        gap term where ``front[q]`` is -1."""
+        ``constants[q]``, for each query (`traffic.accelerations`: the projected dot a plain
+        sum, `_dot_is_plain`); 0 where ``ego[q]`` is -1 (none), no gap term where ``front[q]``
+        is -1."""
         return traffic.accelerations(self.speed, self.wanted, self.s, self.lane_row,
                                      self.velocity, self.direction, constants, ego, front)
 
