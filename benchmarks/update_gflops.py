@@ -4,7 +4,8 @@
 Times `StackedDQN.update` (one gradient step of every seed on its own replay batch: the online
 and target forwards, the loss, the backward, clipping, Adam) at the default CartPole DQN, and
 divides the matrix products' floating-point operations by it: the update's achieved GFLOP/s;
-then the same products alone, so the update splits into its products and the rest.
+then the same products alone and the replay batch's drawing alone, so the update splits into
+its products, its replay reads and the rest.
 Beside it, on the same core in the same run: our portable product (`replication.matmul`, no
 fused multiply-add, a fixed summation order) on the update's largest shape, torch's own ``bmm``
 (MKL) on that shape, and MKL's single-thread ``sgemm`` on 1024 x 1024 matrices, the core's
@@ -51,7 +52,9 @@ def product_flops(sizes: list[int], batch: int, double_q: bool) -> int:
     return 2 * batch * (layer * (3 if double_q else 2) + inputs + layer)
 
 
-def update_seconds(seeds: int, updates: int, config: DQNConfig) -> float:
+def filled_learner(seeds: int, config: DQNConfig) -> StackedDQN:
+    """A learner whose replay buffers are full of random transitions (valid actions, none
+    terminal), as they are from step ``buffer_size`` on."""
     dqn = StackedDQN(list(range(seeds)), 4, 2, config)
     rng = np.random.default_rng(0)
     dqn.buffer.copy_(torch.as_tensor(rng.standard_normal(dqn.buffer.shape), dtype=torch.float32))
@@ -59,8 +62,15 @@ def update_seconds(seeds: int, updates: int, config: DQNConfig) -> float:
                                          dtype=torch.float32)  # actions
     dqn.buffer[..., 10] = 0.0  # not terminal
     dqn.t = config.buffer_size
-    mask = torch.ones(seeds)
-    return _seconds(lambda: dqn.update(dqn._replay_batch(), mask), updates)
+    return dqn
+
+
+def update_seconds(dqn: StackedDQN, updates: int) -> tuple[float, float]:
+    """Seconds of one `StackedDQN.update` on a fresh replay batch, and of drawing that batch
+    alone (random rows of every seed's full buffer: memory reads more than arithmetic)."""
+    mask = torch.ones(dqn.n)
+    update = _seconds(lambda: dqn.update(dqn._replay_batch(), mask), updates)
+    return update, _seconds(dqn._replay_batch, updates)
 
 
 def products_seconds(seeds: int, sizes: list[int], batch: int, double_q: bool) -> float:
@@ -93,7 +103,9 @@ def main() -> None:
     print(run_header(f"python benchmarks/update_gflops.py --seeds {args.seeds}"))
     config = DQNConfig()
     sizes = [4, *config.hidden, 2]
-    update = update_seconds(args.seeds, args.updates, config)
+    dqn = filled_learner(args.seeds, config)
+    update, replay = update_seconds(dqn, args.updates)
+    buffer_mb = dqn.buffer.numel() * dqn.buffer.element_size() / 1e6
     products = products_seconds(args.seeds, sizes, config.batch_size, config.double_q)
     flops = args.seeds * product_flops(sizes, config.batch_size, config.double_q)
     h = config.hidden[0]
@@ -108,8 +120,10 @@ def main() -> None:
           f"{flops / 1e6:.1f} MFLOP | {update * 1e3:.2f} ms | {flops / update / 1e9:.1f} |")
     print(f"| its products alone (the same shapes, one `bmm` call each, nothing between) | "
           f"{products * 1e3:.2f} ms | {flops / products / 1e9:.1f} |")
-    print(f"| the rest of it (replay sampling, ReLUs, the loss and its gradient, bias sums, "
-          f"clipping, Adam, the calls) | {(update - products) * 1e3:.2f} ms | |")
+    print(f"| drawing its replay batch alone ({args.seeds} x {config.batch_size} random rows "
+          f"of {buffer_mb:.0f} MB of buffers) | {replay * 1e3:.2f} ms | |")
+    print(f"| the rest of it (ReLUs, the loss and its gradient, bias sums, clipping, Adam, the "
+          f"calls) | {(update - products - replay) * 1e3:.2f} ms | |")
     print(f"| our portable product ({args.seeds}, {config.batch_size}, {h}) @ ({args.seeds}, {h}, "
           f"{h}) | {ours * 1e6:.0f} us | {shape_flops / ours / 1e9:.1f} |")
     print(f"| torch.bmm (MKL), the same shape | {mkl * 1e6:.0f} us | {shape_flops / mkl / 1e9:.1f} |")

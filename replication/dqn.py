@@ -31,7 +31,8 @@ import math
 import numpy as np
 import torch
 
-from replication.fast.torch import adam_update, forward_flat, gradient, hand_backward
+from replication.fast.kernels import epsilon_greedy, replay_rows, store_transitions
+from replication.fast.torch import adam_update, forward_flat, fused_step, gradient, hand_backward
 from replication.matmul import baddbmm, bmm, flat_layout, mlp_rows, sqrt
 from replication.seeding import rng
 
@@ -245,7 +246,6 @@ class StackedDQN:
         # (`keep` drops slots, never buffer rows: copying the buffer is what made dropping
         # costly, 165 MB at 75 CartPole seeds)
         self.buffer = torch.zeros((self.n, config.buffer_size, 2 * obs_dim + 3))
-        self._slot_rows = torch.arange(self.n)  # the buffer row of every slot
         self._act_uniforms = _Uniforms(seeds, "dqn/act", 2)
         self._replay_uniforms = _Uniforms(seeds, "dqn/replay", config.batch_size, block=64)
 
@@ -290,22 +290,17 @@ class StackedDQN:
     def act(self, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
         """Epsilon-greedy actions (N,) on each seed's own network and stream (0 where inactive)."""
         q_now = mlp_rows(self.flat.numpy(), self._layout, obs[self._slot_seed])
-        greedy = np.zeros(self.n, dtype=np.int64)
-        greedy[self._slot_seed] = torch.from_numpy(q_now).argmax(-1).numpy()
-        u = self._act_uniforms.draw()
-        random = (u[:, 1] * self.n_actions).astype(np.int64)
-        actions = np.where(u[:, 0] < self.epsilon, random, greedy)
-        actions[~active] = 0
+        actions = np.empty(self.n, dtype=np.int64)
+        epsilon_greedy(q_now, self._slot_seed, self._act_uniforms.draw(), self.epsilon,
+                       self.n_actions, np.asarray(active, dtype=bool), actions)
         return actions
 
     def observe(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
                 next_obs: np.ndarray, terminated: np.ndarray) -> None:
         """Store one transition per seed (a time-limit truncation is not terminal) and count the
         step."""
-        row = np.concatenate([obs, next_obs, actions[:, None], rewards[:, None],
-                              terminated[:, None]], axis=1)
-        self.buffer[:, self.t % self.config.buffer_size] = torch.as_tensor(row,
-                                                                       dtype=torch.float32)
+        store_transitions(self.buffer.numpy(), self.t % self.config.buffer_size,
+                          *(np.asarray(a) for a in (obs, next_obs, actions, rewards, terminated)))
         self.t += 1
 
     def keep(self, active: np.ndarray) -> None:
@@ -322,7 +317,6 @@ class StackedDQN:
         self.adam_m = self.adam_m[rows].clone()
         self.adam_v = self.adam_v[rows].clone()
         self._slot_seed = self._slot_seed[keep]
-        self._slot_rows = torch.as_tensor(self._slot_seed)
 
     def seed_params(self, i: int) -> Params:
         """A copy of seed `i`'s current weights (leading axis 1)."""
@@ -354,17 +348,13 @@ class StackedDQN:
                 self.target_flat.mul_(1 - c.tau).add_(self.flat * c.tau)
 
     def _replay_batch(self) -> tuple[torch.Tensor, ...]:
-        d, size = self.obs_dim, min(self.t, self.config.buffer_size)
+        """Every slot's batch (obs, next_obs, action, reward, terminated), each (slots, batch,
+        ...): its seed's transitions ``int(u * size)`` of its own buffer row, ``u`` its own
+        replay uniforms (`replication.fast.kernels.replay_rows`)."""
+        size = min(self.t, self.config.buffer_size)
         u = self._replay_uniforms.draw()[self._slot_seed]
-        _, capacity, width = self.buffer.shape
-        rows = len(self._slot_seed)
-        index = (torch.as_tensor((u * size).astype(np.int64))
-                 + self._slot_rows[:, None] * capacity)
-        # one index_select of the flattened buffer: the same rows as buffer[row, index], in half
-        # the time of advanced indexing
-        batch = self.buffer.view(-1, width).index_select(0, index.view(-1)).view(rows, -1, width)
-        return (batch[..., :d], batch[..., d:2 * d], batch[..., 2 * d].long(),
-                batch[..., 2 * d + 1], batch[..., 2 * d + 2])
+        batch = replay_rows(self.buffer.numpy(), self._slot_seed, u, size, self.obs_dim)
+        return tuple(torch.from_numpy(b) for b in batch)
 
     def targets(self, b_next: torch.Tensor, b_rew: torch.Tensor,
                 b_term: torch.Tensor) -> torch.Tensor:
@@ -386,8 +376,12 @@ class StackedDQN:
         terminated; each with a leading row axis); rows where `mask` is 0 learn nothing.
 
         The loss of row i is ``mask_i * mean_b smooth_l1(q_ib, y_ib)``; its gradient is
-        `_gradient`'s (autograd's where the rewrite is off)."""
+        `_gradient`'s (autograd's where the rewrite is off). Where both rewrites are on, the
+        whole step is one numba call of the same operations
+        (`replication.fast.torch.fused_step`)."""
         c = self.config
+        if fused_step(self, batch, mask):
+            return
         b_obs, b_next, b_act, b_rew, b_term = batch
         y = self.targets(b_next, b_rew, b_term)
         take = self._gradient if hand_backward() else self._autograd_gradient
@@ -414,14 +408,18 @@ class StackedDQN:
         grads = torch.autograd.grad((per_seed * mask).sum(), layers)
         return torch.cat([g.flatten(1) for g in grads], 1)
 
+    def adam_scalars(self) -> tuple[float, float]:
+        """The next Adam step's ``(step size, root correction)``, counting the step: torch's
+        ``lr / (1 - b1^t)`` and ``sqrt(1 - b2^t)`` with betas 0.9 / 0.999."""
+        self.adam_step += 1
+        step_size = self.config.lr(self.t) / (1 - 0.9 ** self.adam_step)
+        return step_size, math.sqrt(1 - 0.999 ** self.adam_step)
+
     def _adam(self, grad: torch.Tensor, scale: torch.Tensor | None = None) -> None:
         """One Adam update of `flat` by ``grad * scale`` (rows, P; `scale` (rows, 1) the clipping
         factors, None: 1): torch's algorithm, betas 0.9 / 0.999, no weight decay, one IEEE
         operation at a time, so every seed's rows round as they would alone
         (`replication.fast.torch.adam_update`)."""
-        b1, b2 = 0.9, 0.999
-        self.adam_step += 1
-        step_size = self.config.lr(self.t) / (1 - b1 ** self.adam_step)
-        root_correction = math.sqrt(1 - b2 ** self.adam_step)
-        adam_update(self.flat, self.adam_m, self.adam_v, grad, scale, b1, b2, step_size,
+        step_size, root_correction = self.adam_scalars()
+        adam_update(self.flat, self.adam_m, self.adam_v, grad, scale, 0.9, 0.999, step_size,
                     root_correction, self.config.adam_eps)

@@ -337,3 +337,55 @@ def test_visited_states_keep_each_seeds_rows_in_order_across_growth():
     states = visited.take(2)
     assert states.dtype == np.float64 and np.array_equal(states, np.array(expected[2]))
     assert visited.count[2] == 0 and np.array_equal(visited.take(0), np.array(expected[0]))
+
+
+def _numpy_epsilon_greedy(q, slots, u, epsilon, n_actions, active):
+    """The acting step as numpy and torch compute it (before `kernels.epsilon_greedy`)."""
+    greedy = np.zeros(len(u), dtype=np.int64)
+    greedy[slots] = torch.from_numpy(q).argmax(-1).numpy()
+    random = (u[:, 1] * n_actions).astype(np.int64)
+    actions = np.where(u[:, 0] < epsilon, random, greedy)
+    actions[~active] = 0
+    return actions
+
+
+@pytest.mark.parametrize("n_actions", [2, 3, 5])
+def test_epsilon_greedy_kernel_equals_torch_argmax_and_numpy_draws(n_actions):
+    """Ties (the first largest wins), nans (the first nan wins, as torch's argmax), seeds
+    without a row, inactive seeds and every epsilon: the same actions as the numpy/torch code."""
+    from replication.fast.kernels import epsilon_greedy
+
+    rng = np.random.default_rng(0)
+    for trial in range(400):
+        n = int(rng.integers(1, 40))
+        slots = np.sort(rng.choice(n, size=int(rng.integers(1, n + 1)), replace=False))
+        q = rng.integers(-2, 3, size=(len(slots), n_actions)).astype(np.float32)  # many ties
+        q[rng.random(q.shape) < 0.05] = np.nan
+        u = rng.random((n, 2))
+        epsilon = float(rng.choice([0.0, 0.05, rng.random(), 1.0]))
+        active = rng.random(n) < 0.8
+        ours = np.empty(n, dtype=np.int64)
+        epsilon_greedy(q, slots, u, epsilon, n_actions, active, ours)
+        assert np.array_equal(ours, _numpy_epsilon_greedy(q, slots, u, epsilon, n_actions,
+                                                          active)), trial
+
+
+@pytest.mark.parametrize("dtypes", [(np.float32, np.float32, bool), (np.float64, np.float64, bool),
+                                    (np.float32, np.float64, np.float64)])
+def test_stored_transitions_round_as_numpy_concatenation_then_torch_cast(dtypes):
+    """`kernels.store_transitions` writes what ``torch.as_tensor(np.concatenate(...),
+    float32)`` wrote: float64 observations and rewards rounded once, actions and flags exact."""
+    from replication.fast.kernels import store_transitions
+
+    obs_type, reward_type, flag_type = dtypes
+    rng = np.random.default_rng(1)
+    buffer = np.zeros((7, 5, 2 * 3 + 3), np.float32)
+    for position in range(5):
+        obs = (rng.standard_normal((7, 3)) * 1e3).astype(np.float32)
+        nxt = (rng.standard_normal((7, 3)) * 1e3).astype(obs_type)
+        actions, rewards = rng.integers(0, 5, 7), (rng.standard_normal(7) / 3).astype(reward_type)
+        flags = (rng.random(7) < 0.5).astype(flag_type)
+        store_transitions(buffer, position, obs, nxt, actions, rewards, flags)
+        row = np.concatenate([obs, nxt, actions[:, None], rewards[:, None], flags[:, None]], 1)
+        expected = torch.as_tensor(row, dtype=torch.float32).numpy()
+        assert np.array_equal(buffer[:, position].view(np.int32), expected.view(np.int32))

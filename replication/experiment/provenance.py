@@ -41,16 +41,17 @@ CODE = {
                   "experiment.codepaths", "experiment.config", "experiment.engine",
                   "experiment.lockstep", "experiment.provenance", "experiment.store",
                   "experiment.training",
-                  "fast.gymnasium", "fast.highway", "fast.kernels", "fast.torch", "fast.traffic",
-                  "matmul", "methods", "methods.dessca", "seeding", "starts", "validation"),
+                  "fast.gymnasium", "fast.highway", "fast.kernels", "fast.reductions",
+                  "fast.torch", "fast.traffic", "matmul", "methods", "methods.dessca", "seeding",
+                  "starts", "validation"),
     "coverage": ("coverage", "envs.adapters", "envs.highway", "envs.rollouts", "envs.wrappers",
                   "experiment.codepaths", "experiment.config", "experiment.measure",
                   "experiment.provenance", "experiment.store", "fast.highway", "fast.neighbors",
                   "fast.traffic", "fast.tsne_descent", "seeding", "starts", "validation"),
     "evaluation": ("coverage", "dqn", "envs.adapters", "envs.greedy", "experiment.codepaths",
                   "experiment.evaluation", "experiment.store", "fast.gymnasium", "fast.kernels",
-                  "fast.neighbors", "fast.proven", "fast.torch", "fast.tsne_descent", "matmul",
-                  "seeding"),
+                  "fast.neighbors", "fast.proven", "fast.reductions", "fast.torch",
+                  "fast.tsne_descent", "matmul", "seeding"),
 }
 """The modules of `replication` (dotted, below the package) whose source decides each kind of
 stored result. A result is reused only while the fingerprint of its kind's modules is unchanged."""

@@ -1,5 +1,6 @@
-"""Numba kernels (one thread, no fast-math) of the stacked DQN's update: its layers forward and
-backward and its loss's gradient for all seeds in one call each, and its optimizer step.
+"""Numba kernels (one thread, no fast-math) of the stacked DQN: its whole update for all seeds in
+one call (`dqn_step`: the TD targets, the loss's gradient layer by layer, clipping, Adam), its
+replay reads, acting and storing.
 
 Adam's gradient scaling and update are eleven torch kernels over (rows, P) tensors that do not
 fit a core's cache together (grad, m, v and the weights), each streaming them once more; `adam`
@@ -21,9 +22,11 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from replication.fast.reductions import column_sums, row_square_sums
 from replication.matmul import product, transpose
 
-__all__ = ["adam", "layer_forward", "td_gradient", "layer_backward"]
+__all__ = ["adam", "layer_forward", "td_gradient", "layer_backward", "epsilon_greedy",
+           "replay_rows", "dqn_step", "store_transitions"]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -80,7 +83,8 @@ def td_gradient(z: np.ndarray, actions: np.ndarray, y: np.ndarray, mask: np.ndar
             a = actions[n, b]
             x = z[n, b, a] - y[n, b]
             d = g if x >= 1 else (-g if x <= -1 else x * g)
-            grad_z[n, b, :] = 0
+            for k in range(grad_z.shape[2]):
+                grad_z[n, b, k] = 0
             grad_z[n, b, a] = grad_z[n, b, a] + d
 
 
@@ -105,3 +109,138 @@ def layer_backward(x: np.ndarray, grad: np.ndarray, flat: np.ndarray, start: int
             for i in range(fan_in):
                 if xn[r, i] <= 0:
                     g[r, i] = 0
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _first_max(q: np.ndarray, row: int) -> int:
+    """The index of the first largest of ``q[row]``, a nan counting as largest (torch's
+    ``max`` and ``argmax`` along a dim: a later equal value never replaces an earlier one)."""
+    best = 0
+    for a in range(1, q.shape[1]):
+        if np.isnan(q[row, best]):
+            break
+        if np.isnan(q[row, a]) or q[row, a] > q[row, best]:
+            best = a
+    return best
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def epsilon_greedy(q: np.ndarray, slots: np.ndarray, u: np.ndarray, epsilon: float,
+                   n_actions: int, active: np.ndarray, actions: np.ndarray) -> None:
+    """`actions` (seeds,) of `replication.dqn.StackedDQN.act`: seed i takes the random action
+    ``int(u[i, 1] * n_actions)`` where ``u[i, 0] < epsilon``, else its greedy one, the first
+    largest of its Q-values (row j of `q` is seed ``slots[j]``'s; a nan counts as largest, as
+    in torch's ``argmax``; 0 for a seed without a row); 0 where inactive."""
+    for i in range(actions.shape[0]):
+        actions[i] = 0
+    for j in range(slots.shape[0]):
+        actions[slots[j]] = _first_max(q, j)
+    for i in range(actions.shape[0]):
+        if u[i, 0] < epsilon:
+            actions[i] = np.int64(u[i, 1] * n_actions)
+        if not active[i]:
+            actions[i] = 0
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def replay_rows(buffer: np.ndarray, rows: np.ndarray, u: np.ndarray, size: int, obs_dim: int):
+    """Each slot's replay batch from `buffer` (seeds, capacity, 2 d + 3): slot s draws the
+    transitions ``int(u[s, b] * size)`` of buffer row ``rows[s]`` (`u` float64 uniforms, the
+    product in float64 and truncated, as numpy's ``(u * size).astype(int64)``). Returns
+    contiguous (obs, next_obs, action, reward, terminated), actions truncated to int64 as
+    torch's ``.long()``."""
+    slots, batch, d = u.shape[0], u.shape[1], obs_dim
+    obs = np.empty((slots, batch, d), np.float32)
+    nxt = np.empty((slots, batch, d), np.float32)
+    act = np.empty((slots, batch), np.int64)
+    rew, term = np.empty((slots, batch), np.float32), np.empty((slots, batch), np.float32)
+    for s in range(slots):
+        for b in range(batch):
+            r, i = rows[s], np.int64(u[s, b] * size)
+            for k in range(d):
+                obs[s, b, k], nxt[s, b, k] = buffer[r, i, k], buffer[r, i, d + k]
+            act[s, b] = np.int64(buffer[r, i, 2 * d])
+            rew[s, b], term[s, b] = buffer[r, i, 2 * d + 1], buffer[r, i, 2 * d + 2]
+    return obs, nxt, act, rew, term
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _forward(flat: np.ndarray, layout: np.ndarray, x: np.ndarray):
+    """Every layer's input and the output of the MLPs in the rows of `flat` on `x` (N, B, in):
+    `replication.fast.torch.forward_flat` inside numba."""
+    outputs = [x]
+    last = layout.shape[0] - 1
+    for layer in range(layout.shape[0]):
+        start, fan_in, fan_out = layout[layer, 0], layout[layer, 1], layout[layer, 2]
+        out = np.empty((flat.shape[0], x.shape[1], fan_out), np.float32)
+        layer_forward(outputs[-1], flat, start, fan_in, fan_out, layer < last, out)
+        outputs.append(out)
+    return outputs
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _td_targets(flat, target, layout, nxt, rew, term, gamma, double_q):
+    """``r + gamma (1 - terminated) Q_target(s', a')`` (float32, in torch's order: ``gamma *
+    (1 - term)``, times the value, plus the reward), a' the target's argmax or, with
+    `double_q`, the online network's: `replication.dqn.StackedDQN.targets`."""
+    q_target = _forward(target, layout, nxt)[-1]
+    choice = _forward(flat, layout, nxt)[-1] if double_q else q_target
+    y = np.empty(rew.shape, np.float32)
+    for s in range(rew.shape[0]):
+        for b in range(rew.shape[1]):
+            value = q_target[s, b, _first_max(choice[s], b)]
+            y[s, b] = rew[s, b] + (gamma * (np.float32(1) - term[s, b])) * value
+    return y
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _gradient(flat, layout, obs, act, y, mask):
+    """`replication.fast.torch.gradient` inside numba, the bias sums `column_sums`."""
+    inputs = _forward(flat, layout, obs)
+    z = inputs.pop()
+    grad = np.empty_like(z)
+    td_gradient(z, act, y, mask, grad)
+    grad_flat = np.empty_like(flat)
+    for layer in range(layout.shape[0] - 1, -1, -1):
+        start, fan_in, fan_out = layout[layer, 0], layout[layer, 1], layout[layer, 2]
+        shape = (flat.shape[0], grad.shape[1], fan_in) if layer else (0, 0, 0)
+        grad_in = np.empty(shape, np.float32)
+        layer_backward(inputs[layer], grad, flat, start, fan_in, fan_out, grad_flat, grad_in)
+        bias = start + fan_in * fan_out
+        column_sums(grad, grad_flat[:, bias:bias + fan_out])
+        grad = grad_in
+    return grad_flat
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def dqn_step(flat, target, m, v, layout, obs, nxt, act, rew, term, mask, gamma, double_q,
+             max_norm, b1, c1, b2, c2, root_correction, eps, step_size) -> None:
+    """One update of every row of `flat` on its batch, in place: the TD targets, the loss's
+    gradient, per-row clipping to `max_norm` (torch's ``clamp(max_norm * reciprocal(sqrt(
+    (g * g).sum()) + 1e-6), max=1)``) and `adam`: `replication.dqn.StackedDQN.update`'s
+    torch calls and kernels, the same operations in the same order, in one call."""
+    y = _td_targets(flat, target, layout, nxt, rew, term, gamma, double_q)
+    grad = _gradient(flat, layout, obs, act, y, mask)
+    squares = np.empty(flat.shape[0], np.float32)
+    row_square_sums(grad, squares)
+    scale = np.empty(flat.shape[0], np.float32)
+    for r in range(flat.shape[0]):
+        s = (np.float32(1) / (np.sqrt(squares[r]) + np.float32(1e-6))) * max_norm
+        scale[r] = np.float32(1) if s > 1 else s
+    adam(flat, grad, scale, m, v, b1, c1, b2, c2, root_correction, eps, step_size)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def store_transitions(buffer: np.ndarray, position: int, obs: np.ndarray, next_obs: np.ndarray,
+                      actions: np.ndarray, rewards: np.ndarray, terminated: np.ndarray) -> None:
+    """``buffer[i, position] = [obs[i], next_obs[i], actions[i], rewards[i], terminated[i]]``
+    for every seed i, each value rounded once to float32 (as numpy's concatenation to float64,
+    then torch's cast, rounds it: the float32 and integer values are exact in float64)."""
+    d = obs.shape[1]
+    for i in range(buffer.shape[0]):
+        for k in range(d):
+            buffer[i, position, k] = np.float32(obs[i, k])
+            buffer[i, position, d + k] = np.float32(next_obs[i, k])
+        buffer[i, position, 2 * d] = np.float32(actions[i])
+        buffer[i, position, 2 * d + 1] = np.float32(rewards[i])
+        buffer[i, position, 2 * d + 2] = np.float32(1) if terminated[i] else np.float32(0)

@@ -9,11 +9,11 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from replication.fast.kernels import adam, layer_backward, layer_forward, td_gradient
+from replication.fast.kernels import adam, dqn_step, layer_backward, layer_forward, td_gradient
 from replication.fast.proven import enabled
 from replication.matmul import sqrt
 
-__all__ = ["forward_flat", "gradient", "hand_backward", "adam_update"]
+__all__ = ["forward_flat", "gradient", "hand_backward", "adam_update", "fused_step"]
 
 def hand_backward() -> bool:
     """Whether `gradient` replaces autograd (the proven torch is installed, `enabled`)."""
@@ -88,3 +88,29 @@ def adam_update(flat: torch.Tensor, m: torch.Tensor, v: torch.Tensor, grad: torc
     scale = np.ones(len(grad), f32) if scale is None else scale.numpy()[:, 0]
     adam(flat.numpy(), grad.numpy(), scale, m.numpy(), v.numpy(), f32(b1), f32(1 - b1), f32(b2),
          f32(1 - b2), f32(root_correction), f32(eps), f32(step_size))
+
+
+def fused_step(learner, batch: tuple[torch.Tensor, ...], mask: torch.Tensor) -> bool:
+    """`learner`'s update (a `replication.dqn.StackedDQN`) on `batch` as one numba call
+    (`replication.fast.kernels.dqn_step`: targets, gradient, clipping and Adam, no torch call
+    between them), where both the backward and the Adam rewrite are on; False (nothing done)
+    elsewhere, so the learner runs its step by step path."""
+    if not (enabled("backward") and enabled("adam")):
+        return False
+    c, f32 = learner.config, np.float32
+    arrays = [np.ascontiguousarray(t.numpy()) for t in batch]
+    if not all(a.dtype == np.float32 for i, a in enumerate(arrays) if i != 2) or \
+            mask.dtype != torch.float32:
+        raise ValueError(f"fused_step: the batch (but its actions) and the mask must be "
+                         f"float32, got {[a.dtype for a in arrays]} and {mask.dtype}")
+    actions = arrays[2].astype(np.int64)
+    if actions.size and not 0 <= actions.min() <= actions.max() < learner.n_actions:
+        raise ValueError(f"fused_step: actions must lie in [0, {learner.n_actions}), got "
+                         f"{actions.min()} to {actions.max()}")
+    step_size, root_correction = learner.adam_scalars()
+    dqn_step(learner.flat.numpy(), learner.target_flat.numpy(), learner.adam_m.numpy(),
+             learner.adam_v.numpy(), learner._layout, *arrays[:2], actions,
+             *arrays[3:], mask.numpy(), f32(c.gamma), bool(c.double_q), f32(c.max_grad_norm),
+             f32(0.9), f32(1 - 0.9), f32(0.999), f32(1 - 0.999), f32(root_correction),
+             f32(c.adam_eps), f32(step_size))
+    return True
