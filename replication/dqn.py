@@ -9,7 +9,7 @@ uses each seed's own norm. Random numbers come from numpy generators on each see
 streams, never from a shared generator.
 
 **Batch invariance.** Every operation computes a seed's rows exactly as it would for that seed
-alone (one torch thread; see `replication.fast.torch.adam_update` for the one place that needed care), so a seed's
+alone (one torch thread; see `StackedDQN._adam` for the one place that needed care), so a seed's
 trajectory is bitwise the same whatever other seeds share its batch and whenever they finish.
 
 The learner knows nothing of start states, coverage or environments: `replication.experiment.lockstep`
@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from replication.fast.kernels import epsilon_greedy, replay_rows, store_transitions
-from replication.fast.torch import adam_update, forward_flat, fused_step, gradient, hand_backward
+from replication.fast.torch import forward_flat, fused_step
 from replication.matmul import baddbmm, bmm, flat_layout, mlp_rows, sqrt
 from replication.seeding import rng
 
@@ -375,17 +375,15 @@ class StackedDQN:
         """One gradient step of every row on its own batch (obs, next_obs, action, reward,
         terminated; each with a leading row axis); rows where `mask` is 0 learn nothing.
 
-        The loss of row i is ``mask_i * mean_b smooth_l1(q_ib, y_ib)``; its gradient is
-        `_gradient`'s (autograd's where the rewrite is off). Where both rewrites are on, the
-        whole step is one numba call of the same operations
-        (`replication.fast.torch.fused_step`)."""
+        The loss of row i is ``mask_i * mean_b smooth_l1(q_ib, y_ib)``. Where torch's rewrites
+        are on, the step is one numba call (`replication.fast.torch.fused_step`); else torch's
+        own: autograd's gradient and Adam's kernels, the code that call replicates bit for bit."""
         c = self.config
         if fused_step(self, batch, mask):
             return
         b_obs, b_next, b_act, b_rew, b_term = batch
         y = self.targets(b_next, b_rew, b_term)
-        take = self._gradient if hand_backward() else self._autograd_gradient
-        grad = take(b_obs, b_act[..., None], y, mask)
+        grad = self._gradient(b_obs, b_act[..., None], y, mask)
         with torch.no_grad():
             # per-seed gradient-norm clipping (SB3: clip_grad_norm_ of each model), one row each
             norms = sqrt(grad.pow(2).sum(1, keepdim=True))
@@ -394,14 +392,8 @@ class StackedDQN:
 
     def _gradient(self, b_obs: torch.Tensor, index: torch.Tensor, y: torch.Tensor,
                   mask: torch.Tensor) -> torch.Tensor:
-        """The loss's gradient (rows, P) by `replication.fast.torch.gradient`: the kernels
-        autograd would run for it (the loss's own: a mean's and a mask's gradient, then
-        ``smooth_l1_loss_backward`` and the gather's scatter; then the layers')."""
-        return gradient(self.flat, self._layout, b_obs, index[..., 0], y, mask)
-
-    def _autograd_gradient(self, b_obs: torch.Tensor, index: torch.Tensor, y: torch.Tensor,
-                           mask: torch.Tensor) -> torch.Tensor:
-        """The same gradient by torch's autograd (the code `_gradient` replicates)."""
+        """The loss's gradient (rows, P) by torch's autograd, through the portable products
+        (`forward_autograd`)."""
         layers = self._views(self.flat.detach().clone().requires_grad_())
         q = forward_autograd(layers, b_obs).gather(-1, index)[..., 0]
         per_seed = torch.nn.functional.smooth_l1_loss(q, y, reduction="none").mean(-1)
@@ -417,9 +409,19 @@ class StackedDQN:
 
     def _adam(self, grad: torch.Tensor, scale: torch.Tensor | None = None) -> None:
         """One Adam update of `flat` by ``grad * scale`` (rows, P; `scale` (rows, 1) the clipping
-        factors, None: 1): torch's algorithm, betas 0.9 / 0.999, no weight decay, one IEEE
-        operation at a time, so every seed's rows round as they would alone
-        (`replication.fast.torch.adam_update`)."""
+        factors, None: 1): torch's algorithm, betas 0.9 / 0.999, no weight decay, one torch
+        kernel per IEEE operation (the square root correctly rounded, `replication.matmul.sqrt`),
+        so every seed's rows round as they would alone.
+
+        Why not ``torch.optim``'s fused or foreach Adam: their kernels contract several operations
+        (fused multiply-adds) in the vectorized loop but not in the scalar loop that handles a
+        tensor's last few elements, so a seed's result depended on where its rows fell in the
+        stacked tensor. Plain multiply, add, sqrt and divide are correctly rounded in both loops
+        (and `replication.fast.kernels.adam` does the same operations in one pass)."""
+        b1, b2 = 0.9, 0.999
         step_size, root_correction = self.adam_scalars()
-        adam_update(self.flat, self.adam_m, self.adam_v, grad, scale, 0.9, 0.999, step_size,
-                    root_correction, self.config.adam_eps)
+        g = grad if scale is None else grad * scale
+        self.adam_m.mul_(b1).add_(g * (1 - b1))
+        self.adam_v.mul_(b2).add_((g * g).mul_(1 - b2))
+        denom = sqrt(self.adam_v).div_(root_correction).add_(self.config.adam_eps)
+        self.flat.sub_((self.adam_m / denom).mul_(step_size))

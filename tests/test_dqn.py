@@ -246,7 +246,7 @@ def test_zoo_preset_reads_the_zoo_recipe():
 
 
 def _autograd_update(learner, batch, mask):
-    """The update as it was written before `replication.fast.torch.gradient` and the fused Adam
+    """The update as it was written before `replication.fast.kernels.dqn_step` and the fused Adam
     kernels: autograd for the gradient (through the portable products, `dqn.forward_autograd`),
     one torch kernel per Adam operation, the correctly rounded square root."""
     import math
@@ -279,7 +279,7 @@ def _autograd_update(learner, batch, mask):
 @pytest.mark.parametrize("variant", [{}, {"double_q": True, "hidden": (17, 5)},
                                      {"max_grad_norm": 0.05, "hidden": (33,)},
                                      {"learning_rate_final": 1e-4, "learning_rate_steps": 50}])
-def test_hand_written_backward_and_fused_adam_equal_autograd_and_torch_kernels_bitwise(variant):
+def test_the_one_call_update_equals_autograd_and_torch_kernels_bitwise(variant):
     """300 updates of 3 seeds (one masked out half the time), each compared bit for bit with the
     autograd + torch-kernel update from the same state: gradients, clipping, moments, weights."""
     from replication.dqn import StackedDQN
@@ -303,6 +303,26 @@ def test_hand_written_backward_and_fused_adam_equal_autograd_and_torch_kernels_b
             learner.target_flat = learner.flat.clone()
     assert not torch.equal(learner.flat[1], learner.flat[0])
     assert zeros > 0
+
+
+def test_the_update_without_rewrites_is_autograd_and_torch_kernels(monkeypatch):
+    """Where torch is not the proven version (`fused_step` declines), the update is torch's own
+    code: the same bytes as the reference update."""
+    import replication.dqn as dqn
+
+    monkeypatch.setattr(dqn, "fused_step", lambda *args: False)
+    learner = dqn.StackedDQN([0, 1], 4, 2, DQNConfig(hidden=(9, 7)))
+    g = torch.Generator().manual_seed(3)
+    for step in range(20):
+        learner.t = 10 + step
+        batch = (torch.randn(2, 64, 4, generator=g), torch.randn(2, 64, 4, generator=g),
+                 torch.randint(0, 2, (2, 64), generator=g), torch.randn(2, 64, generator=g),
+                 (torch.rand(2, 64, generator=g) < 0.3).float())
+        mask = torch.tensor([1.0, float(step % 2)])
+        expected = _autograd_update(learner, batch, mask)
+        learner.update(batch, mask)
+        for ours, theirs in zip((learner.flat, learner.adam_m, learner.adam_v), expected):
+            assert torch.equal(ours, theirs), step
 
 
 def test_replay_batch_rows_are_each_seeds_own_uniform_draws():

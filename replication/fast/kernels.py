@@ -195,7 +195,10 @@ def _td_targets(flat, target, layout, nxt, rew, term, gamma, double_q):
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _gradient(flat, layout, obs, act, y, mask):
-    """`replication.fast.torch.gradient` inside numba, the bias sums `column_sums`."""
+    """The gradient (N, P) of ``sum_n mask_n * mean_b smooth_l1(Q_n(s_nb)[a_nb], y_nb)`` by the
+    weights `flat`, the kernels autograd runs for it (``derivatives.yaml``: the loss's backward,
+    then per layer ``x^T @ grad``, the bias summed over the batch as torch sums it
+    (`column_sums`), ``grad @ W^T`` and ``threshold_backward``)."""
     inputs = _forward(flat, layout, obs)
     z = inputs.pop()
     grad = np.empty_like(z)

@@ -49,9 +49,10 @@ PROVEN = {
                      "observation (replication.fast.highway)"),
     "cartpole_step": Proof("gymnasium", "1.4.0", "CartPoleVectorEnv.step "
                            "(replication.fast.gymnasium.cartpole_vector_step)"),
-    "adam": Proof("torch", "2.13.0", "torch's Adam arithmetic (replication.fast.torch)"),
+    "adam": Proof("torch", "2.13.0", "torch's Adam arithmetic "
+                  "(replication.fast.kernels.adam, in dqn_step)"),
     "backward": Proof("torch", "2.13.0", "autograd's backward of the DQN "
-                      "(replication.fast.torch.gradient, aten op signatures)"),
+                      "(replication.fast.kernels.dqn_step, aten op signatures)"),
     "knn_tree": Proof("scikit-learn", "1.9.1", "openTSNE's neighbour query in reference "
                       "placement (replication.fast.neighbors; reads scikit-learn's private "
                       "_fit_method)"),
