@@ -228,6 +228,9 @@ class StackedDQN:
     over one (rows, P) tensor instead of a few per layer tensor (`benchmarks/dqn.py`).
     """
 
+    ADAM_BETAS = (0.9, 0.999)
+    """torch's Adam defaults (SB3's DQN keeps them)."""
+
     def __init__(self, seeds: list[int], obs_dim: int, n_actions: int, config: DQNConfig) -> None:
         self.config, self.n, self.obs_dim, self.n_actions = config, len(seeds), obs_dim, n_actions
         self.t = 0
@@ -403,9 +406,10 @@ class StackedDQN:
     def adam_scalars(self) -> tuple[float, float]:
         """The next Adam step's ``(step size, root correction)``, counting the step: torch's
         ``lr / (1 - b1^t)`` and ``sqrt(1 - b2^t)`` with betas 0.9 / 0.999."""
+        b1, b2 = self.ADAM_BETAS
         self.adam_step += 1
-        step_size = self.config.lr(self.t) / (1 - 0.9 ** self.adam_step)
-        return step_size, math.sqrt(1 - 0.999 ** self.adam_step)
+        step_size = self.config.lr(self.t) / (1 - b1 ** self.adam_step)
+        return step_size, math.sqrt(1 - b2 ** self.adam_step)
 
     def _adam(self, grad: torch.Tensor, scale: torch.Tensor | None = None) -> None:
         """One Adam update of `flat` by ``grad * scale`` (rows, P; `scale` (rows, 1) the clipping
@@ -418,7 +422,7 @@ class StackedDQN:
         tensor's last few elements, so a seed's result depended on where its rows fell in the
         stacked tensor. Plain multiply, add, sqrt and divide are correctly rounded in both loops
         (and `replication.fast.kernels.adam` does the same operations in one pass)."""
-        b1, b2 = 0.9, 0.999
+        b1, b2 = self.ADAM_BETAS
         step_size, root_correction = self.adam_scalars()
         g = grad if scale is None else grad * scale
         self.adam_m.mul_(b1).add_(g * (1 - b1))

@@ -48,10 +48,11 @@ def fused_step(learner, batch: tuple[torch.Tensor, ...], mask: torch.Tensor) -> 
     if actions.size and not 0 <= actions.min() <= actions.max() < learner.n_actions:
         raise ValueError(f"fused_step: actions must lie in [0, {learner.n_actions}), got "
                          f"{actions.min()} to {actions.max()}")
+    b1, b2 = learner.ADAM_BETAS
     step_size, root_correction = learner.adam_scalars()
     dqn_step(learner.flat.numpy(), learner.target_flat.numpy(), learner.adam_m.numpy(),
              learner.adam_v.numpy(), learner._layout, *arrays[:2], actions,
              *arrays[3:], mask.numpy(), f32(c.gamma), bool(c.double_q), f32(c.max_grad_norm),
-             f32(0.9), f32(1 - 0.9), f32(0.999), f32(1 - 0.999), f32(root_correction),
+             f32(b1), f32(1 - b1), f32(b2), f32(1 - b2), f32(root_correction),
              f32(c.adam_eps), f32(step_size))
     return True
